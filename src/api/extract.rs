@@ -1,0 +1,231 @@
+//! Extractors whose rejections are problem documents, and the small
+//! validated types shared by every resource.
+
+use axum::extract::rejection::{JsonRejection, PathRejection, QueryRejection};
+use axum::extract::{FromRequest, FromRequestParts, Request};
+use axum::http::request::Parts;
+use base64::Engine;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use utoipa::ToSchema;
+
+use super::ApiError;
+use crate::ontology::{ClassId, Taxonomy};
+
+/// `Json<T>` whose rejection is a 400/415/422 problem naming the field.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ApiJson<T>(pub T);
+
+impl<S, T> FromRequest<S> for ApiJson<T>
+where
+    T: DeserializeOwned,
+    S: Send + Sync,
+{
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+        match axum::Json::<T>::from_request(req, state).await {
+            Ok(axum::Json(v)) => Ok(ApiJson(v)),
+            Err(rejection) => Err(json_rejection(rejection)),
+        }
+    }
+}
+
+impl<T: Serialize> axum::response::IntoResponse for ApiJson<T> {
+    fn into_response(self) -> axum::response::Response {
+        axum::Json(self.0).into_response()
+    }
+}
+
+fn json_rejection(r: JsonRejection) -> ApiError {
+    match r {
+        JsonRejection::MissingJsonContentType(_) => ApiError::UnsupportedMediaType(
+            "expected a JSON body with 'Content-Type: application/json'".into(),
+        ),
+        JsonRejection::JsonDataError(e) => ApiError::unprocessable(format!(
+            "invalid request body: {}",
+            std::error::Error::source(&e).map_or_else(|| e.body_text(), |s| s.to_string())
+        )),
+        JsonRejection::JsonSyntaxError(e) => ApiError::bad_request(format!(
+            "malformed JSON: {}",
+            std::error::Error::source(&e).map_or_else(|| e.body_text(), |s| s.to_string())
+        )),
+        JsonRejection::BytesRejection(e) => {
+            if e.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE {
+                ApiError::PayloadTooLarge(format!("request body too large: {}", e.body_text()))
+            } else {
+                ApiError::bad_request(format!("cannot read the body: {}", e.body_text()))
+            }
+        }
+        other => ApiError::bad_request(other.body_text()),
+    }
+}
+
+/// `Query<T>` whose rejection is a 400 problem naming the parameter.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ApiQuery<T>(pub T);
+
+impl<S, T> FromRequestParts<S> for ApiQuery<T>
+where
+    T: DeserializeOwned,
+    S: Send + Sync,
+{
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, Self::Rejection> {
+        match axum::extract::Query::<T>::from_request_parts(parts, state).await {
+            Ok(axum::extract::Query(v)) => Ok(ApiQuery(v)),
+            Err(QueryRejection::FailedToDeserializeQueryString(e)) => Err(ApiError::bad_request(
+                format!("invalid query string: {}", e.body_text()),
+            )),
+            Err(e) => Err(ApiError::bad_request(e.body_text())),
+        }
+    }
+}
+
+/// `Path<T>` whose rejection is a 400 problem.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ApiPath<T>(pub T);
+
+impl<S, T> FromRequestParts<S> for ApiPath<T>
+where
+    T: DeserializeOwned + Send,
+    S: Send + Sync,
+{
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, Self::Rejection> {
+        match axum::extract::Path::<T>::from_request_parts(parts, state).await {
+            Ok(axum::extract::Path(v)) => Ok(ApiPath(v)),
+            Err(e @ PathRejection::FailedToDeserializePathParams(_)) => Err(ApiError::bad_request(
+                format!("invalid path parameter: {}", e.body_text()),
+            )),
+            Err(e) => Err(ApiError::bad_request(e.body_text())),
+        }
+    }
+}
+
+/// A validated name: an action, a mode or a robot id. 1 to 200 characters,
+/// no control characters, no surrounding whitespace.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct Name(String);
+
+impl Name {
+    pub const MAX_LEN: usize = 200;
+
+    pub fn parse(field: &str, value: &str) -> Result<Name, ApiError> {
+        if value.is_empty() {
+            return Err(ApiError::unprocessable(format!("'{field}' must not be empty")));
+        }
+        if value.chars().count() > Self::MAX_LEN {
+            return Err(ApiError::unprocessable(format!(
+                "'{field}' is longer than {} characters",
+                Self::MAX_LEN
+            )));
+        }
+        if value.trim() != value || value.chars().any(char::is_control) {
+            return Err(ApiError::unprocessable(format!(
+                "'{field}' must not contain control characters or surrounding whitespace"
+            )));
+        }
+        Ok(Name(value.to_string()))
+    }
+
+    /// The mode, defaulting to `default` when absent.
+    pub fn mode(value: Option<&str>) -> Result<Name, ApiError> {
+        Name::parse("mode", value.unwrap_or(DEFAULT_MODE))
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl AsRef<str> for Name {
+    fn as_ref(&self) -> &str {
+        &self.0
+    }
+}
+
+/// The qualitative mode used when a request gives none.
+pub const DEFAULT_MODE: &str = "default";
+
+/// A class as every response shows it.
+#[derive(Debug, Clone, Serialize, ToSchema, PartialEq)]
+pub struct ClassDto {
+    pub iri: String,
+    pub name: String,
+    pub label: Option<String>,
+}
+
+impl ClassDto {
+    pub fn new(t: &Taxonomy, c: ClassId) -> Self {
+        ClassDto {
+            iri: t.iri(c).to_string(),
+            name: t.name(c).to_string(),
+            label: t.label(c).map(str::to_string),
+        }
+    }
+
+    /// A class known only by IRI (for example a model whose class is not in
+    /// the active ontology).
+    pub fn from_iri(t: &Taxonomy, iri: &str) -> Self {
+        match t.lookup(iri) {
+            Ok(c) if t.iri(c) == iri => ClassDto::new(t, c),
+            _ => ClassDto {
+                iri: iri.to_string(),
+                name: crate::ontology::local_name(iri).to_string(),
+                label: None,
+            },
+        }
+    }
+}
+
+/// Page size bounds for every list endpoint.
+pub const DEFAULT_LIMIT: i64 = 100;
+pub const MAX_LIMIT: i64 = 1000;
+
+/// Validates `limit`: 1..=1000, default 100.
+pub fn page_limit(limit: Option<i64>) -> Result<i64, ApiError> {
+    match limit {
+        None => Ok(DEFAULT_LIMIT),
+        Some(l) if (1..=MAX_LIMIT).contains(&l) => Ok(l),
+        Some(l) => Err(ApiError::bad_request(format!(
+            "'limit' must be between 1 and {MAX_LIMIT}, got {l}"
+        ))),
+    }
+}
+
+/// Opaque pagination cursors: the last key of the previous page, encoded so
+/// clients do not build them by hand.
+pub fn encode_cursor(key: &str) -> String {
+    base64::engine::general_purpose::URL_SAFE_NO_PAD.encode(key.as_bytes())
+}
+
+pub fn decode_cursor(cursor: Option<&str>) -> Result<Option<String>, ApiError> {
+    let Some(c) = cursor else { return Ok(None) };
+    base64::engine::general_purpose::URL_SAFE_NO_PAD
+        .decode(c)
+        .ok()
+        .and_then(|b| String::from_utf8(b).ok())
+        .map(Some)
+        .ok_or_else(|| ApiError::bad_request(format!("invalid cursor '{c}'")))
+}
+
+/// A numeric-id cursor (for id-ordered lists).
+pub fn decode_id_cursor(cursor: Option<&str>) -> Result<i64, ApiError> {
+    match decode_cursor(cursor)? {
+        None => Ok(0),
+        Some(s) => s
+            .parse::<i64>()
+            .map_err(|_| ApiError::bad_request("invalid cursor".to_string())),
+    }
+}
+
+/// A page of results with the cursor of the next page, if there is one.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Page<T: ToSchema> {
+    pub items: Vec<T>,
+    /// Pass as `cursor` to get the next page; absent on the last page.
+    pub next_cursor: Option<String>,
+}

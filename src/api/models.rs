@@ -1,0 +1,7 @@
+use utoipa_axum::router::OpenApiRouter;
+
+use super::SharedState;
+
+pub fn router() -> OpenApiRouter<SharedState> {
+    OpenApiRouter::new()
+}

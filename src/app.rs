@@ -1,0 +1,236 @@
+//! Builds the service from its configuration: opens the database, makes sure
+//! an ontology is active, loads the catalog, binds the listener. The caller
+//! supplies the shutdown future, so tests and the embedded simulator run the
+//! same server as `suitgraph serve`.
+
+use std::future::Future;
+use std::net::SocketAddr;
+use std::sync::Arc;
+
+use thiserror::Error;
+use tokio::net::TcpListener;
+
+use crate::api::{self, AppState, BodyLimits, auth::Auth};
+use crate::catalog::{ActiveOntology, Catalog, Knowledge};
+use crate::config::ServeConfig;
+use crate::ontology::{self, Format};
+use crate::store::{self, Store, StoreError};
+
+/// The project's own household ontology, used when none is stored or given.
+pub const BUNDLED_ONTOLOGY: &[u8] = include_bytes!("../ontologies/household.owl");
+
+#[derive(Debug, Error)]
+pub enum AppError {
+    #[error(
+        "refusing to listen on {0} without access tokens: set --tokens / SUITGRAPH_TOKENS, or listen on 127.0.0.1"
+    )]
+    PublicWithoutTokens(SocketAddr),
+    #[error("invalid --tokens: {0}")]
+    Tokens(#[from] api::auth::TokenSpecError),
+    #[error("cannot read the token file {path}: {source}")]
+    TokenFile {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("cannot read the ontology file {path}: {source}")]
+    OntologyFile {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("ontology {origin}: {source}")]
+    Ontology {
+        origin: String,
+        source: ontology::OntologyError,
+    },
+    #[error("database: {0}")]
+    Store(#[from] StoreError),
+    #[error("cannot listen on {addr}: {source}")]
+    Bind {
+        addr: SocketAddr,
+        source: std::io::Error,
+    },
+}
+
+/// A bound, ready-to-run server.
+#[derive(Debug)]
+pub struct App {
+    listener: TcpListener,
+    state: api::SharedState,
+}
+
+fn tokens(config: &ServeConfig) -> Result<Auth, AppError> {
+    let Some(spec) = config.tokens.as_deref() else {
+        return Ok(Auth::disabled());
+    };
+    let text = match spec.strip_prefix('@') {
+        Some(path) => std::fs::read_to_string(path).map_err(|source| AppError::TokenFile {
+            path: path.to_string(),
+            source,
+        })?,
+        None => spec.to_string(),
+    };
+    Ok(Auth::parse(&text)?)
+}
+
+/// Loads the stored active ontology, or installs the configured (or bundled)
+/// one when the database has none yet.
+async fn active_ontology(
+    store: &Store,
+    config: &ServeConfig,
+    limits: &ontology::Limits,
+) -> Result<ActiveOntology, AppError> {
+    let mut tx = store.begin_write().await?;
+    if let Some((record, source)) = store::active_ontology(&mut tx).await? {
+        let format = if record.format == "turtle" {
+            Format::Turtle
+        } else {
+            Format::RdfXml
+        };
+        let loaded = ontology::load(&source, format, limits).map_err(|source| AppError::Ontology {
+            origin: format!("version {} stored in the database", record.id),
+            source,
+        })?;
+        tx.commit().await.map_err(StoreError::from)?;
+        return Ok(ActiveOntology {
+            record,
+            taxonomy: loaded.taxonomy,
+        });
+    }
+    let (bytes, format, origin) = match &config.ontology {
+        Some(path) => {
+            let bytes = std::fs::read(path).map_err(|source| AppError::OntologyFile {
+                path: path.display().to_string(),
+                source,
+            })?;
+            let format = Format::from_path(path).map_err(|source| AppError::Ontology {
+                origin: path.display().to_string(),
+                source,
+            })?;
+            (bytes, format, path.display().to_string())
+        }
+        None => (
+            BUNDLED_ONTOLOGY.to_vec(),
+            Format::RdfXml,
+            "ontologies/household.owl (bundled)".to_string(),
+        ),
+    };
+    let loaded = ontology::load(&bytes, format, limits).map_err(|source| AppError::Ontology {
+        origin: origin.clone(),
+        source,
+    })?;
+    let stats = loaded.taxonomy.stats();
+    let sha256 = {
+        use sha2::Digest;
+        hex::encode(sha2::Sha256::digest(&bytes))
+    };
+    let record = store::insert_active_ontology(
+        &mut tx,
+        &store::NewOntology {
+            sha256: &sha256,
+            format: match format {
+                Format::RdfXml => "rdfxml",
+                Format::Turtle => "turtle",
+            },
+            source: &bytes,
+            classes: stats.classes as i64,
+            subclass_edges: stats.subclass_edges as i64,
+            max_depth: i64::from(stats.max_depth),
+            multi_parent_classes: stats.multi_parent_classes as i64,
+            warnings: &loaded.warnings,
+        },
+    )
+    .await?;
+    tx.commit().await.map_err(StoreError::from)?;
+    tracing::info!(%origin, classes = stats.classes, "loaded the initial ontology");
+    Ok(ActiveOntology {
+        record,
+        taxonomy: loaded.taxonomy,
+    })
+}
+
+/// Opens the database, prepares the catalog and binds the listener.
+pub async fn build(config: ServeConfig) -> Result<App, AppError> {
+    let auth = tokens(&config)?;
+    if !auth.is_enabled() && !config.listen.ip().is_loopback() {
+        return Err(AppError::PublicWithoutTokens(config.listen));
+    }
+    let store = Store::connect(&config.database).await?;
+    let ontology_limits = ontology::Limits {
+        max_bytes: config.max_ontology,
+        ..ontology::Limits::default()
+    };
+    let active = active_ontology(&store, &config, &ontology_limits).await?;
+    let (models, actions) = {
+        let mut conn = store.read().await?;
+        (
+            store::active_models(&mut conn).await?,
+            store::list_actions(&mut conn).await?,
+        )
+    };
+    let catalog = Catalog::new(Arc::new(active), models, actions);
+    let listener = TcpListener::bind(config.listen)
+        .await
+        .map_err(|source| AppError::Bind {
+            addr: config.listen,
+            source,
+        })?;
+    let state = Arc::new(AppState {
+        store,
+        knowledge: Knowledge::new(catalog),
+        auth,
+        metrics: api::metrics::Metrics::default(),
+        limits: BodyLimits {
+            json: config.max_body,
+            ontology: config.max_ontology,
+        },
+        ontology_limits,
+    });
+    Ok(App { listener, state })
+}
+
+impl App {
+    pub fn local_addr(&self) -> SocketAddr {
+        self.listener
+            .local_addr()
+            .unwrap_or_else(|_| SocketAddr::from(([127, 0, 0, 1], 0)))
+    }
+
+    pub fn port(&self) -> u16 {
+        self.local_addr().port()
+    }
+
+    /// Serves until `shutdown` completes, then lets in-flight requests
+    /// finish and closes the database.
+    pub async fn run(self, shutdown: impl Future<Output = ()> + Send + 'static) -> std::io::Result<()> {
+        let router = api::router(Arc::clone(&self.state));
+        let result = axum::serve(self.listener, router)
+            .with_graceful_shutdown(shutdown)
+            .await;
+        self.state.store.close().await;
+        result
+    }
+}
+
+/// Completes on SIGINT (Ctrl-C) or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        if tokio::signal::ctrl_c().await.is_err() {
+            std::future::pending::<()>().await;
+        }
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => tracing::info!("SIGINT received, shutting down"),
+        () = term => tracing::info!("SIGTERM received, shutting down"),
+    }
+}

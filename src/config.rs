@@ -1,0 +1,84 @@
+//! Command-line and environment configuration (`SUITGRAPH_*`).
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+/// suitgraph: an ontology-assisted knowledge service that tells robots which
+/// learned execution model to reuse for a new object class.
+#[derive(Debug, Parser)]
+#[command(name = "suitgraph", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the HTTP service.
+    Serve(ServeConfig),
+    /// Print the object cluster C_o of a class, with Wu-Palmer similarities.
+    Cluster(ClusterArgs),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LogFormat {
+    Text,
+    Json,
+}
+
+/// Settings of `suitgraph serve`; each is a flag and an environment variable.
+#[derive(Debug, Clone, Args)]
+pub struct ServeConfig {
+    /// Address to listen on (host:port). Without tokens only loopback is allowed.
+    #[arg(long, env = "SUITGRAPH_LISTEN", default_value = "127.0.0.1:8080")]
+    pub listen: SocketAddr,
+    /// SQLite database: a file path or an `sqlite:` URL. Created if missing.
+    #[arg(long, env = "SUITGRAPH_DATABASE", default_value = "data/suitgraph.db")]
+    pub database: String,
+    /// Ontology (RDF/XML or Turtle) loaded when the database has none yet.
+    /// Defaults to the bundled household ontology.
+    #[arg(long, env = "SUITGRAPH_ONTOLOGY")]
+    pub ontology: Option<PathBuf>,
+    /// Log output format.
+    #[arg(long, env = "SUITGRAPH_LOG_FORMAT", value_enum, default_value = "text")]
+    pub log_format: LogFormat,
+    /// Access tokens: comma-separated `role:secret` pairs (roles: read, robot,
+    /// admin), or `@FILE` with one pair per line. Sent as `Authorization: Bearer secret`.
+    #[arg(long, env = "SUITGRAPH_TOKENS", hide_env_values = true)]
+    pub tokens: Option<String>,
+    /// Largest JSON request body, in bytes.
+    #[arg(long, env = "SUITGRAPH_MAX_BODY", default_value_t = 1024 * 1024)]
+    pub max_body: usize,
+    /// Largest ontology upload, in bytes.
+    #[arg(long, env = "SUITGRAPH_MAX_ONTOLOGY", default_value_t = 64 * 1024 * 1024)]
+    pub max_ontology: usize,
+}
+
+impl ServeConfig {
+    /// Defaults for an embedded or test server on a given database.
+    pub fn for_database(database: impl Into<String>) -> ServeConfig {
+        ServeConfig {
+            listen: SocketAddr::from(([127, 0, 0, 1], 0)),
+            database: database.into(),
+            ontology: None,
+            log_format: LogFormat::Text,
+            tokens: None,
+            max_body: 1024 * 1024,
+            max_ontology: 64 * 1024 * 1024,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct ClusterArgs {
+    /// Ontology file (RDF/XML or Turtle); defaults to the bundled household ontology.
+    #[arg(long)]
+    pub ontology: Option<PathBuf>,
+    /// Classes that have an execution model (IRIs or local names, comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub models: Vec<String>,
+    /// The object class whose cluster to print.
+    pub class: String,
+}

@@ -1,0 +1,21 @@
+//! suitgraph: a knowledge service that lets robots reuse learned action
+//! execution models across object classes, following Mitrevski et al.,
+//! "Ontology-Assisted Generalisation of Robot Action Execution Knowledge".
+//!
+//! Dependencies flow one way: the pure core ([`ontology`], [`suitability`])
+//! ← [`store`] (SQLite) ← [`api`] (HTTP) ← [`app`] and the binary.
+
+/// HTTP resources, one module each; problem+json errors; auth and metrics.
+pub mod api;
+/// Wires configuration, storage, the catalog and the router into a running server.
+pub mod app;
+/// The in-memory active taxonomy and model index that requests read.
+pub mod catalog;
+/// Command-line flags and `SUITGRAPH_*` environment variables.
+pub mod config;
+/// OWL class taxonomies: parsing, depth, LCS, Wu-Palmer similarity, object clusters.
+pub mod ontology;
+/// SQLite persistence; the only module with SQL.
+pub mod store;
+/// Beta posteriors, the recursive suitability update, model selection and the two heuristics.
+pub mod suitability;

@@ -1,0 +1,622 @@
+//! Reading RDF/XML and Turtle documents into a [`Taxonomy`].
+//!
+//! Only three kinds of triple matter for the hierarchy: `rdf:type
+//! owl:Class | rdfs:Class`, `rdfs:subClassOf` between two IRIs, and
+//! `rdfs:label` literals. Everything else (properties, individuals,
+//! `owl:Restriction` superclasses, which are blank nodes) is skipped. Triples
+//! go straight into the [`TaxonomyBuilder`] as they arrive, which is why the
+//! order of a class's type and subClassOf triples does not matter.
+
+use std::path::Path;
+
+use oxrdf::{NamedOrBlankNode, Term, Triple};
+use oxrdfxml::RdfXmlParser;
+use oxttl::TurtleParser;
+
+use super::{OWL_THING, OntologyError, Taxonomy, TaxonomyBuilder, guard};
+
+const RDF_TYPE: &str = "http://www.w3.org/1999/02/22-rdf-syntax-ns#type";
+const RDFS_SUBCLASS_OF: &str = "http://www.w3.org/2000/01/rdf-schema#subClassOf";
+const RDFS_LABEL: &str = "http://www.w3.org/2000/01/rdf-schema#label";
+const RDFS_CLASS: &str = "http://www.w3.org/2000/01/rdf-schema#Class";
+const OWL_CLASS: &str = "http://www.w3.org/2002/07/owl#Class";
+const OWL_NOTHING: &str = "http://www.w3.org/2002/07/owl#Nothing";
+
+/// An ontology syntax we can read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    RdfXml,
+    Turtle,
+}
+
+impl Format {
+    /// The format named by an HTTP media type, ignoring parameters such as
+    /// `; charset=utf-8` and case. OWL/XML (`application/owl+xml`) is a
+    /// different syntax from RDF/XML and is refused.
+    pub fn from_media_type(mt: &str) -> Result<Format, OntologyError> {
+        let essence = mt.split(';').next().unwrap_or("").trim();
+        let is = |name: &str| essence.eq_ignore_ascii_case(name);
+        if is("application/rdf+xml") || is("application/xml") || is("text/xml") {
+            Ok(Format::RdfXml)
+        } else if is("text/turtle") || is("application/x-turtle") {
+            Ok(Format::Turtle)
+        } else {
+            Err(OntologyError::UnsupportedFormat(mt.trim().to_string()))
+        }
+    }
+
+    /// The format implied by a file extension: `.owl`, `.rdf`, `.xml` are
+    /// RDF/XML (what Protege writes to `.owl`), `.ttl` is Turtle.
+    pub fn from_path(path: &Path) -> Result<Format, OntologyError> {
+        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+        let is = |name: &str| ext.eq_ignore_ascii_case(name);
+        if is("owl") || is("rdf") || is("xml") {
+            Ok(Format::RdfXml)
+        } else if is("ttl") {
+            Ok(Format::Turtle)
+        } else {
+            let shown = path.file_name().unwrap_or(path.as_os_str());
+            Err(OntologyError::UnsupportedFormat(
+                shown.to_string_lossy().into_owned(),
+            ))
+        }
+    }
+
+    /// The name used in messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::RdfXml => "RDF/XML",
+            Format::Turtle => "Turtle",
+        }
+    }
+}
+
+/// Bounds on what one document may cost to load.
+#[derive(Debug, Clone)]
+pub struct Limits {
+    /// Largest document accepted, in bytes; checked before any parsing.
+    pub max_bytes: usize,
+    /// Most classes a taxonomy may have (`owl:Thing` not counted unless named).
+    pub max_classes: usize,
+    /// Most `<!ENTITY` declarations an RDF/XML DTD may have.
+    pub max_entities: usize,
+    /// Most bytes of text that entity expansion may produce in total.
+    pub max_entity_expansion: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            max_bytes: 512 * 1024 * 1024,
+            max_classes: 5_000_000,
+            max_entities: 1_000,
+            max_entity_expansion: 64 * 1024 * 1024,
+        }
+    }
+}
+
+/// A loaded taxonomy and what was ignored on the way.
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    pub taxonomy: Taxonomy,
+    pub warnings: Vec<String>,
+}
+
+/// Parses `bytes` as `format` and builds the class taxonomy.
+pub fn load(bytes: &[u8], format: Format, limits: &Limits) -> Result<Loaded, OntologyError> {
+    if bytes.len() > limits.max_bytes {
+        return Err(OntologyError::TooLarge {
+            size: bytes.len(),
+            limit: limits.max_bytes,
+        });
+    }
+    let mut collector = Collector::new(limits.max_classes);
+    match format {
+        Format::RdfXml => {
+            // oxrdfxml expands DTD entities without bound (and aborts the
+            // process on a billion-laughs document), so it must not see one.
+            guard::check(bytes, limits)?;
+            let mut parser = RdfXmlParser::new().for_slice(bytes);
+            while let Some(triple) = parser.next() {
+                match triple {
+                    Ok(t) => collector.add(&t)?,
+                    Err(e) => {
+                        // oxrdfxml only knows how far it has read, which is
+                        // the end of the offending event: right line, no
+                        // meaningful column.
+                        let at = usize::try_from(parser.buffer_position()).unwrap_or(usize::MAX);
+                        return Err(OntologyError::Syntax {
+                            format: format.name(),
+                            message: e.to_string(),
+                            line: Some(guard::line_at(bytes, at)),
+                            column: None,
+                        });
+                    }
+                }
+            }
+        }
+        Format::Turtle => {
+            for triple in TurtleParser::new().for_slice(bytes) {
+                match triple {
+                    Ok(t) => collector.add(&t)?,
+                    Err(e) => {
+                        // oxttl counts lines and columns from 0.
+                        let start = e.location().start;
+                        return Err(OntologyError::Syntax {
+                            format: format.name(),
+                            message: e.message().to_string(),
+                            line: Some(start.line + 1),
+                            column: Some(start.column + 1),
+                        });
+                    }
+                }
+            }
+        }
+    }
+    collector.finish()
+}
+
+/// Feeds the hierarchy triples of a document to the builder.
+struct Collector {
+    builder: TaxonomyBuilder,
+    max_classes: usize,
+    /// Triples dropped because they make owl:Nothing a class or a parent.
+    nothing: usize,
+    /// `owl:Thing rdfs:subClassOf X` triples dropped: the root has no parent.
+    thing_parents: Vec<String>,
+}
+
+impl Collector {
+    fn new(max_classes: usize) -> Self {
+        Self {
+            builder: TaxonomyBuilder::new(),
+            max_classes,
+            nothing: 0,
+            thing_parents: Vec::new(),
+        }
+    }
+
+    fn add(&mut self, t: &Triple) -> Result<(), OntologyError> {
+        // Blank-node subjects are class expressions (restrictions, unions,
+        // AllDisjointClasses), never named classes.
+        let NamedOrBlankNode::NamedNode(subject) = &t.subject else {
+            return Ok(());
+        };
+        let subject = subject.as_str();
+        match t.predicate.as_str() {
+            RDF_TYPE => {
+                let Term::NamedNode(class) = &t.object else {
+                    return Ok(());
+                };
+                if class.as_str() != OWL_CLASS && class.as_str() != RDFS_CLASS {
+                    return Ok(());
+                }
+                if subject == OWL_NOTHING {
+                    self.nothing += 1;
+                    return Ok(());
+                }
+                self.builder.declare_class(subject);
+            }
+            RDFS_SUBCLASS_OF => {
+                // A blank-node superclass is an owl:Restriction or another
+                // anonymous expression: not a hierarchy edge.
+                let Term::NamedNode(parent) = &t.object else {
+                    return Ok(());
+                };
+                let parent = parent.as_str();
+                if subject == OWL_NOTHING {
+                    self.nothing += 1;
+                } else if parent == OWL_NOTHING {
+                    // The subject is still a class, just not under the empty one.
+                    self.nothing += 1;
+                    self.builder.declare_class(subject);
+                } else if subject == OWL_THING {
+                    // Protege writes `owl:Thing rdfs:subClassOf owl:Thing`;
+                    // that one is trivially true, not worth a warning.
+                    if parent != OWL_THING {
+                        self.thing_parents.push(parent.to_string());
+                    }
+                } else {
+                    self.builder.add_subclass(subject, parent);
+                }
+            }
+            RDFS_LABEL => {
+                if let Term::Literal(label) = &t.object {
+                    self.builder
+                        .set_label(subject, label.value(), label.language());
+                }
+                return Ok(());
+            }
+            _ => return Ok(()),
+        }
+        let count = self.builder.class_count();
+        if count > self.max_classes {
+            // Stop here rather than intern classes we will refuse anyway.
+            return Err(OntologyError::TooManyClasses {
+                count,
+                limit: self.max_classes,
+            });
+        }
+        Ok(())
+    }
+
+    fn finish(self) -> Result<Loaded, OntologyError> {
+        let mut warnings = Vec::new();
+        if self.nothing > 0 {
+            warnings.push(format!(
+                "ignored {} statement(s) making owl:Nothing a class or a superclass: \
+                 the empty class is not part of the hierarchy",
+                self.nothing
+            ));
+        }
+        if let Some(first) = self.thing_parents.first() {
+            warnings.push(format!(
+                "ignored {} 'owl:Thing rdfs:subClassOf' statement(s) (first: {first}): \
+                 owl:Thing is the root",
+                self.thing_parents.len()
+            ));
+        }
+        let (taxonomy, built) = self.builder.build()?;
+        warnings.extend(built);
+        Ok(Loaded { taxonomy, warnings })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    const EX: &str = "http://example.org/o#";
+
+    fn rdfxml(body: &str) -> String {
+        format!(
+            r#"<?xml version="1.0"?>
+<rdf:RDF xmlns:rdf="http://www.w3.org/1999/02/22-rdf-syntax-ns#"
+         xmlns:rdfs="http://www.w3.org/2000/01/rdf-schema#"
+         xmlns:owl="http://www.w3.org/2002/07/owl#"
+         xml:base="http://example.org/o">
+{body}
+</rdf:RDF>
+"#
+        )
+    }
+
+    fn turtle(body: &str) -> String {
+        format!(
+            "@prefix owl: <http://www.w3.org/2002/07/owl#> .\n\
+             @prefix rdfs: <http://www.w3.org/2000/01/rdf-schema#> .\n\
+             @prefix : <{EX}> .\n{body}\n"
+        )
+    }
+
+    fn ok(text: &str, format: Format) -> Loaded {
+        match load(text.as_bytes(), format, &Limits::default()) {
+            Ok(l) => l,
+            Err(e) => panic!("expected to load, got {e}"),
+        }
+    }
+
+    fn parents(t: &Taxonomy, name: &str) -> Vec<String> {
+        let c = t.lookup(name).unwrap_or_else(|e| panic!("{name}: {e}"));
+        t.parents(c).iter().map(|&p| t.name(p).to_string()).collect()
+    }
+
+    /// A small Protege-style document: DOCTYPE entities, xml:base, rdf:ID,
+    /// nested descriptions, a restriction superclass and a disjointness axiom.
+    const PROTEGE: &str = r##"<?xml version="1.0"?>
+<!DOCTYPE rdf:RDF [
+    <!ENTITY owl "http://www.w3.org/2002/07/owl#" >
+    <!ENTITY o "http://example.org/o#" >
+]>
+<rdf:RDF xmlns="http://example.org/o#"
+     xml:base="http://example.org/o"
+     xmlns:owl="http://www.w3.org/2002/07/owl#"
+     xmlns:rdf="http://www.w3.org/1999/02/22-rdf-syntax-ns#"
+     xmlns:rdfs="http://www.w3.org/2000/01/rdf-schema#">
+    <owl:Ontology rdf:about="http://example.org/o"/>
+    <owl:ObjectProperty rdf:about="&o;hasPart"/>
+    <owl:Class rdf:about="&o;Object"/>
+    <owl:Class rdf:about="&o;Food">
+        <rdfs:subClassOf rdf:resource="&o;Object"/>
+        <rdfs:label xml:lang="de">Essen</rdfs:label>
+        <rdfs:label xml:lang="en">food</rdfs:label>
+    </owl:Class>
+    <owl:Class rdf:ID="Fruit">
+        <rdfs:subClassOf>
+            <owl:Class rdf:about="#Food"/>
+        </rdfs:subClassOf>
+        <rdfs:subClassOf>
+            <owl:Restriction>
+                <owl:onProperty rdf:resource="&o;hasPart"/>
+                <owl:someValuesFrom rdf:resource="&o;Seed"/>
+            </owl:Restriction>
+        </rdfs:subClassOf>
+    </owl:Class>
+    <rdf:Description rdf:about="&o;Apple">
+        <rdfs:subClassOf rdf:resource="&o;Fruit"/>
+        <rdf:type rdf:resource="&owl;Class"/>
+    </rdf:Description>
+    <owl:Class rdf:about="Seed"/>
+    <rdf:Description>
+        <rdf:type rdf:resource="&owl;AllDisjointClasses"/>
+        <owl:members rdf:parseType="Collection">
+            <rdf:Description rdf:about="&o;Food"/>
+            <rdf:Description rdf:about="&o;Seed"/>
+        </owl:members>
+    </rdf:Description>
+</rdf:RDF>
+"##;
+
+    #[test]
+    fn protege_style_rdfxml() {
+        let l = ok(PROTEGE, Format::RdfXml);
+        assert!(l.warnings.is_empty(), "{:?}", l.warnings);
+        let t = &l.taxonomy;
+        // Object, Food, Fruit, Apple, Seed and owl:Thing; no blank node.
+        assert_eq!(t.len(), 6);
+        assert!(t.classes().all(|c| t.iri(c).starts_with("http://")));
+        assert_eq!(parents(t, "Apple"), ["Fruit"]);
+        assert_eq!(parents(t, "Fruit"), ["Food"]);
+        assert_eq!(parents(t, "Food"), ["Object"]);
+        assert_eq!(parents(t, "Object"), ["Thing"]);
+        assert_eq!(parents(t, "Seed"), ["Thing"]);
+        assert!(t.lookup("hasPart").is_err());
+        assert_eq!(t.iri(t.lookup("Fruit").unwrap()), "http://example.org/o#Fruit");
+        assert_eq!(t.label(t.lookup("Food").unwrap()), Some("food"));
+        assert_eq!(t.depth(t.lookup("Apple").unwrap()), 5);
+    }
+
+    #[test]
+    fn turtle_matches() {
+        let l = ok(
+            &turtle(
+                ":Object a owl:Class .\n\
+                 :Food rdfs:subClassOf :Object ; rdfs:label \"Food\"@en .\n\
+                 :Apple a rdfs:Class ; rdfs:subClassOf :Food , [ a owl:Restriction ] .\n\
+                 [] a owl:Class .",
+            ),
+            Format::Turtle,
+        );
+        let t = &l.taxonomy;
+        assert_eq!(t.len(), 4);
+        assert_eq!(parents(t, "Apple"), ["Food"]);
+        assert_eq!(t.label(t.lookup("Food").unwrap()), Some("Food"));
+    }
+
+    #[test]
+    fn type_after_subclass_and_explicit_thing_parent() {
+        let l = ok(
+            &rdfxml(&format!(
+                r#"<rdf:Description rdf:about="{EX}B"><rdfs:subClassOf rdf:resource="{EX}A"/></rdf:Description>
+<rdf:Description rdf:about="{EX}A"><rdfs:subClassOf rdf:resource="http://www.w3.org/2002/07/owl#Thing"/></rdf:Description>
+<owl:Class rdf:about="{EX}B"/>"#
+            )),
+            Format::RdfXml,
+        );
+        let t = &l.taxonomy;
+        assert_eq!(t.len(), 3);
+        assert_eq!(parents(t, "A"), ["Thing"]);
+        assert_eq!(t.stats().subclass_edges, 1);
+    }
+
+    #[test]
+    fn owl_nothing_is_ignored_with_a_warning() {
+        let l = ok(
+            &turtle(
+                "owl:Nothing a owl:Class ; rdfs:subClassOf :A .\n\
+                 :A a owl:Class .\n:B rdfs:subClassOf owl:Nothing .\n\
+                 owl:Thing rdfs:subClassOf :A .",
+            ),
+            Format::Turtle,
+        );
+        let t = &l.taxonomy;
+        assert!(t.lookup("Nothing").is_err());
+        assert_eq!(parents(t, "B"), ["Thing"]);
+        assert_eq!(parents(t, "A"), ["Thing"]);
+        assert_eq!(l.warnings.len(), 2, "{:?}", l.warnings);
+        assert!(l.warnings[0].contains("owl:Nothing"), "{:?}", l.warnings);
+        assert!(l.warnings[1].contains("owl:Thing is the root"), "{:?}", l.warnings);
+    }
+
+    #[test]
+    fn errors() {
+        let limits = Limits::default();
+        let e = load(rdfxml("").as_bytes(), Format::RdfXml, &limits).unwrap_err();
+        assert_eq!(e, OntologyError::NoClasses);
+        let e = load(b"", Format::Turtle, &limits).unwrap_err();
+        assert_eq!(e, OntologyError::NoClasses);
+
+        let cyclic = turtle(":A rdfs:subClassOf :B .\n:B rdfs:subClassOf :A .");
+        match load(cyclic.as_bytes(), Format::Turtle, &limits) {
+            Err(OntologyError::Cycle { classes }) => assert_eq!(classes.len(), 3),
+            other => panic!("{other:?}"),
+        }
+
+        let tight = Limits {
+            max_bytes: 10,
+            ..Limits::default()
+        };
+        let e = load(b"12345678901", Format::Turtle, &tight).unwrap_err();
+        assert_eq!(e, OntologyError::TooLarge { size: 11, limit: 10 });
+
+        let few = Limits {
+            max_classes: 2,
+            ..Limits::default()
+        };
+        let three = turtle(":A a owl:Class . :B a owl:Class . :C a owl:Class .");
+        let e = load(three.as_bytes(), Format::Turtle, &few).unwrap_err();
+        assert_eq!(e, OntologyError::TooManyClasses { count: 3, limit: 2 });
+        let two = turtle(":A a owl:Class . :B a owl:Class .");
+        assert!(load(two.as_bytes(), Format::Turtle, &few).is_ok());
+    }
+
+    #[test]
+    fn syntax_errors_carry_lines() {
+        let limits = Limits::default();
+        let bad_xml = rdfxml("<owl:Class rdf:about=\"http://e/A\">\n</owl:Thing>");
+        match load(bad_xml.as_bytes(), Format::RdfXml, &limits) {
+            Err(OntologyError::Syntax {
+                format: "RDF/XML",
+                line: Some(7),
+                message,
+                ..
+            }) => assert!(!message.is_empty()),
+            other => panic!("{other:?}"),
+        }
+        let bad_ttl = turtle(":A a owl:Class .\n:B a owl:Class ;; ]");
+        match load(bad_ttl.as_bytes(), Format::Turtle, &limits) {
+            Err(OntologyError::Syntax {
+                format: "Turtle",
+                line: Some(5),
+                column: Some(_),
+                ..
+            }) => {}
+            other => panic!("{other:?}"),
+        }
+        let not_utf8 = b"@prefix : <http://e/> .\n:A a \xff\xfe .";
+        assert!(matches!(
+            load(not_utf8, Format::Turtle, &limits),
+            Err(OntologyError::Syntax { .. })
+        ));
+        let not_utf8 = b"<rdf:RDF xmlns:rdf=\"http://www.w3.org/1999/02/22-rdf-syntax-ns#\">\xff</rdf:RDF>";
+        assert!(matches!(
+            load(not_utf8, Format::RdfXml, &limits),
+            Err(OntologyError::Syntax { .. })
+        ));
+    }
+
+    #[test]
+    fn unsafe_dtd_is_refused_before_parsing() {
+        let laughs = "<!DOCTYPE r [<!ENTITY a \"&b;\"><!ENTITY b \"&a;\">]><r>&a;</r>";
+        assert!(matches!(
+            load(laughs.as_bytes(), Format::RdfXml, &Limits::default()),
+            Err(OntologyError::UnsafeDtd(_))
+        ));
+    }
+
+    #[test]
+    fn formats() {
+        for (mt, f) in [
+            ("application/rdf+xml", Format::RdfXml),
+            ("Application/RDF+XML; charset=utf-8", Format::RdfXml),
+            ("application/xml", Format::RdfXml),
+            ("text/xml;charset=UTF-8", Format::RdfXml),
+            ("text/turtle", Format::Turtle),
+            (" TEXT/Turtle ; charset=utf-8", Format::Turtle),
+            ("application/x-turtle", Format::Turtle),
+        ] {
+            assert_eq!(Format::from_media_type(mt), Ok(f), "{mt}");
+        }
+        for mt in ["application/owl+xml", "application/ld+json", "", "text/plain"] {
+            assert!(
+                matches!(Format::from_media_type(mt), Err(OntologyError::UnsupportedFormat(_))),
+                "{mt}"
+            );
+        }
+        for (p, f) in [
+            ("a/b.owl", Format::RdfXml),
+            ("x.RDF", Format::RdfXml),
+            ("x.xml", Format::RdfXml),
+            ("x.ttl", Format::Turtle),
+        ] {
+            assert_eq!(Format::from_path(Path::new(p)), Ok(f), "{p}");
+        }
+        assert_eq!(
+            Format::from_path(Path::new("dir/onto.owx")),
+            Err(OntologyError::UnsupportedFormat("onto.owx".into()))
+        );
+        assert!(Format::from_path(Path::new("noext")).is_err());
+        assert_eq!(Format::RdfXml.name(), "RDF/XML");
+        assert_eq!(Format::Turtle.name(), "Turtle");
+    }
+
+    const SEED_TURTLE: &str = "@prefix owl: <http://www.w3.org/2002/07/owl#> .\n\
+        @prefix rdfs: <http://www.w3.org/2000/01/rdf-schema#> .\n\
+        @prefix : <http://example.org/o#> .\n\
+        :Food a owl:Class ; rdfs:label \"food\"@en .\n\
+        :Fruit rdfs:subClassOf :Food , [ a owl:Restriction ] .\n\
+        :Apple rdfs:subClassOf :Fruit .\n";
+
+    /// Applies (position, byte, kind) edits: overwrite, insert or delete.
+    fn mutate(seed: &str, edits: &[(usize, u8, u8)]) -> Vec<u8> {
+        let mut bytes = seed.as_bytes().to_vec();
+        for &(pos, byte, kind) in edits {
+            let at = pos % (bytes.len() + 1);
+            match kind % 3 {
+                0 if at < bytes.len() => bytes[at] = byte,
+                1 => bytes.insert(at, byte),
+                _ if at < bytes.len() => {
+                    bytes.remove(at);
+                }
+                _ => bytes.push(byte),
+            }
+        }
+        bytes
+    }
+
+    fn small_limits() -> Limits {
+        Limits {
+            max_bytes: 1 << 20,
+            max_classes: 1_000,
+            max_entities: 16,
+            max_entity_expansion: 1 << 16,
+        }
+    }
+
+    /// Bytes that make the mutations hit XML, DTD and Turtle structure.
+    fn syntax_byte() -> impl Strategy<Value = u8> {
+        prop_oneof![
+            any::<u8>(),
+            prop::sample::select(b"<>&;\"'[]!%#:.,@_ \n/=-?".to_vec()),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        #[test]
+        fn random_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..512)) {
+            let _ = load(&bytes, Format::RdfXml, &small_limits());
+            let _ = load(&bytes, Format::Turtle, &small_limits());
+        }
+
+        #[test]
+        fn mutated_rdfxml_never_panics(
+            edits in prop::collection::vec((any::<usize>(), syntax_byte(), any::<u8>()), 1..12)
+        ) {
+            let bytes = mutate(PROTEGE, &edits);
+            let _ = load(&bytes, Format::RdfXml, &small_limits());
+            let _ = load(&bytes, Format::RdfXml, &Limits::default());
+        }
+
+        #[test]
+        fn mutated_turtle_never_panics(
+            edits in prop::collection::vec((any::<usize>(), syntax_byte(), any::<u8>()), 1..12)
+        ) {
+            let bytes = mutate(SEED_TURTLE, &edits);
+            let _ = load(&bytes, Format::Turtle, &small_limits());
+        }
+
+        #[test]
+        fn mutated_entity_chains_never_panic(
+            depth in 1usize..12,
+            fan in 1usize..12,
+            edits in prop::collection::vec((any::<usize>(), syntax_byte(), any::<u8>()), 0..6)
+        ) {
+            // Billion-laughs shapes of random size, some of them damaged:
+            // whatever the guard lets through must be cheap to parse.
+            let mut dtd = String::from("<!ENTITY e0 \"ha\">");
+            for i in 1..depth {
+                dtd.push_str(&format!("<!ENTITY e{i} \"{}\">", format!("&e{};", i - 1).repeat(fan)));
+            }
+            let text = format!(
+                "<!DOCTYPE rdf:RDF [{dtd}]>\n<rdf:RDF xmlns:rdf=\"http://www.w3.org/1999/02/22-rdf-syntax-ns#\" \
+                 xmlns:owl=\"http://www.w3.org/2002/07/owl#\"><owl:Class rdf:about=\"http://e/&e{};\"/></rdf:RDF>",
+                depth - 1
+            );
+            let bytes = mutate(&text, &edits);
+            let _ = load(&bytes, Format::RdfXml, &small_limits());
+        }
+    }
+}

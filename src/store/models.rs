@@ -1,0 +1,200 @@
+//! Execution models: registered, listed, retired (never deleted).
+
+use sqlx::{FromRow, SqliteConnection};
+
+use super::{StoreError, json_column, now};
+
+/// A stored execution model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelRecord {
+    pub id: i64,
+    pub action: String,
+    pub mode: String,
+    /// IRI of the class the model was learned for.
+    pub object_class: String,
+    pub name: String,
+    pub parameters: serde_json::Value,
+    pub uri: Option<String>,
+    pub training_executions: i64,
+    pub training_successes: i64,
+    /// The model this one was promoted from (generalisation heuristic).
+    pub promoted_from: Option<i64>,
+    pub created_at: String,
+    pub retired_at: Option<String>,
+}
+
+#[derive(FromRow)]
+struct ModelRow {
+    id: i64,
+    action: String,
+    mode: String,
+    object_class: String,
+    name: String,
+    parameters: String,
+    uri: Option<String>,
+    training_executions: i64,
+    training_successes: i64,
+    promoted_from: Option<i64>,
+    created_at: String,
+    retired_at: Option<String>,
+}
+
+impl TryFrom<ModelRow> for ModelRecord {
+    type Error = StoreError;
+    fn try_from(r: ModelRow) -> Result<Self, StoreError> {
+        Ok(ModelRecord {
+            parameters: json_column("models.parameters", &r.parameters)?,
+            id: r.id,
+            action: r.action,
+            mode: r.mode,
+            object_class: r.object_class,
+            name: r.name,
+            uri: r.uri,
+            training_executions: r.training_executions,
+            training_successes: r.training_successes,
+            promoted_from: r.promoted_from,
+            created_at: r.created_at,
+            retired_at: r.retired_at,
+        })
+    }
+}
+
+/// What to store for a new model.
+#[derive(Debug, Clone)]
+pub struct NewModel<'a> {
+    pub action: &'a str,
+    pub mode: &'a str,
+    pub object_class: &'a str,
+    pub name: &'a str,
+    pub parameters: &'a serde_json::Value,
+    pub uri: Option<&'a str>,
+    pub training_executions: i64,
+    pub training_successes: i64,
+    pub promoted_from: Option<i64>,
+}
+
+/// Inserts a model. A second active model for the same (action, mode,
+/// object class) is a [`StoreError::Conflict`] unless `replace` is set, in
+/// which case the current one is retired first.
+#[tracing::instrument(skip_all, fields(action = new.action, mode = new.mode, object_class = new.object_class))]
+pub async fn insert_model(
+    conn: &mut SqliteConnection,
+    new: &NewModel<'_>,
+    replace: bool,
+) -> Result<(ModelRecord, Option<i64>), StoreError> {
+    let at = now();
+    let mut retired = None;
+    if replace {
+        retired = sqlx::query_scalar(
+            "UPDATE models SET retired_at = ? WHERE action = ? AND mode = ? AND object_class = ? \
+             AND retired_at IS NULL RETURNING id",
+        )
+        .bind(&at)
+        .bind(new.action)
+        .bind(new.mode)
+        .bind(new.object_class)
+        .fetch_optional(&mut *conn)
+        .await?;
+    }
+    let parameters = serde_json::to_string(new.parameters)
+        .map_err(|e| StoreError::Corrupt(format!("parameters: {e}")))?;
+    let row: ModelRow = sqlx::query_as(
+        "INSERT INTO models (action, mode, object_class, name, parameters, uri, training_executions, \
+         training_successes, promoted_from, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) \
+         RETURNING id, action, mode, object_class, name, parameters, uri, training_executions, \
+         training_successes, promoted_from, created_at, retired_at",
+    )
+    .bind(new.action)
+    .bind(new.mode)
+    .bind(new.object_class)
+    .bind(new.name)
+    .bind(parameters)
+    .bind(new.uri)
+    .bind(new.training_executions)
+    .bind(new.training_successes)
+    .bind(new.promoted_from)
+    .bind(&at)
+    .fetch_one(&mut *conn)
+    .await?;
+    Ok((row.try_into()?, retired))
+}
+
+/// Retires a model; returns it, or `None` if there is no such model.
+/// Retiring a retired model keeps its first retirement time.
+#[tracing::instrument(skip(conn))]
+pub async fn retire_model(
+    conn: &mut SqliteConnection,
+    id: i64,
+) -> Result<Option<ModelRecord>, StoreError> {
+    sqlx::query("UPDATE models SET retired_at = ? WHERE id = ? AND retired_at IS NULL")
+        .bind(now())
+        .bind(id)
+        .execute(&mut *conn)
+        .await?;
+    get_model(conn, id).await
+}
+
+#[tracing::instrument(skip(conn))]
+pub async fn get_model(
+    conn: &mut SqliteConnection,
+    id: i64,
+) -> Result<Option<ModelRecord>, StoreError> {
+    sqlx::query_as::<_, ModelRow>(
+        "SELECT id, action, mode, object_class, name, parameters, uri, training_executions, \
+         training_successes, promoted_from, created_at, retired_at FROM models WHERE id = ?",
+    )
+        .bind(id)
+        .fetch_optional(&mut *conn)
+        .await?
+        .map(ModelRecord::try_from)
+        .transpose()
+}
+
+/// Every active model, for the in-memory catalog.
+#[tracing::instrument(skip_all)]
+pub async fn active_models(conn: &mut SqliteConnection) -> Result<Vec<ModelRecord>, StoreError> {
+    let rows: Vec<ModelRow> = sqlx::query_as(
+        "SELECT id, action, mode, object_class, name, parameters, uri, training_executions, \
+         training_successes, promoted_from, created_at, retired_at FROM models \
+         WHERE retired_at IS NULL ORDER BY id",
+    )
+    .fetch_all(&mut *conn)
+    .await?;
+    rows.into_iter().map(ModelRecord::try_from).collect()
+}
+
+/// Filters for [`list_models`]; `None` matches anything.
+#[derive(Debug, Clone, Default)]
+pub struct ModelFilter<'a> {
+    pub action: Option<&'a str>,
+    pub mode: Option<&'a str>,
+    pub object_class: Option<&'a str>,
+    pub include_retired: bool,
+    /// Only ids greater than this (keyset pagination).
+    pub after_id: i64,
+    pub limit: i64,
+}
+
+/// Models matching the filter, by id.
+#[tracing::instrument(skip(conn))]
+pub async fn list_models(
+    conn: &mut SqliteConnection,
+    f: &ModelFilter<'_>,
+) -> Result<Vec<ModelRecord>, StoreError> {
+    let rows: Vec<ModelRow> = sqlx::query_as(
+        "SELECT id, action, mode, object_class, name, parameters, uri, training_executions, \
+         training_successes, promoted_from, created_at, retired_at FROM models \
+         WHERE (?1 IS NULL OR action = ?1) AND (?2 IS NULL OR mode = ?2) \
+         AND (?3 IS NULL OR object_class = ?3) AND (?4 OR retired_at IS NULL) AND id > ?5 \
+         ORDER BY id LIMIT ?6",
+    )
+    .bind(f.action)
+    .bind(f.mode)
+    .bind(f.object_class)
+    .bind(f.include_retired)
+    .bind(f.after_id)
+    .bind(f.limit)
+    .fetch_all(&mut *conn)
+    .await?;
+    rows.into_iter().map(ModelRecord::try_from).collect()
+}

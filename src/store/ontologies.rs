@@ -1,0 +1,134 @@
+//! Stored ontology versions.
+
+use sqlx::{FromRow, SqliteConnection};
+
+use super::{StoreError, json_column, now};
+
+/// An ontology version as listed (the source bytes are loaded separately).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OntologyRecord {
+    pub id: i64,
+    pub sha256: String,
+    pub format: String,
+    pub classes: i64,
+    pub subclass_edges: i64,
+    pub max_depth: i64,
+    pub multi_parent_classes: i64,
+    pub warnings: Vec<String>,
+    pub active: bool,
+    pub created_at: String,
+}
+
+#[derive(FromRow)]
+struct OntologyRow {
+    id: i64,
+    sha256: String,
+    format: String,
+    classes: i64,
+    subclass_edges: i64,
+    max_depth: i64,
+    multi_parent_classes: i64,
+    warnings: String,
+    active: i64,
+    created_at: String,
+}
+
+impl TryFrom<OntologyRow> for OntologyRecord {
+    type Error = StoreError;
+    fn try_from(r: OntologyRow) -> Result<Self, StoreError> {
+        Ok(OntologyRecord {
+            id: r.id,
+            sha256: r.sha256,
+            format: r.format,
+            classes: r.classes,
+            subclass_edges: r.subclass_edges,
+            max_depth: r.max_depth,
+            multi_parent_classes: r.multi_parent_classes,
+            warnings: json_column("ontologies.warnings", &r.warnings)?,
+            active: r.active == 1,
+            created_at: r.created_at,
+        })
+    }
+}
+
+/// What to store for a new version.
+#[derive(Debug, Clone)]
+pub struct NewOntology<'a> {
+    pub sha256: &'a str,
+    /// `rdfxml` or `turtle`.
+    pub format: &'a str,
+    pub source: &'a [u8],
+    pub classes: i64,
+    pub subclass_edges: i64,
+    pub max_depth: i64,
+    pub multi_parent_classes: i64,
+    pub warnings: &'a [String],
+}
+
+
+/// Stores a version and makes it the active one.
+#[tracing::instrument(skip_all, fields(sha256 = new.sha256))]
+pub async fn insert_active_ontology(
+    conn: &mut SqliteConnection,
+    new: &NewOntology<'_>,
+) -> Result<OntologyRecord, StoreError> {
+    sqlx::query("UPDATE ontologies SET active = 0 WHERE active = 1")
+        .execute(&mut *conn)
+        .await?;
+    let warnings = serde_json::to_string(new.warnings)
+        .map_err(|e| StoreError::Corrupt(format!("warnings: {e}")))?;
+    let row: OntologyRow = sqlx::query_as(
+        "INSERT INTO ontologies (sha256, format, source, classes, subclass_edges, max_depth, \
+         multi_parent_classes, warnings, active, created_at) \
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, 1, ?) \
+         RETURNING id, sha256, format, classes, subclass_edges, max_depth, multi_parent_classes, warnings, active, created_at",
+    )
+    .bind(new.sha256)
+    .bind(new.format)
+    .bind(new.source)
+    .bind(new.classes)
+    .bind(new.subclass_edges)
+    .bind(new.max_depth)
+    .bind(new.multi_parent_classes)
+    .bind(warnings)
+    .bind(now())
+    .fetch_one(&mut *conn)
+    .await?;
+    row.try_into()
+}
+
+/// The active version with its source bytes, if any version is stored.
+#[tracing::instrument(skip_all)]
+pub async fn active_ontology(
+    conn: &mut SqliteConnection,
+) -> Result<Option<(OntologyRecord, Vec<u8>)>, StoreError> {
+    let record = match sqlx::query_as::<_, OntologyRow>(
+        "SELECT id, sha256, format, classes, subclass_edges, max_depth, multi_parent_classes, warnings, active, created_at \
+         FROM ontologies WHERE active = 1",
+    )
+    .fetch_optional(&mut *conn)
+    .await?
+    {
+        Some(row) => OntologyRecord::try_from(row)?,
+        None => return Ok(None),
+    };
+    let source: Vec<u8> = sqlx::query_scalar("SELECT source FROM ontologies WHERE id = ?")
+        .bind(record.id)
+        .fetch_one(&mut *conn)
+        .await?;
+    Ok(Some((record, source)))
+}
+
+/// Every stored version, newest first.
+#[tracing::instrument(skip_all)]
+pub async fn list_ontologies(
+    conn: &mut SqliteConnection,
+) -> Result<Vec<OntologyRecord>, StoreError> {
+    let rows: Vec<OntologyRow> = sqlx::query_as(
+        "SELECT id, sha256, format, classes, subclass_edges, max_depth, multi_parent_classes, warnings, active, created_at \
+         FROM ontologies ORDER BY id DESC",
+    )
+    .fetch_all(&mut *conn)
+    .await?;
+    rows.into_iter().map(OntologyRecord::try_from).collect()
+}

@@ -1,0 +1,42 @@
+//! The paper's probabilistic model, with no I/O: Beta success posteriors
+//! (Eq. 3), the recursive suitability update and model selection (Eq. 1,
+//! Algorithm 1), and the generalisation and specification heuristics.
+//!
+//! Every random draw comes from an RNG the caller passes in, so a seeded
+//! caller gets a reproducible result.
+
+mod beta;
+mod heuristics;
+mod recursive;
+
+pub use beta::{BetaParams, Counts, Hyperparameters, PosteriorForm, Probability};
+pub use heuristics::{
+    Generalisation, GeneralisationReason, Specification, SpecificationReason, best_generalising,
+    generalisation, specification,
+};
+pub use recursive::{Candidate, Scored, Selection, SuitabilityState, select};
+
+use thiserror::Error;
+
+/// A value outside the domain of the model.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum SuitabilityError {
+    #[error("{name} must be a probability in [0, 1], got {value}")]
+    NotAProbability { name: &'static str, value: f64 },
+    #[error("{name} must be a finite number greater than {min}, got {value}")]
+    OutOfRange {
+        name: &'static str,
+        min: f64,
+        value: f64,
+    },
+    #[error(
+        "the 'paper' posterior Beta(alpha0 + N+ - 1, beta0 + N- - 1) needs alpha0 > 1 and beta0 > 1 (got alpha0 = {alpha0}, beta0 = {beta0}); use larger values or the 'conjugate' posterior"
+    )]
+    PaperPriorTooSmall { alpha0: f64, beta0: f64 },
+    #[error("samples must be between 1 and {max}, got {value}")]
+    Samples { value: u64, max: u32 },
+    #[error("unknown posterior form '{0}': use 'paper' or 'conjugate'")]
+    UnknownPosterior(String),
+    #[error("every candidate model is excluded; nothing is left to select")]
+    AllExcluded,
+}
