@@ -159,7 +159,9 @@ pub async fn build(config: ServeConfig) -> Result<App, AppError> {
         max_bytes: config.max_ontology,
         ..ontology::Limits::default()
     };
-    let active = active_ontology(&store, &config, &ontology_limits).await?;
+    // The upload limit is for the network; a file the operator names, or one
+    // already stored, is read with the parser's own bounds.
+    let active = active_ontology(&store, &config, &ontology::Limits::default()).await?;
     let (models, actions) = {
         let mut conn = store.read().await?;
         (

@@ -7,6 +7,8 @@
 pub mod auth;
 /// The problem+json error type.
 pub mod error;
+/// Response pieces shared by several resources (pair statistics).
+pub mod dto;
 /// Extractors with problem rejections; shared request and response types.
 pub mod extract;
 /// Prometheus metrics and the request-recording middleware.

@@ -1,0 +1,9 @@
+//! HTTP integration tests: each test spawns the real app on a loopback port
+//! with a fresh SQLite database and talks to it over HTTP.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod helpers;
+
+mod classes;
+mod ontologies;
+mod ops;
