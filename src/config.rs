@@ -20,6 +20,8 @@ pub enum Command {
     Serve(ServeConfig),
     /// Print the object cluster C_o of a class, with Wu-Palmer similarities.
     Cluster(ClusterArgs),
+    /// Replay the paper's experiment (Table II) against a service over HTTP.
+    Simulate(SimulateArgs),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -81,4 +83,42 @@ pub struct ClusterArgs {
     pub models: Vec<String>,
     /// The object class whose cluster to print.
     pub class: String,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct SimulateArgs {
+    /// Base URL of the service to run against.
+    #[arg(long, env = "SUITGRAPH_URL", default_value = "http://127.0.0.1:8080")]
+    pub url: String,
+    /// Start an in-process service on a temporary database instead of using --url.
+    #[arg(long)]
+    pub embedded: bool,
+    /// Bearer token for the service (needs the admin role: it registers models).
+    #[arg(long, env = "SUITGRAPH_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// Ontology to run on (RDF/XML or Turtle). With --url it is uploaded and
+    /// becomes the service's active ontology. Default: the bundled household ontology.
+    #[arg(long)]
+    pub ontology: Option<PathBuf>,
+    /// Scenario JSON with the success probabilities; default: examples/paper-scenario.json (bundled).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Simulated robots sharing the service concurrently.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=256))]
+    pub robots: u16,
+    /// Seed of the first run; run r uses seed + r.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Trials per action and test object.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub trials: u32,
+    /// Repetitions over consecutive seeds; prints how often o* agrees with the paper.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub runs: u32,
+    /// Where to write the results as CSV.
+    #[arg(long, default_value = "simulation.csv")]
+    pub csv: PathBuf,
+    /// No progress bar on stderr.
+    #[arg(long)]
+    pub quiet: bool,
 }

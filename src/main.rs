@@ -3,7 +3,7 @@ use std::io::Write;
 use anyhow::Context;
 use clap::Parser;
 use suitgraph::app;
-use suitgraph::config::{Cli, ClusterArgs, Command, LogFormat};
+use suitgraph::config::{Cli, ClusterArgs, Command, LogFormat, SimulateArgs};
 use suitgraph::ontology::{self, ClassSet, Format};
 
 #[tokio::main]
@@ -19,7 +19,84 @@ async fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Command::Cluster(args) => cluster(args),
+        Command::Simulate(args) => simulate(args).await,
     }
+}
+
+async fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
+    use suitgraph::simulate::{self, Api, Embedded, Options, Scenario};
+    let text = match &args.scenario {
+        Some(p) => std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?,
+        None => simulate::PAPER_SCENARIO.to_string(),
+    };
+    let scenario = Scenario::parse(&text)?;
+    let opts = Options {
+        robots: usize::from(args.robots),
+        trials: args.trials,
+        seed: args.seed,
+        runs: args.runs,
+        progress: !args.quiet,
+    };
+    let embedded = if args.embedded {
+        Some(Embedded::start(args.ontology.clone()).await?)
+    } else {
+        None
+    };
+    let base = embedded.as_ref().map_or(args.url.clone(), |e| e.base.clone());
+    let api = Api::new(&base, args.token.clone())?;
+    let prefix = if embedded.is_some() {
+        "sim".to_string()
+    } else {
+        if let Some(path) = &args.ontology {
+            let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+            let turtle = Format::from_path(path)? == Format::Turtle;
+            api.upload_ontology(bytes, turtle).await?;
+            eprintln!("uploaded {} as the active ontology of {base}", path.display());
+        }
+        // A fresh mode per invocation keeps runs apart on a long-lived service.
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        format!("sim-{now}")
+    };
+    eprintln!(
+        "simulating {} run(s) x {} action(s) x {} objects x {} trials with {} robot(s) against {base}",
+        opts.runs,
+        scenario.actions.len(),
+        scenario.test_objects.len(),
+        opts.trials,
+        opts.robots
+    );
+    let runs = simulate::run_all(&api, &scenario, &opts, &prefix).await;
+    if let Some(e) = embedded {
+        e.stop().await;
+    }
+    let runs = runs?;
+    let mut out = std::io::stdout().lock();
+    if let Some(first) = runs.first() {
+        writeln!(out, "Results of run seed {} ({} trials per object):", first.seed, opts.trials)?;
+        write!(out, "{}", simulate::render_table(&scenario, first))?;
+        let sizes: Vec<usize> = first.actions.values().next().map_or(Vec::new(), |cells| {
+            cells.iter().map(|c| c.cluster_size).collect()
+        });
+        let paper: Vec<usize> = scenario
+            .test_objects
+            .iter()
+            .filter_map(|o| scenario.paper_cluster_sizes.get(o).copied())
+            .collect();
+        if paper.len() == sizes.len() {
+            let verdict = if paper == sizes { "matches" } else { "DIFFERS FROM" };
+            writeln!(out, "|C_o| row {verdict} the paper's {paper:?}")?;
+        }
+    }
+    if runs.len() > 1 {
+        writeln!(out)?;
+        write!(out, "{}", simulate::render_agreement(&scenario, &runs))?;
+    }
+    std::fs::write(&args.csv, simulate::to_csv(&scenario, &runs))
+        .with_context(|| format!("cannot write {}", args.csv.display()))?;
+    writeln!(out, "wrote {}", args.csv.display())?;
+    Ok(())
 }
 
 fn init_tracing(format: LogFormat) {

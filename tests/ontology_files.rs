@@ -22,17 +22,24 @@ fn shared(file: &str) -> Option<Vec<u8>> {
     let path = Path::new(SHARED).join(file);
     match std::fs::read(&path) {
         Ok(bytes) => Some(bytes),
-        Err(e) => panic!("{} is in the shared folder's README but unreadable: {e}", path.display()),
+        Err(e) => panic!(
+            "{} is in the shared folder's README but unreadable: {e}",
+            path.display()
+        ),
     }
 }
 
 fn load_shared(file: &str) -> Option<Loaded> {
     let bytes = shared(file)?;
-    let format = Format::from_path(Path::new(file)).expect("known extension");
+    let format = Format::from_path(Path::new(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
     let started = Instant::now();
     let loaded = load(&bytes, format, &Limits::default())
         .unwrap_or_else(|e| panic!("{file} should load: {e}"));
-    eprintln!("{file}: {} bytes loaded in {:?}", bytes.len(), started.elapsed());
+    eprintln!(
+        "{file}: {} bytes loaded in {:?}",
+        bytes.len(),
+        started.elapsed()
+    );
     Some(loaded)
 }
 
@@ -89,18 +96,31 @@ fn apartment_loads_with_the_papers_hierarchy() {
     let children = |parent: &str, kids: &[&str]| {
         let p = id(t, parent);
         for k in kids {
-            assert!(t.children(p).contains(&id(t, k)), "{k} should be a child of {parent}");
+            assert!(
+                t.children(p).contains(&id(t, k)),
+                "{k} should be a child of {parent}"
+            );
             assert_eq!(parent_names(t, k), [parent], "{k}");
         }
     };
     children(
         "FoodContainer",
-        &["SugarBox", "ChipsCan", "CrackerBox", "TomatoCan", "MustardContainer", "Pitcher"],
+        &[
+            "SugarBox",
+            "ChipsCan",
+            "CrackerBox",
+            "TomatoCan",
+            "MustardContainer",
+            "Pitcher",
+        ],
     );
     children("Drinkware", &["Mug", "WineGlass"]);
     children("Ball", &["TennisBall", "Baseball", "Racquetball"]);
 
-    assert_eq!(parent_names(t, "Cupboard"), ["Furniture", "ObjectContainer"]);
+    assert_eq!(
+        parent_names(t, "Cupboard"),
+        ["Furniture", "ObjectContainer"]
+    );
     assert_eq!(parent_names(t, "Drawer"), ["Furniture", "ObjectContainer"]);
     assert_eq!(parent_names(t, "Table"), ["Furniture", "Plane"]);
     let multi: Vec<&str> = t
@@ -150,13 +170,20 @@ fn knowrob_loads_as_a_dag() {
     // and an owl:Restriction (dropped); DrinkingMug < Cup < DrinkingVessel.
     assert_eq!(
         parent_names(t, "Refrigerator"),
-        ["Box-Container", "ElectricalHouseholdAppliance", "RefrigeratedStorageDevice"]
+        [
+            "Box-Container",
+            "ElectricalHouseholdAppliance",
+            "RefrigeratedStorageDevice"
+        ]
     );
     assert_eq!(parent_names(t, "DrinkingMug"), ["Cup"]);
     assert_eq!(parent_names(t, "Cup"), ["DrinkingVessel"]);
     assert_eq!(t.depth(id(t, "Cup")), 11);
     assert!(t.is_ancestor(id(t, "DrinkingVessel"), id(t, "DrinkingMug")));
-    assert_eq!(parent_names(t, "Bread"), ["Baked", "CerealFood", "FingerFood"]);
+    assert_eq!(
+        parent_names(t, "Bread"),
+        ["Baked", "CerealFood", "FingerFood"]
+    );
 
     assert_no_blank_classes(t);
 }
@@ -176,8 +203,15 @@ fn billion_laughs_is_refused_not_expanded() {
     // oxrdfxml abort the process.
     let mut dtd = String::from("<!ENTITY lol \"lol\">\n");
     for i in 1..=9 {
-        let prev = if i == 1 { "lol".to_string() } else { format!("lol{}", i - 1) };
-        dtd.push_str(&format!("<!ENTITY lol{i} \"{}\">\n", format!("&{prev};").repeat(10)));
+        let prev = if i == 1 {
+            "lol".to_string()
+        } else {
+            format!("lol{}", i - 1)
+        };
+        dtd.push_str(&format!(
+            "<!ENTITY lol{i} \"{}\">\n",
+            format!("&{prev};").repeat(10)
+        ));
     }
     let text = format!(
         "<?xml version=\"1.0\"?>\n<!DOCTYPE rdf:RDF [\n{dtd}]>\n{}",
@@ -197,12 +231,17 @@ fn malformed_cyclic_and_empty_documents() {
     let limits = Limits::default();
 
     // Line 7 holds the mismatched end tag.
-    let malformed = rdfxml(
-        "<owl:Class rdf:about=\"http://e/A\">\n  <rdfs:label>A</rdfs:label>\n</owl:Thing>",
-    );
+    let malformed =
+        rdfxml("<owl:Class rdf:about=\"http://e/A\">\n  <rdfs:label>A</rdfs:label>\n</owl:Thing>");
     match load(malformed.as_bytes(), Format::RdfXml, &limits) {
         Err(e @ OntologyError::Syntax { .. }) => {
-            let OntologyError::Syntax { format, line, message, .. } = &e else {
+            let OntologyError::Syntax {
+                format,
+                line,
+                message,
+                ..
+            } = &e
+            else {
                 unreachable!()
             };
             assert_eq!(*format, "RDF/XML");
@@ -218,7 +257,12 @@ fn malformed_cyclic_and_empty_documents() {
                :A a owl:Class .\n\
                :B a owl:Class ; ; ] .\n";
     match load(ttl.as_bytes(), Format::Turtle, &limits) {
-        Err(OntologyError::Syntax { format: "Turtle", line: Some(4), column: Some(c), message }) => {
+        Err(OntologyError::Syntax {
+            format: "Turtle",
+            line: Some(4),
+            column: Some(c),
+            message,
+        }) => {
             assert!(c > 1, "column {c}: {message}");
         }
         other => panic!("expected a syntax error on line 4, got {other:?}"),
@@ -254,13 +298,11 @@ fn malformed_cyclic_and_empty_documents() {
 #[ignore = "slow in debug builds; run with --release -- --ignored"]
 fn a_million_classes_load_in_under_ten_seconds() {
     let plain = suitgraph::ontology::generate::tree_rdfxml(1_000_000, 10);
-    let entities = plain
-        .replace("http://example.org/gen#", "&gen;")
-        .replacen(
-            "<rdf:RDF",
-            "<!DOCTYPE rdf:RDF [\n  <!ENTITY gen \"http://example.org/gen#\" >\n]>\n<rdf:RDF",
-            1,
-        );
+    let entities = plain.replace("http://example.org/gen#", "&gen;").replacen(
+        "<rdf:RDF",
+        "<!DOCTYPE rdf:RDF [\n  <!ENTITY gen \"http://example.org/gen#\" >\n]>\n<rdf:RDF",
+        1,
+    );
     for (what, text) in [("plain", &plain), ("entities", &entities)] {
         let started = Instant::now();
         let loaded = load(text.as_bytes(), Format::RdfXml, &Limits::default())

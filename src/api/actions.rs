@@ -1,7 +1,159 @@
+use axum::extract::State;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
-use super::SharedState;
+use super::models::{rebuild_catalog, writer_catalog};
+use super::{ApiError, ApiJson, ApiPath, Name, SharedState};
+use crate::store::{self, ActionRecord, StoreError};
+use crate::suitability::{Hyperparameters, PosteriorForm};
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
+        .routes(routes!(list_actions))
+        .routes(routes!(get_action, put_action))
+}
+
+/// An action's hyperparameters: the Beta prior, the threshold tau of both
+/// heuristics, the sample count |B| of the selection estimate and the
+/// posterior form.
+#[derive(Debug, Serialize, ToSchema, PartialEq)]
+pub struct ActionDto {
+    pub action: String,
+    pub alpha0: f64,
+    pub beta0: f64,
+    pub tau: f64,
+    /// |B|: Beta draws averaged into each selection's p_success.
+    pub samples: u32,
+    /// `paper`: Beta(alpha0 + N+ - 1, beta0 + N- - 1); `conjugate`: Beta(alpha0 + N+, beta0 + N-).
+    pub posterior: String,
+    /// False when nothing is stored and these are the defaults.
+    pub stored: bool,
+    pub updated_at: Option<String>,
+}
+
+impl ActionDto {
+    fn new(action: &str, hyper: &Hyperparameters, updated_at: Option<&str>) -> Self {
+        ActionDto {
+            action: action.to_string(),
+            alpha0: hyper.alpha0(),
+            beta0: hyper.beta0(),
+            tau: hyper.tau(),
+            samples: hyper.samples(),
+            posterior: hyper.posterior_form().as_str().to_string(),
+            stored: updated_at.is_some(),
+            updated_at: updated_at.map(str::to_string),
+        }
+    }
+}
+
+impl From<&ActionRecord> for ActionDto {
+    fn from(r: &ActionRecord) -> Self {
+        ActionDto::new(&r.action, &r.hyper, Some(&r.updated_at))
+    }
+}
+
+/// New hyperparameters; a missing field takes its default (the paper's
+/// alpha0 = beta0 = 3, tau = 0.6, |B| = 100, `paper` posterior).
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PutAction {
+    #[schema(default = 3.0)]
+    pub alpha0: Option<f64>,
+    #[schema(default = 3.0)]
+    pub beta0: Option<f64>,
+    #[schema(default = 0.6)]
+    pub tau: Option<f64>,
+    #[schema(default = 100)]
+    pub samples: Option<u64>,
+    /// `paper` or `conjugate`.
+    #[schema(default = "paper")]
+    pub posterior: Option<String>,
+}
+
+impl PutAction {
+    fn hyperparameters(&self) -> Result<Hyperparameters, ApiError> {
+        let d = Hyperparameters::default();
+        let posterior = match &self.posterior {
+            None => d.posterior_form(),
+            Some(p) => p.parse::<PosteriorForm>()?,
+        };
+        Ok(Hyperparameters::new(
+            self.alpha0.unwrap_or(d.alpha0()),
+            self.beta0.unwrap_or(d.beta0()),
+            self.tau.unwrap_or(d.tau()),
+            self.samples.unwrap_or(u64::from(d.samples())),
+            posterior,
+        )?)
+    }
+}
+
+/// Actions with stored hyperparameters, by name.
+#[utoipa::path(
+    get,
+    path = "/v1/actions",
+    tag = "actions",
+    responses((status = 200, body = Vec<ActionDto>))
+)]
+#[tracing::instrument(skip_all)]
+async fn list_actions(
+    State(state): State<SharedState>,
+) -> Result<ApiJson<Vec<ActionDto>>, ApiError> {
+    let mut conn = state.store.read().await?;
+    let list = store::list_actions(&mut conn).await?;
+    Ok(ApiJson(list.iter().map(ActionDto::from).collect()))
+}
+
+/// An action's hyperparameters: the stored ones, or the defaults (`stored: false`).
+#[utoipa::path(
+    get,
+    path = "/v1/actions/{action}",
+    tag = "actions",
+    params(("action" = String, Path, description = "Action name")),
+    responses((status = 200, body = ActionDto), (status = 422, body = super::Problem))
+)]
+#[tracing::instrument(skip(state))]
+async fn get_action(
+    State(state): State<SharedState>,
+    ApiPath(action): ApiPath<String>,
+) -> Result<ApiJson<ActionDto>, ApiError> {
+    let action = Name::parse("action", &action)?;
+    // The catalog holds exactly what selections use.
+    let catalog = state.knowledge.snapshot();
+    Ok(ApiJson(match catalog.action(action.as_str()) {
+        Some(record) => ActionDto::from(record),
+        None => ActionDto::new(action.as_str(), &Hyperparameters::default(), None),
+    }))
+}
+
+/// Stores an action's hyperparameters; later selections and read endpoints use them.
+#[utoipa::path(
+    put,
+    path = "/v1/actions/{action}",
+    tag = "actions",
+    params(("action" = String, Path, description = "Action name")),
+    request_body = PutAction,
+    responses(
+        (status = 200, description = "Stored", body = ActionDto),
+        (status = 400, description = "Malformed JSON", body = super::Problem),
+        (status = 422, description = "Invalid hyperparameters", body = super::Problem),
+    )
+)]
+#[tracing::instrument(skip(state, body))]
+async fn put_action(
+    State(state): State<SharedState>,
+    ApiPath(action): ApiPath<String>,
+    ApiJson(body): ApiJson<PutAction>,
+) -> Result<ApiJson<ActionDto>, ApiError> {
+    let action = Name::parse("action", &action)?;
+    let hyper = body.hyperparameters()?;
+    let mut tx = state.store.begin_write().await?;
+    let current = writer_catalog(&state, &mut tx).await?;
+    let record = store::put_action(&mut tx, action.as_str(), &hyper).await?;
+    let next = rebuild_catalog(&current, &mut tx).await?;
+    tx.commit().await.map_err(StoreError::from)?;
+    state.knowledge.replace(next);
+    tracing::info!(action = %record.action, "action hyperparameters stored");
+    Ok(ApiJson(ActionDto::from(&record)))
 }

@@ -1,7 +1,252 @@
-use utoipa_axum::router::OpenApiRouter;
+//! Read-only views for dashboards. They compute exact posterior means and
+//! never sample or write, so looking never changes what a robot gets next.
 
-use super::SharedState;
+use std::collections::{BTreeSet, HashMap};
+
+use axum::extract::State;
+use serde::{Deserialize, Serialize};
+use utoipa::{IntoParams, ToSchema};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::classes::resolve;
+use super::dto::PairStats;
+use super::heuristics::{assess_cluster, specify};
+use super::{ApiError, ApiJson, ApiQuery, ClassDto, Name, SharedState};
+use crate::catalog::Catalog;
+use crate::ontology::ClassId;
+use crate::store::{self, RobotActivity};
+use crate::suitability::{BetaParams, Counts, SuitabilityState, best_generalising};
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
+        .routes(routes!(suitability))
+        .routes(routes!(robots))
+}
+
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct SuitabilityQuery {
+    pub action: String,
+    /// Qualitative mode (default `default`).
+    pub mode: Option<String>,
+    /// One object class (IRI or unique local name); without it, every class
+    /// with outcomes or suitability state for the action and mode.
+    pub object_class: Option<String>,
+}
+
+/// One member õ of C_o with its current standing.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct SuitabilityCandidate {
+    pub object_class: ClassDto,
+    /// `ancestor`, `sibling` or `child`.
+    pub relation: String,
+    /// s(o, õ).
+    pub similarity: f64,
+    pub model_id: i64,
+    #[serde(flatten)]
+    pub stats: PairStats,
+    /// Exact posterior mean of P(S=1 | M_õ used on o); never sampled here.
+    pub p_success: f64,
+    /// The stored P_t(õ | o) carried over to the current C_o, as the next
+    /// selection will start from it.
+    pub prior: f64,
+}
+
+/// The standing of one object class.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ObjectSuitability {
+    pub object_class: ClassDto,
+    /// The id of o's own active model, if it has one (selections then use it directly).
+    pub own_model: Option<i64>,
+    /// Selections applied to o's P_t so far.
+    pub t: u64,
+    /// The paper's o*: the candidate with the highest p_success among those
+    /// with p_success >= tau, or null (the paper's '/').
+    pub best: Option<ClassDto>,
+    /// Some candidate has p_success >= tau.
+    pub generalises: bool,
+    /// The specification heuristic (false when o has its own model).
+    pub new_model_needed: bool,
+    /// `empty_cluster`, `all_unsuitable`, `own_model` or null.
+    pub new_model_reason: Option<String>,
+    pub candidates: Vec<SuitabilityCandidate>,
+}
+
+/// Suitability of models for objects, per (action, mode).
+#[derive(Debug, Serialize, ToSchema)]
+pub struct SuitabilityDto {
+    pub action: String,
+    pub mode: String,
+    pub tau: f64,
+    /// By object class IRI.
+    pub objects: Vec<ObjectSuitability>,
+    /// IRIs of classes with experience that the active ontology does not
+    /// contain (their experience is kept for a later ontology version).
+    pub unresolved: Vec<String>,
+}
+
+fn object_suitability(
+    catalog: &Catalog,
+    action: &str,
+    mode: &str,
+    o: ClassId,
+    counts: &HashMap<(String, String), Counts>,
+    state: Option<&SuitabilityState>,
+) -> ObjectSuitability {
+    let t = catalog.taxonomy();
+    let group = catalog.group(action, mode);
+    let hyper = catalog.hyper(action);
+    let tau = hyper.tau();
+    let o_iri = t.iri(o).to_string();
+    // The map is keyed by owned pairs; one reusable key avoids an allocation per lookup.
+    let mut key = (o_iri, String::new());
+    let assessed = assess_cluster(catalog, group, &hyper, o, |m| {
+        key.1.clear();
+        key.1.push_str(m);
+        counts.get(&key).copied().unwrap_or_default()
+    });
+    let empty = SuitabilityState::default();
+    let state = state.unwrap_or(&empty);
+    let keys: Vec<&str> = assessed.iter().map(|a| t.iri(a.member.class)).collect();
+    let priors = state.carried_over(&keys);
+    let betas: Vec<BetaParams> = assessed.iter().map(|a| a.beta).collect();
+    let best = best_generalising(&betas, tau);
+    let own = group.model(o).map(|m| m.id);
+    let (new_model_needed, reason) = specify(own.is_some(), &assessed, tau);
+    ObjectSuitability {
+        object_class: ClassDto::new(t, o),
+        own_model: own,
+        t: state.t,
+        best: best.map(|i| ClassDto::new(t, assessed[i].member.class)),
+        generalises: best.is_some(),
+        new_model_needed,
+        new_model_reason: reason.map(str::to_string),
+        candidates: assessed
+            .iter()
+            .zip(priors)
+            .map(|(a, prior)| SuitabilityCandidate {
+                object_class: ClassDto::new(t, a.member.class),
+                relation: a.member.relation.as_str().to_string(),
+                similarity: a.member.similarity,
+                model_id: a.model_id,
+                stats: PairStats::from_beta(a.counts, a.beta),
+                p_success: a.beta.mean(),
+                prior,
+            })
+            .collect(),
+    }
+}
+
+/// How suitable each candidate model is for an object class, without
+/// changing anything.
+///
+/// For one object class, or for every class with outcomes or suitability
+/// state. `p_success` is the exact posterior mean (selections sample it,
+/// this view does not) and `prior` the stored P_t; no state is written.
+#[utoipa::path(
+    get,
+    path = "/v1/suitability",
+    tag = "dashboards",
+    params(SuitabilityQuery),
+    responses(
+        (status = 200, body = SuitabilityDto),
+        (status = 400, body = super::Problem),
+        (status = 404, body = super::Problem),
+        (status = 422, body = super::Problem),
+    )
+)]
+#[tracing::instrument(skip(state))]
+async fn suitability(
+    State(state): State<SharedState>,
+    ApiQuery(q): ApiQuery<SuitabilityQuery>,
+) -> Result<ApiJson<SuitabilityDto>, ApiError> {
+    let action = Name::parse("action", &q.action)?;
+    let mode = Name::mode(q.mode.as_deref())?;
+    let (a, m) = (action.as_str(), mode.as_str());
+    let catalog = state.knowledge.snapshot();
+    let t = catalog.taxonomy();
+    let only = q
+        .object_class
+        .as_deref()
+        .map(|c| resolve(&catalog, "object_class", c))
+        .transpose()?;
+    let mut conn = state.store.read().await?;
+    // Counts and P_t from one snapshot, so a concurrent selection or outcome
+    // is either wholly in this view or not at all.
+    let mut tx = store::begin_read(&mut conn).await?;
+    let counts = store::pair_counts_for_group(&mut tx, a, m).await?;
+    let states = store::states_for_group(&mut tx, a, m).await?;
+    drop(tx);
+    let (objects, unresolved) = match only {
+        Some(o) => (vec![o], Vec::new()),
+        None => {
+            let iris: BTreeSet<&str> = counts
+                .keys()
+                .map(|(o, _)| o.as_str())
+                .chain(states.keys().map(String::as_str))
+                .collect();
+            let mut objects = Vec::new();
+            let mut unresolved = Vec::new();
+            for iri in iris {
+                match t.lookup(iri) {
+                    Ok(c) if t.iri(c) == iri => objects.push(c),
+                    _ => unresolved.push(iri.to_string()),
+                }
+            }
+            (objects, unresolved)
+        }
+    };
+    Ok(ApiJson(SuitabilityDto {
+        action: a.to_string(),
+        mode: m.to_string(),
+        tau: catalog.hyper(a).tau(),
+        objects: objects
+            .into_iter()
+            .map(|o| object_suitability(&catalog, a, m, o, &counts, states.get(t.iri(o))))
+            .collect(),
+        unresolved,
+    }))
+}
+
+/// What one robot has done.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct RobotDto {
+    pub robot_id: String,
+    /// Selections it asked for.
+    pub selections: i64,
+    /// Outcomes it reported.
+    pub outcomes: i64,
+    pub successes: i64,
+    pub failures: i64,
+    /// Time of its latest selection or outcome (RFC 3339 UTC).
+    pub last_seen: Option<String>,
+}
+
+impl From<RobotActivity> for RobotDto {
+    fn from(r: RobotActivity) -> Self {
+        RobotDto {
+            robot_id: r.robot_id,
+            selections: r.selections,
+            outcomes: r.outcomes,
+            successes: r.successes,
+            failures: r.failures,
+            last_seen: r.last_seen,
+        }
+    }
+}
+
+/// Every robot that asked for a selection or reported an outcome, by id,
+/// with its counts. Requests sent without a `robot_id` are not counted.
+#[utoipa::path(
+    get,
+    path = "/v1/robots",
+    tag = "dashboards",
+    responses((status = 200, body = Vec<RobotDto>))
+)]
+#[tracing::instrument(skip_all)]
+async fn robots(State(state): State<SharedState>) -> Result<ApiJson<Vec<RobotDto>>, ApiError> {
+    let mut conn = state.store.read().await?;
+    let list = store::robot_activity(&mut conn).await?;
+    Ok(ApiJson(list.into_iter().map(RobotDto::from).collect()))
 }

@@ -1,7 +1,293 @@
-use utoipa_axum::router::OpenApiRouter;
+//! The outcome history with its selection context, streamed page by page so
+//! an export of any size uses constant memory and holds no connection or
+//! read transaction between pages.
 
-use super::SharedState;
+use axum::body::{Body, Bytes};
+use axum::extract::State;
+use axum::http::{HeaderValue, header};
+use axum::response::{IntoResponse, Response};
+use serde::{Deserialize, Serialize};
+use utoipa::{IntoParams, ToSchema};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::{ApiError, ApiQuery, Name, SharedState};
+use crate::store::{self, ExportFilter, ExportRow, Store, StoreError};
 
 pub fn router() -> OpenApiRouter<SharedState> {
-    OpenApiRouter::new()
+    OpenApiRouter::new().routes(routes!(export))
+}
+
+/// Rows fetched per page.
+const PAGE: i64 = 500;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum ExportFormat {
+    /// Comma-separated values with a header row (RFC 4180).
+    #[default]
+    Csv,
+    /// One JSON object per line.
+    Jsonl,
+}
+
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct ExportQuery {
+    /// `csv` (default) or `jsonl`.
+    pub format: Option<ExportFormat>,
+    /// Only this action (default: every action).
+    pub action: Option<String>,
+    /// Only this mode (default: every mode, unlike the per-(action, mode)
+    /// endpoints: an export is a filter over the whole log).
+    pub mode: Option<String>,
+}
+
+/// One exported line.
+#[derive(Debug, Serialize)]
+struct ExportLine<'a> {
+    outcome_id: i64,
+    created_at: &'a str,
+    robot_id: Option<&'a str>,
+    action: &'a str,
+    mode: &'a str,
+    object_class: &'a str,
+    model_class: &'a str,
+    model_id: Option<i64>,
+    success: bool,
+    selection_id: Option<i64>,
+    decision: Option<&'a str>,
+    selection_t: Option<i64>,
+    details: &'a serde_json::Value,
+}
+
+impl<'a> From<&'a ExportRow> for ExportLine<'a> {
+    fn from(r: &'a ExportRow) -> Self {
+        ExportLine {
+            outcome_id: r.outcome_id,
+            created_at: &r.created_at,
+            robot_id: r.robot_id.as_deref(),
+            action: &r.action,
+            mode: &r.mode,
+            object_class: &r.object_class,
+            model_class: &r.model_class,
+            model_id: r.model_id,
+            success: r.success,
+            selection_id: r.selection_id,
+            decision: r.decision.as_deref(),
+            selection_t: r.selection_t,
+            details: &r.details,
+        }
+    }
+}
+
+const CSV_HEADER: &str = "outcome_id,created_at,robot_id,action,mode,object_class,model_class,\
+model_id,success,selection_id,decision,selection_t,details\r\n";
+
+/// Appends one CSV field, quoted when it holds a separator, a quote or a
+/// line break (RFC 4180).
+fn csv_field(out: &mut String, value: &str) {
+    if value.contains([',', '"', '\n', '\r']) {
+        out.push('"');
+        for ch in value.chars() {
+            if ch == '"' {
+                out.push('"');
+            }
+            out.push(ch);
+        }
+        out.push('"');
+    } else {
+        out.push_str(value);
+    }
+}
+
+fn csv_row(out: &mut String, r: &ExportRow) {
+    let opt_i = |v: Option<i64>| v.map(|x| x.to_string()).unwrap_or_default();
+    let fields: [&str; 12] = [
+        &r.outcome_id.to_string(),
+        &r.created_at,
+        r.robot_id.as_deref().unwrap_or(""),
+        &r.action,
+        &r.mode,
+        &r.object_class,
+        &r.model_class,
+        &opt_i(r.model_id),
+        if r.success { "true" } else { "false" },
+        &opt_i(r.selection_id),
+        r.decision.as_deref().unwrap_or(""),
+        &opt_i(r.selection_t),
+    ];
+    for f in fields {
+        csv_field(out, f);
+        out.push(',');
+    }
+    csv_field(out, &r.details.to_string());
+    out.push_str("\r\n");
+}
+
+fn jsonl_row(out: &mut String, r: &ExportRow) -> Result<(), StoreError> {
+    let line = serde_json::to_string(&ExportLine::from(r))
+        .map_err(|e| StoreError::Corrupt(format!("outcome {}: {e}", r.outcome_id)))?;
+    out.push_str(&line);
+    out.push('\n');
+    Ok(())
+}
+
+/// Where the stream is: the last id sent, and whether anything is left.
+struct Cursor {
+    store: Store,
+    filter: ExportFilter,
+    format: ExportFormat,
+    after_id: i64,
+    started: bool,
+    done: bool,
+}
+
+async fn next_chunk(c: &mut Cursor) -> Result<Bytes, StoreError> {
+    let mut out = String::new();
+    if !c.started {
+        c.started = true;
+        if c.format == ExportFormat::Csv {
+            out.push_str(CSV_HEADER);
+        }
+    }
+    let rows = {
+        let mut conn = c.store.read().await?;
+        store::export_page(&mut conn, &c.filter, c.after_id, PAGE).await?
+    };
+    if rows.len() < PAGE as usize {
+        c.done = true;
+    }
+    if let Some(last) = rows.last() {
+        c.after_id = last.outcome_id;
+    }
+    for r in &rows {
+        match c.format {
+            ExportFormat::Csv => csv_row(&mut out, r),
+            ExportFormat::Jsonl => jsonl_row(&mut out, r)?,
+        }
+    }
+    Ok(Bytes::from(out))
+}
+
+/// The outcome history with its selection context, oldest first.
+///
+/// Streams every outcome reported up to the moment of the request (later
+/// ones are left for the next export), each with the decision and t of the
+/// selection it answers (empty without one). CSV has a header row; `details`
+/// is the reported JSON, as text in CSV.
+#[utoipa::path(
+    get,
+    path = "/v1/export",
+    tag = "audit",
+    params(ExportQuery),
+    responses(
+        (status = 200, description = "The history, streamed", content((String = "text/csv"), (String = "application/x-ndjson"))),
+        (status = 400, description = "Unknown format or bad filter", body = super::Problem),
+        (status = 422, body = super::Problem),
+    )
+)]
+#[tracing::instrument(skip(state))]
+async fn export(
+    State(state): State<SharedState>,
+    ApiQuery(q): ApiQuery<ExportQuery>,
+) -> Result<Response, ApiError> {
+    let action = q
+        .action
+        .as_deref()
+        .map(|a| Name::parse("action", a))
+        .transpose()?;
+    let mode = q
+        .mode
+        .as_deref()
+        .map(|m| Name::parse("mode", m))
+        .transpose()?;
+    let format = q.format.unwrap_or_default();
+    // Fixing the end before streaming makes the export a snapshot of the
+    // append-only log, and surfaces a database failure as a 500 problem
+    // rather than as a truncated body.
+    let up_to_id = {
+        let mut conn = state.store.read().await?;
+        store::last_outcome_id(&mut conn).await?
+    };
+    let cursor = Cursor {
+        store: state.store.clone(),
+        filter: ExportFilter {
+            action: action.map(|a| a.as_str().to_string()),
+            mode: mode.map(|m| m.as_str().to_string()),
+            up_to_id,
+        },
+        format,
+        after_id: 0,
+        started: false,
+        done: false,
+    };
+    let stream = futures_util::stream::unfold(cursor, |mut c| async move {
+        if c.done {
+            return None;
+        }
+        let chunk = next_chunk(&mut c).await;
+        if let Err(e) = &chunk {
+            // Headers are gone already: all that is left is to cut the body short.
+            tracing::error!(error = %e, after_id = c.after_id, "export failed mid-stream");
+            c.done = true;
+        }
+        Some((chunk, c))
+    });
+    let (content_type, file) = match format {
+        ExportFormat::Csv => ("text/csv", "outcomes.csv"),
+        ExportFormat::Jsonl => ("application/x-ndjson", "outcomes.jsonl"),
+    };
+    let mut response = Body::from_stream(stream).into_response();
+    let headers = response.headers_mut();
+    headers.insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
+    if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{file}\"")) {
+        headers.insert(header::CONTENT_DISPOSITION, v);
+    }
+    Ok(response)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row() -> ExportRow {
+        ExportRow {
+            outcome_id: 7,
+            created_at: "2026-01-01T00:00:00.000Z".into(),
+            robot_id: Some("r,1".into()),
+            action: "grasp".into(),
+            mode: "default".into(),
+            object_class: "http://x#A".into(),
+            model_class: "http://x#B".into(),
+            model_id: Some(3),
+            success: true,
+            selection_id: None,
+            decision: None,
+            selection_t: None,
+            details: serde_json::json!({"note": "say \"hi\"\nbye"}),
+        }
+    }
+
+    #[test]
+    fn csv_quotes_separators_quotes_and_newlines() {
+        let mut out = String::new();
+        csv_row(&mut out, &row());
+        assert_eq!(
+            out,
+            "7,2026-01-01T00:00:00.000Z,\"r,1\",grasp,default,http://x#A,http://x#B,3,true,,,,\
+             \"{\"\"note\"\":\"\"say \\\"\"hi\\\"\"\\nbye\"\"}\"\r\n"
+        );
+    }
+
+    #[test]
+    fn jsonl_is_one_object_per_line() {
+        let mut out = String::new();
+        jsonl_row(&mut out, &row()).expect("serialises");
+        assert!(out.ends_with('\n') && out.matches('\n').count() == 1);
+        let v: serde_json::Value = serde_json::from_str(out.trim_end()).expect("json");
+        assert_eq!(v["robot_id"], "r,1");
+        assert_eq!(v["details"]["note"], "say \"hi\"\nbye");
+        assert_eq!(v["selection_id"], serde_json::Value::Null);
+    }
 }

@@ -1,7 +1,421 @@
-use utoipa_axum::router::OpenApiRouter;
+use std::sync::Arc;
 
-use super::SharedState;
+use axum::extract::State;
+use axum::http::StatusCode;
+use serde::{Deserialize, Serialize};
+use sqlx::SqliteConnection;
+use utoipa::{IntoParams, ToSchema};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::classes::resolve;
+use super::extract::{Page, decode_id_cursor, encode_cursor, page_limit};
+use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
+use crate::catalog::Catalog;
+use crate::ontology::{LookupError, Taxonomy};
+use crate::store::{self, ModelFilter, ModelRecord, NewModel, StoreError};
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
+        .routes(routes!(list_models, create_model))
+        .routes(routes!(get_model, delete_model))
+}
+
+/// The catalog whose ontology is the one active in the write transaction
+/// `conn`, for writers that rebuild the catalog.
+///
+/// An ontology upload swaps the catalog just after its commit; a writer that
+/// got the connection in between would rebuild on the previous ontology and
+/// so undo the upload in memory. The swap follows that commit without an
+/// await, so a short wait always sees it.
+pub(super) async fn writer_catalog(
+    state: &SharedState,
+    conn: &mut SqliteConnection,
+) -> Result<Arc<Catalog>, ApiError> {
+    let active = store::active_ontology_id(conn).await?;
+    for _ in 0..200 {
+        let catalog = state.knowledge.snapshot();
+        if active.is_none_or(|id| id == catalog.ontology.record.id) {
+            return Ok(catalog);
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+    }
+    Err(ApiError::Unavailable(
+        "the ontology is being replaced; retry".into(),
+    ))
+}
+
+/// A catalog on `current`'s ontology with the models and actions as the
+/// write transaction `conn` sees them; swap it in after the commit.
+pub(super) async fn rebuild_catalog(
+    current: &Catalog,
+    conn: &mut SqliteConnection,
+) -> Result<Catalog, ApiError> {
+    let models = store::active_models(conn).await?;
+    let actions = store::list_actions(conn).await?;
+    Ok(Catalog::new(Arc::clone(&current.ontology), models, actions))
+}
+
+/// The IRI a class filter of a list endpoint stands for. History outlives
+/// ontology versions, so an IRI the active taxonomy does not know still
+/// filters; an unknown local name is a 404, an ambiguous one a 422.
+pub(super) fn filter_class(
+    catalog: &Catalog,
+    field: &str,
+    reference: Option<&str>,
+) -> Result<Option<String>, ApiError> {
+    let Some(reference) = reference else {
+        return Ok(None);
+    };
+    let t = catalog.taxonomy();
+    match t.lookup(reference) {
+        Ok(c) => Ok(Some(t.iri(c).to_string())),
+        Err(LookupError::Unknown { .. }) if looks_like_iri(reference) => {
+            Ok(Some(reference.to_string()))
+        }
+        Err(_) => Ok(Some(t.iri(resolve(catalog, field, reference)?).to_string())),
+    }
+}
+
+fn looks_like_iri(reference: &str) -> bool {
+    reference.contains("://") || reference.starts_with("urn:")
+}
+
+/// Training data of a model: how often it was executed while being learned
+/// and how often that succeeded.
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, ToSchema, PartialEq, Eq)]
+#[serde(deny_unknown_fields)]
+pub struct Training {
+    #[serde(default)]
+    pub executions: u64,
+    /// At most `executions`.
+    #[serde(default)]
+    pub successes: u64,
+}
+
+/// A stored execution model.
+#[derive(Debug, Clone, Serialize, ToSchema, PartialEq)]
+pub struct ModelDto {
+    pub id: i64,
+    pub action: String,
+    pub mode: String,
+    /// The class the model was learned for.
+    pub object_class: ClassDto,
+    pub name: String,
+    /// Whatever the robot needs to run the model.
+    #[schema(value_type = Object)]
+    pub parameters: serde_json::Value,
+    pub uri: Option<String>,
+    pub training: Training,
+    /// The model this one was promoted from (generalisation heuristic).
+    pub promoted_from: Option<i64>,
+    /// False once retired; retired models are kept, never selected.
+    pub active: bool,
+    pub created_at: String,
+    pub retired_at: Option<String>,
+}
+
+impl ModelDto {
+    pub fn new(t: &Taxonomy, m: &ModelRecord) -> Self {
+        ModelDto {
+            id: m.id,
+            action: m.action.clone(),
+            mode: m.mode.clone(),
+            object_class: ClassDto::from_iri(t, &m.object_class),
+            name: m.name.clone(),
+            parameters: m.parameters.clone(),
+            uri: m.uri.clone(),
+            training: Training {
+                executions: u64::try_from(m.training_executions).unwrap_or(0),
+                successes: u64::try_from(m.training_successes).unwrap_or(0),
+            },
+            promoted_from: m.promoted_from,
+            active: m.retired_at.is_none(),
+            created_at: m.created_at.clone(),
+            retired_at: m.retired_at.clone(),
+        }
+    }
+}
+
+/// A model to register.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CreateModel {
+    pub action: String,
+    /// Qualitative mode (default `default`).
+    pub mode: Option<String>,
+    /// The class the model was learned for (IRI or unique local name).
+    pub object_class: String,
+    pub name: String,
+    /// Any JSON (default null).
+    #[serde(default)]
+    #[schema(value_type = Object)]
+    pub parameters: serde_json::Value,
+    pub uri: Option<String>,
+    #[serde(default)]
+    pub training: Training,
+    /// Retire the class's current model instead of answering 409.
+    #[serde(default)]
+    pub replace: bool,
+}
+
+/// The registered model, and the one it replaced.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct CreatedModel {
+    #[serde(flatten)]
+    pub model: ModelDto,
+    /// Id of the model retired by `"replace": true`, if there was one.
+    pub retired_model_id: Option<i64>,
+}
+
+const MAX_URI_LEN: usize = 2048;
+
+/// Registers an execution model for (action, mode, object class).
+///
+/// Each (action, mode, object class) has at most one active model: a second
+/// one is a 409 naming the current one, unless `replace` retires it.
+#[utoipa::path(
+    post,
+    path = "/v1/models",
+    tag = "models",
+    request_body = CreateModel,
+    responses(
+        (status = 201, description = "Registered", body = CreatedModel),
+        (status = 400, description = "Malformed JSON", body = super::Problem),
+        (status = 404, description = "Unknown class", body = super::Problem),
+        (status = 409, description = "The class already has an active model", body = super::Problem),
+        (status = 422, description = "Invalid field or ambiguous class name", body = super::Problem),
+    )
+)]
+#[tracing::instrument(skip_all)]
+async fn create_model(
+    State(state): State<SharedState>,
+    ApiJson(body): ApiJson<CreateModel>,
+) -> Result<(StatusCode, ApiJson<CreatedModel>), ApiError> {
+    let action = Name::parse("action", &body.action)?;
+    let mode = Name::mode(body.mode.as_deref())?;
+    let name = Name::parse("name", &body.name)?;
+    if let Some(uri) = &body.uri
+        && (uri.is_empty() || uri.len() > MAX_URI_LEN)
+    {
+        return Err(ApiError::unprocessable(format!(
+            "'uri' must be 1 to {MAX_URI_LEN} bytes long"
+        )));
+    }
+    let Training {
+        executions,
+        successes,
+    } = body.training;
+    if successes > executions {
+        return Err(ApiError::unprocessable(format!(
+            "'training.successes' ({successes}) must not exceed 'training.executions' ({executions})"
+        )));
+    }
+    let executions = i64::try_from(executions)
+        .map_err(|_| ApiError::unprocessable("'training.executions' is too large"))?;
+    let successes = i64::try_from(successes)
+        .map_err(|_| ApiError::unprocessable("'training.successes' is too large"))?;
+
+    let mut tx = state.store.begin_write().await?;
+    let catalog = writer_catalog(&state, &mut tx).await?;
+    let t = catalog.taxonomy();
+    let class = resolve(&catalog, "object_class", &body.object_class)?;
+    let iri = t.iri(class);
+    if !body.replace {
+        let current = store::list_models(
+            &mut tx,
+            &ModelFilter {
+                action: Some(action.as_str()),
+                mode: Some(mode.as_str()),
+                object_class: Some(iri),
+                limit: 1,
+                ..ModelFilter::default()
+            },
+        )
+        .await?;
+        if let Some(m) = current.first() {
+            return Err(ApiError::Conflict(format!(
+                "model {} ('{}') is already active for action '{}', mode '{}' and class {}; \
+                 send \"replace\": true to retire it",
+                m.id,
+                m.name,
+                action.as_str(),
+                mode.as_str(),
+                iri
+            )));
+        }
+    }
+    let (record, retired) = store::insert_model(
+        &mut tx,
+        &NewModel {
+            action: action.as_str(),
+            mode: mode.as_str(),
+            object_class: iri,
+            name: name.as_str(),
+            parameters: &body.parameters,
+            uri: body.uri.as_deref(),
+            training_executions: executions,
+            training_successes: successes,
+            promoted_from: None,
+        },
+        body.replace,
+    )
+    .await?;
+    let next = rebuild_catalog(&catalog, &mut tx).await?;
+    tx.commit().await.map_err(StoreError::from)?;
+    state.knowledge.replace(next);
+    tracing::info!(id = record.id, retired, object_class = %record.object_class, "model registered");
+    Ok((
+        StatusCode::CREATED,
+        ApiJson(CreatedModel {
+            model: ModelDto::new(t, &record),
+            retired_model_id: retired,
+        }),
+    ))
+}
+
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct ListModelsQuery {
+    pub action: Option<String>,
+    /// Only this mode (any mode when absent).
+    pub mode: Option<String>,
+    /// IRI or unique local name.
+    pub object_class: Option<String>,
+    /// Include retired models (default false).
+    pub include_retired: Option<bool>,
+    /// Page size, 1 to 1000 (default 100).
+    pub limit: Option<i64>,
+    /// The `next_cursor` of the previous page.
+    pub cursor: Option<String>,
+}
+
+/// Models, by id; active ones only unless `include_retired`.
+#[utoipa::path(
+    get,
+    path = "/v1/models",
+    tag = "models",
+    params(ListModelsQuery),
+    responses(
+        (status = 200, body = Page<ModelDto>),
+        (status = 400, body = super::Problem),
+        (status = 404, description = "Unknown class", body = super::Problem),
+    )
+)]
+#[tracing::instrument(skip_all)]
+async fn list_models(
+    State(state): State<SharedState>,
+    ApiQuery(q): ApiQuery<ListModelsQuery>,
+) -> Result<ApiJson<Page<ModelDto>>, ApiError> {
+    let limit = page_limit(q.limit)?;
+    let after_id = decode_id_cursor(q.cursor.as_deref())?;
+    let action = q
+        .action
+        .as_deref()
+        .map(|a| Name::parse("action", a))
+        .transpose()?;
+    let mode = q
+        .mode
+        .as_deref()
+        .map(|m| Name::parse("mode", m))
+        .transpose()?;
+    let catalog = state.knowledge.snapshot();
+    let object_class = filter_class(&catalog, "object_class", q.object_class.as_deref())?;
+    let mut conn = state.store.read().await?;
+    let mut rows = store::list_models(
+        &mut conn,
+        &ModelFilter {
+            action: action.as_ref().map(Name::as_str),
+            mode: mode.as_ref().map(Name::as_str),
+            object_class: object_class.as_deref(),
+            include_retired: q.include_retired.unwrap_or(false),
+            after_id,
+            limit: limit + 1,
+        },
+    )
+    .await?;
+    Ok(ApiJson(page(
+        rows.drain(..),
+        limit,
+        |m| m.id,
+        |m| ModelDto::new(catalog.taxonomy(), &m),
+    )))
+}
+
+/// A page from `limit + 1` rows: the extra row only says there is more.
+pub(super) fn page<R, T: ToSchema>(
+    rows: impl ExactSizeIterator<Item = R>,
+    limit: i64,
+    id: impl Fn(&R) -> i64,
+    dto: impl Fn(R) -> T,
+) -> Page<T> {
+    let limit = usize::try_from(limit).unwrap_or(usize::MAX);
+    let more = rows.len() > limit;
+    let mut last = None;
+    let items = rows
+        .take(limit)
+        .map(|r| {
+            last = Some(id(&r));
+            dto(r)
+        })
+        .collect();
+    Page {
+        items,
+        next_cursor: if more {
+            last.map(|id| encode_cursor(&id.to_string()))
+        } else {
+            None
+        },
+    }
+}
+
+/// One model, active or retired.
+#[utoipa::path(
+    get,
+    path = "/v1/models/{id}",
+    tag = "models",
+    params(("id" = i64, Path, description = "Model id")),
+    responses((status = 200, body = ModelDto), (status = 404, body = super::Problem))
+)]
+#[tracing::instrument(skip(state))]
+async fn get_model(
+    State(state): State<SharedState>,
+    ApiPath(id): ApiPath<i64>,
+) -> Result<ApiJson<ModelDto>, ApiError> {
+    let mut conn = state.store.read().await?;
+    let model = store::get_model(&mut conn, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(format!("no model with id {id}")))?;
+    let catalog = state.knowledge.snapshot();
+    Ok(ApiJson(ModelDto::new(catalog.taxonomy(), &model)))
+}
+
+/// Retires a model: it is never selected again, and it and its outcomes
+/// are kept. Retiring a retired model changes nothing.
+#[utoipa::path(
+    delete,
+    path = "/v1/models/{id}",
+    tag = "models",
+    params(("id" = i64, Path, description = "Model id")),
+    responses(
+        (status = 200, description = "The retired model", body = ModelDto),
+        (status = 404, body = super::Problem),
+    )
+)]
+#[tracing::instrument(skip(state))]
+async fn delete_model(
+    State(state): State<SharedState>,
+    ApiPath(id): ApiPath<i64>,
+) -> Result<ApiJson<ModelDto>, ApiError> {
+    let mut tx = state.store.begin_write().await?;
+    let catalog = writer_catalog(&state, &mut tx).await?;
+    let model = store::retire_model(&mut tx, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(format!("no model with id {id}")))?;
+    let next = rebuild_catalog(&catalog, &mut tx).await?;
+    tx.commit().await.map_err(StoreError::from)?;
+    let dto = ModelDto::new(next.taxonomy(), &model);
+    state.knowledge.replace(next);
+    tracing::info!(id, "model retired");
+    Ok(ApiJson(dto))
 }

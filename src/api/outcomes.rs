@@ -1,7 +1,483 @@
+use axum::extract::State;
+use axum::http::{HeaderMap, StatusCode};
+use axum::response::Response;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use sha2::{Digest, Sha256};
+use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
-use super::SharedState;
+use super::classes::resolve;
+use super::dto::PairStats;
+use super::extract::{Page, decode_id_cursor, page_limit};
+use super::models::{filter_class, page};
+use super::selections::{raw_json, to_json_text};
+use super::{ApiError, ApiJson, ApiQuery, ClassDto, Name, SharedState};
+use crate::ontology::Taxonomy;
+use crate::store::{self, NewOutcome, OutcomeFilter, OutcomeRecord, StoreError};
 
 pub fn router() -> OpenApiRouter<SharedState> {
-    OpenApiRouter::new()
+    OpenApiRouter::new().routes(routes!(list_outcomes, create_outcome))
+}
+
+/// The header that makes a retried report count once.
+const IDEMPOTENCY_KEY: &str = "idempotency-key";
+const MAX_KEY_LEN: usize = 255;
+
+/// An execution outcome: either for a selection (`selection_id`), or for a
+/// pair given directly (`action`, `object_class`, `model_class`).
+#[derive(Debug, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CreateOutcome {
+    /// The selection whose model was executed. Without it, give `action`,
+    /// `object_class` and `model_class`.
+    pub selection_id: Option<i64>,
+    pub action: Option<String>,
+    /// Qualitative mode (default `default`).
+    pub mode: Option<String>,
+    /// The object class acted on (IRI or unique local name).
+    pub object_class: Option<String>,
+    /// The class whose model was executed (IRI or unique local name).
+    pub model_class: Option<String>,
+    pub success: bool,
+    pub robot_id: Option<String>,
+    /// Any JSON the robot wants kept with the outcome (default null).
+    #[serde(default)]
+    #[schema(value_type = Object)]
+    pub details: Value,
+}
+
+/// The Beta posterior of the pair after this outcome.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct PairDto {
+    pub object_class: ClassDto,
+    pub model_class: ClassDto,
+    #[serde(flatten)]
+    pub stats: PairStats,
+    /// The exact posterior mean (never sampled outside a selection).
+    pub p_success: f64,
+}
+
+/// The answer to an outcome report.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct OutcomeCreated {
+    pub outcome_id: i64,
+    pub selection_id: Option<i64>,
+    pub action: String,
+    pub mode: String,
+    pub success: bool,
+    pub robot_id: Option<String>,
+    pub model_id: Option<i64>,
+    pub pair: PairDto,
+    pub created_at: String,
+}
+
+/// A stored outcome.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct OutcomeDto {
+    pub outcome_id: i64,
+    pub selection_id: Option<i64>,
+    pub action: String,
+    pub mode: String,
+    pub object_class: ClassDto,
+    pub model_class: ClassDto,
+    pub model_id: Option<i64>,
+    pub success: bool,
+    pub robot_id: Option<String>,
+    #[schema(value_type = Object)]
+    pub details: Value,
+    pub created_at: String,
+}
+
+impl OutcomeDto {
+    fn new(t: &Taxonomy, r: OutcomeRecord) -> Self {
+        OutcomeDto {
+            outcome_id: r.id,
+            selection_id: r.selection_id,
+            object_class: ClassDto::from_iri(t, &r.object_class),
+            model_class: ClassDto::from_iri(t, &r.model_class),
+            action: r.action,
+            mode: r.mode,
+            model_id: r.model_id,
+            success: r.success,
+            robot_id: r.robot_id,
+            details: r.details,
+            created_at: r.created_at,
+        }
+    }
+}
+
+/// The validated `Idempotency-Key` header, if sent.
+fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
+    let Some(value) = headers.get(IDEMPOTENCY_KEY) else {
+        return Ok(None);
+    };
+    let key = value
+        .to_str()
+        .map_err(|_| ApiError::bad_request("'Idempotency-Key' must be visible ASCII"))?;
+    if key.is_empty() || key.len() > MAX_KEY_LEN {
+        return Err(ApiError::bad_request(format!(
+            "'Idempotency-Key' must be 1 to {MAX_KEY_LEN} characters long"
+        )));
+    }
+    Ok(Some(key.to_string()))
+}
+
+/// JSON with object keys sorted at every level, so that requests that
+/// differ only in key order or whitespace hash the same.
+fn canonical(value: &Value, out: &mut String) {
+    match value {
+        Value::Object(map) => {
+            let mut entries: Vec<(&String, &Value)> = map.iter().collect();
+            entries.sort_unstable_by(|a, b| a.0.cmp(b.0));
+            out.push('{');
+            for (i, (k, v)) in entries.into_iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                out.push_str(&Value::String(k.clone()).to_string());
+                out.push(':');
+                canonical(v, out);
+            }
+            out.push('}');
+        }
+        Value::Array(items) => {
+            out.push('[');
+            for (i, v) in items.iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                canonical(v, out);
+            }
+            out.push(']');
+        }
+        scalar => out.push_str(&scalar.to_string()),
+    }
+}
+
+/// SHA-256 of the canonical request: absent optional fields and explicit
+/// nulls are the same request.
+fn request_hash(body: &CreateOutcome) -> Result<String, ApiError> {
+    let value = serde_json::to_value(body)
+        .map_err(|e| ApiError::Internal(format!("serialising the request: {e}")))?;
+    let mut text = String::new();
+    canonical(&value, &mut text);
+    Ok(hex::encode(Sha256::digest(text.as_bytes())))
+}
+
+/// The pair an outcome is about, however it was named.
+struct Pair {
+    selection_id: Option<i64>,
+    action: String,
+    mode: String,
+    object_class: String,
+    model_class: String,
+    model_id: Option<i64>,
+    robot_id: Option<String>,
+}
+
+/// Reports the outcome of executing a model on an object.
+///
+/// It updates the pair's counts, and so its Beta posterior, in the same
+/// transaction as it is stored. A selection accepts exactly one outcome,
+/// however late. With an `Idempotency-Key`, a retry of the same request
+/// answers 200 with the first response and counts once.
+#[utoipa::path(
+    post,
+    path = "/v1/outcomes",
+    tag = "outcomes",
+    request_body = CreateOutcome,
+    params(("Idempotency-Key" = Option<String>, Header, description = "1 to 255 characters; a retry with the same key and body counts once")),
+    responses(
+        (status = 201, description = "Recorded", body = OutcomeCreated),
+        (status = 200, description = "A retry: the first response", body = OutcomeCreated),
+        (status = 400, description = "Malformed JSON or Idempotency-Key", body = super::Problem),
+        (status = 404, description = "Unknown selection or class", body = super::Problem),
+        (status = 409, description = "The selection already has an outcome, or has no model", body = super::Problem),
+        (status = 422, description = "Invalid field, or the key was used with another body", body = super::Problem),
+    )
+)]
+#[tracing::instrument(skip_all)]
+async fn create_outcome(
+    State(state): State<SharedState>,
+    headers: HeaderMap,
+    ApiJson(body): ApiJson<CreateOutcome>,
+) -> Result<Response, ApiError> {
+    let key = idempotency_key(&headers)?;
+    let robot_id = body
+        .robot_id
+        .as_deref()
+        .map(|r| Name::parse("robot_id", r))
+        .transpose()?;
+    let direct = [
+        ("action", body.action.is_some()),
+        ("mode", body.mode.is_some()),
+        ("object_class", body.object_class.is_some()),
+        ("model_class", body.model_class.is_some()),
+    ];
+    if body.selection_id.is_some() {
+        if let Some((field, _)) = direct.iter().find(|(_, given)| *given) {
+            return Err(ApiError::unprocessable(format!(
+                "'{field}' is taken from the selection; give either 'selection_id' or \
+                 'action', 'object_class' and 'model_class'"
+            )));
+        }
+    } else if let Some((field, _)) = direct.iter().find(|(f, given)| !given && *f != "mode") {
+        return Err(ApiError::unprocessable(format!(
+            "missing field '{field}': without 'selection_id', give 'action', 'object_class' \
+             and 'model_class'"
+        )));
+    }
+    let hash = request_hash(&body)?;
+
+    // The writer serialises reports, so counts cannot lose an update and a
+    // key or a selection cannot be used twice by racing requests.
+    let mut tx = state.store.begin_write().await?;
+    if let Some(key) = &key
+        && let Some(previous) = store::get_idempotency_key(&mut tx, key).await?
+    {
+        if previous.request_hash == hash {
+            return Ok(raw_json(StatusCode::OK, previous.response));
+        }
+        return Err(ApiError::unprocessable(format!(
+            "Idempotency-Key '{key}' was already used with a different request body"
+        )));
+    }
+    let catalog = state.knowledge.snapshot();
+    let t = catalog.taxonomy();
+    let pair = match body.selection_id {
+        Some(id) => {
+            let s = store::get_selection(&mut tx, id)
+                .await?
+                .ok_or_else(|| ApiError::not_found(format!("no selection with id {id}")))?;
+            let Some(model_class) = s.model_class.filter(|_| s.model_id.is_some()) else {
+                return Err(ApiError::Conflict(format!(
+                    "selection {id} found no model (decision '{}'); there is no execution to report",
+                    s.decision
+                )));
+            };
+            if let Some(outcome) = s.outcome_id {
+                return Err(ApiError::Conflict(format!(
+                    "selection {id} already has an outcome ({outcome}); a selection accepts one"
+                )));
+            }
+            Pair {
+                selection_id: Some(id),
+                action: s.action,
+                mode: s.mode,
+                object_class: s.object_class,
+                model_class,
+                model_id: s.model_id,
+                robot_id: robot_id.map(|r| r.as_str().to_string()).or(s.robot_id),
+            }
+        }
+        None => {
+            let action = Name::parse("action", body.action.as_deref().unwrap_or_default())?;
+            let mode = Name::mode(body.mode.as_deref())?;
+            let object = resolve(
+                &catalog,
+                "object_class",
+                body.object_class.as_deref().unwrap_or_default(),
+            )?;
+            let model = resolve(
+                &catalog,
+                "model_class",
+                body.model_class.as_deref().unwrap_or_default(),
+            )?;
+            let model_id = catalog
+                .group(action.as_str(), mode.as_str())
+                .model(model)
+                .map(|m| m.id);
+            Pair {
+                selection_id: None,
+                action: action.as_str().to_string(),
+                mode: mode.as_str().to_string(),
+                object_class: t.iri(object).to_string(),
+                model_class: t.iri(model).to_string(),
+                model_id,
+                robot_id: robot_id.map(|r| r.as_str().to_string()),
+            }
+        }
+    };
+    let record = store::insert_outcome(
+        &mut tx,
+        &NewOutcome {
+            selection_id: pair.selection_id,
+            action: &pair.action,
+            mode: &pair.mode,
+            object_class: &pair.object_class,
+            model_class: &pair.model_class,
+            model_id: pair.model_id,
+            success: body.success,
+            robot_id: pair.robot_id.as_deref(),
+            details: &body.details,
+        },
+    )
+    .await?;
+    let counts = store::increment_pair(
+        &mut tx,
+        &pair.action,
+        &pair.mode,
+        &pair.object_class,
+        &pair.model_class,
+        body.success,
+    )
+    .await?;
+    let stats = PairStats::new(&catalog.hyper(&pair.action), counts);
+    let created = OutcomeCreated {
+        outcome_id: record.id,
+        selection_id: record.selection_id,
+        success: record.success,
+        model_id: record.model_id,
+        pair: PairDto {
+            object_class: ClassDto::from_iri(t, &pair.object_class),
+            model_class: ClassDto::from_iri(t, &pair.model_class),
+            p_success: stats.mean,
+            stats,
+        },
+        action: pair.action,
+        mode: pair.mode,
+        robot_id: pair.robot_id,
+        created_at: record.created_at,
+    };
+    let text = to_json_text(&created)?;
+    if let Some(key) = &key {
+        store::put_idempotency_key(&mut tx, key, &hash, record.id, &text).await?;
+    }
+    tx.commit().await.map_err(StoreError::from)?;
+    state.metrics.observe_outcome(body.success);
+    Ok(raw_json(StatusCode::CREATED, text))
+}
+
+/// `since` as a stored timestamp (UTC, milliseconds), so that the text
+/// comparison in SQL is a time comparison.
+fn parse_since(s: &str) -> Result<String, ApiError> {
+    let parsed = chrono::DateTime::parse_from_rfc3339(s).or_else(|e| {
+        // An unencoded '+' of an offset arrives as a space; nothing else
+        // puts a space before the offset.
+        match s.rsplit_once(' ') {
+            Some((head, offset)) if offset.len() == 5 && offset.as_bytes()[2] == b':' => {
+                chrono::DateTime::parse_from_rfc3339(&format!("{head}+{offset}")).map_err(|_| e)
+            }
+            _ => Err(e),
+        }
+    });
+    parsed
+        .map(|d| {
+            d.with_timezone(&chrono::Utc)
+                .to_rfc3339_opts(chrono::SecondsFormat::Millis, true)
+        })
+        .map_err(|e| {
+            ApiError::bad_request(format!(
+                "'since' must be an RFC 3339 time such as 2025-01-31T12:00:00Z: {e}"
+            ))
+        })
+}
+
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct ListOutcomesQuery {
+    pub action: Option<String>,
+    /// Only this mode (any mode when absent).
+    pub mode: Option<String>,
+    /// IRI or unique local name.
+    pub object_class: Option<String>,
+    /// IRI or unique local name.
+    pub model_class: Option<String>,
+    pub robot_id: Option<String>,
+    /// Only outcomes recorded at or after this RFC 3339 time.
+    pub since: Option<String>,
+    /// Page size, 1 to 1000 (default 100).
+    pub limit: Option<i64>,
+    /// The `next_cursor` of the previous page.
+    pub cursor: Option<String>,
+}
+
+/// The outcome history, oldest first.
+#[utoipa::path(
+    get,
+    path = "/v1/outcomes",
+    tag = "outcomes",
+    params(ListOutcomesQuery),
+    responses(
+        (status = 200, body = Page<OutcomeDto>),
+        (status = 400, description = "Bad limit, cursor or since", body = super::Problem),
+        (status = 404, description = "Unknown class", body = super::Problem),
+    )
+)]
+#[tracing::instrument(skip_all)]
+async fn list_outcomes(
+    State(state): State<SharedState>,
+    ApiQuery(q): ApiQuery<ListOutcomesQuery>,
+) -> Result<ApiJson<Page<OutcomeDto>>, ApiError> {
+    let limit = page_limit(q.limit)?;
+    let after_id = decode_id_cursor(q.cursor.as_deref())?;
+    let name =
+        |field: &str, v: &Option<String>| v.as_deref().map(|x| Name::parse(field, x)).transpose();
+    let action = name("action", &q.action)?;
+    let mode = name("mode", &q.mode)?;
+    let robot_id = name("robot_id", &q.robot_id)?;
+    let since = q.since.as_deref().map(parse_since).transpose()?;
+    let catalog = state.knowledge.snapshot();
+    let object_class = filter_class(&catalog, "object_class", q.object_class.as_deref())?;
+    let model_class = filter_class(&catalog, "model_class", q.model_class.as_deref())?;
+    let mut conn = state.store.read().await?;
+    let mut rows = store::list_outcomes(
+        &mut conn,
+        &OutcomeFilter {
+            action: action.as_ref().map(Name::as_str),
+            mode: mode.as_ref().map(Name::as_str),
+            object_class: object_class.as_deref(),
+            model_class: model_class.as_deref(),
+            robot_id: robot_id.as_ref().map(Name::as_str),
+            since: since.as_deref(),
+            after_id,
+            limit: limit + 1,
+        },
+    )
+    .await?;
+    Ok(ApiJson(page(
+        rows.drain(..),
+        limit,
+        |r| r.id,
+        |r| OutcomeDto::new(catalog.taxonomy(), r),
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn canon(v: &Value) -> String {
+        let mut s = String::new();
+        canonical(v, &mut s);
+        s
+    }
+
+    #[test]
+    fn canonical_json_ignores_key_order_and_keeps_values() {
+        let a = serde_json::json!({"b": [1, {"y": null, "x": "é\"q"}], "a": 1.5});
+        let b = serde_json::json!({"a": 1.5, "b": [1, {"x": "é\"q", "y": null}]});
+        assert_eq!(canon(&a), canon(&b));
+        assert_eq!(canon(&a), r#"{"a":1.5,"b":[1,{"x":"é\"q","y":null}]}"#);
+        assert_ne!(
+            canon(&serde_json::json!([1, 2])),
+            canon(&serde_json::json!([2, 1]))
+        );
+    }
+
+    #[test]
+    fn since_is_normalised_to_the_stored_format() {
+        let ok = |s: &str| parse_since(s).unwrap_or_else(|e| format!("error: {e}"));
+        assert_eq!(ok("2025-01-31T12:00:00Z"), "2025-01-31T12:00:00.000Z");
+        assert_eq!(
+            ok("2025-01-31T14:00:00.5+02:00"),
+            "2025-01-31T12:00:00.500Z"
+        );
+        assert_eq!(ok("2025-01-31T14:00:00 02:00"), "2025-01-31T12:00:00.000Z");
+        for bad in ["yesterday", "2025-01-31", "2025-01-31T12:00:00", ""] {
+            assert!(parse_since(bad).is_err(), "{bad}");
+        }
+    }
 }

@@ -122,7 +122,11 @@ struct Decl<'a> {
 /// Where the prolog's `<!DOCTYPE` starts, if the document has one before its
 /// first element. quick-xml accepts the keyword in any case, so we do too.
 fn prolog_doctype(doc: &[u8]) -> Option<usize> {
-    let mut i = if doc.starts_with(b"\xEF\xBB\xBF") { 3 } else { 0 };
+    let mut i = if doc.starts_with(b"\xEF\xBB\xBF") {
+        3
+    } else {
+        0
+    };
     loop {
         i = skip_space(doc, i);
         let rest = &doc[i..];
@@ -219,7 +223,11 @@ fn entity_decl(doc: &[u8], start: usize) -> Result<(Decl<'_>, usize), OntologyEr
     }
     let name = &doc[name_start..i];
     if name.is_empty() || !doc.get(i).copied().is_some_and(is_space) {
-        return Err(dtd_syntax(doc, start, "expected an entity name and a space"));
+        return Err(dtd_syntax(
+            doc,
+            start,
+            "expected an entity name and a space",
+        ));
     }
     i = skip_space(doc, i);
     if doc[i..].starts_with(b"SYSTEM") || doc[i..].starts_with(b"PUBLIC") {
@@ -237,7 +245,11 @@ fn entity_decl(doc: &[u8], start: usize) -> Result<(Decl<'_>, usize), OntologyEr
     let value = i + 1..end - 1;
     i = skip_space(doc, end);
     if doc.get(i) != Some(&b'>') {
-        return Err(dtd_syntax(doc, start, "expected '>' after the entity value"));
+        return Err(dtd_syntax(
+            doc,
+            start,
+            "expected '>' after the entity value",
+        ));
     }
     Ok((Decl { start, name, value }, i + 1))
 }
@@ -282,7 +294,10 @@ fn references(bytes: &[u8], range: Range<usize>) -> impl Iterator<Item = (usize,
         loop {
             let amp = i + bytes[i..end].iter().position(|&b| b == b'&')?;
             let after = amp + 1;
-            let stop = after + bytes[after..end].iter().position(|&b| b == b';' || b == b'&')?;
+            let stop = after
+                + bytes[after..end]
+                    .iter()
+                    .position(|&b| b == b';' || b == b'&')?;
             if bytes[stop] == b'&' {
                 i = stop;
                 continue;
@@ -559,9 +574,13 @@ mod tests {
 
     #[test]
     fn too_many_declarations_are_refused() {
-        let dtd: String = (0..1001).map(|i| format!("<!ENTITY e{i} \"v\">\n")).collect();
+        let dtd: String = (0..1001)
+            .map(|i| format!("<!ENTITY e{i} \"v\">\n"))
+            .collect();
         assert!(unsafe_message(&doc(&dtd, "")).contains("more than 1000 entity declarations"));
-        let dtd: String = (0..1000).map(|i| format!("<!ENTITY e{i} \"v\">\n")).collect();
+        let dtd: String = (0..1000)
+            .map(|i| format!("<!ENTITY e{i} \"v\">\n"))
+            .collect();
         assert!(check(doc(&dtd, "").as_bytes(), &limits()).is_ok());
     }
 
@@ -612,7 +631,10 @@ mod tests {
         // Declarations anywhere but the prolog's DOCTYPE.
         let late = "<rdf:RDF><!DOCTYPE x [<!ENTITY a \"b\">]></rdf:RDF>";
         assert!(unsafe_message(late).contains("not a declaration"));
-        let second = format!("{}<!DOCTYPE x [<!ENTITY z \"b\">]>", doc("<!ENTITY a \"b\">", ""));
+        let second = format!(
+            "{}<!DOCTYPE x [<!ENTITY z \"b\">]>",
+            doc("<!ENTITY a \"b\">", "")
+        );
         assert!(unsafe_message(&second).contains("not a declaration"));
     }
 

@@ -116,44 +116,167 @@ pub fn load(bytes: &[u8], format: Format, limits: &Limits) -> Result<Loaded, Ont
             // oxrdfxml expands DTD entities without bound (and aborts the
             // process on a billion-laughs document), so it must not see one.
             guard::check(bytes, limits)?;
-            let mut parser = RdfXmlParser::new().for_slice(bytes);
-            while let Some(triple) = parser.next() {
-                match triple {
-                    Ok(t) => collector.add(&t)?,
-                    Err(e) => {
-                        // oxrdfxml only knows how far it has read, which is
-                        // the end of the offending event: right line, no
-                        // meaningful column.
-                        let at = usize::try_from(parser.buffer_position()).unwrap_or(usize::MAX);
-                        return Err(OntologyError::Syntax {
-                            format: format.name(),
-                            message: e.to_string(),
-                            line: Some(guard::line_at(bytes, at)),
-                            column: None,
-                        });
-                    }
+            drive(bytes.len(), &mut collector, |emit| {
+                parse_rdfxml(bytes, emit)
+            })?;
+        }
+        Format::Turtle => drive(bytes.len(), &mut collector, |emit| {
+            parse_turtle(bytes, emit)
+        })?,
+    }
+    collector.finish()
+}
+
+/// Calls `emit` with each triple in document order until it returns false;
+/// returns the first syntax error.
+fn parse_rdfxml(bytes: &[u8], emit: &mut dyn FnMut(Triple) -> bool) -> Result<(), OntologyError> {
+    let mut parser = RdfXmlParser::new().for_slice(bytes);
+    while let Some(triple) = parser.next() {
+        match triple {
+            Ok(t) => {
+                if !emit(t) {
+                    return Ok(());
                 }
             }
-        }
-        Format::Turtle => {
-            for triple in TurtleParser::new().for_slice(bytes) {
-                match triple {
-                    Ok(t) => collector.add(&t)?,
-                    Err(e) => {
-                        // oxttl counts lines and columns from 0.
-                        let start = e.location().start;
-                        return Err(OntologyError::Syntax {
-                            format: format.name(),
-                            message: e.message().to_string(),
-                            line: Some(start.line + 1),
-                            column: Some(start.column + 1),
-                        });
-                    }
-                }
+            Err(e) => {
+                // oxrdfxml only knows how far it has read, which is the end
+                // of the offending event: the right line, no useful column.
+                let at = usize::try_from(parser.buffer_position()).unwrap_or(usize::MAX);
+                return Err(OntologyError::Syntax {
+                    format: Format::RdfXml.name(),
+                    message: e.to_string(),
+                    line: Some(guard::line_at(bytes, at)),
+                    column: None,
+                });
             }
         }
     }
-    collector.finish()
+    Ok(())
+}
+
+/// As [`parse_rdfxml`], for Turtle.
+fn parse_turtle(bytes: &[u8], emit: &mut dyn FnMut(Triple) -> bool) -> Result<(), OntologyError> {
+    for triple in TurtleParser::new().for_slice(bytes) {
+        match triple {
+            Ok(t) => {
+                if !emit(t) {
+                    return Ok(());
+                }
+            }
+            Err(e) => {
+                // oxttl counts lines and columns from 0.
+                let start = e.location().start;
+                return Err(OntologyError::Syntax {
+                    format: Format::Turtle.name(),
+                    message: e.message().to_string(),
+                    line: Some(start.line + 1),
+                    column: Some(start.column + 1),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Below this size a document is parsed and collected on the caller's thread.
+const PIPELINE_MIN_BYTES: usize = 1 << 20;
+/// Triples per batch handed from the parsing thread to the collecting one.
+const BATCH: usize = 4096;
+/// Batches in flight; bounds the memory the pipeline holds.
+const BATCHES_IN_FLIGHT: usize = 4;
+
+/// Runs `parse` and feeds the triples it emits to `collector`, with the
+/// same result as doing both in turn: the first error in document order.
+///
+/// Parsing and interning classes cost about the same on a large document,
+/// so above [`PIPELINE_MIN_BYTES`] the parser runs on a second thread and
+/// hands over batches of the triples that matter; on two cores that takes
+/// a third off the load time of a million-class ontology.
+fn drive<P>(len: usize, collector: &mut Collector, parse: P) -> Result<(), OntologyError>
+where
+    P: FnOnce(&mut dyn FnMut(Triple) -> bool) -> Result<(), OntologyError> + Send,
+{
+    if len < PIPELINE_MIN_BYTES {
+        return drive_inline(collector, parse);
+    }
+    std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<Triple>>(BATCHES_IN_FLIGHT);
+        // A parse that never started hands `parse` back for an inline run.
+        let (start_tx, start_rx) = std::sync::mpsc::channel::<P>();
+        let worker = std::thread::Builder::new()
+            .name("ontology-parse".into())
+            .spawn_scoped(scope, move || {
+                let Ok(parse) = start_rx.recv() else {
+                    return Ok(());
+                };
+                let mut batch = Vec::with_capacity(BATCH);
+                let mut open = true;
+                let result = parse(&mut |t| {
+                    if Collector::wants(&t) {
+                        batch.push(t);
+                        if batch.len() == BATCH {
+                            let full = std::mem::replace(&mut batch, Vec::with_capacity(BATCH));
+                            // A closed channel means the collector failed.
+                            open = tx.send(full).is_ok();
+                        }
+                    }
+                    open
+                });
+                if open && !batch.is_empty() {
+                    // Triples before a syntax error still count: a class
+                    // limit hit earlier in the document is reported first.
+                    let _ = tx.send(batch);
+                }
+                result
+            });
+        let Ok(worker) = worker else {
+            // No thread to be had: do the work here.
+            drop(rx);
+            return drive_inline(collector, parse);
+        };
+        if start_tx.send(parse).is_err() {
+            return worker_result(worker.join());
+        }
+        for batch in rx {
+            for t in &batch {
+                // Returning drops the receiver, which stops the parser at
+                // its next batch; the scope then waits for it.
+                collector.add(t)?;
+            }
+        }
+        worker_result(worker.join())
+    })
+}
+
+fn drive_inline<P>(collector: &mut Collector, parse: P) -> Result<(), OntologyError>
+where
+    P: FnOnce(&mut dyn FnMut(Triple) -> bool) -> Result<(), OntologyError>,
+{
+    let mut failed = None;
+    let result = parse(&mut |t| {
+        if !Collector::wants(&t) {
+            return true;
+        }
+        match collector.add(&t) {
+            Ok(()) => true,
+            Err(e) => {
+                failed = Some(e);
+                false
+            }
+        }
+    });
+    match failed {
+        Some(e) => Err(e),
+        None => result,
+    }
+}
+
+fn worker_result(
+    joined: std::thread::Result<Result<(), OntologyError>>,
+) -> Result<(), OntologyError> {
+    // A panic in the parser is a bug there; keep it a panic, as it would be
+    // without the thread.
+    joined.unwrap_or_else(|panic| std::panic::resume_unwind(panic))
 }
 
 /// Feeds the hierarchy triples of a document to the builder.
@@ -174,6 +297,16 @@ impl Collector {
             nothing: 0,
             thing_parents: Vec::new(),
         }
+    }
+
+    /// Whether `add` would look at `t`: only named subjects of the three
+    /// predicates we read.
+    fn wants(t: &Triple) -> bool {
+        matches!(t.subject, NamedOrBlankNode::NamedNode(_))
+            && matches!(
+                t.predicate.as_str(),
+                RDF_TYPE | RDFS_SUBCLASS_OF | RDFS_LABEL
+            )
     }
 
     fn add(&mut self, t: &Triple) -> Result<(), OntologyError> {
@@ -299,7 +432,10 @@ mod tests {
 
     fn parents(t: &Taxonomy, name: &str) -> Vec<String> {
         let c = t.lookup(name).unwrap_or_else(|e| panic!("{name}: {e}"));
-        t.parents(c).iter().map(|&p| t.name(p).to_string()).collect()
+        t.parents(c)
+            .iter()
+            .map(|&p| t.name(p).to_string())
+            .collect()
     }
 
     /// A small Protege-style document: DOCTYPE entities, xml:base, rdf:ID,
@@ -362,7 +498,10 @@ mod tests {
         assert_eq!(parents(t, "Object"), ["Thing"]);
         assert_eq!(parents(t, "Seed"), ["Thing"]);
         assert!(t.lookup("hasPart").is_err());
-        assert_eq!(t.iri(t.lookup("Fruit").unwrap()), "http://example.org/o#Fruit");
+        assert_eq!(
+            t.iri(t.lookup("Fruit").unwrap()),
+            "http://example.org/o#Fruit"
+        );
         assert_eq!(t.label(t.lookup("Food").unwrap()), Some("food"));
         assert_eq!(t.depth(t.lookup("Apple").unwrap()), 5);
     }
@@ -416,7 +555,11 @@ mod tests {
         assert_eq!(parents(t, "A"), ["Thing"]);
         assert_eq!(l.warnings.len(), 2, "{:?}", l.warnings);
         assert!(l.warnings[0].contains("owl:Nothing"), "{:?}", l.warnings);
-        assert!(l.warnings[1].contains("owl:Thing is the root"), "{:?}", l.warnings);
+        assert!(
+            l.warnings[1].contains("owl:Thing is the root"),
+            "{:?}",
+            l.warnings
+        );
     }
 
     #[test]
@@ -438,7 +581,13 @@ mod tests {
             ..Limits::default()
         };
         let e = load(b"12345678901", Format::Turtle, &tight).unwrap_err();
-        assert_eq!(e, OntologyError::TooLarge { size: 11, limit: 10 });
+        assert_eq!(
+            e,
+            OntologyError::TooLarge {
+                size: 11,
+                limit: 10
+            }
+        );
 
         let few = Limits {
             max_classes: 2,
@@ -479,7 +628,8 @@ mod tests {
             load(not_utf8, Format::Turtle, &limits),
             Err(OntologyError::Syntax { .. })
         ));
-        let not_utf8 = b"<rdf:RDF xmlns:rdf=\"http://www.w3.org/1999/02/22-rdf-syntax-ns#\">\xff</rdf:RDF>";
+        let not_utf8 =
+            b"<rdf:RDF xmlns:rdf=\"http://www.w3.org/1999/02/22-rdf-syntax-ns#\">\xff</rdf:RDF>";
         assert!(matches!(
             load(not_utf8, Format::RdfXml, &limits),
             Err(OntologyError::Syntax { .. })
@@ -508,9 +658,17 @@ mod tests {
         ] {
             assert_eq!(Format::from_media_type(mt), Ok(f), "{mt}");
         }
-        for mt in ["application/owl+xml", "application/ld+json", "", "text/plain"] {
+        for mt in [
+            "application/owl+xml",
+            "application/ld+json",
+            "",
+            "text/plain",
+        ] {
             assert!(
-                matches!(Format::from_media_type(mt), Err(OntologyError::UnsupportedFormat(_))),
+                matches!(
+                    Format::from_media_type(mt),
+                    Err(OntologyError::UnsupportedFormat(_))
+                ),
                 "{mt}"
             );
         }
@@ -529,6 +687,54 @@ mod tests {
         assert!(Format::from_path(Path::new("noext")).is_err());
         assert_eq!(Format::RdfXml.name(), "RDF/XML");
         assert_eq!(Format::Turtle.name(), "Turtle");
+    }
+
+    #[test]
+    fn large_documents_go_through_the_pipeline_with_the_same_results() {
+        use crate::ontology::generate::{tree_rdfxml, tree_turtle};
+        let xml = tree_rdfxml(15_000, 10);
+        let ttl = tree_turtle(15_000, 10);
+        assert!(xml.len() > PIPELINE_MIN_BYTES && ttl.len() > PIPELINE_MIN_BYTES);
+        let a = ok(&xml, Format::RdfXml).taxonomy;
+        let b = ok(&ttl, Format::Turtle).taxonomy;
+        assert_eq!(a.len(), 15_001);
+        assert_eq!(a.stats(), b.stats());
+        let small = ok(&tree_rdfxml(2_000, 10), Format::RdfXml).taxonomy;
+        assert_eq!(
+            small.depth(small.lookup("C1999").unwrap()),
+            a.depth(a.lookup("C1999").unwrap())
+        );
+
+        // A syntax error on the last line (after the root element), after every class.
+        let lines = xml.lines().count() as u64;
+        let broken = format!("{}</owl:Thing>\n", xml.trim_end());
+        match load(broken.as_bytes(), Format::RdfXml, &Limits::default()) {
+            Err(OntologyError::Syntax { line, .. }) => assert_eq!(line, Some(lines)),
+            other => panic!("{other:?}"),
+        }
+        let broken_ttl = format!("{ttl}:x :y\n");
+        match load(broken_ttl.as_bytes(), Format::Turtle, &Limits::default()) {
+            Err(OntologyError::Syntax { line, .. }) => {
+                assert_eq!(line, Some(ttl.lines().count() as u64 + 2))
+            }
+            other => panic!("{other:?}"),
+        }
+        // Whichever comes first in the document wins, as without a pipeline.
+        let few = Limits {
+            max_classes: 100,
+            ..Limits::default()
+        };
+        let e = load(broken.as_bytes(), Format::RdfXml, &few).unwrap_err();
+        assert_eq!(
+            e,
+            OntologyError::TooManyClasses {
+                count: 101,
+                limit: 100
+            }
+        );
+        let early = xml.replacen("</owl:Class>", "</owl:Clas>", 3);
+        let e = load(early.as_bytes(), Format::RdfXml, &few).unwrap_err();
+        assert!(matches!(e, OntologyError::Syntax { .. }), "{e:?}");
     }
 
     const SEED_TURTLE: &str = "@prefix owl: <http://www.w3.org/2002/07/owl#> .\n\

@@ -10,6 +10,7 @@ mod actions;
 mod models;
 mod ontologies;
 mod outcomes;
+mod reports;
 mod selections;
 mod state;
 
@@ -27,6 +28,7 @@ pub use actions::*;
 pub use models::*;
 pub use ontologies::*;
 pub use outcomes::*;
+pub use reports::*;
 pub use selections::*;
 pub use state::*;
 

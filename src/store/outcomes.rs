@@ -1,1 +1,207 @@
-//! Filled in by the service work.
+//! The outcome history (append-only) and the responses remembered for
+//! `Idempotency-Key` retries.
+
+use sqlx::{FromRow, SqliteConnection};
+
+use super::{StoreError, json_column, now};
+
+/// What to store for one reported outcome.
+#[derive(Debug, Clone)]
+pub struct NewOutcome<'a> {
+    pub selection_id: Option<i64>,
+    pub action: &'a str,
+    pub mode: &'a str,
+    pub object_class: &'a str,
+    pub model_class: &'a str,
+    pub model_id: Option<i64>,
+    pub success: bool,
+    pub robot_id: Option<&'a str>,
+    pub details: &'a serde_json::Value,
+}
+
+/// A stored outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutcomeRecord {
+    pub id: i64,
+    pub selection_id: Option<i64>,
+    pub action: String,
+    pub mode: String,
+    pub object_class: String,
+    pub model_class: String,
+    pub model_id: Option<i64>,
+    pub success: bool,
+    pub robot_id: Option<String>,
+    pub details: serde_json::Value,
+    pub created_at: String,
+}
+
+#[derive(FromRow)]
+struct OutcomeRow {
+    id: i64,
+    selection_id: Option<i64>,
+    action: String,
+    mode: String,
+    object_class: String,
+    model_class: String,
+    model_id: Option<i64>,
+    success: i64,
+    robot_id: Option<String>,
+    details: String,
+    created_at: String,
+}
+
+impl TryFrom<OutcomeRow> for OutcomeRecord {
+    type Error = StoreError;
+    fn try_from(r: OutcomeRow) -> Result<Self, StoreError> {
+        Ok(OutcomeRecord {
+            details: json_column("outcomes.details", &r.details)?,
+            id: r.id,
+            selection_id: r.selection_id,
+            action: r.action,
+            mode: r.mode,
+            object_class: r.object_class,
+            model_class: r.model_class,
+            model_id: r.model_id,
+            success: r.success == 1,
+            robot_id: r.robot_id,
+            created_at: r.created_at,
+        })
+    }
+}
+
+/// Appends an outcome. Pair counts are a separate call
+/// ([`super::increment_pair`]) in the same transaction.
+#[tracing::instrument(skip_all, fields(selection_id = new.selection_id, success = new.success))]
+pub async fn insert_outcome(
+    conn: &mut SqliteConnection,
+    new: &NewOutcome<'_>,
+) -> Result<OutcomeRecord, StoreError> {
+    let details = serde_json::to_string(new.details)
+        .map_err(|e| StoreError::Corrupt(format!("details: {e}")))?;
+    let row: OutcomeRow = sqlx::query_as(
+        "INSERT INTO outcomes (selection_id, action, mode, object_class, model_class, model_id, \
+         success, robot_id, details, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) \
+         RETURNING id, selection_id, action, mode, object_class, model_class, model_id, \
+         success, robot_id, details, created_at",
+    )
+    .bind(new.selection_id)
+    .bind(new.action)
+    .bind(new.mode)
+    .bind(new.object_class)
+    .bind(new.model_class)
+    .bind(new.model_id)
+    .bind(i64::from(new.success))
+    .bind(new.robot_id)
+    .bind(details)
+    .bind(now())
+    .fetch_one(&mut *conn)
+    .await?;
+    row.try_into()
+}
+
+/// The id of the outcome reported for a selection, if there is one.
+#[tracing::instrument(skip(conn))]
+pub async fn outcome_for_selection(
+    conn: &mut SqliteConnection,
+    selection_id: i64,
+) -> Result<Option<i64>, StoreError> {
+    Ok(
+        sqlx::query_scalar("SELECT id FROM outcomes WHERE selection_id = ?")
+            .bind(selection_id)
+            .fetch_optional(&mut *conn)
+            .await?,
+    )
+}
+
+/// Filters for [`list_outcomes`]; `None` matches anything.
+#[derive(Debug, Clone, Default)]
+pub struct OutcomeFilter<'a> {
+    pub action: Option<&'a str>,
+    pub mode: Option<&'a str>,
+    pub object_class: Option<&'a str>,
+    pub model_class: Option<&'a str>,
+    pub robot_id: Option<&'a str>,
+    /// Only outcomes created at or after this RFC 3339 UTC timestamp (the
+    /// stored format, so that text order is time order).
+    pub since: Option<&'a str>,
+    /// Only ids greater than this (keyset pagination).
+    pub after_id: i64,
+    pub limit: i64,
+}
+
+/// Outcomes matching the filter, by id.
+#[tracing::instrument(skip(conn))]
+pub async fn list_outcomes(
+    conn: &mut SqliteConnection,
+    f: &OutcomeFilter<'_>,
+) -> Result<Vec<OutcomeRecord>, StoreError> {
+    let rows: Vec<OutcomeRow> = sqlx::query_as(
+        "SELECT id, selection_id, action, mode, object_class, model_class, model_id, \
+         success, robot_id, details, created_at FROM outcomes \
+         WHERE (?1 IS NULL OR action = ?1) AND (?2 IS NULL OR mode = ?2) \
+         AND (?3 IS NULL OR object_class = ?3) AND (?4 IS NULL OR model_class = ?4) \
+         AND (?5 IS NULL OR robot_id = ?5) AND (?6 IS NULL OR created_at >= ?6) AND id > ?7 \
+         ORDER BY id LIMIT ?8",
+    )
+    .bind(f.action)
+    .bind(f.mode)
+    .bind(f.object_class)
+    .bind(f.model_class)
+    .bind(f.robot_id)
+    .bind(f.since)
+    .bind(f.after_id)
+    .bind(f.limit)
+    .fetch_all(&mut *conn)
+    .await?;
+    rows.into_iter().map(OutcomeRecord::try_from).collect()
+}
+
+/// A remembered response to an `Idempotency-Key`.
+#[derive(Debug, Clone, PartialEq, FromRow)]
+pub struct IdempotencyRecord {
+    pub key: String,
+    /// SHA-256 (hex) of the canonical request body.
+    pub request_hash: String,
+    pub outcome_id: i64,
+    /// The first response, JSON text.
+    pub response: String,
+    pub created_at: String,
+}
+
+#[tracing::instrument(skip(conn))]
+pub async fn get_idempotency_key(
+    conn: &mut SqliteConnection,
+    key: &str,
+) -> Result<Option<IdempotencyRecord>, StoreError> {
+    Ok(sqlx::query_as::<_, IdempotencyRecord>(
+        "SELECT key, request_hash, outcome_id, response, created_at FROM idempotency_keys \
+         WHERE key = ?",
+    )
+    .bind(key)
+    .fetch_optional(&mut *conn)
+    .await?)
+}
+
+/// Remembers the response to a key; a key already stored is a
+/// [`StoreError::Conflict`].
+#[tracing::instrument(skip(conn, response))]
+pub async fn put_idempotency_key(
+    conn: &mut SqliteConnection,
+    key: &str,
+    request_hash: &str,
+    outcome_id: i64,
+    response: &str,
+) -> Result<(), StoreError> {
+    sqlx::query(
+        "INSERT INTO idempotency_keys (key, request_hash, outcome_id, response, created_at) \
+         VALUES (?, ?, ?, ?, ?)",
+    )
+    .bind(key)
+    .bind(request_hash)
+    .bind(outcome_id)
+    .bind(response)
+    .bind(now())
+    .execute(&mut *conn)
+    .await?;
+    Ok(())
+}

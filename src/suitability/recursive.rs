@@ -25,6 +25,20 @@ impl SuitabilityState {
     fn log_p_of(&self, key: &str) -> Option<f64> {
         self.log_p.iter().find(|(k, _)| k == key).map(|(_, v)| *v)
     }
+
+    /// P_t over the current candidates `keys`, carried over exactly as
+    /// [`select`] does before updating (new candidates enter with 1/|C_o|,
+    /// then renormalised), so read-only views show the prior the next
+    /// selection will start from.
+    pub fn carried_over(&self, keys: &[&str]) -> Vec<f64> {
+        let uniform = -(keys.len() as f64).ln();
+        let log_p: Vec<f64> = keys
+            .iter()
+            .map(|k| self.log_p_of(k).unwrap_or(uniform))
+            .collect();
+        let z = log_sum_exp(log_p.iter().copied());
+        log_p.iter().map(|lp| (lp - z).exp()).collect()
+    }
 }
 
 /// One member of C_o as the selection sees it.
@@ -305,6 +319,22 @@ mod tests {
         assert_eq!(s.next.t, 5);
         let keys: Vec<&str> = s.next.log_p.iter().map(|(k, _)| k.as_str()).collect();
         assert_eq!(keys, vec!["A", "C"]);
+    }
+
+    #[test]
+    fn carried_over_is_the_prior_select_starts_from() {
+        let h = Hyperparameters::default();
+        let state = SuitabilityState {
+            t: 4,
+            log_p: vec![("A".into(), 0.75f64.ln()), ("B".into(), 0.25f64.ln())],
+        };
+        let c = [cand("A", 0.8, beta(2.0, 2.0)), cand("C", 0.8, beta(2.0, 2.0))];
+        let s = select(&state, &c, &h, &mut rng(2)).expect("selects");
+        let carried = state.carried_over(&["A", "C"]);
+        for (p, sc) in carried.iter().zip(&s.scored) {
+            assert!((p - sc.prior).abs() < 1e-12);
+        }
+        assert!(SuitabilityState::default().carried_over(&[]).is_empty());
     }
 
     #[test]

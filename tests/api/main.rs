@@ -4,6 +4,16 @@
 
 mod helpers;
 
+mod actions;
+mod auth;
 mod classes;
+mod concurrency;
+mod dashboards;
+mod export;
+mod heuristics;
+mod models;
 mod ontologies;
 mod ops;
+mod outcomes;
+mod paper;
+mod selections;

@@ -1,0 +1,286 @@
+"""The HTTP client."""
+
+import random
+import time
+import uuid
+from typing import Any, Dict, Iterable, Iterator, List, Optional, Union
+from urllib.parse import quote
+
+import requests
+
+from .errors import ProblemError, TransportError
+from .types import Outcome, Selection
+
+RETRY_STATUSES = frozenset({429, 502, 503, 504})
+
+
+class Client:
+    """A suitgraph client for a robot controller or a dashboard.
+
+    ``timeout`` bounds each attempt (seconds). Connection errors, timeouts
+    and 5xx/429 answers are retried up to ``retries`` times with exponential
+    backoff and jitter; a report carries an ``Idempotency-Key`` so a retried
+    report is counted once. Problem answers raise :class:`ProblemError`.
+    """
+
+    def __init__(
+        self,
+        base_url: str,
+        token: Optional[str] = None,
+        timeout: float = 5.0,
+        retries: int = 3,
+        backoff: float = 0.2,
+        max_backoff: float = 5.0,
+        session: Optional[requests.Session] = None,
+    ):
+        self.base_url = base_url.rstrip("/")
+        self.timeout = timeout
+        self.retries = max(0, int(retries))
+        self.backoff = backoff
+        self.max_backoff = max_backoff
+        self._session = session or requests.Session()
+        if token:
+            self._session.headers["Authorization"] = f"Bearer {token}"
+
+    def close(self) -> None:
+        self._session.close()
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- transport -------------------------------------------------------
+
+    def _request(
+        self,
+        method: str,
+        path: str,
+        *,
+        params: Optional[Dict[str, Any]] = None,
+        json: Any = None,
+        data: Optional[bytes] = None,
+        headers: Optional[Dict[str, str]] = None,
+        stream: bool = False,
+    ) -> requests.Response:
+        url = self.base_url + path
+        if params:
+            params = {k: v for k, v in params.items() if v is not None}
+        attempt = 0
+        while True:
+            try:
+                response = self._session.request(
+                    method,
+                    url,
+                    params=params,
+                    json=json,
+                    data=data,
+                    headers=headers,
+                    timeout=self.timeout,
+                    stream=stream,
+                )
+            except (requests.ConnectionError, requests.Timeout) as e:
+                if attempt >= self.retries:
+                    raise TransportError(f"{method} {url} failed after {attempt + 1} attempt(s): {e}") from e
+            else:
+                if response.status_code < 400:
+                    return response
+                if response.status_code not in RETRY_STATUSES and response.status_code < 500:
+                    raise _problem(response)
+                if attempt >= self.retries:
+                    raise _problem(response)
+            self._sleep(attempt)
+            attempt += 1
+
+    def _sleep(self, attempt: int) -> None:
+        delay = min(self.max_backoff, self.backoff * (2 ** attempt))
+        time.sleep(delay * (0.5 + random.random() / 2))
+
+    def _get(self, path: str, **params: Any) -> Any:
+        return self._request("GET", path, params=params).json()
+
+    # -- the robot loop ----------------------------------------------------
+
+    def select(
+        self,
+        action: str,
+        object_class: str,
+        mode: Optional[str] = None,
+        robot_id: Optional[str] = None,
+        seed: Optional[int] = None,
+        exclude: Optional[Iterable[str]] = None,
+    ) -> Selection:
+        """Asks which execution model to use for ``action`` on ``object_class``."""
+        body: Dict[str, Any] = {"action": action, "object_class": object_class}
+        if mode is not None:
+            body["mode"] = mode
+        if robot_id is not None:
+            body["robot_id"] = robot_id
+        if seed is not None:
+            body["seed"] = seed
+        if exclude:
+            body["exclude"] = list(exclude)
+        return Selection.from_json(self._request("POST", "/v1/selections", json=body).json())
+
+    def report(
+        self,
+        selection: Union[Selection, int],
+        success: bool,
+        details: Any = None,
+        robot_id: Optional[str] = None,
+        idempotency_key: Optional[str] = None,
+    ) -> Outcome:
+        """Reports the outcome of executing a selection's model.
+
+        A fresh ``Idempotency-Key`` is generated unless one is given, and it
+        is reused across this call's retries, so a report is counted once.
+        """
+        selection_id = selection.selection_id if isinstance(selection, Selection) else int(selection)
+        body: Dict[str, Any] = {"selection_id": selection_id, "success": bool(success)}
+        if details is not None:
+            body["details"] = details
+        if robot_id is not None:
+            body["robot_id"] = robot_id
+        key = idempotency_key or str(uuid.uuid4())
+        response = self._request("POST", "/v1/outcomes", json=body, headers={"Idempotency-Key": key})
+        return Outcome.from_json(response.json())
+
+    def report_direct(
+        self,
+        action: str,
+        object_class: str,
+        model_class: str,
+        success: bool,
+        mode: Optional[str] = None,
+        robot_id: Optional[str] = None,
+        details: Any = None,
+        idempotency_key: Optional[str] = None,
+    ) -> Outcome:
+        """Reports an outcome of ``model_class``'s model used on ``object_class`` without a selection."""
+        body: Dict[str, Any] = {
+            "action": action,
+            "object_class": object_class,
+            "model_class": model_class,
+            "success": bool(success),
+        }
+        for k, v in (("mode", mode), ("robot_id", robot_id), ("details", details)):
+            if v is not None:
+                body[k] = v
+        key = idempotency_key or str(uuid.uuid4())
+        response = self._request("POST", "/v1/outcomes", json=body, headers={"Idempotency-Key": key})
+        return Outcome.from_json(response.json())
+
+    # -- ontology and classes ---------------------------------------------
+
+    def upload_ontology(self, document: bytes, content_type: str = "application/rdf+xml") -> Dict[str, Any]:
+        """Stores a new ontology version (RDF/XML or Turtle) and makes it active."""
+        return self._request(
+            "POST", "/v1/ontologies", data=document, headers={"Content-Type": content_type}
+        ).json()
+
+    def active_ontology(self) -> Dict[str, Any]:
+        return self._get("/v1/ontologies/active")
+
+    def ontologies(self) -> List[Dict[str, Any]]:
+        return self._get("/v1/ontologies")
+
+    def get_class(self, class_ref: str) -> Dict[str, Any]:
+        return self._get("/v1/classes/" + quote(class_ref, safe=""))
+
+    def classes(self, search: Optional[str] = None, limit: Optional[int] = None) -> Iterator[Dict[str, Any]]:
+        """Every class matching ``search``, following the pages."""
+        return self._paged("/v1/classes", search=search, limit=limit)
+
+    def similarity(self, a: str, b: str) -> Dict[str, Any]:
+        return self._get("/v1/similarity", a=a, b=b)
+
+    def cluster(self, object_class: str, action: str, mode: Optional[str] = None) -> Dict[str, Any]:
+        return self._get("/v1/clusters/" + quote(object_class, safe=""), action=action, mode=mode)
+
+    # -- actions and models -------------------------------------------------
+
+    def set_action(self, action: str, **hyperparameters: Any) -> Dict[str, Any]:
+        """Sets an action's alpha0, beta0, tau, samples and posterior form."""
+        return self._request("PUT", "/v1/actions/" + quote(action, safe=""), json=hyperparameters).json()
+
+    def get_action(self, action: str) -> Dict[str, Any]:
+        return self._get("/v1/actions/" + quote(action, safe=""))
+
+    def register_model(
+        self,
+        action: str,
+        object_class: str,
+        name: str,
+        parameters: Any = None,
+        uri: Optional[str] = None,
+        mode: Optional[str] = None,
+        training: Optional[Dict[str, int]] = None,
+        replace: bool = False,
+    ) -> Dict[str, Any]:
+        body: Dict[str, Any] = {"action": action, "object_class": object_class, "name": name}
+        for k, v in (("parameters", parameters), ("uri", uri), ("mode", mode), ("training", training)):
+            if v is not None:
+                body[k] = v
+        if replace:
+            body["replace"] = True
+        return self._request("POST", "/v1/models", json=body).json()
+
+    def models(self, action: Optional[str] = None, mode: Optional[str] = None,
+               object_class: Optional[str] = None) -> Iterator[Dict[str, Any]]:
+        return self._paged("/v1/models", action=action, mode=mode, object_class=object_class)
+
+    def get_model(self, model_id: int) -> Dict[str, Any]:
+        return self._get(f"/v1/models/{int(model_id)}")
+
+    def retire_model(self, model_id: int) -> Dict[str, Any]:
+        return self._request("DELETE", f"/v1/models/{int(model_id)}").json()
+
+    def promote_model(self, model_id: int) -> Dict[str, Any]:
+        """Registers the model for its class's parent when the generalisation heuristic holds."""
+        return self._request("POST", f"/v1/models/{int(model_id)}/promote").json()
+
+    # -- dashboards and heuristics -------------------------------------------
+
+    def suitability(self, action: str, object_class: Optional[str] = None,
+                    mode: Optional[str] = None) -> Dict[str, Any]:
+        return self._get("/v1/suitability", action=action, object_class=object_class, mode=mode)
+
+    def generalisation(self, action: str, model_class: str, mode: Optional[str] = None) -> Dict[str, Any]:
+        return self._get("/v1/heuristics/generalisation", action=action, model_class=model_class, mode=mode)
+
+    def specification(self, action: str, object_class: str, mode: Optional[str] = None) -> Dict[str, Any]:
+        return self._get("/v1/heuristics/specification", action=action, object_class=object_class, mode=mode)
+
+    def pending_selections(self, robot_id: Optional[str] = None) -> Iterator[Dict[str, Any]]:
+        return self._paged("/v1/selections", pending="true", robot_id=robot_id)
+
+    def outcomes(self, **filters: Any) -> Iterator[Dict[str, Any]]:
+        return self._paged("/v1/outcomes", **filters)
+
+    def robots(self) -> Any:
+        return self._get("/v1/robots")
+
+    def _paged(self, path: str, **params: Any) -> Iterator[Dict[str, Any]]:
+        cursor = None
+        while True:
+            page = self._get(path, cursor=cursor, **params)
+            yield from page["items"]
+            cursor = page.get("next_cursor")
+            if not cursor:
+                return
+
+
+def _problem(response: requests.Response) -> ProblemError:
+    try:
+        body = response.json()
+    except ValueError:
+        body = {}
+    if not isinstance(body, dict):
+        body = {}
+    return ProblemError(
+        status=int(body.get("status", response.status_code)),
+        title=str(body.get("title", response.reason or "error")),
+        detail=str(body.get("detail", response.text[:500])),
+        body=body,
+    )

@@ -1,0 +1,173 @@
+"""The client against a real server (no mocks of the service)."""
+
+import http.server
+import socket
+import threading
+
+import pytest
+import requests
+
+from suitgraph_client import Client, ProblemError, TransportError
+
+HH = "https://suitgraph.dev/ontologies/household#"
+
+
+def register_training_models(client, action="grasp"):
+    for cls in ("Apple", "ChipsCan", "SugarBox", "Mug", "TennisBall"):
+        client.register_model(action, cls, name=f"{action}-{cls.lower()}", parameters={"approach": "side"},
+                              uri=f"file:///models/{action}/{cls}.gp", training={"executions": 25, "successes": 10})
+
+
+def test_select_execute_report_loop(client):
+    register_training_models(client)
+    sel = client.select("grasp", "Orange", robot_id="hsr-1", seed=7)
+    assert sel.decision == "generalised"
+    assert sel.model is not None
+    assert sel.model.object_class.name == "Apple"
+    assert sel.model.parameters == {"approach": "side"}
+    assert sel.model.uri == "file:///models/grasp/Apple.gp"
+    assert len(sel.candidates) == 1 and sel.candidates[0].chosen
+    assert sel.new_model_needed is False
+    out = client.report(sel, True, details={"grasp_height": 0.12})
+    assert out.pair.successes == 1 and out.pair.failures == 0
+    again = client.select("grasp", "Orange", robot_id="hsr-1")
+    assert again.candidates[0].successes == 1
+    assert again.t == sel.t + 1
+
+
+def test_own_model_and_none(client):
+    register_training_models(client)
+    own = client.select("grasp", "Apple")
+    assert own.decision == "own_model" and own.model.object_class.name == "Apple"
+    # Stow has no models at all: nothing to generalise from.
+    none = client.select("stow", "Banana")
+    assert none.decision == "none" and none.model is None and none.new_model_needed
+
+
+def test_unknown_class_is_a_typed_404(client):
+    with pytest.raises(ProblemError) as e:
+        client.select("grasp", "Aple")
+    assert e.value.status == 404
+    assert "Aple" in e.value.detail
+    assert "Apple" in e.value.suggestions
+    assert e.value.title
+
+
+class _DropFirstResponse(requests.adapters.HTTPAdapter):
+    """Sends the first outcome report, then loses its response, as flaky Wi-Fi would."""
+
+    def __init__(self):
+        super().__init__()
+        self.dropped = False
+
+    def send(self, request, *args, **kwargs):
+        response = super().send(request, *args, **kwargs)
+        if request.path_url.startswith("/v1/outcomes") and not self.dropped:
+            self.dropped = True
+            raise requests.ConnectionError("connection reset after the server answered")
+        return response
+
+
+def test_a_retried_report_is_counted_once(server):
+    session = requests.Session()
+    adapter = _DropFirstResponse()
+    session.mount("http://", adapter)
+    with Client(server.base_url, retries=3, backoff=0.01, session=session) as c:
+        register_training_models(c)
+        sel = c.select("grasp", "Orange", seed=1)
+        out = c.report(sel, False)
+        assert adapter.dropped, "the first response was lost and the report retried"
+        assert out.pair.failures == 1 and out.pair.successes == 0
+        stats = c.suitability("grasp", object_class="Orange")
+        cand = stats["objects"][0]["candidates"][0]
+        assert (cand["successes"], cand["failures"]) == (0, 1)
+
+
+def test_explicit_idempotency_key_counts_once(client):
+    register_training_models(client)
+    sel = client.select("grasp", "Strawberry", seed=3)
+    a = client.report(sel, True, idempotency_key="report-1")
+    b = client.report(sel, True, idempotency_key="report-1")
+    assert a.outcome_id == b.outcome_id
+    assert b.pair.successes == 1
+
+
+def test_dashboards_and_heuristics(client):
+    register_training_models(client)
+    for _ in range(8):
+        sel = client.select("grasp", "Orange")
+        client.report(sel, True)
+    s = client.suitability("grasp", object_class="Orange")
+    assert s["objects"][0]["best"]["name"] == "Apple"
+    spec = client.specification("grasp", "Orange")
+    assert spec["new_model_needed"] is False
+    gen = client.generalisation("grasp", "Apple")
+    assert gen["general"] is False  # Banana and Strawberry are untried
+    assert any(cls["name"] == "Apple" for cls in client.classes(search="apple"))
+    assert client.similarity("Apple", "Orange")["similarity"] == pytest.approx(0.8)
+
+
+class _Flaky(http.server.BaseHTTPRequestHandler):
+    failures_left = 2
+    calls = 0
+
+    def do_GET(self):
+        type(self).calls += 1
+        if type(self).failures_left > 0:
+            type(self).failures_left -= 1
+            self.send_response(503)
+            self.send_header("Content-Type", "application/problem+json")
+            self.end_headers()
+            self.wfile.write(b'{"type":"x","title":"Service Unavailable","status":503,"detail":"busy"}')
+            return
+        self.send_response(200)
+        self.send_header("Content-Type", "application/json")
+        self.end_headers()
+        self.wfile.write(b'{"id": 1}')
+
+    def log_message(self, *args):
+        pass
+
+
+def test_5xx_is_retried_with_backoff_then_raised():
+    srv = http.server.HTTPServer(("127.0.0.1", 0), _Flaky)
+    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    try:
+        base = f"http://127.0.0.1:{srv.server_address[1]}"
+        assert Client(base, retries=3, backoff=0.01).active_ontology() == {"id": 1}
+        assert _Flaky.calls == 3
+        _Flaky.failures_left, _Flaky.calls = 5, 0
+        with pytest.raises(ProblemError) as e:
+            Client(base, retries=1, backoff=0.01).active_ontology()
+        assert e.value.status == 503 and _Flaky.calls == 2
+    finally:
+        srv.shutdown()
+
+
+def test_unreachable_service_raises_transport_error():
+    # A listening socket that never answers: every attempt times out.
+    sock = socket.socket()
+    sock.bind(("127.0.0.1", 0))
+    sock.listen(8)
+    try:
+        c = Client(f"http://127.0.0.1:{sock.getsockname()[1]}", timeout=0.2, retries=1, backoff=0.01)
+        with pytest.raises(TransportError):
+            c.active_ontology()
+    finally:
+        sock.close()
+
+
+def test_example_grasp_loop_runs(server, client):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    register_training_models(client)
+    example = Path(__file__).resolve().parents[1] / "examples" / "hsr_grasp_loop.py"
+    run = subprocess.run(
+        [sys.executable, str(example), "--url", server.base_url, "--objects", "Orange", "Aple"],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert run.returncode == 0, run.stderr
+    assert "decision generalised" in run.stdout
+    assert "404" in run.stdout  # the unknown class is reported, not a crash

@@ -1,0 +1,231 @@
+//! Read-only queries behind the dashboards, the heuristics and the export.
+//! Nothing here writes.
+
+use std::collections::HashMap;
+
+use sqlx::{FromRow, Sqlite, SqliteConnection, Transaction};
+
+use super::{StoreError, json_column};
+use crate::suitability::{Counts, SuitabilityState};
+
+/// Starts a read transaction, so that several queries answer from one
+/// snapshot of the database (WAL readers never block the writer).
+pub async fn begin_read(
+    conn: &mut SqliteConnection,
+) -> Result<Transaction<'_, Sqlite>, StoreError> {
+    Ok(sqlx::Connection::begin(conn).await?)
+}
+
+/// Id of the active ontology version, if one is stored.
+#[tracing::instrument(skip_all)]
+pub async fn active_ontology_id(conn: &mut SqliteConnection) -> Result<Option<i64>, StoreError> {
+    Ok(
+        sqlx::query_scalar("SELECT id FROM ontologies WHERE active = 1")
+            .fetch_optional(&mut *conn)
+            .await?,
+    )
+}
+
+/// Outcome counts of every (object class, model class) pair of (action, mode),
+/// keyed by (object IRI, model IRI).
+#[tracing::instrument(skip(conn))]
+pub async fn pair_counts_for_group(
+    conn: &mut SqliteConnection,
+    action: &str,
+    mode: &str,
+) -> Result<HashMap<(String, String), Counts>, StoreError> {
+    let rows: Vec<(String, String, i64, i64)> = sqlx::query_as(
+        "SELECT object_class, model_class, successes, failures FROM pair_counts \
+         WHERE action = ? AND mode = ?",
+    )
+    .bind(action)
+    .bind(mode)
+    .fetch_all(&mut *conn)
+    .await?;
+    Ok(rows
+        .into_iter()
+        .map(|(o, m, s, f)| {
+            // CHECK constraints keep both >= 0.
+            let c = Counts::new(s.max(0) as u64, f.max(0) as u64);
+            ((o, m), c)
+        })
+        .collect())
+}
+
+/// The stored P_t of every object of (action, mode), keyed by object IRI.
+#[tracing::instrument(skip(conn))]
+pub async fn states_for_group(
+    conn: &mut SqliteConnection,
+    action: &str,
+    mode: &str,
+) -> Result<HashMap<String, SuitabilityState>, StoreError> {
+    let rows: Vec<(String, i64, String)> = sqlx::query_as(
+        "SELECT object_class, t, log_p FROM suitability_state WHERE action = ? AND mode = ?",
+    )
+    .bind(action)
+    .bind(mode)
+    .fetch_all(&mut *conn)
+    .await?;
+    rows.into_iter()
+        .map(|(o, t, log_p)| {
+            let state = SuitabilityState {
+                t: t.max(0) as u64,
+                log_p: json_column("suitability_state.log_p", &log_p)?,
+            };
+            Ok((o, state))
+        })
+        .collect()
+}
+
+/// What one robot has done, from the audit log.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RobotActivity {
+    pub robot_id: String,
+    pub selections: i64,
+    pub outcomes: i64,
+    pub successes: i64,
+    pub failures: i64,
+    /// Time of its latest selection or outcome.
+    pub last_seen: Option<String>,
+}
+
+#[derive(FromRow)]
+struct RobotRow {
+    robot_id: String,
+    selections: i64,
+    outcomes: i64,
+    successes: i64,
+    last_seen: Option<String>,
+}
+
+/// Every robot that made a selection or reported an outcome, by id.
+/// Requests without a robot id are not attributed to anyone.
+#[tracing::instrument(skip_all)]
+pub async fn robot_activity(conn: &mut SqliteConnection) -> Result<Vec<RobotActivity>, StoreError> {
+    let rows: Vec<RobotRow> = sqlx::query_as(
+        "WITH s AS (SELECT robot_id, COUNT(*) AS n, MAX(created_at) AS last FROM selections \
+                    WHERE robot_id IS NOT NULL GROUP BY robot_id), \
+              o AS (SELECT robot_id, COUNT(*) AS n, SUM(success) AS ok, MAX(created_at) AS last \
+                    FROM outcomes WHERE robot_id IS NOT NULL GROUP BY robot_id), \
+              r AS (SELECT robot_id FROM s UNION SELECT robot_id FROM o) \
+         SELECT r.robot_id AS robot_id, COALESCE(s.n, 0) AS selections, \
+                COALESCE(o.n, 0) AS outcomes, COALESCE(o.ok, 0) AS successes, \
+                NULLIF(MAX(COALESCE(s.last, ''), COALESCE(o.last, '')), '') AS last_seen \
+         FROM r LEFT JOIN s ON s.robot_id = r.robot_id LEFT JOIN o ON o.robot_id = r.robot_id \
+         ORDER BY r.robot_id",
+    )
+    .fetch_all(&mut *conn)
+    .await?;
+    Ok(rows
+        .into_iter()
+        .map(|r| RobotActivity {
+            failures: r.outcomes - r.successes,
+            robot_id: r.robot_id,
+            selections: r.selections,
+            outcomes: r.outcomes,
+            successes: r.successes,
+            last_seen: r.last_seen,
+        })
+        .collect())
+}
+
+/// Filters of the outcome export; `None` matches anything.
+#[derive(Debug, Clone, Default)]
+pub struct ExportFilter {
+    pub action: Option<String>,
+    pub mode: Option<String>,
+    /// Only outcomes with an id up to this one, so that an export is a
+    /// snapshot of the log when it started even while robots keep reporting.
+    pub up_to_id: i64,
+}
+
+/// One outcome with the selection it answers, if any.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExportRow {
+    pub outcome_id: i64,
+    pub created_at: String,
+    pub robot_id: Option<String>,
+    pub action: String,
+    pub mode: String,
+    pub object_class: String,
+    pub model_class: String,
+    pub model_id: Option<i64>,
+    pub success: bool,
+    pub selection_id: Option<i64>,
+    pub decision: Option<String>,
+    /// t of the selection, as stored with it.
+    pub selection_t: Option<i64>,
+    pub details: serde_json::Value,
+}
+
+#[derive(FromRow)]
+struct ExportDbRow {
+    outcome_id: i64,
+    created_at: String,
+    robot_id: Option<String>,
+    action: String,
+    mode: String,
+    object_class: String,
+    model_class: String,
+    model_id: Option<i64>,
+    success: i64,
+    selection_id: Option<i64>,
+    decision: Option<String>,
+    selection_t: Option<i64>,
+    details: String,
+}
+
+/// The id of the newest outcome (0 when there is none).
+#[tracing::instrument(skip_all)]
+pub async fn last_outcome_id(conn: &mut SqliteConnection) -> Result<i64, StoreError> {
+    Ok(
+        sqlx::query_scalar("SELECT COALESCE(MAX(id), 0) FROM outcomes")
+            .fetch_one(&mut *conn)
+            .await?,
+    )
+}
+
+/// Up to `limit` outcomes with an id greater than `after_id`, by id.
+#[tracing::instrument(skip(conn))]
+pub async fn export_page(
+    conn: &mut SqliteConnection,
+    filter: &ExportFilter,
+    after_id: i64,
+    limit: i64,
+) -> Result<Vec<ExportRow>, StoreError> {
+    let rows: Vec<ExportDbRow> = sqlx::query_as(
+        "SELECT o.id AS outcome_id, o.created_at, o.robot_id, o.action, o.mode, o.object_class, \
+                o.model_class, o.model_id, o.success, o.selection_id, s.decision, \
+                s.t AS selection_t, o.details \
+         FROM outcomes o LEFT JOIN selections s ON s.id = o.selection_id \
+         WHERE (?1 IS NULL OR o.action = ?1) AND (?2 IS NULL OR o.mode = ?2) \
+           AND o.id > ?3 AND o.id <= ?4 \
+         ORDER BY o.id LIMIT ?5",
+    )
+    .bind(filter.action.as_deref())
+    .bind(filter.mode.as_deref())
+    .bind(after_id)
+    .bind(filter.up_to_id)
+    .bind(limit)
+    .fetch_all(&mut *conn)
+    .await?;
+    rows.into_iter()
+        .map(|r| {
+            Ok(ExportRow {
+                details: json_column("outcomes.details", &r.details)?,
+                outcome_id: r.outcome_id,
+                created_at: r.created_at,
+                robot_id: r.robot_id,
+                action: r.action,
+                mode: r.mode,
+                object_class: r.object_class,
+                model_class: r.model_class,
+                model_id: r.model_id,
+                success: r.success != 0,
+                selection_id: r.selection_id,
+                decision: r.decision,
+                selection_t: r.selection_t,
+            })
+        })
+        .collect()
+}

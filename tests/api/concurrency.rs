@@ -1,0 +1,126 @@
+//! Many robots at once: no lost update, no 'database is locked'.
+
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+
+use crate::helpers::{json, spawn};
+use crate::models::add_model;
+use crate::selections::select;
+
+/// POSTs `body` to `path` from its own client; returns status and body text.
+async fn post(base: String, path: &'static str, body: Value) -> (StatusCode, String) {
+    let client = reqwest::Client::new();
+    let r = client
+        .post(format!("{base}{path}"))
+        .json(&body)
+        .send()
+        .await
+        .unwrap();
+    (r.status(), r.text().await.unwrap())
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn concurrent_outcomes_for_one_pair_all_count() {
+    let app = spawn().await;
+    add_model(&app, "grasp", "Apple").await;
+    let tasks: Vec<_> = (0..64)
+        .map(|i| {
+            let body = json!({
+                "action": "grasp", "object_class": "Orange", "model_class": "Apple",
+                "success": i < 40, "robot_id": format!("robot-{i}")
+            });
+            tokio::spawn(post(app.base.clone(), "/v1/outcomes", body))
+        })
+        .collect();
+    for t in tasks {
+        let (status, text) = t.await.unwrap();
+        assert_eq!(status, StatusCode::CREATED, "{text}");
+        assert!(!text.contains("locked"), "{text}");
+    }
+    let page = json(app.get("/v1/outcomes?limit=1000").await, StatusCode::OK).await;
+    assert_eq!(page["items"].as_array().unwrap().len(), 64);
+    let s = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    let c = &s["candidates"][0];
+    assert_eq!(
+        (c["successes"].as_u64(), c["failures"].as_u64()),
+        (Some(40), Some(24))
+    );
+    assert_eq!(
+        (c["alpha"].as_f64(), c["beta"].as_f64()),
+        (Some(42.0), Some(26.0))
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn concurrent_selections_each_apply_their_update() {
+    let app = spawn().await;
+    add_model(&app, "grasp", "SugarBox").await;
+    add_model(&app, "grasp", "ChipsCan").await;
+    let tasks: Vec<_> = (0..32)
+        .map(|i| {
+            let body = json!({"action": "grasp", "object_class": "CrackerBox", "robot_id": format!("robot-{i}")});
+            tokio::spawn(post(app.base.clone(), "/v1/selections", body))
+        })
+        .collect();
+    let mut ts = Vec::new();
+    for t in tasks {
+        let (status, text) = t.await.unwrap();
+        assert_eq!(status, StatusCode::CREATED, "{text}");
+        let s: Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(s["decision"], "generalised");
+        ts.push(s["t"].as_u64().unwrap());
+    }
+    ts.sort_unstable();
+    assert_eq!(
+        ts,
+        (1..=32).collect::<Vec<u64>>(),
+        "each selection saw the one before"
+    );
+    let next = select(
+        &app,
+        json!({"action": "grasp", "object_class": "CrackerBox"}),
+    )
+    .await;
+    assert_eq!(next["t"], 33);
+    let list = json(app.get("/v1/selections?limit=1000").await, StatusCode::OK).await;
+    assert_eq!(list["items"].as_array().unwrap().len(), 33);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn mixed_traffic_keeps_state_consistent() {
+    let app = spawn().await;
+    add_model(&app, "grasp", "SugarBox").await;
+    add_model(&app, "grasp", "ChipsCan").await;
+    add_model(&app, "grasp", "Apple").await;
+    let mut tasks = Vec::new();
+    for i in 0..24 {
+        let (path, body) = match i % 3 {
+            0 => (
+                "/v1/selections",
+                json!({"action": "grasp", "object_class": "CrackerBox"}),
+            ),
+            1 => (
+                "/v1/selections",
+                json!({"action": "grasp", "object_class": "Orange"}),
+            ),
+            _ => (
+                "/v1/outcomes",
+                json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true}),
+            ),
+        };
+        tasks.push(tokio::spawn(post(app.base.clone(), path, body)));
+    }
+    for t in tasks {
+        let (status, text) = t.await.unwrap();
+        assert_eq!(status, StatusCode::CREATED, "{text}");
+    }
+    let cracker = select(
+        &app,
+        json!({"action": "grasp", "object_class": "CrackerBox"}),
+    )
+    .await;
+    assert_eq!(cracker["t"], 9);
+    let orange = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    assert_eq!(orange["t"], 9);
+    assert_eq!(orange["candidates"][0]["successes"], 8);
+}

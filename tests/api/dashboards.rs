@@ -1,0 +1,354 @@
+//! Read-only dashboards: suitability and robots.
+
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+
+use crate::helpers::{HH, TestApp, json, problem, spawn};
+use crate::heuristics::{SMALL, register, report, upload_turtle};
+
+async fn select(app: &TestApp, object: &str, robot: &str, seed: u64) -> Value {
+    let body = json!({"action": "grasp", "object_class": object, "robot_id": robot, "seed": seed});
+    json(
+        app.post_json("/v1/selections", &body).await,
+        StatusCode::CREATED,
+    )
+    .await
+}
+
+async fn outcome(app: &TestApp, selection: &Value, success: bool, robot: &str) -> Value {
+    let body =
+        json!({"selection_id": selection["selection_id"], "success": success, "robot_id": robot});
+    json(
+        app.post_json("/v1/outcomes", &body).await,
+        StatusCode::CREATED,
+    )
+    .await
+}
+
+fn object<'a>(s: &'a Value, name: &str) -> &'a Value {
+    s["objects"]
+        .as_array()
+        .expect("objects")
+        .iter()
+        .find(|o| o["object_class"]["name"] == name)
+        .unwrap_or_else(|| panic!("{name} in {s}"))
+}
+
+/// Everything a read could conceivably change, as the API shows it.
+async fn dump(app: &TestApp) -> Vec<Value> {
+    let mut out = Vec::new();
+    for path in [
+        "/v1/outcomes?limit=1000",
+        "/v1/selections?limit=1000",
+        "/v1/selections?pending=true&limit=1000",
+        "/v1/suitability?action=grasp",
+        "/v1/suitability?action=grasp&object_class=CrackerBox",
+        "/v1/robots",
+        "/v1/models?limit=1000",
+        "/v1/heuristics/generalisation?action=grasp&model_class=SugarBox",
+        "/v1/heuristics/specification?action=grasp&object_class=CrackerBox",
+    ] {
+        out.push(json(app.get(path).await, StatusCode::OK).await);
+    }
+    let export = app.get("/v1/export?format=jsonl").await;
+    assert_eq!(export.status(), StatusCode::OK);
+    out.push(Value::String(export.text().await.unwrap()));
+    out
+}
+
+#[tokio::test]
+async fn suitability_shows_exact_means_and_the_stored_prior() {
+    let app = spawn().await;
+    register(&app, "grasp", "SugarBox").await;
+    register(&app, "grasp", "ChipsCan").await;
+    register(&app, "grasp", "Apple").await;
+
+    let empty = json(
+        app.get("/v1/suitability?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(empty["objects"], json!([]));
+    assert_eq!(empty["tau"], 0.6);
+    assert_eq!(empty["mode"], "default");
+
+    let mut last = Value::Null;
+    for seed in 1..=4 {
+        last = select(&app, "CrackerBox", "robot-a", seed).await;
+        assert_eq!(last["decision"], "generalised");
+        outcome(&app, &last, seed % 2 == 0, "robot-a").await;
+    }
+    // Outcomes of Apple's own model put Apple on the dashboard too.
+    report(&app, "grasp", "Apple", "Apple", 3, 1).await;
+
+    let s = json(
+        app.get("/v1/suitability?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    let names: Vec<&str> = s["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o["object_class"]["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["Apple", "CrackerBox"], "by IRI");
+    assert_eq!(s["unresolved"], json!([]));
+
+    let cb = object(&s, "CrackerBox");
+    assert_eq!(cb["t"], 4);
+    assert_eq!(cb["own_model"], Value::Null);
+    let cands = cb["candidates"].as_array().unwrap();
+    assert_eq!(cands.len(), 2);
+    let mut prior_sum = 0.0;
+    for c in cands {
+        let (n_s, n_f) = (
+            c["successes"].as_f64().unwrap(),
+            c["failures"].as_f64().unwrap(),
+        );
+        // Paper Eq. 3: Beta(alpha0 + N+ - 1, beta0 + N- - 1).
+        let mean = (2.0 + n_s) / (4.0 + n_s + n_f);
+        assert!(
+            (c["p_success"].as_f64().unwrap() - mean).abs() < 1e-12,
+            "{c}"
+        );
+        assert_eq!(c["p_success"], c["mean"]);
+        assert_eq!(c["relation"], "sibling");
+        // P_t here is the P_{t+1} the last selection stored.
+        let sel = last["candidates"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["object_class"] == c["object_class"])
+            .unwrap();
+        assert!((c["prior"].as_f64().unwrap() - sel["posterior"].as_f64().unwrap()).abs() < 1e-12);
+        prior_sum += c["prior"].as_f64().unwrap();
+    }
+    assert!((prior_sum - 1.0).abs() < 1e-12);
+    let total: u64 = cands
+        .iter()
+        .map(|c| c["successes"].as_u64().unwrap() + c["failures"].as_u64().unwrap())
+        .sum();
+    assert_eq!(total, 4);
+
+    let apple = object(&s, "Apple");
+    assert!(apple["own_model"].is_i64());
+    assert_eq!(apple["new_model_needed"], false);
+    assert_eq!(apple["new_model_reason"], "own_model");
+
+    // One object, by IRI; an object without experience is shown at t = 0
+    // with the uniform P_0.
+    let one = json(
+        app.get(&format!(
+            "/v1/suitability?action=grasp&object_class={}",
+            crate::helpers::enc(&format!("{HH}CrackerBox"))
+        ))
+        .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(one["objects"].as_array().unwrap().len(), 1);
+    assert_eq!(&one["objects"][0], cb);
+    let fresh = json(
+        app.get("/v1/suitability?action=grasp&object_class=TomatoCan")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    let tc = &fresh["objects"][0];
+    assert_eq!(tc["t"], 0);
+    assert_eq!(tc["generalises"], false);
+    assert_eq!(tc["best"], Value::Null);
+    assert_eq!(tc["new_model_needed"], false);
+    assert_eq!(tc["new_model_reason"], Value::Null);
+    for c in tc["candidates"].as_array().unwrap() {
+        assert_eq!(c["prior"], 0.5);
+    }
+    let none = json(
+        app.get("/v1/suitability?action=grasp&object_class=ToyCar")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(none["objects"][0]["new_model_reason"], "empty_cluster");
+    assert_eq!(none["objects"][0]["new_model_needed"], true);
+}
+
+#[tokio::test]
+async fn best_is_the_highest_mean_at_or_above_tau() {
+    let app = spawn().await;
+    register(&app, "grasp", "SugarBox").await;
+    register(&app, "grasp", "ChipsCan").await;
+    let path = "/v1/suitability?action=grasp&object_class=Pitcher";
+    report(&app, "grasp", "Pitcher", "SugarBox", 7, 3).await;
+    let s = json(app.get(path).await, StatusCode::OK).await;
+    let p = &s["objects"][0];
+    assert_eq!(p["generalises"], true);
+    assert_eq!(p["best"]["name"], "SugarBox");
+    report(&app, "grasp", "Pitcher", "ChipsCan", 9, 1).await;
+    let s = json(app.get(path).await, StatusCode::OK).await;
+    assert_eq!(s["objects"][0]["best"]["name"], "ChipsCan");
+    // Both fail from now on: first ChipsCan drops below tau, then both.
+    report(&app, "grasp", "Pitcher", "ChipsCan", 0, 6).await;
+    let s = json(app.get(path).await, StatusCode::OK).await;
+    assert_eq!(s["objects"][0]["best"]["name"], "SugarBox");
+    // 7 of 11 is exactly tau (9/15 = 0.6) and still counts; 7 of 12 does not.
+    report(&app, "grasp", "Pitcher", "SugarBox", 0, 1).await;
+    let s = json(app.get(path).await, StatusCode::OK).await;
+    assert_eq!(s["objects"][0]["best"]["name"], "SugarBox");
+    report(&app, "grasp", "Pitcher", "SugarBox", 0, 1).await;
+    let s = json(app.get(path).await, StatusCode::OK).await;
+    assert_eq!(s["objects"][0]["best"], Value::Null);
+    assert_eq!(s["objects"][0]["generalises"], false);
+
+    problem(
+        app.get("/v1/suitability").await,
+        StatusCode::BAD_REQUEST,
+        "action",
+    )
+    .await;
+    problem(
+        app.get("/v1/suitability?action=grasp&object_class=Aple")
+            .await,
+        StatusCode::NOT_FOUND,
+        "Aple",
+    )
+    .await;
+    problem(
+        app.get("/v1/suitability?action=grasp&mode=%20x").await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "mode",
+    )
+    .await;
+}
+
+#[tokio::test]
+async fn read_endpoints_never_change_state() {
+    let app = spawn().await;
+    register(&app, "grasp", "SugarBox").await;
+    register(&app, "grasp", "ChipsCan").await;
+    for seed in 0..3 {
+        let s = select(&app, "CrackerBox", "robot-a", seed).await;
+        if seed < 2 {
+            outcome(&app, &s, seed == 0, "robot-a").await;
+        }
+    }
+    report(&app, "grasp", "CrackerBox", "SugarBox", 2, 1).await;
+
+    let before = dump(&app).await;
+    for _ in 0..3 {
+        let again = dump(&app).await;
+        assert_eq!(before, again);
+    }
+    let after = dump(&app).await;
+    assert_eq!(before, after);
+    assert_eq!(object(&before[3], "CrackerBox")["t"], 3);
+
+    // The next selection continues from the P_t the reads left alone.
+    let stored = &object(&after[3], "CrackerBox")["candidates"];
+    let next = select(&app, "CrackerBox", "robot-a", 99).await;
+    assert_eq!(next["t"], 4);
+    for c in next["candidates"].as_array().unwrap() {
+        let shown = stored
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["object_class"] == c["object_class"])
+            .unwrap();
+        assert!((shown["prior"].as_f64().unwrap() - c["prior"].as_f64().unwrap()).abs() < 1e-12);
+    }
+}
+
+#[tokio::test]
+async fn experience_for_classes_outside_the_ontology_is_listed_as_unresolved() {
+    let app = spawn().await;
+    register(&app, "grasp", "Apple").await;
+    report(&app, "grasp", "Banana", "Apple", 1, 0).await;
+    upload_turtle(&app, SMALL).await;
+    let s = json(
+        app.get("/v1/suitability?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(s["objects"], json!([]));
+    assert_eq!(s["unresolved"], json!([format!("{HH}Banana")]));
+}
+
+#[tokio::test]
+async fn robots_are_counted_from_the_audit_log() {
+    let app = spawn().await;
+    assert_eq!(
+        json(app.get("/v1/robots").await, StatusCode::OK).await,
+        json!([])
+    );
+    register(&app, "grasp", "Apple").await;
+    let a1 = select(&app, "Banana", "robot-a", 1).await;
+    let a2 = select(&app, "Banana", "robot-a", 2).await;
+    let c1 = select(&app, "Banana", "robot-c", 3).await;
+    outcome(&app, &a1, true, "robot-a").await;
+    // A robot may report for another's selection (robots share work).
+    outcome(&app, &a2, false, "robot-b").await;
+    report(&app, "grasp", "Orange", "Apple", 2, 1).await; // robot-0, robot-1, robot-0
+    let anonymous = json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true});
+    json(
+        app.post_json("/v1/outcomes", &anonymous).await,
+        StatusCode::CREATED,
+    )
+    .await;
+
+    let r = json(app.get("/v1/robots").await, StatusCode::OK).await;
+    let ids: Vec<&str> = r
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x["robot_id"].as_str().unwrap())
+        .collect();
+    assert_eq!(ids, ["robot-0", "robot-1", "robot-a", "robot-b", "robot-c"]);
+    let get = |id: &str| {
+        r.as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["robot_id"] == id)
+            .unwrap()
+            .clone()
+    };
+    let a = get("robot-a");
+    assert_eq!(
+        (a["selections"].as_i64(), a["outcomes"].as_i64()),
+        (Some(2), Some(1))
+    );
+    assert_eq!(
+        (a["successes"].as_i64(), a["failures"].as_i64()),
+        (Some(1), Some(0))
+    );
+    let b = get("robot-b");
+    assert_eq!(
+        (
+            b["selections"].as_i64(),
+            b["outcomes"].as_i64(),
+            b["failures"].as_i64()
+        ),
+        (Some(0), Some(1), Some(1))
+    );
+    let c = get("robot-c");
+    assert_eq!(
+        (c["selections"].as_i64(), c["outcomes"].as_i64()),
+        (Some(1), Some(0))
+    );
+    assert_eq!(c["last_seen"], c1["created_at"]);
+    let zero = get("robot-0");
+    assert_eq!(
+        (
+            zero["outcomes"].as_i64(),
+            zero["successes"].as_i64(),
+            zero["failures"].as_i64()
+        ),
+        (Some(2), Some(1), Some(1))
+    );
+    for x in r.as_array().unwrap() {
+        let seen = x["last_seen"].as_str().unwrap();
+        assert!(seen.ends_with('Z') && seen.contains('T'), "{seen}");
+    }
+    // robot-b's last activity is its outcome, after robot-a's selections.
+    assert!(b["last_seen"].as_str().unwrap() >= a2["created_at"].as_str().unwrap());
+}

@@ -1,0 +1,237 @@
+//! `GET /v1/export`: the outcome history as CSV or JSON lines.
+
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+
+use crate::helpers::{HH, TestApp, json, problem, spawn};
+use crate::heuristics::{register, report};
+
+/// Splits one CSV record into fields (RFC 4180 quoting), enough for the test.
+fn parse_csv(text: &str) -> Vec<Vec<String>> {
+    let mut records = Vec::new();
+    let mut record = Vec::new();
+    let mut field = String::new();
+    let mut quoted = false;
+    let mut chars = text.chars().peekable();
+    while let Some(ch) = chars.next() {
+        match (quoted, ch) {
+            (true, '"') if chars.peek() == Some(&'"') => {
+                chars.next();
+                field.push('"');
+            }
+            (true, '"') => quoted = false,
+            (true, c) => field.push(c),
+            (false, '"') => quoted = true,
+            (false, ',') => record.push(std::mem::take(&mut field)),
+            (false, '\r') => {}
+            (false, '\n') => {
+                record.push(std::mem::take(&mut field));
+                records.push(std::mem::take(&mut record));
+            }
+            (false, c) => field.push(c),
+        }
+    }
+    assert!(
+        field.is_empty() && record.is_empty(),
+        "ends with a line break"
+    );
+    records
+}
+
+async fn seed(app: &TestApp) -> Value {
+    register(app, "grasp", "Apple").await;
+    register(app, "stow", "Apple").await;
+    let sel = json(
+        app.post_json(
+            "/v1/selections",
+            &json!({"action": "grasp", "object_class": "Banana", "robot_id": "r1", "seed": 5}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    let tricky = json!({"note": "slipped, \"badly\"\nretry", "n": 2});
+    json(
+        app.post_json("/v1/outcomes", &json!({"selection_id": sel["selection_id"], "success": false, "robot_id": "r1", "details": tricky}))
+            .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    report(app, "grasp", "Orange", "Apple", 2, 1).await;
+    report(app, "stow", "Orange", "Apple", 1, 0).await;
+    sel
+}
+
+#[tokio::test]
+async fn csv_has_a_header_and_one_quoted_row_per_outcome() {
+    let app = spawn().await;
+    let sel = seed(&app).await;
+    let r = app.get("/v1/export").await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()["content-type"], "text/csv");
+    let text = r.text().await.unwrap();
+    let rows = parse_csv(&text);
+    assert_eq!(
+        rows[0],
+        [
+            "outcome_id",
+            "created_at",
+            "robot_id",
+            "action",
+            "mode",
+            "object_class",
+            "model_class",
+            "model_id",
+            "success",
+            "selection_id",
+            "decision",
+            "selection_t",
+            "details"
+        ]
+    );
+    assert_eq!(rows.len(), 1 + 5);
+    let first = &rows[1];
+    assert_eq!(first[2], "r1");
+    assert_eq!(first[3], "grasp");
+    assert_eq!(first[4], "default");
+    assert_eq!(first[5], format!("{HH}Banana"));
+    assert_eq!(first[6], format!("{HH}Apple"));
+    assert_eq!(first[7], sel["model"]["id"].to_string());
+    assert_eq!(first[8], "false");
+    assert_eq!(first[9], sel["selection_id"].to_string());
+    assert_eq!(first[10], "generalised");
+    assert_eq!(first[11], sel["t"].to_string());
+    let details: Value = serde_json::from_str(&first[12]).unwrap();
+    assert_eq!(details["note"], "slipped, \"badly\"\nretry");
+    // Direct reports have no selection context.
+    assert_eq!(
+        (
+            rows[2][9].as_str(),
+            rows[2][10].as_str(),
+            rows[2][11].as_str()
+        ),
+        ("", "", "")
+    );
+    let ids: Vec<i64> = rows[1..].iter().map(|r| r[0].parse().unwrap()).collect();
+    assert!(ids.windows(2).all(|w| w[0] < w[1]), "oldest first: {ids:?}");
+
+    // Filters.
+    let stow = parse_csv(
+        &app.get("/v1/export?format=csv&action=stow")
+            .await
+            .text()
+            .await
+            .unwrap(),
+    );
+    assert_eq!(stow.len(), 2);
+    assert_eq!(stow[1][3], "stow");
+    let none = parse_csv(
+        &app.get("/v1/export?action=grasp&mode=gentle")
+            .await
+            .text()
+            .await
+            .unwrap(),
+    );
+    assert_eq!(none.len(), 1, "just the header");
+}
+
+#[tokio::test]
+async fn jsonl_is_one_object_per_line() {
+    let app = spawn().await;
+    let sel = seed(&app).await;
+    let r = app.get("/v1/export?format=jsonl&action=grasp").await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()["content-type"], "application/x-ndjson");
+    let text = r.text().await.unwrap();
+    let lines: Vec<Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 4);
+    assert_eq!(lines[0]["selection_id"], sel["selection_id"]);
+    assert_eq!(lines[0]["decision"], "generalised");
+    assert_eq!(lines[0]["success"], false);
+    assert_eq!(lines[0]["details"]["n"], 2);
+    assert_eq!(lines[1]["selection_id"], Value::Null);
+    assert_eq!(lines[1]["success"], true);
+    assert_eq!(lines[1]["robot_id"], "robot-0");
+    // The export agrees with the outcome listing.
+    let listed = json(app.get("/v1/outcomes?action=grasp").await, StatusCode::OK).await;
+    let listed_ids: Vec<&Value> = listed["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| &o["outcome_id"])
+        .collect();
+    let exported_ids: Vec<&Value> = lines.iter().map(|l| &l["outcome_id"]).collect();
+    assert_eq!(listed_ids, exported_ids);
+
+    let empty = spawn().await;
+    let r = empty.get("/v1/export?format=jsonl").await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.text().await.unwrap(), "");
+}
+
+#[tokio::test]
+async fn long_histories_stream_across_pages() {
+    let app = spawn().await;
+    register(&app, "grasp", "Apple").await;
+    // More than one page (500 rows).
+    let n = 1203;
+    let mut handles = Vec::new();
+    let app = std::sync::Arc::new(app);
+    for w in 0..8 {
+        let app = std::sync::Arc::clone(&app);
+        handles.push(tokio::spawn(async move {
+            for i in (w..n).step_by(8) {
+                let body = json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": i % 3 == 0});
+                let r = app.post_json("/v1/outcomes", &body).await;
+                assert_eq!(r.status(), StatusCode::CREATED);
+            }
+        }));
+    }
+    for h in handles {
+        h.await.unwrap();
+    }
+    let text = app
+        .get("/v1/export?format=jsonl")
+        .await
+        .text()
+        .await
+        .unwrap();
+    let ids: Vec<i64> = text
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<Value>(l).unwrap()["outcome_id"]
+                .as_i64()
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(ids.len(), n);
+    assert_eq!(ids, (1..=n as i64).collect::<Vec<_>>());
+    let csv = parse_csv(&app.get("/v1/export").await.text().await.unwrap());
+    assert_eq!(csv.len(), n + 1);
+}
+
+#[tokio::test]
+async fn bad_export_requests_are_problems() {
+    let app = spawn().await;
+    problem(
+        app.get("/v1/export?format=xml").await,
+        StatusCode::BAD_REQUEST,
+        "format",
+    )
+    .await;
+    problem(
+        app.get("/v1/export?format=").await,
+        StatusCode::BAD_REQUEST,
+        "format",
+    )
+    .await;
+    problem(
+        app.get("/v1/export?action=").await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "action",
+    )
+    .await;
+}

@@ -1,0 +1,477 @@
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+
+use crate::helpers::{HH, TestApp, enc, json, problem, spawn};
+
+/// Registers a model for `class` (action `action`, default mode); returns its id.
+pub async fn add_model(app: &TestApp, action: &str, class: &str) -> i64 {
+    let body = json!({"action": action, "object_class": class, "name": format!("{class} model")});
+    let m = json(
+        app.post_json("/v1/models", &body).await,
+        StatusCode::CREATED,
+    )
+    .await;
+    m["id"].as_i64().unwrap()
+}
+
+fn names(page: &Value) -> Vec<String> {
+    page["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["object_class"]["name"].as_str().unwrap().to_string())
+        .collect()
+}
+
+#[tokio::test]
+async fn create_returns_the_model_with_its_class() {
+    let app = spawn().await;
+    let body = json!({
+        "action": "grasp",
+        "object_class": "Apple",
+        "name": "apple grasp",
+        "parameters": {"approach": "top", "width": 0.07},
+        "uri": "file:///models/apple.onnx",
+        "training": {"executions": 10, "successes": 8}
+    });
+    let m = json(
+        app.post_json("/v1/models", &body).await,
+        StatusCode::CREATED,
+    )
+    .await;
+    assert!(m["id"].as_i64().unwrap() > 0);
+    assert_eq!(m["action"], "grasp");
+    assert_eq!(m["mode"], "default");
+    assert_eq!(m["object_class"]["iri"], format!("{HH}Apple"));
+    assert_eq!(m["object_class"]["name"], "Apple");
+    assert_eq!(m["name"], "apple grasp");
+    assert_eq!(m["parameters"], body["parameters"]);
+    assert_eq!(m["uri"], "file:///models/apple.onnx");
+    assert_eq!(m["training"], json!({"executions": 10, "successes": 8}));
+    assert_eq!(m["active"], true);
+    assert!(m["retired_at"].is_null());
+    assert!(m["retired_model_id"].is_null());
+    let got = json(
+        app.get(&format!("/v1/models/{}", m["id"])).await,
+        StatusCode::OK,
+    )
+    .await;
+    for k in ["id", "object_class", "parameters", "training", "created_at"] {
+        assert_eq!(got[k], m[k], "{k}");
+    }
+    // Minimal body: parameters null, no uri, no training.
+    let full_iri =
+        json!({"action": "grasp", "mode": "top", "object_class": format!("{HH}Mug"), "name": "m"});
+    let m2 = json(
+        app.post_json("/v1/models", &full_iri).await,
+        StatusCode::CREATED,
+    )
+    .await;
+    assert_eq!(m2["mode"], "top");
+    assert!(m2["parameters"].is_null());
+    assert_eq!(m2["training"], json!({"executions": 0, "successes": 0}));
+    // The catalog sees new models at once.
+    let c = json(
+        app.get("/v1/clusters/Orange?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(c["candidates"][0]["model_id"], m["id"]);
+}
+
+#[tokio::test]
+async fn one_active_model_per_class_unless_replaced() {
+    let app = spawn().await;
+    let first = add_model(&app, "grasp", "Apple").await;
+    let dup = json!({"action": "grasp", "object_class": "Apple", "name": "again"});
+    problem(
+        app.post_json("/v1/models", &dup).await,
+        StatusCode::CONFLICT,
+        &format!("model {first} ('Apple model') is already active"),
+    )
+    .await;
+    // Other actions and modes are separate.
+    add_model(&app, "stow", "Apple").await;
+    json(
+        app.post_json(
+            "/v1/models",
+            &json!({"action": "grasp", "mode": "side", "object_class": "Apple", "name": "s"}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+
+    let mut replace = dup.clone();
+    replace["replace"] = json!(true);
+    let second = json(
+        app.post_json("/v1/models", &replace).await,
+        StatusCode::CREATED,
+    )
+    .await;
+    assert_eq!(second["retired_model_id"], first);
+    assert_eq!(second["name"], "again");
+    let old = json(
+        app.get(&format!("/v1/models/{first}")).await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(old["active"], false);
+    assert!(old["retired_at"].is_string());
+    // Replacing without a current model retires nothing.
+    let fresh = json(
+        app.post_json(
+            "/v1/models",
+            &json!({"action": "grasp", "object_class": "Pear", "name": "p", "replace": true}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    assert!(fresh["retired_model_id"].is_null());
+
+    let active = json(
+        app.get("/v1/models?action=grasp&mode=default&object_class=Apple")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(active["items"].as_array().unwrap().len(), 1);
+    assert_eq!(active["items"][0]["id"], second["id"]);
+    let all = json(
+        app.get("/v1/models?action=grasp&mode=default&object_class=Apple&include_retired=true")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(all["items"].as_array().unwrap().len(), 2);
+    let c = json(
+        app.get("/v1/clusters/Orange?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(c["candidates"][0]["model_id"], second["id"]);
+}
+
+#[tokio::test]
+async fn list_filters_and_paginates() {
+    let app = spawn().await;
+    for class in ["Apple", "Banana", "Orange", "Strawberry", "Mug"] {
+        add_model(&app, "grasp", class).await;
+    }
+    add_model(&app, "stow", "Apple").await;
+    let all = json(app.get("/v1/models").await, StatusCode::OK).await;
+    assert_eq!(all["items"].as_array().unwrap().len(), 6);
+    assert!(all["next_cursor"].is_null());
+
+    let mut seen = Vec::new();
+    let mut path = "/v1/models?action=grasp&limit=2".to_string();
+    for _ in 0..10 {
+        let page = json(app.get(&path).await, StatusCode::OK).await;
+        assert!(page["items"].as_array().unwrap().len() <= 2);
+        seen.extend(names(&page));
+        match page["next_cursor"].as_str() {
+            Some(c) => path = format!("/v1/models?action=grasp&limit=2&cursor={c}"),
+            None => break,
+        }
+    }
+    assert_eq!(seen, ["Apple", "Banana", "Orange", "Strawberry", "Mug"]);
+
+    let apple = json(
+        app.get("/v1/models?object_class=Apple").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(apple["items"].as_array().unwrap().len(), 2);
+    let by_iri = json(
+        app.get(&format!(
+            "/v1/models?object_class={}",
+            enc(&format!("{HH}Apple"))
+        ))
+        .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(by_iri, apple);
+    let stow = json(app.get("/v1/models?action=stow").await, StatusCode::OK).await;
+    assert_eq!(names(&stow), ["Apple"]);
+    let none = json(app.get("/v1/models?mode=side").await, StatusCode::OK).await;
+    assert_eq!(none["items"], json!([]));
+
+    problem(
+        app.get("/v1/models?object_class=Aple").await,
+        StatusCode::NOT_FOUND,
+        "unknown class 'Aple'",
+    )
+    .await;
+    problem(
+        app.get("/v1/models?limit=0").await,
+        StatusCode::BAD_REQUEST,
+        "limit",
+    )
+    .await;
+    problem(
+        app.get("/v1/models?cursor=!!").await,
+        StatusCode::BAD_REQUEST,
+        "cursor",
+    )
+    .await;
+    problem(
+        app.get("/v1/models?include_retired=maybe").await,
+        StatusCode::BAD_REQUEST,
+        "include_retired",
+    )
+    .await;
+}
+
+#[tokio::test]
+async fn get_and_delete() {
+    let app = spawn().await;
+    let id = add_model(&app, "grasp", "Apple").await;
+    problem(
+        app.get("/v1/models/999").await,
+        StatusCode::NOT_FOUND,
+        "no model with id 999",
+    )
+    .await;
+    problem(
+        app.get("/v1/models/abc").await,
+        StatusCode::BAD_REQUEST,
+        "path",
+    )
+    .await;
+    let retired = json(
+        app.delete(&format!("/v1/models/{id}")).await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(retired["id"], id);
+    assert_eq!(retired["active"], false);
+    let at = retired["retired_at"].as_str().unwrap().to_string();
+    let again = json(
+        app.delete(&format!("/v1/models/{id}")).await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(
+        again["retired_at"],
+        at.as_str(),
+        "retiring twice keeps the first time"
+    );
+    problem(
+        app.delete("/v1/models/999").await,
+        StatusCode::NOT_FOUND,
+        "999",
+    )
+    .await;
+    let got = json(app.get(&format!("/v1/models/{id}")).await, StatusCode::OK).await;
+    assert_eq!(got["active"], false);
+    let list = json(app.get("/v1/models").await, StatusCode::OK).await;
+    assert_eq!(list["items"], json!([]));
+    let c = json(
+        app.get("/v1/clusters/Orange?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(c["candidates"], json!([]));
+    // The class is free again.
+    add_model(&app, "grasp", "Apple").await;
+}
+
+#[tokio::test]
+async fn invalid_models_are_rejected_and_nothing_is_stored() {
+    let app = spawn().await;
+    let ok = json!({"action": "grasp", "object_class": "Apple", "name": "m"});
+    let with = |k: &str, v: Value| {
+        let mut b = ok.clone();
+        b[k] = v;
+        b
+    };
+    let without = |k: &str| {
+        let mut b = ok.clone();
+        b.as_object_mut().unwrap().remove(k);
+        b
+    };
+    let cases = [
+        (
+            with("object_class", json!("Aple")),
+            StatusCode::NOT_FOUND,
+            "unknown class 'Aple' (did you mean Apple",
+        ),
+        (
+            with("object_class", json!("http://example.org/x#Nothing")),
+            StatusCode::NOT_FOUND,
+            "Nothing",
+        ),
+        (
+            with("object_class", json!("")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "'object_class' must name a class",
+        ),
+        (
+            with("action", json!("")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "'action' must not be empty",
+        ),
+        (
+            with("mode", json!(" top")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "'mode'",
+        ),
+        (
+            with("name", json!("")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "'name' must not be empty",
+        ),
+        (
+            with("uri", json!("")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "'uri'",
+        ),
+        (
+            with("training", json!({"executions": 3, "successes": 4})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "'training.successes' (4) must not exceed",
+        ),
+        (
+            with("training", json!({"executions": -1})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid request body",
+        ),
+        (
+            with("training", json!({"runs": 1})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "unknown field `runs`",
+        ),
+        (
+            with("replace", json!("yes")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid request body",
+        ),
+        (
+            with("action", json!(7)),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid request body",
+        ),
+        (
+            with("colour", json!("red")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "unknown field `colour`",
+        ),
+        (
+            without("name"),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "missing field `name`",
+        ),
+        (
+            without("object_class"),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "missing field `object_class`",
+        ),
+    ];
+    for (body, status, needle) in cases {
+        problem(app.post_json("/v1/models", &body).await, status, needle).await;
+    }
+    problem(
+        app.post_raw(
+            "/v1/models",
+            "application/json",
+            b"{\"action\": \"grasp\",".to_vec(),
+        )
+        .await,
+        StatusCode::BAD_REQUEST,
+        "malformed JSON",
+    )
+    .await;
+    let list = json(
+        app.get("/v1/models?include_retired=true").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(list["items"], json!([]));
+}
+
+const TWO_CUPS: &str = r#"@prefix owl: <http://www.w3.org/2002/07/owl#> .
+@prefix rdfs: <http://www.w3.org/2000/01/rdf-schema#> .
+@prefix a: <http://example.org/a#> .
+@prefix b: <http://example.org/b#> .
+a:Drinkware a owl:Class .
+a:Cup a owl:Class ; rdfs:subClassOf a:Drinkware .
+b:Cup a owl:Class ; rdfs:subClassOf a:Drinkware .
+"#;
+
+#[tokio::test]
+async fn ambiguous_class_names_list_the_iris() {
+    let app = spawn().await;
+    json(
+        app.post_raw(
+            "/v1/ontologies",
+            "text/turtle",
+            TWO_CUPS.as_bytes().to_vec(),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    let p = problem(
+        app.post_json(
+            "/v1/models",
+            &json!({"action": "grasp", "object_class": "Cup", "name": "m"}),
+        )
+        .await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "ambiguous",
+    )
+    .await;
+    assert_eq!(
+        p["iris"],
+        json!(["http://example.org/a#Cup", "http://example.org/b#Cup"])
+    );
+    let m = json(
+        app.post_json(
+            "/v1/models",
+            &json!({"action": "grasp", "object_class": "http://example.org/b#Cup", "name": "m"}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    assert_eq!(m["object_class"]["iri"], "http://example.org/b#Cup");
+    problem(
+        app.get("/v1/models?object_class=Cup").await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "ambiguous",
+    )
+    .await;
+}
+
+#[tokio::test]
+async fn models_survive_a_restart() {
+    let app = spawn().await;
+    let id = add_model(&app, "grasp", "Apple").await;
+    let retired = add_model(&app, "grasp", "Banana").await;
+    json(
+        app.delete(&format!("/v1/models/{retired}")).await,
+        StatusCode::OK,
+    )
+    .await;
+    let before = json(
+        app.get("/v1/models?include_retired=true").await,
+        StatusCode::OK,
+    )
+    .await;
+    let app = app.restart().await;
+    let after = json(
+        app.get("/v1/models?include_retired=true").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(before, after);
+    let c = json(
+        app.get("/v1/clusters/Orange?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(c["candidates"].as_array().unwrap().len(), 1);
+    assert_eq!(c["candidates"][0]["model_id"], id);
+}

@@ -1,0 +1,532 @@
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+
+use crate::helpers::{HH, TestApp, json, problem, spawn};
+use crate::models::add_model;
+
+/// POSTs a selection and returns its body.
+pub async fn select(app: &TestApp, body: Value) -> Value {
+    json(
+        app.post_json("/v1/selections", &body).await,
+        StatusCode::CREATED,
+    )
+    .await
+}
+
+fn candidate<'a>(s: &'a Value, name: &str) -> &'a Value {
+    s["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["object_class"]["name"] == name)
+        .unwrap_or_else(|| panic!("{name} is a candidate in {s}"))
+}
+
+/// Models for Apple, SugarBox and ChipsCan (action grasp).
+async fn three_models(app: &TestApp) -> [i64; 3] {
+    [
+        add_model(app, "grasp", "Apple").await,
+        add_model(app, "grasp", "SugarBox").await,
+        add_model(app, "grasp", "ChipsCan").await,
+    ]
+}
+
+#[tokio::test]
+async fn own_model_is_returned_directly() {
+    let app = spawn().await;
+    let [apple, ..] = three_models(&app).await;
+    let s = select(
+        &app,
+        json!({"action": "grasp", "object_class": "Apple", "robot_id": "r1"}),
+    )
+    .await;
+    assert_eq!(s["decision"], "own_model");
+    assert_eq!(s["model"]["id"], apple);
+    assert_eq!(s["object_class"]["iri"], format!("{HH}Apple"));
+    assert_eq!(s["mode"], "default");
+    assert_eq!(s["robot_id"], "r1");
+    assert_eq!(s["candidates"], json!([]));
+    assert_eq!(s["t"], 0);
+    assert_eq!(s["new_model_needed"], false);
+    assert!(s["new_model_reason"].is_null());
+    assert!(s["selection_id"].as_i64().unwrap() > 0);
+    assert!(s["created_at"].is_string());
+    // No state change: a second one is the same but for its id and time.
+    let again = select(&app, json!({"action": "grasp", "object_class": "Apple"})).await;
+    assert_eq!(again["t"], 0);
+    assert_eq!(again["model"], s["model"]);
+}
+
+#[tokio::test]
+async fn a_single_candidate_has_posterior_one() {
+    let app = spawn().await;
+    let [apple, ..] = three_models(&app).await;
+    let s = select(
+        &app,
+        json!({"action": "grasp", "object_class": "Orange", "seed": 1}),
+    )
+    .await;
+    assert_eq!(s["decision"], "generalised");
+    assert_eq!(s["model"]["id"], apple);
+    assert_eq!(s["t"], 1);
+    assert_eq!(s["seed"], 1);
+    let c = s["candidates"].as_array().unwrap();
+    assert_eq!(c.len(), 1);
+    let a = &c[0];
+    assert_eq!(a["object_class"]["name"], "Apple");
+    assert_eq!(a["relation"], "sibling");
+    assert_eq!(a["similarity"], 0.8);
+    assert_eq!(a["model_id"], apple);
+    assert_eq!(
+        (a["successes"].as_u64(), a["failures"].as_u64()),
+        (Some(0), Some(0))
+    );
+    assert_eq!(
+        (a["alpha"].as_f64(), a["beta"].as_f64()),
+        (Some(2.0), Some(2.0))
+    );
+    assert_eq!(a["mean"], 0.5);
+    let [lo, hi] = [
+        a["interval"][0].as_f64().unwrap(),
+        a["interval"][1].as_f64().unwrap(),
+    ];
+    assert!(
+        (lo - 0.135_35).abs() < 1e-4 && (hi - 0.864_65).abs() < 1e-4,
+        "{lo} {hi}"
+    );
+    let p = a["p_success"].as_f64().unwrap();
+    assert!(p > 0.0 && p < 1.0 && p != 0.5, "sampled estimate {p}");
+    assert!((a["prior"].as_f64().unwrap() - 1.0).abs() < 1e-12);
+    assert!((a["posterior"].as_f64().unwrap() - 1.0).abs() < 1e-12);
+    assert_eq!(a["chosen"], true);
+    assert_eq!(a["excluded"], false);
+    assert_eq!(s["new_model_needed"], false);
+}
+
+#[tokio::test]
+async fn two_candidates_update_p_t_recursively() {
+    let app = spawn().await;
+    three_models(&app).await;
+    let s1 = select(
+        &app,
+        json!({"action": "grasp", "object_class": "CrackerBox", "seed": 7}),
+    )
+    .await;
+    assert_eq!(s1["decision"], "generalised");
+    assert_eq!(s1["t"], 1);
+    let c1 = s1["candidates"].as_array().unwrap();
+    assert_eq!(c1.len(), 2);
+    let total: f64 = c1.iter().map(|c| c["posterior"].as_f64().unwrap()).sum();
+    assert!((total - 1.0).abs() < 1e-9, "{total}");
+    for c in c1 {
+        assert_eq!(c["prior"], 0.5);
+    }
+    let chosen: Vec<&Value> = c1.iter().filter(|c| c["chosen"] == true).collect();
+    assert_eq!(chosen.len(), 1);
+    let best = c1
+        .iter()
+        .map(|c| c["posterior"].as_f64().unwrap())
+        .fold(0.0, f64::max);
+    assert_eq!(chosen[0]["posterior"].as_f64().unwrap(), best);
+    assert_eq!(s1["model"]["id"], chosen[0]["model_id"]);
+    assert_eq!(s1["model"]["object_class"], chosen[0]["object_class"]);
+    // Eq. 1 by hand: posterior ∝ s · p_success · prior.
+    let w: Vec<f64> = c1
+        .iter()
+        .map(|c| c["similarity"].as_f64().unwrap() * c["p_success"].as_f64().unwrap() * 0.5)
+        .collect();
+    for (c, wi) in c1.iter().zip(&w) {
+        let expected = wi / w.iter().sum::<f64>();
+        assert!((c["posterior"].as_f64().unwrap() - expected).abs() < 1e-9);
+    }
+
+    let s2 = select(
+        &app,
+        json!({"action": "grasp", "object_class": "CrackerBox"}),
+    )
+    .await;
+    assert_eq!(s2["t"], 2);
+    for name in ["SugarBox", "ChipsCan"] {
+        let (a, b) = (candidate(&s1, name), candidate(&s2, name));
+        assert!((a["posterior"].as_f64().unwrap() - b["prior"].as_f64().unwrap()).abs() < 1e-12);
+    }
+    // Other modes and actions have their own state.
+    let other = select(
+        &app,
+        json!({"action": "grasp", "mode": "side", "object_class": "CrackerBox"}),
+    )
+    .await;
+    assert_eq!(other["decision"], "none");
+    assert_eq!(other["t"], 0);
+}
+
+#[tokio::test]
+async fn an_empty_cluster_means_a_new_model_is_needed() {
+    let app = spawn().await;
+    add_model(&app, "grasp", "Apple").await;
+    let s = select(
+        &app,
+        json!({"action": "grasp", "object_class": "WineGlass"}),
+    )
+    .await;
+    assert_eq!(s["decision"], "none");
+    assert!(s["model"].is_null());
+    assert_eq!(s["candidates"], json!([]));
+    assert_eq!(s["new_model_needed"], true);
+    assert_eq!(s["new_model_reason"], "empty_cluster");
+    assert_eq!(s["t"], 0);
+    // An action without any model at all.
+    let s = select(&app, json!({"action": "pour", "object_class": "Apple"})).await;
+    assert_eq!(s["decision"], "none");
+}
+
+#[tokio::test]
+async fn a_stored_selection_reads_back_exactly() {
+    let app = spawn().await;
+    three_models(&app).await;
+    let r = app
+        .post_json(
+            "/v1/selections",
+            &json!({"action": "grasp", "object_class": "CrackerBox"}),
+        )
+        .await;
+    assert_eq!(r.status(), StatusCode::CREATED);
+    let posted = r.text().await.unwrap();
+    let id = serde_json::from_str::<Value>(&posted).unwrap()["selection_id"]
+        .as_i64()
+        .unwrap();
+    let r = app.get(&format!("/v1/selections/{id}")).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()["content-type"], "application/json");
+    assert_eq!(r.text().await.unwrap(), posted);
+    problem(
+        app.get("/v1/selections/999").await,
+        StatusCode::NOT_FOUND,
+        "no selection with id 999",
+    )
+    .await;
+    problem(
+        app.get("/v1/selections/x").await,
+        StatusCode::BAD_REQUEST,
+        "path",
+    )
+    .await;
+}
+
+#[tokio::test]
+async fn the_same_seed_on_the_same_state_gives_the_same_answer() {
+    let mut answers = Vec::new();
+    for _ in 0..2 {
+        let app = spawn().await;
+        three_models(&app).await;
+        let mut run = Vec::new();
+        for seed in [11u64, 12, 13] {
+            run.push(
+                select(
+                    &app,
+                    json!({"action": "grasp", "object_class": "CrackerBox", "seed": seed}),
+                )
+                .await,
+            );
+        }
+        answers.push(run);
+    }
+    for (a, b) in answers[0].iter().zip(&answers[1]) {
+        assert_eq!(a["model"]["object_class"], b["model"]["object_class"]);
+        assert_eq!(a["t"], b["t"]);
+        for (x, y) in a["candidates"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(b["candidates"].as_array().unwrap())
+        {
+            assert_eq!(x["p_success"], y["p_success"]);
+            assert_eq!(x["posterior"], y["posterior"]);
+            assert_eq!(x["chosen"], y["chosen"]);
+        }
+    }
+    // A reported seed replays an unseeded selection.
+    let app = spawn().await;
+    three_models(&app).await;
+    let unseeded = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    let app2 = spawn().await;
+    three_models(&app2).await;
+    let replay = select(
+        &app2,
+        json!({"action": "grasp", "object_class": "Orange", "seed": unseeded["seed"]}),
+    )
+    .await;
+    assert_eq!(
+        unseeded["candidates"][0]["p_success"],
+        replay["candidates"][0]["p_success"]
+    );
+}
+
+#[tokio::test]
+async fn excluded_models_are_not_used() {
+    let app = spawn().await;
+    let [_, sugar, chips] = three_models(&app).await;
+    let s = select(
+        &app,
+        json!({"action": "grasp", "object_class": "CrackerBox", "exclude": ["SugarBox"], "seed": 3}),
+    )
+    .await;
+    assert_eq!(s["decision"], "generalised");
+    assert_eq!(s["model"]["id"], chips);
+    let sb = candidate(&s, "SugarBox");
+    assert_eq!(sb["excluded"], true);
+    assert_eq!(sb["chosen"], false);
+    assert_eq!(sb["model_id"], sugar);
+    assert_eq!(sb["prior"], sb["posterior"]);
+    assert_eq!(sb["p_success"], sb["mean"]);
+    assert_eq!(s["t"], 1);
+
+    let s = select(
+        &app,
+        json!({"action": "grasp", "object_class": "CrackerBox", "exclude": ["SugarBox", format!("{HH}ChipsCan")]}),
+    )
+    .await;
+    assert_eq!(s["decision"], "none");
+    assert!(s["model"].is_null());
+    assert_eq!(s["new_model_needed"], true);
+    assert_eq!(s["new_model_reason"], "empty_cluster");
+    assert_eq!(s["t"], 1, "nothing was updated");
+    assert_eq!(s["candidates"].as_array().unwrap().len(), 2);
+    assert!(
+        s["candidates"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|c| c["excluded"] == true && c["chosen"] == false)
+    );
+
+    // Excluding the object's own class skips its own model.
+    add_model(&app, "grasp", "Orange").await;
+    let s = select(
+        &app,
+        json!({"action": "grasp", "object_class": "Orange", "exclude": ["Orange"]}),
+    )
+    .await;
+    assert_eq!(s["decision"], "generalised");
+    assert_eq!(s["model"]["object_class"]["name"], "Apple");
+    // Excluding a class outside C_o changes nothing.
+    let s = select(
+        &app,
+        json!({"action": "grasp", "object_class": "Orange", "exclude": ["Mug"]}),
+    )
+    .await;
+    assert_eq!(s["decision"], "own_model");
+}
+
+#[tokio::test]
+async fn invalid_selections_are_rejected_without_a_state_change() {
+    let app = spawn().await;
+    three_models(&app).await;
+    let ok = json!({"action": "grasp", "object_class": "CrackerBox"});
+    let with = |k: &str, v: Value| {
+        let mut b = ok.clone();
+        b[k] = v;
+        b
+    };
+    let cases = [
+        (
+            with("object_class", json!("Crackerbox")),
+            StatusCode::NOT_FOUND,
+            "unknown class 'Crackerbox'",
+        ),
+        (
+            with("object_class", json!("")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "'object_class' must name a class",
+        ),
+        (
+            with("object_class", json!(null)),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid request body",
+        ),
+        (
+            with("exclude", json!(["Nope"])),
+            StatusCode::NOT_FOUND,
+            "unknown class 'Nope'",
+        ),
+        (
+            with("exclude", json!("SugarBox")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid request body",
+        ),
+        (
+            with("exclude", json!([1])),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid request body",
+        ),
+        (
+            with("seed", json!("x")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid request body",
+        ),
+        (
+            with("seed", json!(-1)),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid request body",
+        ),
+        (
+            with("seed", json!(1.5)),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid request body",
+        ),
+        (
+            with("action", json!("")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "'action' must not be empty",
+        ),
+        (
+            with("action", json!("a".repeat(201))),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "longer than 200",
+        ),
+        (
+            with("mode", json!("")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "'mode' must not be empty",
+        ),
+        (
+            with("robot_id", json!("r\n1")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "'robot_id'",
+        ),
+        (
+            with("robot", json!("r1")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "unknown field `robot`",
+        ),
+        (
+            json!({"object_class": "CrackerBox"}),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "missing field `action`",
+        ),
+        (
+            json!({"action": "grasp"}),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "missing field `object_class`",
+        ),
+        (
+            json!([]),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid request body",
+        ),
+    ];
+    for (body, status, needle) in cases {
+        problem(app.post_json("/v1/selections", &body).await, status, needle).await;
+    }
+    let too_many: Vec<String> = (0..1001).map(|_| "SugarBox".to_string()).collect();
+    problem(
+        app.post_json("/v1/selections", &with("exclude", json!(too_many)))
+            .await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "exclude",
+    )
+    .await;
+    problem(
+        app.post_raw(
+            "/v1/selections",
+            "application/json",
+            b"{\"action\":".to_vec(),
+        )
+        .await,
+        StatusCode::BAD_REQUEST,
+        "malformed JSON",
+    )
+    .await;
+    problem(
+        app.post_raw("/v1/selections", "text/plain", b"{}".to_vec())
+            .await,
+        StatusCode::UNSUPPORTED_MEDIA_TYPE,
+        "application/json",
+    )
+    .await;
+    let list = json(app.get("/v1/selections").await, StatusCode::OK).await;
+    assert_eq!(list["items"], json!([]));
+    let s = select(&app, ok).await;
+    assert_eq!(s["t"], 1, "no rejected request touched P_t");
+}
+
+#[tokio::test]
+async fn selections_are_listed_with_filters() {
+    let app = spawn().await;
+    three_models(&app).await;
+    let a = select(
+        &app,
+        json!({"action": "grasp", "object_class": "Orange", "robot_id": "r1"}),
+    )
+    .await;
+    let b = select(
+        &app,
+        json!({"action": "grasp", "object_class": "CrackerBox", "robot_id": "r2"}),
+    )
+    .await;
+    let none = select(
+        &app,
+        json!({"action": "grasp", "object_class": "WineGlass", "robot_id": "r1"}),
+    )
+    .await;
+    let all = json(app.get("/v1/selections").await, StatusCode::OK).await;
+    let ids: Vec<&Value> = all["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| &s["selection_id"])
+        .collect();
+    assert_eq!(
+        ids,
+        [
+            &a["selection_id"],
+            &b["selection_id"],
+            &none["selection_id"]
+        ]
+    );
+    let first = &all["items"][0];
+    assert_eq!(first["decision"], "generalised");
+    assert_eq!(first["model_class"]["name"], "Apple");
+    assert_eq!(first["object_class"]["name"], "Orange");
+    assert_eq!(first["pending"], true);
+    assert!(first["outcome_id"].is_null());
+    assert_eq!(
+        all["items"][2]["pending"], false,
+        "a selection without a model waits for nothing"
+    );
+
+    let pending = json(app.get("/v1/selections?pending=true").await, StatusCode::OK).await;
+    assert_eq!(pending["items"].as_array().unwrap().len(), 2);
+    let r1 = json(app.get("/v1/selections?robot_id=r1").await, StatusCode::OK).await;
+    assert_eq!(r1["items"].as_array().unwrap().len(), 2);
+    let orange = json(
+        app.get("/v1/selections?object_class=Orange&action=grasp&mode=default")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(orange["items"].as_array().unwrap().len(), 1);
+    let page = json(app.get("/v1/selections?limit=2").await, StatusCode::OK).await;
+    assert_eq!(page["items"].as_array().unwrap().len(), 2);
+    let cursor = page["next_cursor"].as_str().unwrap();
+    let rest = json(
+        app.get(&format!("/v1/selections?limit=2&cursor={cursor}"))
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(rest["items"][0]["selection_id"], none["selection_id"]);
+    assert!(rest["next_cursor"].is_null());
+    problem(
+        app.get("/v1/selections?pending=yes").await,
+        StatusCode::BAD_REQUEST,
+        "pending",
+    )
+    .await;
+    problem(
+        app.get("/v1/selections?object_class=Nope").await,
+        StatusCode::NOT_FOUND,
+        "Nope",
+    )
+    .await;
+}
