@@ -31,7 +31,9 @@ fn load(c: &mut Criterion) {
     for name in ["apartment-2021-02.owl", "knowrob.owl"] {
         if let Some(bytes) = shared(name) {
             g.bench_function(name, |b| {
-                b.iter(|| ontology::load(black_box(&bytes), Format::RdfXml, &Limits::default()).unwrap())
+                b.iter(|| {
+                    ontology::load(black_box(&bytes), Format::RdfXml, &Limits::default()).unwrap()
+                })
             });
         }
     }
@@ -45,7 +47,14 @@ fn load(c: &mut Criterion) {
             g.measurement_time(Duration::from_secs(40));
         }
         g.bench_with_input(BenchmarkId::new("generated_rdfxml", n), &doc, |b, doc| {
-            b.iter(|| ontology::load(black_box(doc.as_bytes()), Format::RdfXml, &Limits::default()).unwrap())
+            b.iter(|| {
+                ontology::load(
+                    black_box(doc.as_bytes()),
+                    Format::RdfXml,
+                    &Limits::default(),
+                )
+                .unwrap()
+            })
         });
     }
     g.finish();
@@ -97,7 +106,9 @@ fn selection(c: &mut Criterion) {
     let hyper = Hyperparameters::default();
     let mut g = c.benchmark_group("selection");
     for n in [2usize, 10, 100] {
-        let keys: Vec<String> = (0..n).map(|i| format!("http://example.org/gen#C{i}")).collect();
+        let keys: Vec<String> = (0..n)
+            .map(|i| format!("http://example.org/gen#C{i}"))
+            .collect();
         let candidates: Vec<Candidate<'_>> = keys
             .iter()
             .enumerate()
@@ -109,12 +120,17 @@ fn selection(c: &mut Criterion) {
             })
             .collect();
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let state = suitability::select(&SuitabilityState::default(), &candidates, &hyper, &mut rng)
-            .unwrap()
-            .next;
-        g.bench_with_input(BenchmarkId::new("candidates", n), &candidates, |b, cands| {
-            b.iter(|| suitability::select(black_box(&state), cands, &hyper, &mut rng).unwrap())
-        });
+        let state =
+            suitability::select(&SuitabilityState::default(), &candidates, &hyper, &mut rng)
+                .unwrap()
+                .next;
+        g.bench_with_input(
+            BenchmarkId::new("candidates", n),
+            &candidates,
+            |b, cands| {
+                b.iter(|| suitability::select(black_box(&state), cands, &hyper, &mut rng).unwrap())
+            },
+        );
     }
     g.finish();
 }

@@ -86,10 +86,11 @@ async fn active_ontology(
         } else {
             Format::RdfXml
         };
-        let loaded = ontology::load(&source, format, limits).map_err(|source| AppError::Ontology {
-            origin: format!("version {} stored in the database", record.id),
-            source,
-        })?;
+        let loaded =
+            ontology::load(&source, format, limits).map_err(|source| AppError::Ontology {
+                origin: format!("version {} stored in the database", record.id),
+                source,
+            })?;
         tx.commit().await.map_err(StoreError::from)?;
         return Ok(ActiveOntology {
             record,
@@ -203,7 +204,10 @@ impl App {
 
     /// Serves until `shutdown` completes, then lets in-flight requests
     /// finish and closes the database.
-    pub async fn run(self, shutdown: impl Future<Output = ()> + Send + 'static) -> std::io::Result<()> {
+    pub async fn run(
+        self,
+        shutdown: impl Future<Output = ()> + Send + 'static,
+    ) -> std::io::Result<()> {
         let router = api::router(Arc::clone(&self.state));
         let result = axum::serve(self.listener, router)
             .with_graceful_shutdown(shutdown)

@@ -64,16 +64,16 @@ impl Catalog {
         }
         let mut groups: HashMap<String, HashMap<String, ModelGroup>> = HashMap::new();
         for ((action, mode), ms) in members {
-                let mut group = ModelGroup::default();
-                for m in ms {
-                    match taxonomy.lookup(&m.object_class) {
-                        Ok(c) if taxonomy.iri(c) == m.object_class => {
-                            group.by_class.insert(c, m);
-                        }
-                        _ => group.unresolved.push(m),
+            let mut group = ModelGroup::default();
+            for m in ms {
+                match taxonomy.lookup(&m.object_class) {
+                    Ok(c) if taxonomy.iri(c) == m.object_class => {
+                        group.by_class.insert(c, m);
                     }
+                    _ => group.unresolved.push(m),
                 }
-                group.classes = ClassSet::new(group.by_class.keys().copied());
+            }
+            group.classes = ClassSet::new(group.by_class.keys().copied());
             groups.entry(action).or_default().insert(mode, group);
         }
         let actions = actions.into_iter().map(|a| (a.action.clone(), a)).collect();
@@ -98,9 +98,9 @@ impl Catalog {
 
     /// Every (action, mode) with active models.
     pub fn groups(&self) -> impl Iterator<Item = (&str, &str, &ModelGroup)> {
-        self.groups.iter().flat_map(|(a, modes)| {
-            modes.iter().map(move |(m, g)| (a.as_str(), m.as_str(), g))
-        })
+        self.groups
+            .iter()
+            .flat_map(|(a, modes)| modes.iter().map(move |(m, g)| (a.as_str(), m.as_str(), g)))
     }
 
     /// The stored hyperparameters of an action, or the paper's defaults.
@@ -117,16 +117,31 @@ impl Catalog {
 }
 
 /// The swappable current [`Catalog`].
+///
+/// A change to what the catalog holds (ontology, models, actions) runs as:
+/// [`Knowledge::lock_changes`], begin the write transaction, take the
+/// snapshot, write, build the next catalog, commit, [`Knowledge::replace`],
+/// drop the guard. Holding the guard across commit and swap means the next
+/// change always starts from the catalog the database now describes, and
+/// swaps happen in commit order.
 #[derive(Debug)]
 pub struct Knowledge {
     current: RwLock<Arc<Catalog>>,
+    changes: tokio::sync::Mutex<()>,
 }
 
 impl Knowledge {
     pub fn new(catalog: Catalog) -> Self {
         Self {
             current: RwLock::new(Arc::new(catalog)),
+            changes: tokio::sync::Mutex::new(()),
         }
+    }
+
+    /// Serialises catalog changes; take it before the write transaction and
+    /// keep it until after [`Knowledge::replace`].
+    pub async fn lock_changes(&self) -> tokio::sync::MutexGuard<'_, ()> {
+        self.changes.lock().await
     }
 
     /// The current catalog; holding it never blocks a swap.

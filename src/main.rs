@@ -26,7 +26,9 @@ async fn main() -> anyhow::Result<()> {
 async fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
     use suitgraph::simulate::{self, Api, Embedded, Options, Scenario};
     let text = match &args.scenario {
-        Some(p) => std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?,
+        Some(p) => {
+            std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?
+        }
         None => simulate::PAPER_SCENARIO.to_string(),
     };
     let scenario = Scenario::parse(&text)?;
@@ -42,16 +44,22 @@ async fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    let base = embedded.as_ref().map_or(args.url.clone(), |e| e.base.clone());
+    let base = embedded
+        .as_ref()
+        .map_or(args.url.clone(), |e| e.base.clone());
     let api = Api::new(&base, args.token.clone())?;
     let prefix = if embedded.is_some() {
         "sim".to_string()
     } else {
         if let Some(path) = &args.ontology {
-            let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+            let bytes =
+                std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
             let turtle = Format::from_path(path)? == Format::Turtle;
             api.upload_ontology(bytes, turtle).await?;
-            eprintln!("uploaded {} as the active ontology of {base}", path.display());
+            eprintln!(
+                "uploaded {} as the active ontology of {base}",
+                path.display()
+            );
         }
         // A fresh mode per invocation keeps runs apart on a long-lived service.
         let now = std::time::SystemTime::now()
@@ -74,7 +82,11 @@ async fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
     let runs = runs?;
     let mut out = std::io::stdout().lock();
     if let Some(first) = runs.first() {
-        writeln!(out, "Results of run seed {} ({} trials per object):", first.seed, opts.trials)?;
+        writeln!(
+            out,
+            "Results of run seed {} ({} trials per object):",
+            first.seed, opts.trials
+        )?;
         write!(out, "{}", simulate::render_table(&scenario, first))?;
         let sizes: Vec<usize> = first.actions.values().next().map_or(Vec::new(), |cells| {
             cells.iter().map(|c| c.cluster_size).collect()
@@ -85,7 +97,11 @@ async fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
             .filter_map(|o| scenario.paper_cluster_sizes.get(o).copied())
             .collect();
         if paper.len() == sizes.len() {
-            let verdict = if paper == sizes { "matches" } else { "DIFFERS FROM" };
+            let verdict = if paper == sizes {
+                "matches"
+            } else {
+                "DIFFERS FROM"
+            };
             writeln!(out, "|C_o| row {verdict} the paper's {paper:?}")?;
         }
     }
@@ -126,7 +142,13 @@ fn cluster(args: ClusterArgs) -> anyhow::Result<()> {
     }
     let members = t.cluster(o, &ClassSet::new(models));
     let mut out = std::io::stdout().lock();
-    writeln!(out, "C_o for {} (depth {}): {} member(s)", t.iri(o), t.depth(o), members.len())?;
+    writeln!(
+        out,
+        "C_o for {} (depth {}): {} member(s)",
+        t.iri(o),
+        t.depth(o),
+        members.len()
+    )?;
     for m in members {
         writeln!(
             out,

@@ -299,7 +299,7 @@ impl Progress {
             return;
         }
         let step = (self.total / 20).max(1);
-        if !self.tty && done % step != 0 && done != self.total {
+        if !self.tty && !done.is_multiple_of(step) && done != self.total {
             return;
         }
         let width = 30u64;
@@ -350,18 +350,28 @@ async fn register_models(api: &Api, scenario: &Scenario, mode: &str) -> Result<(
     Ok(())
 }
 
-/// Runs all trials of one (action, object) cell.
-async fn run_cell(
-    api: &Api,
-    scenario: &Scenario,
-    mode: &str,
+/// What one robot needs to run cells of one run.
+struct Robot<'a> {
+    api: &'a Api,
+    scenario: &'a Scenario,
+    mode: &'a str,
     seed: u64,
-    action: &str,
-    object: &str,
     trials: u32,
-    robot: &str,
-    progress: &Progress,
-) -> Result<Cell, SimError> {
+    name: &'a str,
+    progress: &'a Progress,
+}
+
+/// Runs all trials of one (action, object) cell.
+async fn run_cell(robot: &Robot<'_>, action: &str, object: &str) -> Result<Cell, SimError> {
+    let Robot {
+        api,
+        scenario,
+        mode,
+        seed,
+        trials,
+        name: robot,
+        progress,
+    } = *robot;
     let mut rng = ChaCha8Rng::seed_from_u64(pair_seed(seed, action, object));
     let mut used: BTreeSet<String> = BTreeSet::new();
     let mut n_plus = 0;
@@ -472,18 +482,16 @@ pub async fn run_once(
                 let Some((action, object)) = next else {
                     return Ok::<(), SimError>(());
                 };
-                let cell = run_cell(
-                    &api,
-                    &scenario,
-                    &mode,
+                let r = Robot {
+                    api: &api,
+                    scenario: &scenario,
+                    mode: &mode,
                     seed,
-                    &action,
-                    &object,
                     trials,
-                    &robot,
-                    &progress.0,
-                )
-                .await?;
+                    name: &robot,
+                    progress: &progress.0,
+                };
+                let cell = run_cell(&r, &action, &object).await?;
                 results.lock().await.insert((action, object), cell);
             }
         });
@@ -515,9 +523,8 @@ pub async fn run_all(
     opts: &Options,
     mode_prefix: &str,
 ) -> Result<Vec<RunResult>, SimError> {
-    let per_run = scenario.actions.len() as u64
-        * scenario.test_objects.len() as u64
-        * u64::from(opts.trials);
+    let per_run =
+        scenario.actions.len() as u64 * scenario.test_objects.len() as u64 * u64::from(opts.trials);
     let progress = Arc::new(ProgressHandle(Progress::new(
         per_run * u64::from(opts.runs.max(1)),
         opts.progress,
@@ -605,14 +612,33 @@ pub fn render_table(scenario: &Scenario, run: &RunResult) -> String {
         objects
             .iter()
             .enumerate()
-            .map(|(i, _)| first.and_then(|c| c.get(i)).map_or("-".into(), |c| c.cluster_size.to_string()))
+            .map(|(i, _)| {
+                first
+                    .and_then(|c| c.get(i))
+                    .map_or("-".into(), |c| c.cluster_size.to_string())
+            })
             .collect(),
     );
     for (action, cells) in &run.actions {
         let name = capitalise(action);
-        row(&mut out, &name, "#models", cells.iter().map(|c| c.models.to_string()).collect());
-        row(&mut out, "", "o*", cells.iter().map(|c| dash(&c.o_star)).collect());
-        row(&mut out, "", "N+", cells.iter().map(|c| c.n_plus.to_string()).collect());
+        row(
+            &mut out,
+            &name,
+            "#models",
+            cells.iter().map(|c| c.models.to_string()).collect(),
+        );
+        row(
+            &mut out,
+            "",
+            "o*",
+            cells.iter().map(|c| dash(&c.o_star)).collect(),
+        );
+        row(
+            &mut out,
+            "",
+            "N+",
+            cells.iter().map(|c| c.n_plus.to_string()).collect(),
+        );
     }
     out
 }
@@ -635,7 +661,9 @@ pub fn agreement(scenario: &Scenario, runs: &[RunResult]) -> BTreeMap<String, Ve
             let paper = a.paper.get(object);
             let (mut same, mut same_kind, mut n) = (0, 0, 0);
             for run in runs {
-                if let (Some(cell), Some(p)) = (run.actions.get(action).and_then(|c| c.get(i)), paper) {
+                if let (Some(cell), Some(p)) =
+                    (run.actions.get(action).and_then(|c| c.get(i)), paper)
+                {
                     n += 1;
                     if cell.o_star == p.o_star {
                         same += 1;
@@ -645,7 +673,13 @@ pub fn agreement(scenario: &Scenario, runs: &[RunResult]) -> BTreeMap<String, Ve
                     }
                 }
             }
-            let share = |k: i32| if n == 0 { 0.0 } else { f64::from(k) / f64::from(n) };
+            let share = |k: i32| {
+                if n == 0 {
+                    0.0
+                } else {
+                    f64::from(k) / f64::from(n)
+                }
+            };
             cells.push((share(same), share(same_kind)));
         }
         out.insert(action.clone(), cells);
@@ -726,7 +760,10 @@ mod tests {
         for (action, a) in &s.actions {
             for o in &s.test_objects {
                 assert!(a.paper.contains_key(o), "{action}/{o} has a paper cell");
-                assert!(a.probabilities.contains_key(o), "{action}/{o} has probabilities");
+                assert!(
+                    a.probabilities.contains_key(o),
+                    "{action}/{o} has probabilities"
+                );
             }
         }
         assert_eq!(s.probability("grasp", "Orange", "Apple"), 0.7);
@@ -743,9 +780,18 @@ mod tests {
 
     #[test]
     fn pair_seeds_differ_and_are_stable() {
-        assert_eq!(pair_seed(1, "grasp", "Orange"), pair_seed(1, "grasp", "Orange"));
-        assert_ne!(pair_seed(1, "grasp", "Orange"), pair_seed(2, "grasp", "Orange"));
-        assert_ne!(pair_seed(1, "grasp", "Orange"), pair_seed(1, "stow", "Orange"));
+        assert_eq!(
+            pair_seed(1, "grasp", "Orange"),
+            pair_seed(1, "grasp", "Orange")
+        );
+        assert_ne!(
+            pair_seed(1, "grasp", "Orange"),
+            pair_seed(2, "grasp", "Orange")
+        );
+        assert_ne!(
+            pair_seed(1, "grasp", "Orange"),
+            pair_seed(1, "stow", "Orange")
+        );
     }
 
     #[test]
@@ -770,8 +816,12 @@ mod tests {
         let table = render_table(&s, &run);
         assert!(table.contains("|C_o|"));
         assert!(table.contains("Grasp"));
-        assert!(table.lines().any(|l| l.contains("o*") && l.contains("Apple") && l.contains('/')));
-        let csv = to_csv(&s, &[run.clone()]);
+        assert!(
+            table
+                .lines()
+                .any(|l| l.contains("o*") && l.contains("Apple") && l.contains('/'))
+        );
+        let csv = to_csv(&s, std::slice::from_ref(&run));
         assert_eq!(csv.lines().count(), 11);
         assert!(csv.contains("3,grasp,Orange,1,1,Apple,7,10,1,1,Apple,7"));
         let agree = agreement(&s, &[run]);

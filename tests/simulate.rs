@@ -11,17 +11,28 @@ fn scenario() -> Scenario {
 }
 
 fn cluster_row(run: &simulate::RunResult) -> Vec<usize> {
-    run.actions.values().next().unwrap().iter().map(|c| c.cluster_size).collect()
+    run.actions
+        .values()
+        .next()
+        .unwrap()
+        .iter()
+        .map(|c| c.cluster_size)
+        .collect()
 }
 
 fn paper_row(s: &Scenario) -> Vec<usize> {
-    s.test_objects.iter().map(|o| s.paper_cluster_sizes[o]).collect()
+    s.test_objects
+        .iter()
+        .map(|o| s.paper_cluster_sizes[o])
+        .collect()
 }
 
 async fn simulate_on(ontology: Option<PathBuf>, opts: &Options) -> Vec<simulate::RunResult> {
     let server = Embedded::start(ontology).await.unwrap();
     let api = Api::new(&server.base, None).unwrap();
-    let runs = simulate::run_all(&api, &scenario(), opts, "test").await.unwrap();
+    let runs = simulate::run_all(&api, &scenario(), opts, "test")
+        .await
+        .unwrap();
     server.stop().await;
     runs
 }
@@ -29,7 +40,13 @@ async fn simulate_on(ontology: Option<PathBuf>, opts: &Options) -> Vec<simulate:
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn fifty_seeds_agree_with_the_paper_on_clear_cut_cells() {
     let s = scenario();
-    let opts = Options { robots: 4, trials: 10, seed: 100, runs: 50, progress: false };
+    let opts = Options {
+        robots: 4,
+        trials: 10,
+        seed: 100,
+        runs: 50,
+        progress: false,
+    };
     let runs = simulate_on(None, &opts).await;
     assert_eq!(runs.len(), 50);
     for run in &runs {
@@ -61,8 +78,28 @@ async fn fifty_seeds_agree_with_the_paper_on_clear_cut_cells() {
 
 #[tokio::test]
 async fn a_seed_reproduces_its_run_whatever_the_robot_count() {
-    let one = simulate_on(None, &Options { robots: 1, trials: 5, seed: 9, runs: 1, progress: false }).await;
-    let many = simulate_on(None, &Options { robots: 6, trials: 5, seed: 9, runs: 1, progress: false }).await;
+    let one = simulate_on(
+        None,
+        &Options {
+            robots: 1,
+            trials: 5,
+            seed: 9,
+            runs: 1,
+            progress: false,
+        },
+    )
+    .await;
+    let many = simulate_on(
+        None,
+        &Options {
+            robots: 6,
+            trials: 5,
+            seed: 9,
+            runs: 1,
+            progress: false,
+        },
+    )
+    .await;
     assert_eq!(one[0].actions, many[0].actions);
     let table = simulate::render_table(&scenario(), &one[0]);
     assert!(table.contains("|C_o|") && table.contains("Stow"), "{table}");
@@ -70,11 +107,22 @@ async fn a_seed_reproduces_its_run_whatever_the_robot_count() {
 
 #[tokio::test]
 async fn the_apartment_ontology_gives_the_papers_cluster_sizes() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/ontologies/apartment-2021-02.owl");
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/ontologies/apartment-2021-02.owl");
     if !path.exists() {
         eprintln!("skipping: ../shared/ontologies/apartment-2021-02.owl not found");
         return;
     }
-    let runs = simulate_on(Some(path), &Options { robots: 2, trials: 2, seed: 1, runs: 1, progress: false }).await;
+    let runs = simulate_on(
+        Some(path),
+        &Options {
+            robots: 2,
+            trials: 2,
+            seed: 1,
+            runs: 1,
+            progress: false,
+        },
+    )
+    .await;
     assert_eq!(cluster_row(&runs[0]), paper_row(&scenario()));
 }

@@ -148,8 +148,9 @@ async fn put_action(
 ) -> Result<ApiJson<ActionDto>, ApiError> {
     let action = Name::parse("action", &action)?;
     let hyper = body.hyperparameters()?;
+    let _changing = state.knowledge.lock_changes().await;
     let mut tx = state.store.begin_write().await?;
-    let current = writer_catalog(&state, &mut tx).await?;
+    let current = writer_catalog(&state);
     let record = store::put_action(&mut tx, action.as_str(), &hyper).await?;
     let next = rebuild_catalog(&current, &mut tx).await?;
     tx.commit().await.map_err(StoreError::from)?;

@@ -66,10 +66,13 @@ impl Auth {
             .filter(|e| !e.is_empty() && !e.starts_with('#'));
         for (i, entry) in entries.enumerate() {
             let index = i + 1;
-            let (role, secret) = entry.split_once(':').ok_or_else(|| TokenSpecError::Malformed {
-                index,
-                entry: entry.chars().take(20).collect(),
-            })?;
+            let (role, secret) =
+                entry
+                    .split_once(':')
+                    .ok_or_else(|| TokenSpecError::Malformed {
+                        index,
+                        entry: entry.chars().take(20).collect(),
+                    })?;
             let role = match role.trim() {
                 "read" => Role::Read,
                 "robot" => Role::Robot,
@@ -134,7 +137,8 @@ pub async fn require_role(State(state): State<SharedState>, req: Request, next: 
         .and_then(|v| v.strip_prefix("Bearer "))
         .map(str::trim);
     let Some(secret) = presented else {
-        return ApiError::Unauthorized("send 'Authorization: Bearer <token>'".into()).into_response();
+        return ApiError::Unauthorized("send 'Authorization: Bearer <token>'".into())
+            .into_response();
     };
     match state.auth.role_of(secret) {
         None => ApiError::Unauthorized("unknown token".into()).into_response(),
@@ -183,18 +187,39 @@ mod tests {
 
     #[test]
     fn rejects_bad_token_specs() {
-        assert!(matches!(Auth::parse("nocolon"), Err(TokenSpecError::Malformed { .. })));
-        assert!(matches!(Auth::parse("boss:x"), Err(TokenSpecError::UnknownRole { .. })));
-        assert!(matches!(Auth::parse("read:"), Err(TokenSpecError::EmptySecret { .. })));
+        assert!(matches!(
+            Auth::parse("nocolon"),
+            Err(TokenSpecError::Malformed { .. })
+        ));
+        assert!(matches!(
+            Auth::parse("boss:x"),
+            Err(TokenSpecError::UnknownRole { .. })
+        ));
+        assert!(matches!(
+            Auth::parse("read:"),
+            Err(TokenSpecError::EmptySecret { .. })
+        ));
     }
 
     #[test]
     fn roles_per_route() {
         assert_eq!(required_role(&Method::GET, "/healthz"), None);
         assert_eq!(required_role(&Method::GET, "/v1/models"), Some(Role::Read));
-        assert_eq!(required_role(&Method::POST, "/v1/selections"), Some(Role::Robot));
-        assert_eq!(required_role(&Method::POST, "/v1/outcomes"), Some(Role::Robot));
-        assert_eq!(required_role(&Method::POST, "/v1/models"), Some(Role::Admin));
-        assert_eq!(required_role(&Method::DELETE, "/v1/models/1"), Some(Role::Admin));
+        assert_eq!(
+            required_role(&Method::POST, "/v1/selections"),
+            Some(Role::Robot)
+        );
+        assert_eq!(
+            required_role(&Method::POST, "/v1/outcomes"),
+            Some(Role::Robot)
+        );
+        assert_eq!(
+            required_role(&Method::POST, "/v1/models"),
+            Some(Role::Admin)
+        );
+        assert_eq!(
+            required_role(&Method::DELETE, "/v1/models/1"),
+            Some(Role::Admin)
+        );
     }
 }

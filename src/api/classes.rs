@@ -20,7 +20,9 @@ pub fn router() -> OpenApiRouter<SharedState> {
 /// Resolves a class reference (IRI or unique local name) in the catalog's taxonomy.
 pub fn resolve(catalog: &Catalog, field: &str, reference: &str) -> Result<ClassId, ApiError> {
     if reference.is_empty() {
-        return Err(ApiError::unprocessable(format!("'{field}' must name a class")));
+        return Err(ApiError::unprocessable(format!(
+            "'{field}' must name a class"
+        )));
     }
     Ok(catalog.taxonomy().lookup(reference)?)
 }
@@ -128,7 +130,10 @@ async fn get_class(
         depth: t.depth(c),
         parents: dtos(t.parents(c)),
         children: dtos(t.children(c)),
-        ancestors: ancestors.iter().map(|&(_, a)| ClassDto::new(t, a)).collect(),
+        ancestors: ancestors
+            .iter()
+            .map(|&(_, a)| ClassDto::new(t, a))
+            .collect(),
     }))
 }
 

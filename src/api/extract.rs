@@ -115,7 +115,9 @@ impl Name {
 
     pub fn parse(field: &str, value: &str) -> Result<Name, ApiError> {
         if value.is_empty() {
-            return Err(ApiError::unprocessable(format!("'{field}' must not be empty")));
+            return Err(ApiError::unprocessable(format!(
+                "'{field}' must not be empty"
+            )));
         }
         if value.chars().count() > Self::MAX_LEN {
             return Err(ApiError::unprocessable(format!(

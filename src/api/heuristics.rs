@@ -19,7 +19,7 @@ use super::models::ModelDto;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::{Catalog, ModelGroup};
 use crate::ontology::{ClassId, ClusterMember};
-use crate::store::{self, ModelFilter, NewModel, StoreError, WriteTx};
+use crate::store::{self, ModelFilter, NewModel, StoreError};
 use crate::suitability::{
     BetaParams, Counts, GeneralisationReason, Hyperparameters, generalisation, specification,
 };
@@ -378,26 +378,6 @@ impl IntoResponse for PromoteError {
     }
 }
 
-/// The catalog matching the ontology that is active in `tx`.
-///
-/// An ontology upload swaps the catalog just after its commit; a writer that
-/// gets the connection in between would otherwise rebuild the catalog on the
-/// previous ontology. The swap follows the commit without an await, so a
-/// short wait always sees it.
-async fn catalog_for(state: &SharedState, tx: &mut WriteTx) -> Result<Arc<Catalog>, ApiError> {
-    let active = store::active_ontology_id(tx).await?;
-    for _ in 0..200 {
-        let catalog = state.knowledge.snapshot();
-        if active.is_none_or(|id| id == catalog.ontology.record.id) {
-            return Ok(catalog);
-        }
-        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
-    }
-    Err(ApiError::Unavailable(
-        "the ontology is being replaced; retry".into(),
-    ))
-}
-
 /// Promote a model to its class's parent(s) (generalisation heuristic).
 ///
 /// When the generalisation heuristic holds for M_o, registers a copy of it
@@ -427,8 +407,9 @@ async fn promote(
     State(state): State<SharedState>,
     ApiPath(id): ApiPath<i64>,
 ) -> Result<(StatusCode, ApiJson<PromotionDto>), PromoteError> {
+    let _changing = state.knowledge.lock_changes().await;
     let mut tx = state.store.begin_write().await?;
-    let catalog = catalog_for(&state, &mut tx).await?;
+    let catalog = super::models::writer_catalog(&state);
     let t = catalog.taxonomy();
     let source = match store::get_model(&mut tx, id).await? {
         Some(m) if m.retired_at.is_none() => m,

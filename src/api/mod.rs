@@ -5,10 +5,10 @@
 
 /// Bearer tokens with roles (read, robot, admin).
 pub mod auth;
-/// The problem+json error type.
-pub mod error;
 /// Response pieces shared by several resources (pair statistics).
 pub mod dto;
+/// The problem+json error type.
+pub mod error;
 /// Extractors with problem rejections; shared request and response types.
 pub mod extract;
 /// Prometheus metrics and the request-recording middleware.
@@ -45,10 +45,10 @@ use utoipa_axum::router::OpenApiRouter;
 pub use error::{ApiError, Problem};
 pub use extract::{ApiJson, ApiPath, ApiQuery, ClassDto, Name};
 
-use auth::SecurityAddon;
 use crate::catalog::Knowledge;
 use crate::ontology::Limits as OntologyLimits;
 use crate::store::Store;
+use auth::SecurityAddon;
 
 /// Request size limits.
 #[derive(Debug, Clone)]

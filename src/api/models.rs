@@ -21,28 +21,11 @@ pub fn router() -> OpenApiRouter<SharedState> {
         .routes(routes!(get_model, delete_model))
 }
 
-/// The catalog whose ontology is the one active in the write transaction
-/// `conn`, for writers that rebuild the catalog.
-///
-/// An ontology upload swaps the catalog just after its commit; a writer that
-/// got the connection in between would rebuild on the previous ontology and
-/// so undo the upload in memory. The swap follows that commit without an
-/// await, so a short wait always sees it.
-pub(super) async fn writer_catalog(
-    state: &SharedState,
-    conn: &mut SqliteConnection,
-) -> Result<Arc<Catalog>, ApiError> {
-    let active = store::active_ontology_id(conn).await?;
-    for _ in 0..200 {
-        let catalog = state.knowledge.snapshot();
-        if active.is_none_or(|id| id == catalog.ontology.record.id) {
-            return Ok(catalog);
-        }
-        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
-    }
-    Err(ApiError::Unavailable(
-        "the ontology is being replaced; retry".into(),
-    ))
+/// The catalog a catalog-changing write starts from. The caller holds
+/// [`crate::catalog::Knowledge::lock_changes`], so this is the catalog the
+/// database describes.
+pub(super) fn writer_catalog(state: &SharedState) -> Arc<Catalog> {
+    state.knowledge.snapshot()
 }
 
 /// A catalog on `current`'s ontology with the models and actions as the
@@ -216,8 +199,9 @@ async fn create_model(
     let successes = i64::try_from(successes)
         .map_err(|_| ApiError::unprocessable("'training.successes' is too large"))?;
 
+    let _changing = state.knowledge.lock_changes().await;
     let mut tx = state.store.begin_write().await?;
-    let catalog = writer_catalog(&state, &mut tx).await?;
+    let catalog = writer_catalog(&state);
     let t = catalog.taxonomy();
     let class = resolve(&catalog, "object_class", &body.object_class)?;
     let iri = t.iri(class);
@@ -407,8 +391,9 @@ async fn delete_model(
     State(state): State<SharedState>,
     ApiPath(id): ApiPath<i64>,
 ) -> Result<ApiJson<ModelDto>, ApiError> {
+    let _changing = state.knowledge.lock_changes().await;
     let mut tx = state.store.begin_write().await?;
-    let catalog = writer_catalog(&state, &mut tx).await?;
+    let catalog = writer_catalog(&state);
     let model = store::retire_model(&mut tx, id)
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no model with id {id}")))?;

@@ -80,6 +80,7 @@ pub async fn install(
     let taxonomy = loaded.taxonomy;
     let stats = taxonomy.stats();
 
+    let _changing = state.knowledge.lock_changes().await;
     let mut tx = state.store.begin_write().await?;
     let models = store::active_models(&mut tx).await?;
     let mut warnings = loaded.warnings;

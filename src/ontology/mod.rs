@@ -47,6 +47,9 @@ mod tests {
         assert_eq!(local_name("http://example.org/onto/Apple"), "Apple");
         assert_eq!(local_name("http://example.org/a#b/c"), "b/c");
         assert_eq!(local_name("urn:x"), "urn:x");
-        assert_eq!(local_name("http://example.org/onto#"), "http://example.org/onto#");
+        assert_eq!(
+            local_name("http://example.org/onto#"),
+            "http://example.org/onto#"
+        );
     }
 }

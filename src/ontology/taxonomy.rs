@@ -173,7 +173,9 @@ impl TaxonomyBuilder {
     pub fn set_label(&mut self, iri: &str, label: &str, language: Option<&str>) {
         let rank = match language {
             None | Some("") => LabelRank::Plain,
-            Some(l) if l.eq_ignore_ascii_case("en") || l.to_ascii_lowercase().starts_with("en-") => {
+            Some(l)
+                if l.eq_ignore_ascii_case("en") || l.to_ascii_lowercase().starts_with("en-") =>
+            {
                 LabelRank::English
             }
             Some(_) => LabelRank::Other,
@@ -519,7 +521,11 @@ impl Taxonomy {
             scored.push((score, name));
         }
         scored.sort_unstable();
-        scored.into_iter().take(max).map(|(_, n)| n.to_string()).collect()
+        scored
+            .into_iter()
+            .take(max)
+            .map(|(_, n)| n.to_string())
+            .collect()
     }
 
     /// Least common subsumer: the deepest common ancestor of `a` and `b`
@@ -779,7 +785,10 @@ mod tests {
     #[test]
     fn dag_depth_is_longest_path_and_similarity_uses_shortest_distances() {
         // Thing > A > B > C; Thing > D; X has parents C and D.
-        let t = build(&[("B", "A"), ("C", "B"), ("X", "C"), ("X", "D")], &["A", "D"]);
+        let t = build(
+            &[("B", "A"), ("C", "B"), ("X", "C"), ("X", "D")],
+            &["A", "D"],
+        );
         let x = id(&t, "X");
         assert_eq!(t.depth(x), 5);
         assert_eq!(t.parents(x).len(), 2);
@@ -902,7 +911,10 @@ mod tests {
 
     #[test]
     fn empty_builder_has_no_classes() {
-        assert_eq!(TaxonomyBuilder::new().build().err(), Some(OntologyError::NoClasses));
+        assert_eq!(
+            TaxonomyBuilder::new().build().err(),
+            Some(OntologyError::NoClasses)
+        );
     }
 
     #[test]

@@ -32,7 +32,8 @@ impl TryFrom<ActionRow> for ActionRecord {
         };
         let form: PosteriorForm = r.posterior.parse().map_err(corrupt)?;
         let samples = u64::try_from(r.samples).unwrap_or(0);
-        let hyper = Hyperparameters::new(r.alpha0, r.beta0, r.tau, samples, form).map_err(corrupt)?;
+        let hyper =
+            Hyperparameters::new(r.alpha0, r.beta0, r.tau, samples, form).map_err(corrupt)?;
         Ok(ActionRecord {
             action: r.action,
             hyper,

@@ -65,7 +65,9 @@ impl From<sqlx::Error> for StoreError {
         use sqlx::error::ErrorKind;
         if let sqlx::Error::Database(db) = &e {
             match db.kind() {
-                ErrorKind::UniqueViolation => return StoreError::Conflict(db.message().to_string()),
+                ErrorKind::UniqueViolation => {
+                    return StoreError::Conflict(db.message().to_string());
+                }
                 ErrorKind::CheckViolation
                 | ErrorKind::NotNullViolation
                 | ErrorKind::ForeignKeyViolation => {

@@ -143,11 +143,11 @@ pub async fn get_model(
         "SELECT id, action, mode, object_class, name, parameters, uri, training_executions, \
          training_successes, promoted_from, created_at, retired_at FROM models WHERE id = ?",
     )
-        .bind(id)
-        .fetch_optional(&mut *conn)
-        .await?
-        .map(ModelRecord::try_from)
-        .transpose()
+    .bind(id)
+    .fetch_optional(&mut *conn)
+    .await?
+    .map(ModelRecord::try_from)
+    .transpose()
 }
 
 /// Every active model, for the in-memory catalog.

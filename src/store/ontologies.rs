@@ -65,7 +65,6 @@ pub struct NewOntology<'a> {
     pub warnings: &'a [String],
 }
 
-
 /// Stores a version and makes it the active one.
 #[tracing::instrument(skip_all, fields(sha256 = new.sha256))]
 pub async fn insert_active_ontology(

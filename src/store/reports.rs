@@ -16,16 +16,6 @@ pub async fn begin_read(
     Ok(sqlx::Connection::begin(conn).await?)
 }
 
-/// Id of the active ontology version, if one is stored.
-#[tracing::instrument(skip_all)]
-pub async fn active_ontology_id(conn: &mut SqliteConnection) -> Result<Option<i64>, StoreError> {
-    Ok(
-        sqlx::query_scalar("SELECT id FROM ontologies WHERE active = 1")
-            .fetch_optional(&mut *conn)
-            .await?,
-    )
-}
-
 /// Outcome counts of every (object class, model class) pair of (action, mode),
 /// keyed by (object IRI, model IRI).
 #[tracing::instrument(skip(conn))]

@@ -290,7 +290,10 @@ mod tests {
         ];
         for &(a, b, t, s, p, needle) in cases {
             let err = Hyperparameters::new(a, b, t, s, p).expect_err("invalid");
-            assert!(err.to_string().contains(needle), "{err} should mention {needle}");
+            assert!(
+                err.to_string().contains(needle),
+                "{err} should mention {needle}"
+            );
         }
         assert!(Hyperparameters::new(0.5, 0.5, 0.0, 1, Conjugate).is_ok());
         assert!("bayes".parse::<PosteriorForm>().is_err());
@@ -314,7 +317,10 @@ mod tests {
     fn credible_interval_matches_known_quantiles() {
         // Beta(1,1) is uniform: the 90% interval is [0.05, 0.95].
         let u = BetaParams::new(1.0, 1.0).expect("valid").interval(0.9);
-        assert!((u[0] - 0.05).abs() < 1e-9 && (u[1] - 0.95).abs() < 1e-9, "{u:?}");
+        assert!(
+            (u[0] - 0.05).abs() < 1e-9 && (u[1] - 0.95).abs() < 1e-9,
+            "{u:?}"
+        );
         // Beta(2,2): CDF 3x^2 - 2x^3 = 0.05 at x = 0.135350...
         let b = BetaParams::new(2.0, 2.0).expect("valid").interval(0.9);
         assert!((b[0] - 0.135_350_0).abs() < 1e-6, "{b:?}");

@@ -31,13 +31,21 @@ impl SuitabilityState {
     /// then renormalised), so read-only views show the prior the next
     /// selection will start from.
     pub fn carried_over(&self, keys: &[&str]) -> Vec<f64> {
+        self.carried_log(keys.iter().copied())
+            .into_iter()
+            .map(f64::exp)
+            .collect()
+    }
+
+    /// ln of [`SuitabilityState::carried_over`].
+    fn carried_log<'a>(&self, keys: impl ExactSizeIterator<Item = &'a str>) -> Vec<f64> {
         let uniform = -(keys.len() as f64).ln();
-        let log_p: Vec<f64> = keys
-            .iter()
-            .map(|k| self.log_p_of(k).unwrap_or(uniform))
-            .collect();
+        let mut log_p: Vec<f64> = keys.map(|k| self.log_p_of(k).unwrap_or(uniform)).collect();
         let z = log_sum_exp(log_p.iter().copied());
-        log_p.iter().map(|lp| (lp - z).exp()).collect()
+        for p in &mut log_p {
+            *p -= z;
+        }
+        log_p
     }
 }
 
@@ -83,7 +91,11 @@ pub struct Selection {
 const LOG_FLOOR: f64 = -700.0;
 
 fn ln_floor(x: f64) -> f64 {
-    if x > 0.0 { x.ln().max(LOG_FLOOR) } else { LOG_FLOOR }
+    if x > 0.0 {
+        x.ln().max(LOG_FLOOR)
+    } else {
+        LOG_FLOOR
+    }
 }
 
 fn log_sum_exp(values: impl Iterator<Item = f64> + Clone) -> f64 {
@@ -97,7 +109,10 @@ fn log_sum_exp(values: impl Iterator<Item = f64> + Clone) -> f64 {
 /// The index with the largest value; exact ties are broken uniformly at
 /// random (paper: "one of the models is chosen at random"). Reservoir
 /// sampling over the tied entries keeps this allocation-free.
-fn argmax_random_tie<R: Rng + ?Sized>(values: impl Iterator<Item = (usize, f64)>, rng: &mut R) -> usize {
+fn argmax_random_tie<R: Rng + ?Sized>(
+    values: impl Iterator<Item = (usize, f64)>,
+    rng: &mut R,
+) -> usize {
     let mut best = (0, f64::NEG_INFINITY);
     let mut tied = 0u32;
     for (i, v) in values {
@@ -132,15 +147,7 @@ pub fn select<R: Rng + ?Sized>(
         return Err(SuitabilityError::AllExcluded);
     }
     let n = candidates.len();
-    let uniform = -(n as f64).ln();
-    let mut prior: Vec<f64> = candidates
-        .iter()
-        .map(|c| state.log_p_of(c.key).unwrap_or(uniform))
-        .collect();
-    let z = log_sum_exp(prior.iter().copied());
-    for p in &mut prior {
-        *p -= z;
-    }
+    let prior = state.carried_log(candidates.iter().map(|c| c.key));
 
     let mut p_success = Vec::with_capacity(n);
     let mut score = Vec::with_capacity(n);
@@ -154,7 +161,13 @@ pub fn select<R: Rng + ?Sized>(
             score.push(lp);
         }
     }
-    let eligible = || candidates.iter().zip(0..n).filter(|(c, _)| c.eligible).map(|(_, i)| i);
+    let eligible = || {
+        candidates
+            .iter()
+            .zip(0..n)
+            .filter(|(c, _)| c.eligible)
+            .map(|(_, i)| i)
+    };
     let mass = log_sum_exp(eligible().map(|i| prior[i]));
     let z = log_sum_exp(eligible().map(|i| score[i]));
     let mut posterior = prior.clone();
@@ -224,7 +237,10 @@ mod tests {
     #[test]
     fn one_step_matches_eq_1_by_hand() {
         let h = Hyperparameters::default();
-        let c = [cand("A", 0.8, beta(9.0, 5.0)), cand("B", 0.5, beta(2.0, 6.0))];
+        let c = [
+            cand("A", 0.8, beta(9.0, 5.0)),
+            cand("B", 0.5, beta(2.0, 6.0)),
+        ];
         let s = select(&SuitabilityState::default(), &c, &h, &mut rng(3)).expect("selects");
         let (pa, pb) = (s.scored[0].p_success, s.scored[1].p_success);
         let (wa, wb) = (0.8 * pa * 0.5, 0.5 * pb * 0.5);
@@ -240,7 +256,10 @@ mod tests {
     #[test]
     fn recursion_carries_p_t_and_advances_t() {
         let h = Hyperparameters::default();
-        let c = [cand("A", 0.8, beta(2.0, 2.0)), cand("B", 0.8, beta(2.0, 2.0))];
+        let c = [
+            cand("A", 0.8, beta(2.0, 2.0)),
+            cand("B", 0.8, beta(2.0, 2.0)),
+        ];
         let mut r = rng(5);
         let s1 = select(&SuitabilityState::default(), &c, &h, &mut r).expect("selects");
         let s2 = select(&s1.next, &c, &h, &mut r).expect("selects");
@@ -255,7 +274,10 @@ mod tests {
     #[test]
     fn seeded_selection_is_reproducible() {
         let h = Hyperparameters::default();
-        let c = [cand("A", 0.8, beta(3.0, 2.0)), cand("B", 0.8, beta(2.0, 3.0))];
+        let c = [
+            cand("A", 0.8, beta(3.0, 2.0)),
+            cand("B", 0.8, beta(2.0, 3.0)),
+        ];
         let a = select(&SuitabilityState::default(), &c, &h, &mut rng(42)).expect("selects");
         let b = select(&SuitabilityState::default(), &c, &h, &mut rng(42)).expect("selects");
         assert_eq!(a, b);
@@ -273,7 +295,10 @@ mod tests {
         // Binomial(3000, 0.5): sd ~ 27; 1390..1610 is beyond 4 sd.
         assert!((1390..=1610).contains(&counts[0]), "{counts:?}");
         let mut r = rng(1);
-        assert_eq!(argmax_random_tie([(0, 0.1), (1, 0.7), (2, 0.2)].into_iter(), &mut r), 1);
+        assert_eq!(
+            argmax_random_tie([(0, 0.1), (1, 0.7), (2, 0.2)].into_iter(), &mut r),
+            1
+        );
         let three = [(0, 0.5), (1, 0.5), (2, 0.5)];
         let mut seen = [false; 3];
         for _ in 0..200 {
@@ -311,7 +336,10 @@ mod tests {
             t: 4,
             log_p: vec![("A".into(), 0.75f64.ln()), ("B".into(), 0.25f64.ln())],
         };
-        let c = [cand("A", 0.8, beta(2.0, 2.0)), cand("C", 0.8, beta(2.0, 2.0))];
+        let c = [
+            cand("A", 0.8, beta(2.0, 2.0)),
+            cand("C", 0.8, beta(2.0, 2.0)),
+        ];
         let s = select(&state, &c, &h, &mut rng(2)).expect("selects");
         // C enters with 1/|C_o| = 0.5 before renormalising: A 0.75, C 0.5.
         assert!((s.scored[0].prior - 0.6).abs() < 1e-12);
@@ -328,7 +356,10 @@ mod tests {
             t: 4,
             log_p: vec![("A".into(), 0.75f64.ln()), ("B".into(), 0.25f64.ln())],
         };
-        let c = [cand("A", 0.8, beta(2.0, 2.0)), cand("C", 0.8, beta(2.0, 2.0))];
+        let c = [
+            cand("A", 0.8, beta(2.0, 2.0)),
+            cand("C", 0.8, beta(2.0, 2.0)),
+        ];
         let s = select(&state, &c, &h, &mut rng(2)).expect("selects");
         let carried = state.carried_over(&["A", "C"]);
         for (p, sc) in carried.iter().zip(&s.scored) {

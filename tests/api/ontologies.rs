@@ -14,7 +14,8 @@ async fn upload_makes_a_new_active_version() {
     let app = spawn().await;
     let first = json(app.get("/v1/ontologies/active").await, StatusCode::OK).await;
     let up = json(
-        app.post_raw("/v1/ontologies", "text/turtle", TINY.as_bytes().to_vec()).await,
+        app.post_raw("/v1/ontologies", "text/turtle", TINY.as_bytes().to_vec())
+            .await,
         StatusCode::CREATED,
     )
     .await;
@@ -28,7 +29,12 @@ async fn upload_makes_a_new_active_version() {
     let list = json(app.get("/v1/ontologies").await, StatusCode::OK).await;
     assert_eq!(list.as_array().unwrap().len(), 2);
     json(app.get("/v1/classes/Apple").await, StatusCode::OK).await;
-    problem(app.get("/v1/classes/Mug").await, StatusCode::NOT_FOUND, "Mug").await;
+    problem(
+        app.get("/v1/classes/Mug").await,
+        StatusCode::NOT_FOUND,
+        "Mug",
+    )
+    .await;
 }
 
 #[tokio::test]
@@ -36,7 +42,8 @@ async fn bad_ontologies_are_rejected_without_a_change() {
     let app = spawn().await;
     let before = json(app.get("/v1/ontologies/active").await, StatusCode::OK).await;
     let laughs = {
-        let mut d = String::from("<?xml version=\"1.0\"?>\n<!DOCTYPE rdf:RDF [\n<!ENTITY l0 \"lol\">\n");
+        let mut d =
+            String::from("<?xml version=\"1.0\"?>\n<!DOCTYPE rdf:RDF [\n<!ENTITY l0 \"lol\">\n");
         for i in 1..10 {
             let prev = format!("&l{};", i - 1).repeat(10);
             d.push_str(&format!("<!ENTITY l{i} \"{prev}\">\n"));
@@ -58,7 +65,12 @@ async fn bad_ontologies_are_rejected_without_a_change() {
         ("application/json", b"{}".to_vec(), StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported"),
     ];
     for (ct, body, status, needle) in cases {
-        problem(app.post_raw("/v1/ontologies", ct, body).await, status, needle).await;
+        problem(
+            app.post_raw("/v1/ontologies", ct, body).await,
+            status,
+            needle,
+        )
+        .await;
     }
     let after = json(app.get("/v1/ontologies/active").await, StatusCode::OK).await;
     assert_eq!(before, after);

@@ -19,7 +19,12 @@ async fn health_ready_and_metrics() {
 #[tokio::test]
 async fn unknown_routes_and_methods_are_problems() {
     let app = spawn().await;
-    problem(app.get("/v1/nothing").await, StatusCode::NOT_FOUND, "no such route").await;
+    problem(
+        app.get("/v1/nothing").await,
+        StatusCode::NOT_FOUND,
+        "no such route",
+    )
+    .await;
     problem(
         app.delete("/healthz").await,
         StatusCode::METHOD_NOT_ALLOWED,
