@@ -1,0 +1,96 @@
+//! An outcome answered 201 survives a kill -9 of the server a moment later.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::{Value, json};
+
+/// Starts the real binary on a free port; returns the child and its base URL.
+fn start(db: &str) -> (Child, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_suitgraph"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--database", db])
+        .env("NO_COLOR", "1")
+        .env("RUST_LOG", "info")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("binary starts");
+    let stdout = child.stdout.take().unwrap();
+    let mut lines = BufReader::new(stdout).lines();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while Instant::now() < deadline {
+        let Some(Ok(line)) = lines.next() else { break };
+        if let Some(i) = line.find("listening on http://") {
+            let url = line[i + "listening on ".len()..].trim().to_string();
+            // Keep draining the log so the server never blocks on the pipe.
+            std::thread::spawn(move || for _ in lines {});
+            return (child, url);
+        }
+    }
+    let _ = child.kill();
+    panic!("server did not report its address");
+}
+
+#[tokio::test]
+async fn acknowledged_outcomes_survive_kill_9() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("suitgraph.db").display().to_string();
+    let (mut child, base) = start(&db);
+    let http = reqwest::Client::new();
+    let post = |path: &str, body: Value| {
+        let req = http.post(format!("{base}{path}")).json(&body);
+        async move { req.send().await.unwrap() }
+    };
+    let r = post(
+        "/v1/models",
+        json!({"action": "grasp", "object_class": "Apple", "name": "grasp-apple"}),
+    )
+    .await;
+    assert_eq!(r.status(), 201);
+    let mut acknowledged = Vec::new();
+    for i in 0..20 {
+        let r = post(
+            "/v1/outcomes",
+            json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple",
+                   "success": i % 3 != 0, "robot_id": "hsr-1"}),
+        )
+        .await;
+        assert_eq!(r.status(), 201);
+        let body: Value = r.json().await.unwrap();
+        acknowledged.push(body["outcome_id"].as_i64().unwrap());
+    }
+    // SIGKILL right after the last acknowledgement: no graceful shutdown.
+    child.kill().unwrap();
+    child.wait().unwrap();
+
+    let (mut child, base) = start(&db);
+    let list: Value = http
+        .get(format!("{base}/v1/outcomes?limit=1000"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let ids: Vec<i64> = list["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o["outcome_id"].as_i64().unwrap())
+        .collect();
+    assert_eq!(ids, acknowledged);
+    let s: Value = http
+        .get(format!("{base}/v1/suitability?action=grasp&object_class=Orange"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let c = &s["objects"][0]["candidates"][0];
+    assert_eq!((c["successes"].as_u64(), c["failures"].as_u64()), (Some(13), Some(7)));
+    child.kill().unwrap();
+    child.wait().unwrap();
+}
