@@ -82,7 +82,9 @@ async fn acknowledged_outcomes_survive_kill_9() {
         .collect();
     assert_eq!(ids, acknowledged);
     let s: Value = http
-        .get(format!("{base}/v1/suitability?action=grasp&object_class=Orange"))
+        .get(format!(
+            "{base}/v1/suitability?action=grasp&object_class=Orange"
+        ))
         .send()
         .await
         .unwrap()
@@ -90,7 +92,39 @@ async fn acknowledged_outcomes_survive_kill_9() {
         .await
         .unwrap();
     let c = &s["objects"][0]["candidates"][0];
-    assert_eq!((c["successes"].as_u64(), c["failures"].as_u64()), (Some(13), Some(7)));
+    assert_eq!(
+        (c["successes"].as_u64(), c["failures"].as_u64()),
+        (Some(13), Some(7))
+    );
+    child.kill().unwrap();
+    child.wait().unwrap();
+}
+
+#[tokio::test]
+async fn sigterm_shuts_down_gracefully() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("suitgraph.db").display().to_string();
+    let (mut child, base) = start(&db);
+    let ok = reqwest::get(format!("{base}/healthz")).await.unwrap();
+    assert_eq!(ok.status(), 200);
+    let status = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        if let Some(exit) = child.try_wait().unwrap() {
+            assert!(exit.success(), "exit status {exit}");
+            break;
+        }
+        assert!(Instant::now() < deadline, "server did not stop on SIGTERM");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // The database closed cleanly: it opens again with everything in place.
+    let (mut child, base) = start(&db);
+    let ready = reqwest::get(format!("{base}/readyz")).await.unwrap();
+    assert_eq!(ready.status(), 200);
     child.kill().unwrap();
     child.wait().unwrap();
 }

@@ -138,5 +138,22 @@ pub fn router(state: SharedState) -> Router {
             Arc::clone(&state),
             metrics::record,
         ))
+        .layer(
+            tower_http::trace::TraceLayer::new_for_http()
+                .make_span_with(request_span)
+                .on_response(
+                    tower_http::trace::DefaultOnResponse::new().level(tracing::Level::INFO),
+                ),
+        )
         .with_state(state)
+}
+
+/// The span of one request: method and matched route template (never the
+/// raw URL, which would carry class IRIs and ids into every log line).
+fn request_span(req: &axum::http::Request<axum::body::Body>) -> tracing::Span {
+    let route = req
+        .extensions()
+        .get::<axum::extract::MatchedPath>()
+        .map_or("unmatched", |p| p.as_str());
+    tracing::info_span!("request", method = %req.method(), route)
 }
