@@ -30,6 +30,7 @@ fn start(db: &str) -> (Child, String) {
         }
     }
     let _ = child.kill();
+    let _ = child.wait();
     panic!("server did not report its address");
 }
 

@@ -7,6 +7,7 @@
 //! go straight into the [`TaxonomyBuilder`] as they arrive, which is why the
 //! order of a class's type and subClassOf triples does not matter.
 
+use std::ops::Range;
 use std::path::Path;
 
 use oxrdf::{NamedOrBlankNode, Term, Triple};
@@ -130,7 +131,7 @@ pub fn load(bytes: &[u8], format: Format, limits: &Limits) -> Result<Loaded, Ont
 /// Calls `emit` with each triple in document order until it returns false;
 /// returns the first syntax error.
 fn parse_rdfxml(bytes: &[u8], emit: &mut dyn FnMut(Triple) -> bool) -> Result<(), OntologyError> {
-    let mut parser = RdfXmlParser::new().for_slice(bytes);
+    let mut parser = RdfXmlParser::new().lenient().for_slice(bytes);
     while let Some(triple) = parser.next() {
         match triple {
             Ok(t) => {
@@ -178,20 +179,111 @@ fn parse_turtle(bytes: &[u8], emit: &mut dyn FnMut(Triple) -> bool) -> Result<()
     Ok(())
 }
 
+/// The triples the hierarchy is made of, borrowed from a triple or a batch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Statement<'a> {
+    /// `subject rdf:type owl:Class` (or `rdfs:Class`).
+    Class(&'a str),
+    /// `child rdfs:subClassOf parent`, both IRIs.
+    SubClassOf(&'a str, &'a str),
+    /// `subject rdfs:label "value"@language`.
+    Label(&'a str, &'a str, Option<&'a str>),
+}
+
+impl<'a> Statement<'a> {
+    /// The statement `t` makes, if it is one we read.
+    fn of(t: &'a Triple) -> Option<Self> {
+        // Blank-node subjects are class expressions (restrictions, unions,
+        // AllDisjointClasses), never named classes.
+        let NamedOrBlankNode::NamedNode(subject) = &t.subject else {
+            return None;
+        };
+        let subject = subject.as_str();
+        match (t.predicate.as_str(), &t.object) {
+            (RDF_TYPE, Term::NamedNode(class))
+                if class.as_str() == OWL_CLASS || class.as_str() == RDFS_CLASS =>
+            {
+                Some(Statement::Class(subject))
+            }
+            // A blank-node superclass is an owl:Restriction or another
+            // anonymous expression: not a hierarchy edge.
+            (RDFS_SUBCLASS_OF, Term::NamedNode(parent)) => {
+                Some(Statement::SubClassOf(subject, parent.as_str()))
+            }
+            (RDFS_LABEL, Term::Literal(label)) => {
+                Some(Statement::Label(subject, label.value(), label.language()))
+            }
+            _ => None,
+        }
+    }
+}
+
 /// Below this size a document is parsed and collected on the caller's thread.
 const PIPELINE_MIN_BYTES: usize = 1 << 20;
-/// Triples per batch handed from the parsing thread to the collecting one.
-const BATCH: usize = 4096;
+/// Statements per batch handed from the parsing thread to the collecting one.
+const BATCH_STATEMENTS: usize = 4096;
 /// Batches in flight; bounds the memory the pipeline holds.
 const BATCHES_IN_FLIGHT: usize = 4;
+
+/// Statements with their strings packed into one buffer, so that the
+/// parsing thread frees every triple it allocated and the collecting
+/// thread frees one buffer per batch instead of three strings per triple.
+#[derive(Debug, Default)]
+struct Batch {
+    text: String,
+    items: Vec<Item>,
+}
+
+#[derive(Debug)]
+enum Item {
+    Class(Range<usize>),
+    SubClassOf(Range<usize>, Range<usize>),
+    Label(Range<usize>, Range<usize>, Option<Range<usize>>),
+}
+
+impl Batch {
+    fn with_capacity() -> Self {
+        Self {
+            text: String::with_capacity(BATCH_STATEMENTS * 64),
+            items: Vec::with_capacity(BATCH_STATEMENTS),
+        }
+    }
+
+    fn put(&mut self, s: &str) -> Range<usize> {
+        let start = self.text.len();
+        self.text.push_str(s);
+        start..self.text.len()
+    }
+
+    fn push(&mut self, statement: Statement<'_>) {
+        let item = match statement {
+            Statement::Class(c) => Item::Class(self.put(c)),
+            Statement::SubClassOf(c, p) => Item::SubClassOf(self.put(c), self.put(p)),
+            Statement::Label(c, v, l) => {
+                Item::Label(self.put(c), self.put(v), l.map(|l| self.put(l)))
+            }
+        };
+        self.items.push(item);
+    }
+
+    fn statements(&self) -> impl Iterator<Item = Statement<'_>> {
+        // Every range was cut from `text` by `put`, so `get` always succeeds.
+        let s = |r: &Range<usize>| self.text.get(r.clone()).unwrap_or_default();
+        self.items.iter().map(move |item| match item {
+            Item::Class(c) => Statement::Class(s(c)),
+            Item::SubClassOf(c, p) => Statement::SubClassOf(s(c), s(p)),
+            Item::Label(c, v, l) => Statement::Label(s(c), s(v), l.as_ref().map(s)),
+        })
+    }
+}
 
 /// Runs `parse` and feeds the triples it emits to `collector`, with the
 /// same result as doing both in turn: the first error in document order.
 ///
 /// Parsing and interning classes cost about the same on a large document,
 /// so above [`PIPELINE_MIN_BYTES`] the parser runs on a second thread and
-/// hands over batches of the triples that matter; on two cores that takes
-/// a third off the load time of a million-class ontology.
+/// hands over batches of the statements that matter; on two cores that
+/// takes about a third off the load time of a million-class ontology.
 fn drive<P>(len: usize, collector: &mut Collector, parse: P) -> Result<(), OntologyError>
 where
     P: FnOnce(&mut dyn FnMut(Triple) -> bool) -> Result<(), OntologyError> + Send,
@@ -200,8 +292,9 @@ where
         return drive_inline(collector, parse);
     }
     std::thread::scope(|scope| {
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<Triple>>(BATCHES_IN_FLIGHT);
-        // A parse that never started hands `parse` back for an inline run.
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Batch>(BATCHES_IN_FLIGHT);
+        // `parse` goes over only once the thread exists, so that it is
+        // still ours to run inline if spawning fails.
         let (start_tx, start_rx) = std::sync::mpsc::channel::<P>();
         let worker = std::thread::Builder::new()
             .name("ontology-parse".into())
@@ -209,28 +302,27 @@ where
                 let Ok(parse) = start_rx.recv() else {
                     return Ok(());
                 };
-                let mut batch = Vec::with_capacity(BATCH);
+                let mut batch = Batch::with_capacity();
                 let mut open = true;
                 let result = parse(&mut |t| {
-                    if Collector::wants(&t) {
-                        batch.push(t);
-                        if batch.len() == BATCH {
-                            let full = std::mem::replace(&mut batch, Vec::with_capacity(BATCH));
+                    if let Some(statement) = Statement::of(&t) {
+                        batch.push(statement);
+                        if batch.items.len() == BATCH_STATEMENTS {
+                            let full = std::mem::replace(&mut batch, Batch::with_capacity());
                             // A closed channel means the collector failed.
                             open = tx.send(full).is_ok();
                         }
                     }
                     open
                 });
-                if open && !batch.is_empty() {
-                    // Triples before a syntax error still count: a class
+                if open && !batch.items.is_empty() {
+                    // Statements before a syntax error still count: a class
                     // limit hit earlier in the document is reported first.
                     let _ = tx.send(batch);
                 }
                 result
             });
         let Ok(worker) = worker else {
-            // No thread to be had: do the work here.
             drop(rx);
             return drive_inline(collector, parse);
         };
@@ -238,10 +330,10 @@ where
             return worker_result(worker.join());
         }
         for batch in rx {
-            for t in &batch {
+            for statement in batch.statements() {
                 // Returning drops the receiver, which stops the parser at
                 // its next batch; the scope then waits for it.
-                collector.add(t)?;
+                collector.add(statement)?;
             }
         }
         worker_result(worker.join())
@@ -254,10 +346,10 @@ where
 {
     let mut failed = None;
     let result = parse(&mut |t| {
-        if !Collector::wants(&t) {
+        let Some(statement) = Statement::of(&t) else {
             return true;
-        }
-        match collector.add(&t) {
+        };
+        match collector.add(statement) {
             Ok(()) => true,
             Err(e) => {
                 failed = Some(e);
@@ -279,13 +371,13 @@ fn worker_result(
     joined.unwrap_or_else(|panic| std::panic::resume_unwind(panic))
 }
 
-/// Feeds the hierarchy triples of a document to the builder.
+/// Feeds the hierarchy statements of a document to the builder.
 struct Collector {
     builder: TaxonomyBuilder,
     max_classes: usize,
-    /// Triples dropped because they make owl:Nothing a class or a parent.
+    /// Statements dropped because they make owl:Nothing a class or a parent.
     nothing: usize,
-    /// `owl:Thing rdfs:subClassOf X` triples dropped: the root has no parent.
+    /// `owl:Thing rdfs:subClassOf X` statements dropped: the root has no parent.
     thing_parents: Vec<String>,
 }
 
@@ -299,68 +391,27 @@ impl Collector {
         }
     }
 
-    /// Whether `add` would look at `t`: only named subjects of the three
-    /// predicates we read.
-    fn wants(t: &Triple) -> bool {
-        matches!(t.subject, NamedOrBlankNode::NamedNode(_))
-            && matches!(
-                t.predicate.as_str(),
-                RDF_TYPE | RDFS_SUBCLASS_OF | RDFS_LABEL
-            )
-    }
-
-    fn add(&mut self, t: &Triple) -> Result<(), OntologyError> {
-        // Blank-node subjects are class expressions (restrictions, unions,
-        // AllDisjointClasses), never named classes.
-        let NamedOrBlankNode::NamedNode(subject) = &t.subject else {
-            return Ok(());
-        };
-        let subject = subject.as_str();
-        match t.predicate.as_str() {
-            RDF_TYPE => {
-                let Term::NamedNode(class) = &t.object else {
-                    return Ok(());
-                };
-                if class.as_str() != OWL_CLASS && class.as_str() != RDFS_CLASS {
-                    return Ok(());
-                }
-                if subject == OWL_NOTHING {
-                    self.nothing += 1;
-                    return Ok(());
-                }
-                self.builder.declare_class(subject);
+    fn add(&mut self, statement: Statement<'_>) -> Result<(), OntologyError> {
+        match statement {
+            Statement::Class(OWL_NOTHING) => self.nothing += 1,
+            Statement::Class(class) => self.builder.declare_class(class),
+            Statement::SubClassOf(OWL_NOTHING, _) => self.nothing += 1,
+            Statement::SubClassOf(child, OWL_NOTHING) => {
+                // The child is still a class, just not under the empty one.
+                self.nothing += 1;
+                self.builder.declare_class(child);
             }
-            RDFS_SUBCLASS_OF => {
-                // A blank-node superclass is an owl:Restriction or another
-                // anonymous expression: not a hierarchy edge.
-                let Term::NamedNode(parent) = &t.object else {
-                    return Ok(());
-                };
-                let parent = parent.as_str();
-                if subject == OWL_NOTHING {
-                    self.nothing += 1;
-                } else if parent == OWL_NOTHING {
-                    // The subject is still a class, just not under the empty one.
-                    self.nothing += 1;
-                    self.builder.declare_class(subject);
-                } else if subject == OWL_THING {
-                    // Protege writes `owl:Thing rdfs:subClassOf owl:Thing`;
-                    // that one is trivially true, not worth a warning.
-                    if parent != OWL_THING {
-                        self.thing_parents.push(parent.to_string());
-                    }
-                } else {
-                    self.builder.add_subclass(subject, parent);
-                }
+            // Protege writes `owl:Thing rdfs:subClassOf owl:Thing`; that one
+            // is trivially true, not worth a warning.
+            Statement::SubClassOf(OWL_THING, OWL_THING) => {}
+            Statement::SubClassOf(OWL_THING, parent) => {
+                self.thing_parents.push(parent.to_string());
             }
-            RDFS_LABEL => {
-                if let Term::Literal(label) = &t.object {
-                    self.builder
-                        .set_label(subject, label.value(), label.language());
-                }
+            Statement::SubClassOf(child, parent) => self.builder.add_subclass(child, parent),
+            Statement::Label(subject, value, language) => {
+                self.builder.set_label(subject, value, language);
                 return Ok(());
             }
-            _ => return Ok(()),
         }
         let count = self.builder.class_count();
         if count > self.max_classes {
@@ -735,6 +786,21 @@ mod tests {
         let early = xml.replacen("</owl:Class>", "</owl:Clas>", 3);
         let e = load(early.as_bytes(), Format::RdfXml, &few).unwrap_err();
         assert!(matches!(e, OntologyError::Syntax { .. }), "{e:?}");
+    }
+
+    #[test]
+    fn batches_give_back_what_was_pushed() {
+        let statements = [
+            Statement::Class("http://e/A"),
+            Statement::SubClassOf("http://e/B", "http://e/A"),
+            Statement::Label("http://e/A", "ä label", Some("de-CH")),
+            Statement::Label("http://e/B", "", None),
+        ];
+        let mut batch = Batch::with_capacity();
+        for s in statements {
+            batch.push(s);
+        }
+        assert!(batch.statements().eq(statements));
     }
 
     const SEED_TURTLE: &str = "@prefix owl: <http://www.w3.org/2002/07/owl#> .\n\
