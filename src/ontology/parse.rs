@@ -3,12 +3,17 @@
 //! Only three kinds of triple matter for the hierarchy: `rdf:type
 //! owl:Class | rdfs:Class`, `rdfs:subClassOf` between two IRIs, and
 //! `rdfs:label` literals. Everything else (properties, individuals,
-//! `owl:Restriction` superclasses, which are blank nodes) is skipped. Triples
-//! go straight into the [`TaxonomyBuilder`] as they arrive, which is why the
-//! order of a class's type and subClassOf triples does not matter.
+//! `owl:Restriction` superclasses, which are blank nodes) is skipped. The
+//! statements go to the [`TaxonomyBuilder`] in document order, and since
+//! `add_subclass` declares both ends, a class's type triple may come before
+//! or after its subClassOf triples.
+//!
+//! RDF/XML passes through the `guard` module first: oxrdfxml would
+//! otherwise expand DTD entities without bound.
 
 use std::ops::Range;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use oxrdf::{NamedOrBlankNode, Term, Triple};
 use oxrdfxml::RdfXmlParser;
@@ -131,7 +136,7 @@ pub fn load(bytes: &[u8], format: Format, limits: &Limits) -> Result<Loaded, Ont
 /// Calls `emit` with each triple in document order until it returns false;
 /// returns the first syntax error.
 fn parse_rdfxml(bytes: &[u8], emit: &mut dyn FnMut(Triple) -> bool) -> Result<(), OntologyError> {
-    let mut parser = RdfXmlParser::new().lenient().for_slice(bytes);
+    let mut parser = RdfXmlParser::new().for_slice(bytes);
     while let Some(triple) = parser.next() {
         match triple {
             Ok(t) => {
@@ -228,7 +233,7 @@ const BATCHES_IN_FLIGHT: usize = 4;
 /// Statements with their strings packed into one buffer, so that the
 /// parsing thread frees every triple it allocated and the collecting
 /// thread frees one buffer per batch instead of three strings per triple.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct Batch {
     text: String,
     items: Vec<Item>,
@@ -242,7 +247,8 @@ enum Item {
 }
 
 impl Batch {
-    fn with_capacity() -> Self {
+    /// An empty batch, sized for a full one.
+    fn new() -> Self {
         Self {
             text: String::with_capacity(BATCH_STATEMENTS * 64),
             items: Vec::with_capacity(BATCH_STATEMENTS),
@@ -291,6 +297,10 @@ where
     if len < PIPELINE_MIN_BYTES {
         return drive_inline(collector, parse);
     }
+    // Set when the collector fails, so the parser stops even if the rest of
+    // the document would never fill another batch.
+    let stop = AtomicBool::new(false);
+    let stop = &stop;
     std::thread::scope(|scope| {
         let (tx, rx) = std::sync::mpsc::sync_channel::<Batch>(BATCHES_IN_FLIGHT);
         // `parse` goes over only once the thread exists, so that it is
@@ -302,13 +312,16 @@ where
                 let Ok(parse) = start_rx.recv() else {
                     return Ok(());
                 };
-                let mut batch = Batch::with_capacity();
+                let mut batch = Batch::new();
                 let mut open = true;
                 let result = parse(&mut |t| {
+                    if stop.load(Ordering::Relaxed) {
+                        return false;
+                    }
                     if let Some(statement) = Statement::of(&t) {
                         batch.push(statement);
                         if batch.items.len() == BATCH_STATEMENTS {
-                            let full = std::mem::replace(&mut batch, Batch::with_capacity());
+                            let full = std::mem::replace(&mut batch, Batch::new());
                             // A closed channel means the collector failed.
                             open = tx.send(full).is_ok();
                         }
@@ -331,9 +344,12 @@ where
         }
         for batch in rx {
             for statement in batch.statements() {
-                // Returning drops the receiver, which stops the parser at
-                // its next batch; the scope then waits for it.
-                collector.add(statement)?;
+                if let Err(e) = collector.add(statement) {
+                    // The scope waits for the parser, which stops at its
+                    // next triple.
+                    stop.store(true, Ordering::Relaxed);
+                    return Err(e);
+                }
             }
         }
         worker_result(worker.join())
@@ -377,8 +393,10 @@ struct Collector {
     max_classes: usize,
     /// Statements dropped because they make owl:Nothing a class or a parent.
     nothing: usize,
-    /// `owl:Thing rdfs:subClassOf X` statements dropped: the root has no parent.
-    thing_parents: Vec<String>,
+    /// `owl:Thing rdfs:subClassOf X` statements dropped (the root has no
+    /// parent), and the first such X.
+    thing_parents: usize,
+    first_thing_parent: Option<String>,
 }
 
 impl Collector {
@@ -387,7 +405,8 @@ impl Collector {
             builder: TaxonomyBuilder::new(),
             max_classes,
             nothing: 0,
-            thing_parents: Vec::new(),
+            thing_parents: 0,
+            first_thing_parent: None,
         }
     }
 
@@ -405,7 +424,10 @@ impl Collector {
             // is trivially true, not worth a warning.
             Statement::SubClassOf(OWL_THING, OWL_THING) => {}
             Statement::SubClassOf(OWL_THING, parent) => {
-                self.thing_parents.push(parent.to_string());
+                self.thing_parents += 1;
+                if self.first_thing_parent.is_none() {
+                    self.first_thing_parent = Some(parent.to_string());
+                }
             }
             Statement::SubClassOf(child, parent) => self.builder.add_subclass(child, parent),
             Statement::Label(subject, value, language) => {
@@ -433,11 +455,11 @@ impl Collector {
                 self.nothing
             ));
         }
-        if let Some(first) = self.thing_parents.first() {
+        if let Some(first) = &self.first_thing_parent {
             warnings.push(format!(
                 "ignored {} 'owl:Thing rdfs:subClassOf' statement(s) (first: {first}): \
                  owl:Thing is the root",
-                self.thing_parents.len()
+                self.thing_parents
             ));
         }
         let (taxonomy, built) = self.builder.build()?;
@@ -796,7 +818,7 @@ mod tests {
             Statement::Label("http://e/A", "ä label", Some("de-CH")),
             Statement::Label("http://e/B", "", None),
         ];
-        let mut batch = Batch::with_capacity();
+        let mut batch = Batch::new();
         for s in statements {
             batch.push(s);
         }
