@@ -81,11 +81,7 @@ async fn active_ontology(
 ) -> Result<ActiveOntology, AppError> {
     let mut tx = store.begin_write().await?;
     if let Some((record, source)) = store::active_ontology(&mut tx).await? {
-        let format = if record.format == "turtle" {
-            Format::Turtle
-        } else {
-            Format::RdfXml
-        };
+        let format = api::ontologies::stored_format(&record.format);
         let loaded =
             ontology::load(&source, format, limits).map_err(|source| AppError::Ontology {
                 origin: format!("version {} stored in the database", record.id),
@@ -119,30 +115,11 @@ async fn active_ontology(
         origin: origin.clone(),
         source,
     })?;
-    let stats = loaded.taxonomy.stats();
-    let sha256 = {
-        use sha2::Digest;
-        hex::encode(sha2::Sha256::digest(&bytes))
-    };
-    let record = store::insert_active_ontology(
-        &mut tx,
-        &store::NewOntology {
-            sha256: &sha256,
-            format: match format {
-                Format::RdfXml => "rdfxml",
-                Format::Turtle => "turtle",
-            },
-            source: &bytes,
-            classes: stats.classes as i64,
-            subclass_edges: stats.subclass_edges as i64,
-            max_depth: i64::from(stats.max_depth),
-            multi_parent_classes: stats.multi_parent_classes as i64,
-            warnings: &loaded.warnings,
-        },
-    )
-    .await?;
+    let record =
+        api::ontologies::store_active(&mut tx, &bytes, format, &loaded.taxonomy, &loaded.warnings)
+            .await?;
     tx.commit().await.map_err(StoreError::from)?;
-    tracing::info!(%origin, classes = stats.classes, "loaded the initial ontology");
+    tracing::info!(%origin, classes = record.classes, "loaded the initial ontology");
     Ok(ActiveOntology {
         record,
         taxonomy: loaded.taxonomy,

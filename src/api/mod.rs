@@ -27,7 +27,7 @@ mod heuristics;
 /// `/v1/models`: execution models.
 mod models;
 /// `/v1/ontologies`: upload and list ontology versions.
-mod ontologies;
+pub(crate) mod ontologies;
 /// `/healthz`, `/readyz`, `/metrics`, `/openapi.json`.
 mod ops;
 /// `/v1/outcomes`: reported execution outcomes.

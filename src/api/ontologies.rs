@@ -54,11 +54,47 @@ impl From<&OntologyRecord> for OntologyDto {
     }
 }
 
+/// How a format is stored in `ontologies.format`.
 fn format_slug(f: Format) -> &'static str {
     match f {
         Format::RdfXml => "rdfxml",
         Format::Turtle => "turtle",
     }
+}
+
+/// The format of a stored version (the column's CHECK allows only these two).
+pub(crate) fn stored_format(slug: &str) -> Format {
+    if slug == "turtle" {
+        Format::Turtle
+    } else {
+        Format::RdfXml
+    }
+}
+
+/// Stores a parsed document as the new active version.
+pub(crate) async fn store_active(
+    conn: &mut sqlx::SqliteConnection,
+    bytes: &[u8],
+    format: Format,
+    taxonomy: &crate::ontology::Taxonomy,
+    warnings: &[String],
+) -> Result<OntologyRecord, store::StoreError> {
+    let stats = taxonomy.stats();
+    let sha256 = hex::encode(Sha256::digest(bytes));
+    store::insert_active_ontology(
+        conn,
+        &NewOntology {
+            sha256: &sha256,
+            format: format_slug(format),
+            source: bytes,
+            classes: stats.classes as i64,
+            subclass_edges: stats.subclass_edges as i64,
+            max_depth: i64::from(stats.max_depth),
+            multi_parent_classes: stats.multi_parent_classes as i64,
+            warnings,
+        },
+    )
+    .await
 }
 
 /// Parses, checks and stores an ontology, and makes it the active one.
@@ -76,9 +112,7 @@ pub async fn install(
     let loaded = tokio::task::spawn_blocking(move || ontology::load(&owned, format, &limits))
         .await
         .map_err(|e| ApiError::Internal(format!("ontology parser task failed: {e}")))??;
-    let sha256 = hex::encode(Sha256::digest(bytes));
     let taxonomy = loaded.taxonomy;
-    let stats = taxonomy.stats();
 
     let _changing = state.knowledge.lock_changes().await;
     let mut tx = state.store.begin_write().await?;
@@ -95,20 +129,7 @@ pub async fn install(
             ));
         }
     }
-    let record = store::insert_active_ontology(
-        &mut tx,
-        &NewOntology {
-            sha256: &sha256,
-            format: format_slug(format),
-            source: bytes,
-            classes: stats.classes as i64,
-            subclass_edges: stats.subclass_edges as i64,
-            max_depth: i64::from(stats.max_depth),
-            multi_parent_classes: stats.multi_parent_classes as i64,
-            warnings: &warnings,
-        },
-    )
-    .await?;
+    let record = store_active(&mut tx, bytes, format, &taxonomy, &warnings).await?;
     let actions = store::list_actions(&mut tx).await?;
     let catalog = Catalog::new(
         Arc::new(ActiveOntology {
