@@ -28,7 +28,7 @@ pub enum OntologyError {
     #[error("rdfs:subClassOf cycle: {}", .classes.join(" -> "))]
     Cycle { classes: Vec<String> },
     /// More classes than the configured limit.
-    #[error("the document declares {count} classes, more than the limit of {limit}")]
+    #[error("the document declares at least {count} classes, more than the limit of {limit}")]
     TooManyClasses { count: usize, limit: usize },
     /// The format (media type or file extension) is not one we read.
     #[error(

@@ -180,15 +180,13 @@ impl TaxonomyBuilder {
             }
             Some(_) => LabelRank::Other,
         };
-        match self.labels.entry(iri.into()) {
-            Entry::Occupied(mut e) => {
-                if rank < e.get().0 {
-                    e.insert((rank, label.into()));
-                }
+        // Look up before inserting so a repeated label allocates nothing.
+        if let Some(current) = self.labels.get_mut(iri) {
+            if rank < current.0 {
+                *current = (rank, label.into());
             }
-            Entry::Vacant(e) => {
-                e.insert((rank, label.into()));
-            }
+        } else {
+            self.labels.insert(iri.into(), (rank, label.into()));
         }
     }
 
