@@ -4,10 +4,12 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::dto::PairStats;
 use super::extract::{Page, decode_cursor, encode_cursor, page_limit};
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
 use crate::ontology::ClassId;
+use crate::store;
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
@@ -207,6 +209,10 @@ pub struct ClusterCandidate {
     /// s(o, candidate).
     pub similarity: f64,
     pub model_id: i64,
+    /// Outcomes of this candidate's model on the object, with the exact
+    /// posterior mean and its 90% credible interval.
+    #[serde(flatten)]
+    pub stats: PairStats,
 }
 
 /// The object cluster C_o for an action and mode.
@@ -239,6 +245,11 @@ async fn cluster(
     let t = catalog.taxonomy();
     let o = resolve(&catalog, "class", &class)?;
     let group = catalog.group(action.as_str(), mode.as_str());
+    let hyper = catalog.hyper(action.as_str());
+    let counts = {
+        let mut conn = state.store.read().await?;
+        store::counts_for_object(&mut conn, action.as_str(), mode.as_str(), t.iri(o)).await?
+    };
     let candidates = t
         .cluster(o, &group.classes)
         .into_iter()
@@ -248,6 +259,10 @@ async fn cluster(
                 relation: m.relation.as_str().to_string(),
                 similarity: m.similarity,
                 model_id: model.id,
+                stats: PairStats::new(
+                    &hyper,
+                    counts.get(t.iri(m.class)).copied().unwrap_or_default(),
+                ),
             })
         })
         .collect();

@@ -85,3 +85,102 @@ async fn oversized_upload_is_413() {
     let r = app.post_raw("/v1/ontologies", "text/turtle", body).await;
     assert_eq!(r.status(), StatusCode::PAYLOAD_TOO_LARGE);
 }
+
+/// The household classes under another hierarchy: Apple and Orange directly
+/// under Food, no Mug at all.
+const REARRANGED: &str = r#"@prefix owl: <http://www.w3.org/2002/07/owl#> .
+@prefix rdfs: <http://www.w3.org/2000/01/rdf-schema#> .
+@prefix : <https://suitgraph.dev/ontologies/household#> .
+:Food a owl:Class .
+:Apple a owl:Class ; rdfs:subClassOf :Food .
+:Orange a owl:Class ; rdfs:subClassOf :Food .
+"#;
+
+#[tokio::test]
+async fn replacing_the_ontology_keeps_every_outcome() {
+    use crate::helpers::{HH, spawn};
+    use serde_json::json;
+    let app = spawn().await;
+    for class in ["Apple", "Mug"] {
+        let body =
+            json!({"action": "grasp", "object_class": class, "name": format!("grasp-{class}")});
+        json(
+            app.post_json("/v1/models", &body).await,
+            StatusCode::CREATED,
+        )
+        .await;
+    }
+    for success in [true, true, false] {
+        let body = json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": success});
+        json(
+            app.post_json("/v1/outcomes", &body).await,
+            StatusCode::CREATED,
+        )
+        .await;
+    }
+    let before = json(
+        app.get("/v1/clusters/Orange?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(before["candidates"][0]["similarity"], 0.8);
+    assert_eq!(before["candidates"][0]["successes"], 2);
+
+    let up = json(
+        app.post_raw(
+            "/v1/ontologies",
+            "text/turtle",
+            REARRANGED.as_bytes().to_vec(),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    let warnings = up["warnings"].as_array().unwrap();
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.as_str().unwrap().contains(&format!("{HH}Mug"))),
+        "{warnings:?}"
+    );
+    // Same experience, new similarity: Food (depth 2) is the LCS of two depth-3 classes.
+    let after = json(
+        app.get("/v1/clusters/Orange?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    let c = &after["candidates"][0];
+    assert_eq!(
+        (c["successes"].as_u64(), c["failures"].as_u64()),
+        (Some(2), Some(1))
+    );
+    assert!((c["similarity"].as_f64().unwrap() - 2.0 / 3.0).abs() < 1e-12);
+    assert_eq!(c["mean"], 4.0 / 7.0);
+    let outcomes = json(app.get("/v1/outcomes").await, StatusCode::OK).await;
+    assert_eq!(outcomes["items"].as_array().unwrap().len(), 3);
+
+    // Back to the household ontology: the Mug model is usable again.
+    let household = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/ontologies/household.owl"
+    ))
+    .unwrap();
+    json(
+        app.post_raw("/v1/ontologies", "application/rdf+xml", household)
+            .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    let mug = json(
+        app.get("/v1/clusters/WineGlass?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(mug["candidates"][0]["object_class"]["name"], "Mug");
+    let again = json(
+        app.get("/v1/clusters/Orange?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(again["candidates"][0]["successes"], 2);
+}
