@@ -7,8 +7,16 @@
 //! two short sorted lists and a cluster query touches only the classes it
 //! returns, so neither needs a graph search.
 
-use std::collections::HashMap;
 use std::collections::hash_map::Entry;
+use std::sync::Arc;
+
+/// Class IRIs are hashed millions of times while a large ontology loads;
+/// foldhash is several times faster than SipHash and still seeded per process.
+type HashMap<K, V> = std::collections::HashMap<K, V, foldhash::fast::RandomState>;
+
+fn map<K, V>(capacity: usize) -> HashMap<K, V> {
+    HashMap::with_capacity_and_hasher(capacity, foldhash::fast::RandomState::default())
+}
 
 use super::{LookupError, OWL_THING, OntologyError, local_name};
 
@@ -120,8 +128,9 @@ enum NameEntry {
 /// checks them and pre-computes the query structures.
 #[derive(Debug, Default)]
 pub struct TaxonomyBuilder {
-    ids: HashMap<Box<str>, u32>,
-    iris: Vec<Box<str>>,
+    /// Each IRI is allocated once and shared by `ids` and `iris`.
+    ids: HashMap<Arc<str>, u32>,
+    iris: Vec<Arc<str>>,
     /// Labels seen for any IRI (properties too); only classes keep theirs.
     labels: HashMap<Box<str>, (LabelRank, Box<str>)>,
     edges: Vec<(u32, u32)>,
@@ -147,8 +156,9 @@ impl TaxonomyBuilder {
             return id;
         }
         let id = self.iris.len() as u32;
-        self.iris.push(iri.into());
-        self.ids.insert(iri.into(), id);
+        let shared: Arc<str> = Arc::from(iri);
+        self.iris.push(Arc::clone(&shared));
+        self.ids.insert(shared, id);
         id
     }
 
@@ -283,12 +293,12 @@ impl TaxonomyBuilder {
 
         let mut labels: Vec<Option<Box<str>>> = vec![None; n];
         for (iri, (_, label)) in self.labels.drain() {
-            if let Some(&id) = self.ids.get(&iri) {
+            if let Some(&id) = self.ids.get(&*iri) {
                 labels[id as usize] = Some(label);
             }
         }
 
-        let mut names: HashMap<Box<str>, NameEntry> = HashMap::with_capacity(n);
+        let mut names: HashMap<Box<str>, NameEntry> = map(n);
         for (i, iri) in self.iris.iter().enumerate() {
             let id = ClassId::new(i);
             let name = local_name(iri);
@@ -346,7 +356,7 @@ fn topological_order(
     parents: &[Vec<ClassId>],
     children: &[Vec<ClassId>],
     root: usize,
-    iris: &[Box<str>],
+    iris: &[Arc<str>],
 ) -> Result<Vec<ClassId>, OntologyError> {
     let n = parents.len();
     let mut pending: Vec<usize> = parents.iter().map(Vec::len).collect();
@@ -370,7 +380,7 @@ fn topological_order(
         return Ok(order);
     }
     let mut c = (0..n).find(|&i| pending[i] > 0).unwrap_or(root);
-    let mut position: HashMap<usize, usize> = HashMap::new();
+    let mut position: HashMap<usize, usize> = map(0);
     let mut path: Vec<usize> = Vec::new();
     while let Entry::Vacant(e) = position.entry(c) {
         e.insert(path.len());
@@ -390,9 +400,9 @@ fn topological_order(
 #[derive(Debug, Clone)]
 pub struct Taxonomy {
     root: ClassId,
-    iris: Vec<Box<str>>,
+    iris: Vec<Arc<str>>,
     labels: Vec<Option<Box<str>>>,
-    ids: HashMap<Box<str>, u32>,
+    ids: HashMap<Arc<str>, u32>,
     names: HashMap<Box<str>, NameEntry>,
     parents: Vec<Vec<ClassId>>,
     children: Vec<Vec<ClassId>>,
