@@ -192,16 +192,8 @@ async fn export(
     State(state): State<SharedState>,
     ApiQuery(q): ApiQuery<ExportQuery>,
 ) -> Result<Response, ApiError> {
-    let action = q
-        .action
-        .as_deref()
-        .map(|a| Name::parse("action", a))
-        .transpose()?;
-    let mode = q
-        .mode
-        .as_deref()
-        .map(|m| Name::parse("mode", m))
-        .transpose()?;
+    let action = Name::optional("action", q.action.as_deref())?;
+    let mode = Name::optional("mode", q.mode.as_deref())?;
     let format = q.format.unwrap_or_default();
     // Fixing the end before streaming makes the export a snapshot of the
     // append-only log, and surfaces a database failure as a 500 problem

@@ -133,6 +133,11 @@ impl Name {
         Ok(Name(value.to_string()))
     }
 
+    /// An optional name (a list filter, an optional body field).
+    pub fn optional(field: &str, value: Option<&str>) -> Result<Option<Name>, ApiError> {
+        value.map(|v| Name::parse(field, v)).transpose()
+    }
+
     /// The mode, defaulting to `default` when absent.
     pub fn mode(value: Option<&str>) -> Result<Name, ApiError> {
         Name::parse("mode", value.unwrap_or(DEFAULT_MODE))

@@ -293,16 +293,8 @@ async fn list_models(
 ) -> Result<ApiJson<Page<ModelDto>>, ApiError> {
     let limit = page_limit(q.limit)?;
     let after_id = decode_id_cursor(q.cursor.as_deref())?;
-    let action = q
-        .action
-        .as_deref()
-        .map(|a| Name::parse("action", a))
-        .transpose()?;
-    let mode = q
-        .mode
-        .as_deref()
-        .map(|m| Name::parse("mode", m))
-        .transpose()?;
+    let action = Name::optional("action", q.action.as_deref())?;
+    let mode = Name::optional("mode", q.mode.as_deref())?;
     let catalog = state.knowledge.snapshot();
     let object_class = filter_class(&catalog, "object_class", q.object_class.as_deref())?;
     let mut conn = state.store.read().await?;

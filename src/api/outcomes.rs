@@ -205,11 +205,7 @@ async fn create_outcome(
     ApiJson(body): ApiJson<CreateOutcome>,
 ) -> Result<Response, ApiError> {
     let key = idempotency_key(&headers)?;
-    let robot_id = body
-        .robot_id
-        .as_deref()
-        .map(|r| Name::parse("robot_id", r))
-        .transpose()?;
+    let robot_id = Name::optional("robot_id", body.robot_id.as_deref())?;
     let direct = [
         ("action", body.action.is_some()),
         ("mode", body.mode.is_some()),
@@ -413,11 +409,9 @@ async fn list_outcomes(
 ) -> Result<ApiJson<Page<OutcomeDto>>, ApiError> {
     let limit = page_limit(q.limit)?;
     let after_id = decode_id_cursor(q.cursor.as_deref())?;
-    let name =
-        |field: &str, v: &Option<String>| v.as_deref().map(|x| Name::parse(field, x)).transpose();
-    let action = name("action", &q.action)?;
-    let mode = name("mode", &q.mode)?;
-    let robot_id = name("robot_id", &q.robot_id)?;
+    let action = Name::optional("action", q.action.as_deref())?;
+    let mode = Name::optional("mode", q.mode.as_deref())?;
+    let robot_id = Name::optional("robot_id", q.robot_id.as_deref())?;
     let since = q.since.as_deref().map(parse_since).transpose()?;
     let catalog = state.knowledge.snapshot();
     let object_class = filter_class(&catalog, "object_class", q.object_class.as_deref())?;

@@ -285,11 +285,7 @@ async fn create_selection(
 ) -> Result<Response, ApiError> {
     let action = Name::parse("action", &body.action)?;
     let mode = Name::mode(body.mode.as_deref())?;
-    let robot_id = body
-        .robot_id
-        .as_deref()
-        .map(|r| Name::parse("robot_id", r))
-        .transpose()?;
+    let robot_id = Name::optional("robot_id", body.robot_id.as_deref())?;
     if body.exclude.len() > MAX_EXCLUDE {
         return Err(ApiError::unprocessable(format!(
             "'exclude' lists more than {MAX_EXCLUDE} classes"
@@ -462,11 +458,9 @@ async fn list_selections(
 ) -> Result<ApiJson<Page<SelectionSummary>>, ApiError> {
     let limit = page_limit(q.limit)?;
     let after_id = decode_id_cursor(q.cursor.as_deref())?;
-    let name =
-        |field: &str, v: &Option<String>| v.as_deref().map(|x| Name::parse(field, x)).transpose();
-    let action = name("action", &q.action)?;
-    let mode = name("mode", &q.mode)?;
-    let robot_id = name("robot_id", &q.robot_id)?;
+    let action = Name::optional("action", q.action.as_deref())?;
+    let mode = Name::optional("mode", q.mode.as_deref())?;
+    let robot_id = Name::optional("robot_id", q.robot_id.as_deref())?;
     let catalog = state.knowledge.snapshot();
     let object_class = filter_class(&catalog, "object_class", q.object_class.as_deref())?;
     let mut conn = state.store.read().await?;
