@@ -56,6 +56,22 @@ pub struct ServeConfig {
     /// Largest ontology upload, in bytes.
     #[arg(long, env = "SUITGRAPH_MAX_ONTOLOGY", default_value_t = 64 * 1024 * 1024)]
     pub max_ontology: usize,
+    /// Most write operations (selections, outcomes, catalog changes) committed
+    /// together in one SQLite transaction and fsync. 1 turns batching off.
+    #[arg(long, env = "SUITGRAPH_WRITE_BATCH_MAX", default_value_t = 256,
+          value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub write_batch_max: u32,
+    /// Longest time, in microseconds, the writer waits for more operations
+    /// before committing a batch. 0: commit what is queued at once, so a lone
+    /// request never waits for company.
+    #[arg(long, env = "SUITGRAPH_WRITE_BATCH_WAIT_US", default_value_t = 0,
+          value_parser = clap::value_parser!(u64).range(0..=1_000_000))]
+    pub write_batch_wait_us: u64,
+    /// Write operations that may wait for the writer; past this a write is
+    /// answered 503 with Retry-After instead of queueing without bound.
+    #[arg(long, env = "SUITGRAPH_WRITE_QUEUE", default_value_t = 4096,
+          value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    pub write_queue: u32,
 }
 
 impl ServeConfig {
@@ -69,6 +85,9 @@ impl ServeConfig {
             tokens: None,
             max_body: 1024 * 1024,
             max_ontology: 64 * 1024 * 1024,
+            write_batch_max: 256,
+            write_batch_wait_us: 0,
+            write_queue: 4096,
         }
     }
 }
