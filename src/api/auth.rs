@@ -122,6 +122,15 @@ pub fn required_role(method: &Method, path: &str) -> Option<Role> {
     Some(Role::Admin)
 }
 
+/// The secret of an `Authorization: Bearer <secret>` value. The scheme name
+/// is case-insensitive (RFC 9110 section 11.1), the secret is not.
+fn bearer_secret(value: &str) -> Option<&str> {
+    let (scheme, secret) = value.trim_start().split_once(' ')?;
+    scheme
+        .eq_ignore_ascii_case("bearer")
+        .then_some(secret.trim())
+}
+
 /// Middleware: 401 without a valid token, 403 when its role is too low.
 pub async fn require_role(State(state): State<SharedState>, req: Request, next: Next) -> Response {
     if !state.auth.is_enabled() {
@@ -134,8 +143,7 @@ pub async fn require_role(State(state): State<SharedState>, req: Request, next: 
         .headers()
         .get(axum::http::header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "))
-        .map(str::trim);
+        .and_then(bearer_secret);
     let Some(secret) = presented else {
         return ApiError::Unauthorized("send 'Authorization: Bearer <token>'".into())
             .into_response();
@@ -199,6 +207,16 @@ mod tests {
             Auth::parse("read:"),
             Err(TokenSpecError::EmptySecret { .. })
         ));
+    }
+
+    #[test]
+    fn the_bearer_scheme_is_case_insensitive() {
+        for v in ["Bearer s3", "bearer s3", "BEARER s3", "bEaReR  s3 "] {
+            assert_eq!(bearer_secret(v), Some("s3"), "{v}");
+        }
+        assert_eq!(bearer_secret("Basic s3"), None);
+        assert_eq!(bearer_secret("Bearers3"), None);
+        assert_eq!(bearer_secret("Bearer"), None);
     }
 
     #[test]

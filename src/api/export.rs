@@ -84,11 +84,33 @@ impl<'a> From<&'a ExportRow> for ExportLine<'a> {
 const CSV_HEADER: &str = "outcome_id,created_at,robot_id,action,mode,object_class,model_class,\
 model_id,success,selection_id,decision,selection_t,details\r\n";
 
+/// Characters that make a spreadsheet read a cell as a formula (OWASP CSV
+/// injection).
+const FORMULA_TRIGGERS: [char; 6] = ['=', '+', '-', '@', '\t', '\r'];
+
 /// Appends one CSV field, quoted when it holds a separator, a quote or a
 /// line break (RFC 4180).
 fn csv_field(out: &mut String, value: &str) {
+    csv_cell(out, "", value);
+}
+
+/// Appends one text cell: a leading formula trigger gets a single quote in
+/// front, so a spreadsheet shows the text instead of evaluating it. Only
+/// text goes through here; numeric columns hold numbers the server wrote,
+/// and a quote would turn a negative number into text.
+fn csv_text(out: &mut String, value: &str) {
+    let guard = if value.starts_with(FORMULA_TRIGGERS) {
+        "'"
+    } else {
+        ""
+    };
+    csv_cell(out, guard, value);
+}
+
+fn csv_cell(out: &mut String, prefix: &str, value: &str) {
     if value.contains([',', '"', '\n', '\r']) {
         out.push('"');
+        out.push_str(prefix);
         for ch in value.chars() {
             if ch == '"' {
                 out.push('"');
@@ -97,31 +119,44 @@ fn csv_field(out: &mut String, value: &str) {
         }
         out.push('"');
     } else {
+        out.push_str(prefix);
         out.push_str(value);
     }
 }
 
+/// One cell of a row: a number the server produced, or text.
+enum Cell<'a> {
+    Number(String),
+    Text(&'a str),
+}
+
 fn csv_row(out: &mut String, r: &ExportRow) {
-    let opt_i = |v: Option<i64>| v.map(|x| x.to_string()).unwrap_or_default();
-    let fields: [&str; 12] = [
-        &r.outcome_id.to_string(),
-        &r.created_at,
-        r.robot_id.as_deref().unwrap_or(""),
-        &r.action,
-        &r.mode,
-        &r.object_class,
-        &r.model_class,
-        &opt_i(r.model_id),
-        if r.success { "true" } else { "false" },
-        &opt_i(r.selection_id),
-        r.decision.as_deref().unwrap_or(""),
-        &opt_i(r.selection_t),
+    let opt_i = |v: Option<i64>| Cell::Number(v.map(|x| x.to_string()).unwrap_or_default());
+    let details = r.details.to_string();
+    let cells: [Cell<'_>; 13] = [
+        Cell::Number(r.outcome_id.to_string()),
+        Cell::Text(&r.created_at),
+        Cell::Text(r.robot_id.as_deref().unwrap_or("")),
+        Cell::Text(&r.action),
+        Cell::Text(&r.mode),
+        Cell::Text(&r.object_class),
+        Cell::Text(&r.model_class),
+        opt_i(r.model_id),
+        Cell::Text(if r.success { "true" } else { "false" }),
+        opt_i(r.selection_id),
+        Cell::Text(r.decision.as_deref().unwrap_or("")),
+        opt_i(r.selection_t),
+        Cell::Text(&details),
     ];
-    for f in fields {
-        csv_field(out, f);
-        out.push(',');
+    for (i, cell) in cells.iter().enumerate() {
+        if i > 0 {
+            out.push(',');
+        }
+        match cell {
+            Cell::Number(n) => csv_field(out, n),
+            Cell::Text(t) => csv_text(out, t),
+        }
     }
-    csv_field(out, &r.details.to_string());
     out.push_str("\r\n");
 }
 
@@ -176,6 +211,12 @@ async fn next_chunk(c: &mut Cursor) -> Result<Bytes, StoreError> {
 /// ones are left for the next export), each with the decision and t of the
 /// selection it answers (empty without one). CSV has a header row; `details`
 /// is the reported JSON, as text in CSV.
+///
+/// CSV guards against formula injection (OWASP): every text cell (all
+/// columns but the numeric `outcome_id`, `model_id`, `selection_id` and
+/// `selection_t`) that starts with `=`, `+`, `-`, `@`, a tab or a carriage
+/// return gets a single quote (`'`) in front, so a spreadsheet shows it as
+/// text. JSON lines carry every value verbatim.
 #[utoipa::path(
     get,
     path = "/v1/export",
@@ -270,6 +311,52 @@ mod tests {
             "7,2026-01-01T00:00:00.000Z,\"r,1\",grasp,default,http://x#A,http://x#B,3,true,,,,\
              \"{\"\"note\"\":\"\"say \\\"\"hi\\\"\"\\nbye\"\"}\"\r\n"
         );
+    }
+
+    #[test]
+    fn csv_neutralises_every_formula_trigger_in_text_cells() {
+        let cases = [
+            (
+                "=HYPERLINK(\"http://x\")",
+                "\"'=HYPERLINK(\"\"http://x\"\")\"",
+            ),
+            ("+SUM(1,2)", "\"'+SUM(1,2)\""),
+            ("-2+3", "'-2+3"),
+            ("@SUM(1)", "'@SUM(1)"),
+            ("\tx", "'\tx"),
+            ("\rx", "\"'\rx\""),
+            ("r1=ok", "r1=ok"),
+        ];
+        for (robot, cell) in cases {
+            let mut r = row();
+            r.robot_id = Some(robot.into());
+            let mut out = String::new();
+            csv_row(&mut out, &r);
+            let expected = format!("7,2026-01-01T00:00:00.000Z,{cell},grasp,");
+            assert!(out.starts_with(&expected), "{robot:?}: {out:?}");
+        }
+        let mut r = row();
+        r.details = serde_json::json!(-2);
+        r.model_id = Some(-3);
+        r.mode = "=1".into();
+        let mut out = String::new();
+        csv_row(&mut out, &r);
+        // Numbers the server wrote stay numbers; user text is guarded.
+        assert!(out.contains(",grasp,'=1,"), "{out}");
+        assert!(out.contains(",-3,true,"), "{out}");
+        assert!(out.ends_with(",'-2\r\n"), "{out}");
+    }
+
+    #[test]
+    fn jsonl_keeps_formula_triggers_verbatim() {
+        let mut r = row();
+        r.robot_id = Some("=HYPERLINK(1)".into());
+        r.details = serde_json::json!("@SUM(1)");
+        let mut out = String::new();
+        jsonl_row(&mut out, &r).expect("serialises");
+        let v: serde_json::Value = serde_json::from_str(out.trim_end()).expect("json");
+        assert_eq!(v["robot_id"], "=HYPERLINK(1)");
+        assert_eq!(v["details"], "@SUM(1)");
     }
 
     #[test]

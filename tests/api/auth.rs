@@ -257,3 +257,27 @@ async fn public_listening_needs_tokens() {
     config.tokens = Some("boss:x".into());
     assert!(matches!(app::build(config).await, Err(AppError::Tokens(_))));
 }
+
+#[tokio::test]
+async fn the_bearer_scheme_is_case_insensitive() {
+    let app = spawn_secured().await;
+    for scheme in ["bearer", "BEARER", "Bearer"] {
+        let r = app
+            .client
+            .get(app.url("/v1/models"))
+            .header("authorization", format!("{scheme} r"))
+            .send()
+            .await
+            .unwrap();
+        json(r, StatusCode::OK).await;
+    }
+    // The secret itself is not case-insensitive.
+    let r = app
+        .client
+        .get(app.url("/v1/models"))
+        .header("authorization", "bearer R")
+        .send()
+        .await
+        .unwrap();
+    problem(r, StatusCode::UNAUTHORIZED, "unknown token").await;
+}

@@ -235,3 +235,49 @@ async fn bad_export_requests_are_problems() {
     )
     .await;
 }
+
+#[tokio::test]
+async fn csv_neutralises_formulas_and_jsonl_keeps_them() {
+    let app = spawn().await;
+    register(&app, "grasp", "Apple").await;
+    let robots = [
+        "=HYPERLINK(\"http://evil\")",
+        "+SUM(1,2)",
+        "-2+3",
+        "@SUM(1)",
+    ];
+    for robot in robots {
+        let body = json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple",
+            "success": true, "robot_id": robot, "details": "=1+1"});
+        json(
+            app.post_json("/v1/outcomes", &body).await,
+            StatusCode::CREATED,
+        )
+        .await;
+    }
+    let csv = parse_csv(&app.get("/v1/export").await.text().await.unwrap());
+    let cells: Vec<&str> = csv[1..].iter().map(|r| r[2].as_str()).collect();
+    let guarded: Vec<String> = robots.iter().map(|r| format!("'{r}")).collect();
+    assert_eq!(cells, guarded);
+    // details is JSON text: a JSON string starts with a quote, no trigger.
+    assert_eq!(csv[1][12], "\"=1+1\"");
+    // Numeric columns are untouched.
+    assert!(csv[1][0].parse::<i64>().is_ok(), "{:?}", csv[1]);
+
+    let text = app
+        .get("/v1/export?format=jsonl")
+        .await
+        .text()
+        .await
+        .unwrap();
+    let lines: Vec<Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let verbatim: Vec<&str> = lines
+        .iter()
+        .map(|l| l["robot_id"].as_str().unwrap())
+        .collect();
+    assert_eq!(verbatim, robots);
+    assert_eq!(lines[0]["details"], "=1+1");
+}
