@@ -59,13 +59,18 @@ impl From<&ActionRecord> for ActionDto {
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PutAction {
-    #[schema(default = 3.0)]
+    /// alpha0 of the Beta prior, between 0.01 and 1000000; with the `paper`
+    /// posterior at least 1.01 (it subtracts 1).
+    #[schema(default = 3.0, minimum = 0.01, maximum = 1000000.0)]
     pub alpha0: Option<f64>,
-    #[schema(default = 3.0)]
+    /// beta0 of the Beta prior, between 0.01 and 1000000; with the `paper`
+    /// posterior at least 1.01 (it subtracts 1).
+    #[schema(default = 3.0, minimum = 0.01, maximum = 1000000.0)]
     pub beta0: Option<f64>,
     #[schema(default = 0.6)]
     pub tau: Option<f64>,
-    #[schema(default = 100)]
+    /// |B|, between 1 and 100000.
+    #[schema(default = 100, minimum = 1, maximum = 100000)]
     pub samples: Option<u64>,
     /// `paper` or `conjugate`.
     #[schema(default = "paper")]

@@ -116,6 +116,18 @@ impl Hyperparameters {
     /// The largest accepted |B|: a selection draws |B| samples per candidate.
     pub const MAX_SAMPLES: u32 = 100_000;
 
+    /// The smallest accepted alpha0 and beta0 (and, with the `paper`
+    /// posterior, alpha0 - 1 and beta0 - 1). Below it the Beta sampler's
+    /// constants overflow (it divides by the smaller parameter) and its
+    /// quantiles underflow to 0; 0.01 is well below Jeffreys' 0.5.
+    pub const MIN_PRIOR: f64 = 0.01;
+
+    /// The largest accepted alpha0 and beta0: a prior worth a million
+    /// trials. With counts up to 10^9 on top, every posterior parameter stays
+    /// where the interval and the sampler are tested to finish with finite
+    /// values.
+    pub const MAX_PRIOR: f64 = 1_000_000.0;
+
     pub fn new(
         alpha0: f64,
         beta0: f64,
@@ -124,15 +136,17 @@ impl Hyperparameters {
         posterior: PosteriorForm,
     ) -> Result<Self, SuitabilityError> {
         for (name, value) in [("alpha0", alpha0), ("beta0", beta0)] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(SuitabilityError::OutOfRange {
+            if !(Self::MIN_PRIOR..=Self::MAX_PRIOR).contains(&value) {
+                return Err(SuitabilityError::PriorOutOfRange {
                     name,
-                    min: 0.0,
+                    min: Self::MIN_PRIOR,
+                    max: Self::MAX_PRIOR,
                     value,
                 });
             }
         }
-        if posterior == PosteriorForm::Paper && (alpha0 <= 1.0 || beta0 <= 1.0) {
+        let paper_min = 1.0 + Self::MIN_PRIOR;
+        if posterior == PosteriorForm::Paper && (alpha0 < paper_min || beta0 < paper_min) {
             return Err(SuitabilityError::PaperPriorTooSmall { alpha0, beta0 });
         }
         let tau = Probability::new("tau", tau)?;
@@ -241,10 +255,16 @@ impl BetaParams {
 
     /// The equal-tailed credible interval holding `level` of the mass, e.g.
     /// 0.9 gives the 5% and 95% quantiles.
+    ///
+    /// Its cost is bounded for any parameters (see `quantile`); a NaN level
+    /// gives the whole of [0, 1].
     pub fn interval(&self, level: f64) -> [f64; 2] {
-        let tail = ((1.0 - level.clamp(0.0, 1.0)) / 2.0).max(0.0);
-        let q = |p: f64| statrs::function::beta::inv_beta_reg(self.alpha, self.beta, p);
-        [q(tail), q(1.0 - tail)]
+        let level = if level.is_nan() {
+            1.0
+        } else {
+            level.clamp(0.0, 1.0)
+        };
+        super::quantile::equal_tailed(self.alpha, self.beta, (1.0 - level) / 2.0)
     }
 }
 
@@ -287,6 +307,20 @@ mod tests {
             (3.0, 3.0, f64::NAN, 100, Paper, "tau"),
             (3.0, 3.0, 0.6, 0, Paper, "samples"),
             (3.0, 3.0, 0.6, 1_000_000, Paper, "samples"),
+            // The findings of issue 7: a lopsided prior that hung the
+            // interval, and subnormal priors that panicked statrs.
+            (1e7, 3.0, 0.6, 100, Paper, "between 0.01 and 1000000"),
+            (3.0, 1e7, 0.6, 100, Conjugate, "beta0 must be"),
+            (
+                5e-324,
+                5e-324,
+                0.6,
+                100,
+                Conjugate,
+                "between 0.01 and 1000000",
+            ),
+            (0.009, 1.0, 0.6, 100, Conjugate, "alpha0"),
+            (1.005, 3.0, 0.6, 100, Paper, "at least 1.01"),
         ];
         for &(a, b, t, s, p, needle) in cases {
             let err = Hyperparameters::new(a, b, t, s, p).expect_err("invalid");
@@ -296,6 +330,8 @@ mod tests {
             );
         }
         assert!(Hyperparameters::new(0.5, 0.5, 0.0, 1, Conjugate).is_ok());
+        assert!(Hyperparameters::new(0.01, 1e6, 1.0, 100_000, Conjugate).is_ok());
+        assert!(Hyperparameters::new(1.01, 1e6, 0.6, 1, Paper).is_ok());
         assert!("bayes".parse::<PosteriorForm>().is_err());
         assert_eq!("conjugate".parse::<PosteriorForm>(), Ok(Conjugate));
     }

@@ -7,6 +7,9 @@
 
 mod beta;
 mod heuristics;
+#[cfg(test)]
+mod properties;
+mod quantile;
 mod recursive;
 
 pub use beta::{BetaParams, Counts, Hyperparameters, PosteriorForm, Probability};
@@ -29,8 +32,15 @@ pub enum SuitabilityError {
         min: f64,
         value: f64,
     },
+    #[error("{name} must be a number between {min} and {max}, got {value}")]
+    PriorOutOfRange {
+        name: &'static str,
+        min: f64,
+        max: f64,
+        value: f64,
+    },
     #[error(
-        "the 'paper' posterior Beta(alpha0 + N+ - 1, beta0 + N- - 1) needs alpha0 > 1 and beta0 > 1 (got alpha0 = {alpha0}, beta0 = {beta0}); use larger values or the 'conjugate' posterior"
+        "the 'paper' posterior Beta(alpha0 + N+ - 1, beta0 + N- - 1) needs alpha0 > 1 and beta0 > 1, in fact at least 1.01 so that its prior Beta(alpha0 - 1, beta0 - 1) has parameters of at least 0.01 (got alpha0 = {alpha0}, beta0 = {beta0}); use larger values or the 'conjugate' posterior"
     )]
     PaperPriorTooSmall { alpha0: f64, beta0: f64 },
     #[error("samples must be between 1 and {max}, got {value}")]

@@ -223,3 +223,65 @@ async fn invalid_hyperparameters_are_rejected_and_nothing_changes() {
     let list = json(app.get("/v1/actions").await, StatusCode::OK).await;
     assert_eq!(list.as_array().unwrap().len(), 1);
 }
+
+/// Issue 7: Beta(1e7, 2) hung the credible interval, and subnormal priors
+/// panicked inside statrs. Both are refused with the accepted range, and
+/// every read of the action keeps working on the stored values.
+#[tokio::test]
+async fn extreme_priors_are_refused_with_the_accepted_range() {
+    let app = spawn().await;
+    crate::heuristics::register(&app, "grasp", "Apple").await;
+    let stored = json(
+        app.put_json("/v1/actions/grasp", &json!({"alpha0": 2.5}))
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    for body in [
+        json!({"alpha0": 1e7}),
+        json!({"beta0": 1e7, "posterior": "conjugate"}),
+        json!({"alpha0": 5e-324, "beta0": 5e-324, "posterior": "conjugate"}),
+        json!({"alpha0": 0.001, "posterior": "conjugate"}),
+    ] {
+        problem(
+            app.put_json("/v1/actions/grasp", &body).await,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "must be a number between 0.01 and 1000000",
+        )
+        .await;
+    }
+    problem(
+        app.put_json("/v1/actions/grasp", &json!({"alpha0": 1.001}))
+            .await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "at least 1.01",
+    )
+    .await;
+    let now = json(app.get("/v1/actions/grasp").await, StatusCode::OK).await;
+    assert_eq!(now, stored);
+    let cluster = json(
+        app.get("/v1/clusters/Orange?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert!(cluster.to_string().contains("\"alpha\":1.5"), "{cluster}");
+    // The edges of the range are accepted and served.
+    json(
+        app.put_json(
+            "/v1/actions/grasp",
+            &json!({"alpha0": 1e6, "beta0": 0.01, "posterior": "conjugate"}),
+        )
+        .await,
+        StatusCode::OK,
+    )
+    .await;
+    json(
+        app.post_json(
+            "/v1/selections",
+            &json!({"action": "grasp", "object_class": "Orange", "seed": 1}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+}

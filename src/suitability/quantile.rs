@@ -1,0 +1,256 @@
+//! Quantiles of the Beta distribution with a fixed worst-case cost.
+//!
+//! statrs' `inv_beta_reg` iterates until it converges, and for lopsided
+//! parameters such as Beta(1e7, 2) it never does. Here every loop has a
+//! fixed bound: a bisection over the bit patterns of the f64 values in
+//! [0, 1] (at most 62 halvings find the exact float), each step evaluating
+//! the regularised incomplete beta by a continued fraction of at most
+//! [`CF_MAX_TERMS`] terms. Where that fraction would need more terms (both
+//! parameters large, where the Beta is nearly normal), a Cornish-Fisher
+//! expansion is used instead.
+
+use statrs::function::{erf::erfc_inv, gamma::ln_gamma};
+
+/// Terms of the continued fraction before it counts as not converged.
+const CF_MAX_TERMS: u32 = 400;
+
+/// Relative change of the continued fraction that counts as converged.
+const CF_EPS: f64 = 1e-15;
+
+/// Above this for both parameters the Cornish-Fisher expansion is used
+/// directly: the skewness is below 2 / sqrt(LARGE), so the expansion is
+/// accurate to far better than the 1e-6 the interval is shown with, while
+/// the continued fraction would need on the order of sqrt(min(a, b)) terms.
+const LARGE: f64 = 10_000.0;
+
+/// ln B(a, b).
+fn ln_beta(a: f64, b: f64) -> f64 {
+    ln_gamma(a) + ln_gamma(b) - ln_gamma(a + b)
+}
+
+/// The continued fraction of I_x(a, b) (modified Lentz), which converges
+/// quickly for x < (a + 1) / (a + b + 2). `None` when it has not converged
+/// within [`CF_MAX_TERMS`] terms.
+fn continued_fraction(a: f64, b: f64, x: f64) -> Option<f64> {
+    const TINY: f64 = 1e-300;
+    let clamp = |v: f64| if v.abs() < TINY { TINY } else { v };
+    let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
+    let mut c = 1.0;
+    let mut d = 1.0 / clamp(1.0 - qab * x / qap);
+    let mut h = d;
+    for m in 1..=CF_MAX_TERMS {
+        let m = f64::from(m);
+        let m2 = 2.0 * m;
+        let even = m * (b - m) * x / ((qam + m2) * (a + m2));
+        d = 1.0 / clamp(1.0 + even * d);
+        c = clamp(1.0 + even / c);
+        h *= d * c;
+        let odd = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2));
+        d = 1.0 / clamp(1.0 + odd * d);
+        c = clamp(1.0 + odd / c);
+        let delta = d * c;
+        h *= delta;
+        if (delta - 1.0).abs() <= CF_EPS {
+            return h.is_finite().then_some(h);
+        }
+    }
+    None
+}
+
+/// The regularised incomplete beta I_x(a, b), with y = 1 - x passed
+/// separately so that x close to 1 keeps its precision, and ln B(a, b)
+/// passed in because a bisection needs it at every step. `None` when the
+/// continued fraction does not converge in its bound.
+fn regularised_incomplete_beta(a: f64, b: f64, ln_b: f64, x: f64, y: f64) -> Option<f64> {
+    if x <= 0.0 {
+        return Some(0.0);
+    }
+    if y <= 0.0 {
+        return Some(1.0);
+    }
+    let front = (a * x.ln() + b * y.ln() - ln_b).exp();
+    let value = if x < (a + 1.0) / (a + b + 2.0) {
+        front * continued_fraction(a, b, x)? / a
+    } else {
+        1.0 - front * continued_fraction(b, a, y)? / b
+    };
+    Some(value.clamp(0.0, 1.0))
+}
+
+/// The lower-tail quantile of Beta(a, b) at p in (0, 0.5]: the smallest
+/// float x in [0, 1] with I_x(a, b) >= p. `None` when a continued fraction
+/// does not converge.
+fn bisect(a: f64, b: f64, p: f64) -> Option<f64> {
+    // Non-negative floats are ordered like their bit patterns, so halving
+    // the bit range finds the exact float in at most 62 steps, however
+    // close to 0 the quantile lies.
+    let ln_b = ln_beta(a, b);
+    let (mut lo, mut hi) = (0u64, 1.0f64.to_bits());
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        let x = f64::from_bits(mid);
+        if regularised_incomplete_beta(a, b, ln_b, x, 1.0 - x)? < p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(f64::from_bits(hi))
+}
+
+/// The Cornish-Fisher expansion of the quantile at p from the mean,
+/// variance, skewness and excess kurtosis of Beta(a, b).
+fn cornish_fisher(a: f64, b: f64, p: f64) -> f64 {
+    let n = a + b;
+    let mean = a / n;
+    let sd = (mean * (b / n) / (n + 1.0)).sqrt();
+    let skew = 2.0 * (b - a) / (n + 2.0) * ((n + 1.0) / a / b).sqrt();
+    let kurt =
+        6.0 * ((a - b) * (a - b) * (n + 1.0) / (a * b) - (n + 2.0)) / ((n + 2.0) * (n + 3.0));
+    let z = -std::f64::consts::SQRT_2 * erfc_inv(2.0 * p);
+    let w = z + (z * z - 1.0) * skew / 6.0 + (z * z * z - 3.0 * z) * kurt / 24.0
+        - (2.0 * z * z * z - 5.0 * z) * skew * skew / 36.0;
+    let x = mean + sd * w;
+    if x.is_finite() {
+        x.clamp(0.0, 1.0)
+    } else {
+        mean
+    }
+}
+
+/// Whether the exact path (bisection) is taken and converges for these
+/// parameters; the property tests check it does over the accepted range.
+#[cfg(test)]
+pub(super) fn exact_path_converges(a: f64, b: f64, tail: f64) -> bool {
+    a.min(b) > LARGE || (bisect(a, b, tail).is_some() && bisect(b, a, tail).is_some())
+}
+
+/// The lower-tail quantile at p in (0, 0.5].
+fn lower_quantile(a: f64, b: f64, p: f64) -> f64 {
+    if a.min(b) > LARGE {
+        return cornish_fisher(a, b, p);
+    }
+    bisect(a, b, p).unwrap_or_else(|| cornish_fisher(a, b, p))
+}
+
+/// The equal-tailed interval [q(tail), q(1 - tail)] of Beta(a, b), for a
+/// and b finite and > 0 and tail in (0, 0.5]. The upper end is taken as
+/// 1 - q'(tail) of Beta(b, a), so both ends are computed where the
+/// incomplete beta is far from 1 and keeps its relative precision.
+pub(super) fn equal_tailed(a: f64, b: f64, tail: f64) -> [f64; 2] {
+    if tail <= 0.0 {
+        return [0.0, 1.0];
+    }
+    let tail = tail.min(0.5);
+    let lo = lower_quantile(a, b, tail);
+    let hi = 1.0 - lower_quantile(b, a, tail);
+    // Rounding can cross the two ends of a very narrow interval at 0.5.
+    if lo <= hi { [lo, hi] } else { [hi, lo] }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn incomplete_beta_matches_closed_forms() {
+        // I_x(1, 1) = x; I_x(2, 2) = 3x^2 - 2x^3; I_x(a, 1) = x^a.
+        for x in [0.01, 0.2, 0.5, 0.77, 0.999] {
+            let i = |a, b| {
+                regularised_incomplete_beta(a, b, ln_beta(a, b), x, 1.0 - x).expect("converges")
+            };
+            assert!((i(1.0, 1.0) - x).abs() < 1e-14);
+            assert!((i(2.0, 2.0) - (3.0 * x * x - 2.0 * x * x * x)).abs() < 1e-14);
+            assert!((i(0.3, 1.0) - x.powf(0.3)).abs() < 1e-13);
+            assert!((i(1.0, 5e8) - (1.0 - (1.0 - x).powf(5e8))).abs() < 1e-9);
+        }
+    }
+
+    /// Reference quantiles computed with mpmath at 60 digits (bisection on
+    /// its `betainc`, and on the closed form x^a (1 + a (1 - x)) of
+    /// I_x(a, 2) for the lopsided cases).
+    #[test]
+    fn interval_matches_reference_quantiles() {
+        let cases: &[(f64, f64, [f64; 2], f64)] = &[
+            (
+                5.0,
+                9.0,
+                [0.165_659_426_715_071_72, 0.572_619_339_408_212_5],
+                1e-13,
+            ),
+            (
+                0.5,
+                0.5,
+                [0.006_155_829_702_431_137, 0.993_844_170_297_568_9],
+                1e-13,
+            ),
+            (0.01, 0.01, [9.839_180_614_936_14e-101, 1.0], 1e-112),
+            (
+                0.01,
+                3.0,
+                [1.771_156_265_056_334_5e-131, 0.001_332_793_278_761_402_8],
+                1e-14,
+            ),
+            (
+                1e7,
+                2.0,
+                [0.999_999_525_613_684_4, 0.999_999_964_463_851_3],
+                1e-14,
+            ),
+            (
+                2.0,
+                1e7,
+                [3.553_614_866_164_984_4e-8, 4.743_863_155_985_141_6e-7],
+                1e-14,
+            ),
+            (
+                1e9 + 2.0,
+                2.0,
+                [0.999_999_995_256_135_5, 0.999_999_999_644_638_5],
+                1e-14,
+            ),
+        ];
+        for &(a, b, [lo, hi], tol) in cases {
+            let got = equal_tailed(a, b, 0.05);
+            assert!(
+                (got[0] - lo).abs() <= tol && (got[1] - hi).abs() <= tol,
+                "Beta({a}, {b}): {got:?}, expected [{lo}, {hi}]"
+            );
+        }
+    }
+
+    #[test]
+    fn extreme_parameters_give_finite_ordered_intervals() {
+        let big = u64::MAX as f64;
+        for (a, b) in [
+            (big, 0.01),
+            (0.01, big),
+            (big, big),
+            (1e12, 1e3),
+            (1e-3, 1e-3),
+        ] {
+            let [lo, hi] = equal_tailed(a, b, 0.05);
+            assert!(lo.is_finite() && hi.is_finite(), "Beta({a}, {b})");
+            assert!(
+                (0.0..=1.0).contains(&lo) && lo <= hi && hi <= 1.0,
+                "Beta({a}, {b})"
+            );
+        }
+        assert_eq!(equal_tailed(2.0, 3.0, 0.0), [0.0, 1.0]);
+        let [m1, m2] = equal_tailed(2.0, 2.0, 0.5);
+        assert!((m1 - 0.5).abs() < 1e-15 && (m2 - 0.5).abs() < 1e-15);
+    }
+
+    #[test]
+    fn cornish_fisher_agrees_with_bisection_where_both_work() {
+        for (a, b) in [(12_000.0, 15_000.0), (20_000.0, 11_000.0), (3e4, 3e4)] {
+            let exact = bisect(a, b, 0.05).expect("converges");
+            let approx = cornish_fisher(a, b, 0.05);
+            let sd = (a * b / ((a + b) * (a + b) * (a + b + 1.0))).sqrt();
+            assert!(
+                (exact - approx).abs() < 1e-3 * sd,
+                "Beta({a}, {b}): {exact} vs {approx}"
+            );
+        }
+    }
+}
