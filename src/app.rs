@@ -6,6 +6,7 @@
 use std::future::Future;
 use std::net::SocketAddr;
 use std::sync::Arc;
+use std::time::Duration;
 
 use thiserror::Error;
 use tokio::net::TcpListener;
@@ -14,6 +15,7 @@ use crate::api::{self, AppState, BodyLimits, auth::Auth};
 use crate::catalog::{ActiveOntology, Catalog, Knowledge};
 use crate::config::ServeConfig;
 use crate::ontology::{self, Format};
+use crate::server::{self, ServerLimits};
 use crate::store::{self, Store, StoreError};
 
 /// The project's own household ontology, used when none is stored or given.
@@ -56,7 +58,11 @@ pub enum AppError {
 pub struct App {
     listener: TcpListener,
     state: api::SharedState,
+    limits: ServerLimits,
 }
+
+/// Time the database gets to close once the shutdown deadline has passed.
+const CLOSE_GRACE: Duration = Duration::from_secs(1);
 
 fn tokens(config: &ServeConfig) -> Result<Auth, AppError> {
     let Some(spec) = config.tokens.as_deref() else {
@@ -164,8 +170,18 @@ pub async fn build(config: ServeConfig) -> Result<App, AppError> {
             ontology: config.max_ontology,
         },
         ontology_limits,
+        request_timeout: config.request_timeout,
     });
-    Ok(App { listener, state })
+    let limits = ServerLimits {
+        header_read_timeout: config.header_read_timeout,
+        idle_timeout: config.idle_timeout,
+        shutdown_timeout: config.shutdown_timeout,
+    };
+    Ok(App {
+        listener,
+        state,
+        limits,
+    })
 }
 
 impl App {
@@ -180,17 +196,26 @@ impl App {
     }
 
     /// Serves until `shutdown` completes, then lets in-flight requests
-    /// finish and closes the database.
+    /// finish for up to the shutdown timeout, drops the connections still
+    /// open, and closes the database (given at least [`CLOSE_GRACE`]).
     pub async fn run(
         self,
         shutdown: impl Future<Output = ()> + Send + 'static,
     ) -> std::io::Result<()> {
         let router = api::router(Arc::clone(&self.state));
-        let result = axum::serve(self.listener, router)
-            .with_graceful_shutdown(shutdown)
-            .await;
-        self.state.store.close().await;
-        result
+        let started = server::serve(self.listener, router, self.limits, shutdown).await;
+        let left = self
+            .limits
+            .shutdown_timeout
+            .saturating_sub(started.elapsed())
+            .max(CLOSE_GRACE);
+        if tokio::time::timeout(left, self.state.store.close())
+            .await
+            .is_err()
+        {
+            tracing::warn!("the database did not close in time; exiting anyway");
+        }
+        Ok(())
     }
 }
 

@@ -2,6 +2,7 @@
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::time::Duration;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
@@ -72,6 +73,41 @@ pub struct ServeConfig {
     #[arg(long, env = "SUITGRAPH_WRITE_QUEUE", default_value_t = 4096,
           value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
     pub write_queue: u32,
+    /// Longest time, in seconds, a request may take to produce its response;
+    /// past it the client gets 503 problem+json.
+    #[arg(long, env = "SUITGRAPH_REQUEST_TIMEOUT", default_value = "30", value_parser = seconds)]
+    pub request_timeout: Duration,
+    /// Longest time, in seconds, graceful shutdown waits for open requests
+    /// before closing their connections anyway.
+    #[arg(long, env = "SUITGRAPH_SHUTDOWN_TIMEOUT", default_value = "10", value_parser = seconds)]
+    pub shutdown_timeout: Duration,
+    /// Longest time, in seconds, a client may take to send a request's line
+    /// and headers (also the wait for the next request on a kept-alive
+    /// connection); then the connection is closed.
+    #[arg(long, env = "SUITGRAPH_HEADER_READ_TIMEOUT", default_value = "10", value_parser = seconds)]
+    pub header_read_timeout: Duration,
+    /// Seconds a connection may pass with no request running and no byte
+    /// read or written before it is closed.
+    #[arg(long, env = "SUITGRAPH_IDLE_TIMEOUT", default_value = "60", value_parser = seconds)]
+    pub idle_timeout: Duration,
+}
+
+/// The longest accepted timeout: a day.
+const MAX_SECONDS: f64 = 86_400.0;
+
+/// A timeout in seconds, fractions allowed: greater than 0, at most a day.
+pub fn seconds(text: &str) -> Result<Duration, String> {
+    let value: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{text}' is not a number of seconds"))?;
+    if value > 0.0 && value <= MAX_SECONDS {
+        Ok(Duration::from_secs_f64(value))
+    } else {
+        Err(format!(
+            "{text} is out of range: give more than 0 and at most {MAX_SECONDS} seconds"
+        ))
+    }
 }
 
 impl ServeConfig {
@@ -88,6 +124,10 @@ impl ServeConfig {
             write_batch_max: 256,
             write_batch_wait_us: 0,
             write_queue: 4096,
+            request_timeout: Duration::from_secs(30),
+            shutdown_timeout: Duration::from_secs(10),
+            header_read_timeout: Duration::from_secs(10),
+            idle_timeout: Duration::from_secs(60),
         }
     }
 }
@@ -140,4 +180,41 @@ pub struct SimulateArgs {
     /// No progress bar on stderr.
     #[arg(long)]
     pub quiet: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timeouts_are_positive_seconds_up_to_a_day() {
+        assert_eq!(seconds("30"), Ok(Duration::from_secs(30)));
+        assert_eq!(seconds("0.25"), Ok(Duration::from_millis(250)));
+        for bad in ["0", "-1", "NaN", "inf", "86401", "soon", ""] {
+            assert!(seconds(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn serve_defaults_match_for_database() {
+        let parsed = Cli::try_parse_from(["suitgraph", "serve"]).expect("parses");
+        let Command::Serve(c) = parsed.command else {
+            panic!("serve");
+        };
+        let d = ServeConfig::for_database("x");
+        assert_eq!(
+            (
+                c.request_timeout,
+                c.shutdown_timeout,
+                c.header_read_timeout,
+                c.idle_timeout
+            ),
+            (
+                d.request_timeout,
+                d.shutdown_timeout,
+                d.header_read_timeout,
+                d.idle_timeout
+            )
+        );
+    }
 }

@@ -15,6 +15,8 @@ pub mod catalog;
 pub mod config;
 /// OWL class taxonomies: parsing, depth, LCS, Wu-Palmer similarity, object clusters.
 pub mod ontology;
+/// The HTTP/1.1 connection loop with header-read, idle and shutdown deadlines.
+pub mod server;
 /// The fleet simulator: the paper's experiment replayed over HTTP.
 pub mod simulate;
 /// SQLite persistence; the only module with SQL.

@@ -50,6 +50,8 @@ pub enum ApiError {
     Unprocessable(String, Map<String, Value>),
     /// 503: not ready (for example no ontology loaded).
     Unavailable(String),
+    /// Any other error status the framework answers (408, 431, ...).
+    Status(StatusCode, String),
     /// 500: a bug or an infrastructure failure. The cause is logged; the
     /// client sees a generic message.
     Internal(String),
@@ -68,6 +70,27 @@ impl ApiError {
         ApiError::BadRequest(detail.into())
     }
 
+    /// The error for a status the framework answered, with its text as the
+    /// detail (a 500 keeps the text for the log only).
+    pub fn for_status(status: StatusCode, text: String) -> Self {
+        match status {
+            StatusCode::BAD_REQUEST => ApiError::BadRequest(text),
+            StatusCode::UNAUTHORIZED => ApiError::Unauthorized(text),
+            StatusCode::FORBIDDEN => ApiError::Forbidden(text),
+            StatusCode::NOT_FOUND => ApiError::not_found(text),
+            StatusCode::METHOD_NOT_ALLOWED => ApiError::MethodNotAllowed,
+            StatusCode::CONFLICT => ApiError::Conflict(text),
+            StatusCode::PAYLOAD_TOO_LARGE => {
+                ApiError::PayloadTooLarge(format!("request body too large: {text}"))
+            }
+            StatusCode::UNSUPPORTED_MEDIA_TYPE => ApiError::UnsupportedMediaType(text),
+            StatusCode::UNPROCESSABLE_ENTITY => ApiError::unprocessable(text),
+            StatusCode::SERVICE_UNAVAILABLE => ApiError::Unavailable(text),
+            StatusCode::INTERNAL_SERVER_ERROR => ApiError::Internal(text),
+            other => ApiError::Status(other, text),
+        }
+    }
+
     pub fn status(&self) -> StatusCode {
         match self {
             ApiError::BadRequest(_) => StatusCode::BAD_REQUEST,
@@ -80,6 +103,7 @@ impl ApiError {
             ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::Unprocessable(..) => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::Status(s, _) => *s,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -96,6 +120,7 @@ impl ApiError {
             ApiError::UnsupportedMediaType(_) => "unsupported-media-type",
             ApiError::Unprocessable(..) => "unprocessable",
             ApiError::Unavailable(_) => "unavailable",
+            ApiError::Status(..) => "http-error",
             ApiError::Internal(_) => "internal",
         }
     }
@@ -119,7 +144,8 @@ impl ApiError {
             | ApiError::Conflict(d)
             | ApiError::PayloadTooLarge(d)
             | ApiError::UnsupportedMediaType(d)
-            | ApiError::Unavailable(d) => (d.clone(), Map::new()),
+            | ApiError::Unavailable(d)
+            | ApiError::Status(_, d) => (d.clone(), Map::new()),
         };
         Problem {
             kind: format!("https://suitgraph.dev/problems/{}", self.slug()),

@@ -35,10 +35,16 @@ mod outcomes;
 /// `/v1/selections`: model selection (paper Algorithm 1).
 mod selections;
 
+use std::any::Any;
 use std::sync::Arc;
+use std::time::Duration;
 
 use axum::Router;
-use axum::extract::DefaultBodyLimit;
+use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::http::header;
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use tower_http::catch_panic::CatchPanicLayer;
 use utoipa::OpenApi;
 use utoipa_axum::router::OpenApiRouter;
 
@@ -77,6 +83,8 @@ pub struct AppState {
     pub metrics: metrics::Metrics,
     pub limits: BodyLimits,
     pub ontology_limits: OntologyLimits,
+    /// Longest time a request may take to produce its response.
+    pub request_timeout: Duration,
 }
 
 pub type SharedState = Arc<AppState>;
@@ -119,7 +127,7 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
 pub fn router(state: SharedState) -> Router {
     let (routes, spec) = api_router(&state.limits).split_for_parts();
     let spec = Arc::new(spec);
-    routes
+    let routes = routes
         .route(
             "/openapi.json",
             axum::routing::get(move || {
@@ -133,7 +141,10 @@ pub fn router(state: SharedState) -> Router {
             Arc::clone(&state),
             auth::require_role,
         ))
-        .layer(DefaultBodyLimit::max(state.limits.json))
+        .layer(DefaultBodyLimit::max(state.limits.json));
+    // Inside the metrics and the trace, so that panics, timeouts and
+    // rejections are counted and logged like any other answer.
+    guard(routes, state.request_timeout)
         .layer(axum::middleware::from_fn_with_state(
             Arc::clone(&state),
             metrics::record,
@@ -148,6 +159,84 @@ pub fn router(state: SharedState) -> Router {
         .with_state(state)
 }
 
+/// The guards every answer passes through, outermost first: a panic in a
+/// handler becomes a logged 500 problem instead of a dropped connection;
+/// an error the framework answers in plain text (a body over its limit,
+/// for example) becomes a problem document with the same status; a request
+/// still running after `request_timeout` is stopped and answered 503.
+///
+/// Public so that a test can wrap handlers of its own with exactly the
+/// production guards.
+pub fn guard<S>(routes: Router<S>, request_timeout: Duration) -> Router<S>
+where
+    S: Clone + Send + Sync + 'static,
+{
+    routes
+        .layer(axum::middleware::from_fn_with_state(
+            request_timeout,
+            deadline,
+        ))
+        .layer(axum::middleware::map_response(problem_for_rejection))
+        .layer(CatchPanicLayer::custom(answer_panic))
+}
+
+/// Stops a request at its deadline. The deadline bounds the time to the
+/// response head; a streamed body (the export) is bounded by its own pages.
+async fn deadline(State(limit): State<Duration>, req: Request, next: Next) -> Response {
+    match tokio::time::timeout(limit, next.run(req)).await {
+        Ok(response) => response,
+        Err(_) => {
+            tracing::warn!(timeout = ?limit, "request stopped at its deadline");
+            ApiError::Unavailable(format!(
+                "the request did not finish within the request timeout ({limit:?}) and was stopped"
+            ))
+            .into_response()
+        }
+    }
+}
+
+/// Longest plain-text error body read into the problem's detail.
+const REJECTION_TEXT_LIMIT: usize = 4096;
+
+/// Turns an error answered by the framework rather than by a handler (its
+/// rejections are plain text) into a problem document with the same status.
+async fn problem_for_rejection(response: Response) -> Response {
+    let status = response.status();
+    let is_problem = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .is_some_and(|v| v.as_bytes().starts_with(b"application/problem+json"));
+    if is_problem || !(status.is_client_error() || status.is_server_error()) {
+        return response;
+    }
+    let (parts, body) = response.into_parts();
+    let text = axum::body::to_bytes(body, REJECTION_TEXT_LIMIT)
+        .await
+        .ok()
+        .and_then(|b| String::from_utf8(b.to_vec()).ok())
+        .map(|t| t.trim().to_string())
+        .filter(|t| !t.is_empty())
+        .unwrap_or_else(|| status.canonical_reason().unwrap_or("error").to_string());
+    let mut answer = ApiError::for_status(status, text).into_response();
+    for name in [header::ALLOW, header::RETRY_AFTER] {
+        if let Some(v) = parts.headers.get(&name) {
+            answer.headers_mut().insert(name, v.clone());
+        }
+    }
+    answer
+}
+
+/// The answer to a panicking handler: logged, then a generic 500 problem.
+fn answer_panic(panic: Box<dyn Any + Send + 'static>) -> Response {
+    let message = panic
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a non-string panic payload".to_string());
+    tracing::error!(panic = %message, "a request handler panicked");
+    ApiError::Internal(format!("handler panicked: {message}")).into_response()
+}
+
 /// The span of one request: method and matched route template (never the
 /// raw URL, which would carry class IRIs and ids into every log line).
 fn request_span(req: &axum::http::Request<axum::body::Body>) -> tracing::Span {
@@ -156,4 +245,95 @@ fn request_span(req: &axum::http::Request<axum::body::Body>) -> tracing::Span {
         .get::<axum::extract::MatchedPath>()
         .map_or("unmatched", |p| p.as_str());
     tracing::info_span!("request", method = %req.method(), route)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use axum::body::Body;
+    use axum::http::StatusCode;
+    use axum::routing::get;
+    use tower::ServiceExt;
+
+    async fn panicking() -> &'static str {
+        panic!("the handler broke")
+    }
+
+    /// Handlers that misbehave, behind the production guards.
+    fn guarded(request_timeout: Duration) -> Router {
+        let routes = Router::new()
+            .route("/panic", get(panicking))
+            .route(
+                "/slow",
+                get(|| async {
+                    tokio::time::sleep(Duration::from_secs(600)).await;
+                    "too late"
+                }),
+            )
+            .route(
+                "/plain",
+                get(|| async { (StatusCode::PAYLOAD_TOO_LARGE, "length limit exceeded") }),
+            )
+            .route("/fine", get(|| async { "fine" }));
+        guard(routes, request_timeout)
+    }
+
+    async fn call(router: Router, path: &str) -> (StatusCode, String, serde_json::Value) {
+        let req = Request::builder()
+            .uri(path)
+            .body(Body::empty())
+            .expect("request");
+        let response = router.oneshot(req).await.expect("infallible");
+        let status = response.status();
+        let ct = response
+            .headers()
+            .get(header::CONTENT_TYPE)
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("")
+            .to_string();
+        let bytes = axum::body::to_bytes(response.into_body(), 1 << 20)
+            .await
+            .expect("body");
+        let json = serde_json::from_slice(&bytes).unwrap_or(serde_json::Value::Null);
+        (status, ct, json)
+    }
+
+    #[tokio::test]
+    async fn a_panicking_handler_answers_500_problem() {
+        let (status, ct, body) = call(guarded(Duration::from_secs(5)), "/panic").await;
+        assert_eq!(status, StatusCode::INTERNAL_SERVER_ERROR);
+        assert_eq!(ct, "application/problem+json");
+        assert_eq!(body["status"], 500);
+        // The panic message is for the log, not for the client.
+        assert!(!body.to_string().contains("broke"), "{body}");
+    }
+
+    #[tokio::test]
+    async fn a_request_past_its_deadline_answers_503_problem() {
+        let (status, ct, body) = call(guarded(Duration::from_millis(50)), "/slow").await;
+        assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE);
+        assert_eq!(ct, "application/problem+json");
+        let detail = body["detail"].as_str().unwrap_or_default();
+        assert!(detail.contains("request timeout (50ms)"), "{body}");
+    }
+
+    #[tokio::test]
+    async fn plain_text_errors_become_problems_and_successes_pass() {
+        let (status, ct, body) = call(guarded(Duration::from_secs(5)), "/plain").await;
+        assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE);
+        assert_eq!(ct, "application/problem+json");
+        assert_eq!(
+            body["detail"],
+            "request body too large: length limit exceeded"
+        );
+        let (status, ct, _) = call(guarded(Duration::from_secs(5)), "/fine").await;
+        assert_eq!(
+            (status, ct.as_str()),
+            (StatusCode::OK, "text/plain; charset=utf-8")
+        );
+        let (status, ct, body) = call(guarded(Duration::from_secs(5)), "/nowhere").await;
+        assert_eq!(status, StatusCode::NOT_FOUND);
+        assert_eq!(ct, "application/problem+json");
+        assert_eq!(body["status"], 404);
+    }
 }

@@ -16,4 +16,5 @@ mod ontologies;
 mod ops;
 mod outcomes;
 mod paper;
+mod protocol;
 mod selections;

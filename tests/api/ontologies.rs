@@ -83,7 +83,10 @@ async fn oversized_upload_is_413() {
     let app = crate::helpers::spawn_with(|c| c.max_ontology = 1000).await;
     let body = vec![b' '; 5000];
     let r = app.post_raw("/v1/ontologies", "text/turtle", body).await;
-    assert_eq!(r.status(), StatusCode::PAYLOAD_TOO_LARGE);
+    // The body limit is the framework's rejection: still a problem document.
+    crate::helpers::problem(r, StatusCode::PAYLOAD_TOO_LARGE, "request body too large").await;
+    let list = json(app.get("/v1/ontologies").await, StatusCode::OK).await;
+    assert_eq!(list.as_array().unwrap().len(), 1);
 }
 
 /// The household classes under another hierarchy: Apple and Orange directly
