@@ -12,7 +12,9 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use suitgraph::ontology::{self, ClassId, ClassSet, Format, Limits, generate};
-use suitgraph::suitability::{self, Candidate, Counts, Hyperparameters, SuitabilityState};
+use suitgraph::suitability::{
+    self, BetaParams, Candidate, Counts, Hyperparameters, SuitabilityState,
+};
 
 fn shared(name: &str) -> Option<Vec<u8>> {
     let path = format!("{}/../shared/ontologies/{name}", env!("CARGO_MANIFEST_DIR"));
@@ -135,5 +137,21 @@ fn selection(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, load, cluster, selection);
+/// The 90% credible interval every candidate carries: typical posteriors,
+/// a lopsided one (many successes, no failure) and a huge one.
+fn interval(c: &mut Criterion) {
+    let mut g = c.benchmark_group("interval");
+    for (name, a, b) in [
+        ("beta_9_5", 9.0, 5.0),
+        ("beta_1e7_2", 1e7, 2.0),
+        ("beta_0.5_0.5", 0.5, 0.5),
+        ("beta_1e9_1e9", 1e9, 1e9),
+    ] {
+        let beta = BetaParams::new(a, b).unwrap();
+        g.bench_function(name, |bench| bench.iter(|| black_box(&beta).interval(0.9)));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, load, cluster, selection, interval);
 criterion_main!(benches);

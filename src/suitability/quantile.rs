@@ -2,10 +2,11 @@
 //!
 //! statrs' `inv_beta_reg` iterates until it converges, and for lopsided
 //! parameters such as Beta(1e7, 2) it never does. Here every loop has a
-//! fixed bound: a bisection over the bit patterns of the f64 values in
-//! [0, 1] (at most 62 halvings find the exact float), each step evaluating
-//! the regularised incomplete beta by a continued fraction of at most
-//! [`CF_MAX_TERMS`] terms. Where that fraction would need more terms (both
+//! fixed bound: Newton steps safeguarded by a bisection over the bit
+//! patterns of the f64 values in [0, 1] (at most 62 halvings find the exact
+//! float; see [`MAX_STEPS`]), each step evaluating the regularised
+//! incomplete beta by a continued fraction of at most [`CF_MAX_TERMS`]
+//! terms. Where that fraction would need more terms (both
 //! parameters large, where the Beta is nearly normal), a Cornish-Fisher
 //! expansion is used instead.
 
@@ -59,7 +60,7 @@ fn continued_fraction(a: f64, b: f64, x: f64) -> Option<f64> {
 
 /// The regularised incomplete beta I_x(a, b), with y = 1 - x passed
 /// separately so that x close to 1 keeps its precision, and ln B(a, b)
-/// passed in because a bisection needs it at every step. `None` when the
+/// passed in because the solver needs it at every step. `None` when the
 /// continued fraction does not converge in its bound.
 fn regularised_incomplete_beta(a: f64, b: f64, ln_b: f64, x: f64, y: f64) -> Option<f64> {
     if x <= 0.0 {
@@ -77,22 +78,56 @@ fn regularised_incomplete_beta(a: f64, b: f64, ln_b: f64, x: f64, y: f64) -> Opt
     Some(value.clamp(0.0, 1.0))
 }
 
-/// The lower-tail quantile of Beta(a, b) at p in (0, 0.5]: the smallest
-/// float x in [0, 1] with I_x(a, b) >= p. `None` when a continued fraction
+/// Steps of [`solve`]. A Newton step is taken only while the steps at
+/// least halve, otherwise the bracket is halved: 62 halvings of the bit
+/// range find the exact float, and a run of halving Newton steps falls
+/// below f64 resolution within 64, so 128 leave a wide margin. The loop
+/// ends there in any case, with the bracket's upper end.
+const MAX_STEPS: u32 = 128;
+
+/// The lower-tail quantile of Beta(a, b) at p in (0, 0.5]: the float x
+/// with I_x(a, b) = p, by Newton steps from the Cornish-Fisher guess,
+/// safeguarded by a bracket over the bit patterns of the floats in [0, 1]
+/// (after rtsafe, Numerical Recipes 9.4). `None` when a continued fraction
 /// does not converge.
-fn bisect(a: f64, b: f64, p: f64) -> Option<f64> {
-    // Non-negative floats are ordered like their bit patterns, so halving
-    // the bit range finds the exact float in at most 62 steps, however
-    // close to 0 the quantile lies.
+fn solve(a: f64, b: f64, p: f64) -> Option<f64> {
     let ln_b = ln_beta(a, b);
+    // Non-negative floats are ordered like their bit patterns, so halving
+    // the bit range homes in on the exact float in at most 62 steps,
+    // however close to 0 the quantile lies. Invariant: I(lo) < p <= I(hi).
     let (mut lo, mut hi) = (0u64, 1.0f64.to_bits());
-    while hi - lo > 1 {
-        let mid = lo + (hi - lo) / 2;
-        let x = f64::from_bits(mid);
-        if regularised_incomplete_beta(a, b, ln_b, x, 1.0 - x)? < p {
-            lo = mid;
+    let midpoint = |lo: u64, hi: u64| f64::from_bits(lo + (hi - lo) / 2);
+    let guess = cornish_fisher(a, b, p);
+    let mut x = if guess > 0.0 && guess < 1.0 {
+        guess
+    } else {
+        midpoint(lo, hi)
+    };
+    let mut last_step = f64::INFINITY;
+    for _ in 0..MAX_STEPS {
+        let f = regularised_incomplete_beta(a, b, ln_b, x, 1.0 - x)? - p;
+        if f < 0.0 {
+            lo = x.to_bits();
         } else {
-            hi = mid;
+            hi = x.to_bits();
+        }
+        if f == 0.0 || hi - lo <= 1 {
+            return Some(f64::from_bits(hi));
+        }
+        let density = ((a - 1.0) * x.ln() + (b - 1.0) * (-x).ln_1p() - ln_b).exp();
+        let newton = x - f / density;
+        let step = (newton - x).abs();
+        let inside = newton > f64::from_bits(lo) && newton < f64::from_bits(hi);
+        if inside && step <= last_step / 2.0 {
+            if step <= 1e-15 * x {
+                return Some(newton);
+            }
+            last_step = step;
+            x = newton;
+        } else {
+            let mid = midpoint(lo, hi);
+            last_step = (mid - x).abs();
+            x = mid;
         }
     }
     Some(f64::from_bits(hi))
@@ -118,11 +153,11 @@ fn cornish_fisher(a: f64, b: f64, p: f64) -> f64 {
     }
 }
 
-/// Whether the exact path (bisection) is taken and converges for these
+/// Whether the exact path (the safeguarded solver) is taken and converges for these
 /// parameters; the property tests check it does over the accepted range.
 #[cfg(test)]
 pub(super) fn exact_path_converges(a: f64, b: f64, tail: f64) -> bool {
-    a.min(b) > LARGE || (bisect(a, b, tail).is_some() && bisect(b, a, tail).is_some())
+    a.min(b) > LARGE || (solve(a, b, tail).is_some() && solve(b, a, tail).is_some())
 }
 
 /// The lower-tail quantile at p in (0, 0.5].
@@ -130,7 +165,7 @@ fn lower_quantile(a: f64, b: f64, p: f64) -> f64 {
     if a.min(b) > LARGE {
         return cornish_fisher(a, b, p);
     }
-    bisect(a, b, p).unwrap_or_else(|| cornish_fisher(a, b, p))
+    solve(a, b, p).unwrap_or_else(|| cornish_fisher(a, b, p))
 }
 
 /// The equal-tailed interval [q(tail), q(1 - tail)] of Beta(a, b), for a
@@ -242,9 +277,9 @@ mod tests {
     }
 
     #[test]
-    fn cornish_fisher_agrees_with_bisection_where_both_work() {
+    fn cornish_fisher_agrees_with_the_solver_where_both_work() {
         for (a, b) in [(12_000.0, 15_000.0), (20_000.0, 11_000.0), (3e4, 3e4)] {
-            let exact = bisect(a, b, 0.05).expect("converges");
+            let exact = solve(a, b, 0.05).expect("converges");
             let approx = cornish_fisher(a, b, 0.05);
             let sd = (a * b / ((a + b) * (a + b) * (a + b + 1.0))).sqrt();
             assert!(
