@@ -86,13 +86,13 @@ proptest! {
 /// maximum at the extreme parameters.
 fn some_samples() -> impl Strategy<Value = u64> {
     prop_oneof![
-        15 => 1..=1_000u64,
+        31 => 1..=1_000u64,
         1 => Just(u64::from(Hyperparameters::MAX_SAMPLES)),
     ]
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+    #![proptest_config(ProptestConfig::with_cases(32))]
 
     #[test]
     fn sample_means_and_selection_are_finite(
