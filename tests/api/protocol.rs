@@ -93,6 +93,23 @@ async fn half_a_request_line_is_cut_off_after_the_header_read_timeout() {
     // The server still serves everyone else.
     let r = app.get("/healthz").await;
     assert_eq!(r.status(), reqwest::StatusCode::OK);
+
+    // The wait for the next request head on a kept-alive connection is a
+    // header read too (hyper starts the timer when it waits for a head).
+    let mut kept = connect(&app).await;
+    kept.write_all(b"GET /healthz HTTP/1.1\r\nHost: t\r\n\r\n")
+        .await
+        .unwrap();
+    read_until(&mut kept, "\r\n\r\n").await;
+    let answered = Instant::now();
+    read_to_close(&mut kept).await;
+    let quiet = answered.elapsed();
+    assert!(
+        quiet >= Duration::from_millis(250),
+        "closed after {quiet:?}"
+    );
+    // Well before the idle timeout (60 s by default).
+    assert!(quiet < Duration::from_secs(15), "closed after {quiet:?}");
 }
 
 #[tokio::test]
