@@ -194,7 +194,9 @@ async fn idle_watch(activity: &Activity, limit: Duration) {
         if !busy && quiet >= limit {
             return;
         }
-        let nap = if busy { limit } else { limit - quiet };
+        // While a request runs, look again often enough that the
+        // connection closes at most a quarter of the limit late.
+        let nap = if busy { limit / 4 } else { limit - quiet };
         tokio::time::sleep(nap.max(IDLE_POLL_MIN)).await;
     }
 }

@@ -158,3 +158,19 @@ async fn shutdown_ends_at_its_deadline_with_a_request_still_open() {
     );
     read_to_close(&mut s).await;
 }
+
+#[tokio::test]
+async fn a_running_request_is_not_idle() {
+    let app = spawn_with(|c| c.idle_timeout = Duration::from_millis(200)).await;
+    let mut s = connect(&app).await;
+    s.write_all(SLOW_UPLOAD).await.unwrap();
+    read_until(&mut s, "100 Continue").await;
+    // No byte either way for several idle timeouts, but the handler runs.
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    let mut body = vec![b' '; 1000];
+    body[0] = b'#';
+    s.write_all(&body).await.unwrap();
+    let answer = read_until(&mut s, "\r\n\r\n").await;
+    let answer = answer.trim_start_matches("HTTP/1.1 100 Continue\r\n\r\n");
+    assert!(answer.starts_with("HTTP/1.1 422"), "{answer}");
+}
