@@ -156,6 +156,9 @@ pub fn router(state: SharedState) -> Router {
                     tower_http::trace::DefaultOnResponse::new().level(tracing::Level::INFO),
                 ),
         )
+        // The guard's own catcher sits inside the metrics so they count the
+        // 500; this one catches a panic in the metrics or the trace too.
+        .layer(CatchPanicLayer::custom(answer_panic))
         .with_state(state)
 }
 
@@ -233,7 +236,7 @@ fn answer_panic(panic: Box<dyn Any + Send + 'static>) -> Response {
         .map(|s| (*s).to_string())
         .or_else(|| panic.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "a non-string panic payload".to_string());
-    tracing::error!(panic = %message, "a request handler panicked");
+    // Internal logs its cause; the client sees only the generic detail.
     ApiError::Internal(format!("handler panicked: {message}")).into_response()
 }
 
