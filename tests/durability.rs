@@ -9,8 +9,14 @@ use serde_json::{Value, json};
 
 /// Starts the real binary on a free port; returns the child and its base URL.
 fn start(db: &str) -> (Child, String) {
+    start_with(db, &[])
+}
+
+/// [`start`] with extra `serve` flags.
+fn start_with(db: &str, extra: &[&str]) -> (Child, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_suitgraph"))
         .args(["serve", "--listen", "127.0.0.1:0", "--database", db])
+        .args(extra)
         .env("NO_COLOR", "1")
         .env("RUST_LOG", "info")
         .stdout(Stdio::piped())
@@ -128,4 +134,52 @@ async fn sigterm_shuts_down_gracefully() {
     assert_eq!(ready.status(), 200);
     child.kill().unwrap();
     child.wait().unwrap();
+}
+
+/// Issue 7: SIGTERM with a request that never finishes used to wait for
+/// ever; now the process exits once the shutdown deadline has passed.
+#[cfg(unix)]
+#[tokio::test]
+async fn sigterm_exits_at_the_shutdown_deadline_with_a_request_open() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("suitgraph.db").display().to_string();
+    let (mut child, base) = start_with(
+        &db,
+        &["--shutdown-timeout", "0.5", "--request-timeout", "600"],
+    );
+    let addr = base.trim_start_matches("http://");
+    let mut s = tokio::net::TcpStream::connect(addr).await.unwrap();
+    // An upload that promises more body than it sends: its handler waits.
+    s.write_all(
+        b"POST /v1/ontologies HTTP/1.1\r\nHost: t\r\ncontent-type: text/turtle\r\n\
+          content-length: 1000\r\nexpect: 100-continue\r\n\r\n",
+    )
+    .await
+    .unwrap();
+    let mut buf = [0u8; 256];
+    let n = tokio::time::timeout(Duration::from_secs(20), s.read(&mut buf))
+        .await
+        .expect("the handler starts reading the body")
+        .unwrap();
+    assert!(String::from_utf8_lossy(&buf[..n]).contains("100 Continue"));
+
+    let term = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(term.success());
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("the server ignored its shutdown deadline");
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert!(status.success(), "{status}");
 }
