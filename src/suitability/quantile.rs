@@ -6,9 +6,8 @@
 //! patterns of the f64 values in [0, 1] (at most 62 halvings find the exact
 //! float; see [`MAX_STEPS`]), each step evaluating the regularised
 //! incomplete beta by a continued fraction of at most [`CF_MAX_TERMS`]
-//! terms. Where that fraction would need more terms (both
-//! parameters large, where the Beta is nearly normal), a Cornish-Fisher
-//! expansion is used instead.
+//! terms. When both parameters are large, where the Beta is nearly normal,
+//! a Cornish-Fisher expansion is used instead.
 
 use statrs::function::{erf::erfc_inv, gamma::ln_gamma};
 
@@ -19,9 +18,10 @@ const CF_MAX_TERMS: u32 = 400;
 const CF_EPS: f64 = 1e-15;
 
 /// Above this for both parameters the Cornish-Fisher expansion is used
-/// directly: the skewness is below 2 / sqrt(LARGE), so the expansion is
-/// accurate to far better than the 1e-6 the interval is shown with, while
-/// the continued fraction would need on the order of sqrt(min(a, b)) terms.
+/// directly: the skewness is below 2 / sqrt(LARGE), and the expansion
+/// agrees with the solver to a thousandth of a standard deviation there
+/// (tested), at a fraction of the cost. The continued fraction stops
+/// converging within its bound only far above (both parameters near 1e7).
 const LARGE: f64 = 10_000.0;
 
 /// ln B(a, b).
@@ -153,8 +153,8 @@ fn cornish_fisher(a: f64, b: f64, p: f64) -> f64 {
     }
 }
 
-/// Whether the exact path (the safeguarded solver) is taken and converges for these
-/// parameters; the property tests check it does over the accepted range.
+/// Whether the solver, where it is used, converges for these parameters;
+/// the property tests check it does over the accepted range.
 #[cfg(test)]
 pub(super) fn exact_path_converges(a: f64, b: f64, tail: f64) -> bool {
     a.min(b) > LARGE || (solve(a, b, tail).is_some() && solve(b, a, tail).is_some())
@@ -278,7 +278,13 @@ mod tests {
 
     #[test]
     fn cornish_fisher_agrees_with_the_solver_where_both_work() {
-        for (a, b) in [(12_000.0, 15_000.0), (20_000.0, 11_000.0), (3e4, 3e4)] {
+        for (a, b) in [
+            (12_000.0, 15_000.0),
+            (20_000.0, 11_000.0),
+            (3e4, 3e4),
+            (11_000.0, 1e9),
+            (1e6, 10_500.0),
+        ] {
             let exact = solve(a, b, 0.05).expect("converges");
             let approx = cornish_fisher(a, b, 0.05);
             let sd = (a * b / ((a + b) * (a + b) * (a + b + 1.0))).sqrt();
