@@ -2,6 +2,7 @@
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::time::Duration;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
@@ -22,6 +23,10 @@ pub enum Command {
     Cluster(ClusterArgs),
     /// Replay the paper's experiment (Table II) against a service over HTTP.
     Simulate(SimulateArgs),
+    /// Measure throughput and latency of the select + report loop under
+    /// concurrent clients, beside the disk's durable commit rate. For
+    /// 127.0.0.1 or services you run yourself: it writes to them.
+    Load(LoadArgs),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -140,4 +145,162 @@ pub struct SimulateArgs {
     /// No progress bar on stderr.
     #[arg(long)]
     pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Args)]
+#[command(group(clap::ArgGroup::new("target").required(true).args(["url", "embedded"])))]
+pub struct LoadArgs {
+    /// Base URL(s) of the service, comma-separated; clients are spread over
+    /// them round-robin. Only for 127.0.0.1 or services you run yourself.
+    #[arg(long, value_delimiter = ',')]
+    pub url: Vec<String>,
+    /// Start an in-process service on a temporary database in the folder of
+    /// --database (so on the same disk), removed afterwards.
+    #[arg(long, conflicts_with = "url")]
+    pub embedded: bool,
+    /// Whose disk to use: --embedded puts its temporary database in this
+    /// file's folder; the durable commit probe runs there in both modes.
+    #[arg(long, env = "SUITGRAPH_DATABASE", default_value = "data/suitgraph.db")]
+    pub database: String,
+    /// Concurrent clients, each a select + report loop.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=4096))]
+    pub clients: u32,
+    /// How long to measure, e.g. `10s`, `500ms`, `2m` or seconds.
+    #[arg(long, default_value = "10s", value_parser = parse_duration)]
+    pub duration: Duration,
+    /// Load before measuring starts (not counted in the rates).
+    #[arg(long, default_value = "1s", value_parser = parse_duration)]
+    pub warmup: Duration,
+    /// How long to measure the disk's one-thread durable commit rate; `0s` skips it.
+    #[arg(long, default_value = "2s", value_parser = parse_duration)]
+    pub probe: Duration,
+    /// Ontology: with --embedded the service's; with --url only used to choose
+    /// the objects, unless --upload-ontology. Default: the bundled household ontology.
+    #[arg(long)]
+    pub ontology: Option<PathBuf>,
+    /// With --url: upload --ontology as the active ontology of every URL first.
+    #[arg(long, requires = "ontology", conflicts_with = "embedded")]
+    pub upload_ontology: bool,
+    /// Bearer token (needs the admin role: setup registers models).
+    #[arg(long, env = "SUITGRAPH_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// Probability that a reported execution succeeded.
+    #[arg(long, default_value_t = 0.7, value_parser = parse_probability)]
+    pub success_probability: f64,
+    /// Seed of the clients' random draws (client c uses seed + c).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Action of every selection.
+    #[arg(long, default_value = "grasp")]
+    pub action: String,
+    /// Qualitative mode of every selection, marking the load's data.
+    #[arg(long, default_value = "load-test")]
+    pub mode: String,
+    /// --embedded: run the load twice, with write_batch_max = 1 and then with
+    /// --write-batch-max, and print both rows and their ratio.
+    #[arg(long, conflicts_with = "url")]
+    pub compare_batching: bool,
+    /// --embedded: the service's write_batch_max.
+    #[arg(long, default_value_t = 256, conflicts_with = "url",
+          value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub write_batch_max: u32,
+    /// --embedded: the service's write_batch_wait_us.
+    #[arg(long, default_value_t = 0, conflicts_with = "url",
+          value_parser = clap::value_parser!(u64).range(0..=1_000_000))]
+    pub write_batch_wait_us: u64,
+    /// After the run, check that every acknowledged outcome is stored (always
+    /// done with --embedded; with --url it reads the first URL).
+    #[arg(long)]
+    pub verify: bool,
+    /// Write the acknowledged outcome ids there, one per line, after the run.
+    #[arg(long)]
+    pub acked_file: Option<PathBuf>,
+    /// Print the report as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress lines on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Parses `10s`, `500ms`, `2m`, `1.5s`, `250us` or a number of seconds.
+pub fn parse_duration(text: &str) -> Result<Duration, String> {
+    let t = text.trim();
+    let split = t
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(t.len());
+    let (number, unit) = t.split_at(split);
+    let value: f64 = number
+        .parse()
+        .map_err(|_| format!("'{text}' is not a duration such as 10s, 500ms or 2m"))?;
+    let seconds = match unit.trim() {
+        "" | "s" => value,
+        "ms" => value / 1e3,
+        "us" | "µs" => value / 1e6,
+        "m" | "min" => value * 60.0,
+        "h" => value * 3600.0,
+        other => {
+            return Err(format!(
+                "unknown unit '{other}' in '{text}': use h, m, s, ms or us"
+            ));
+        }
+    };
+    if !(0.0..=86_400.0).contains(&seconds) {
+        return Err(format!("'{text}' is outside 0 to 24 hours"));
+    }
+    Ok(Duration::from_secs_f64(seconds))
+}
+
+fn parse_probability(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(p) if (0.0..=1.0).contains(&p) => Ok(p),
+        _ => Err(format!("'{text}' is not a probability between 0 and 1")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn durations_in_human_units() {
+        let ok = |s: &str| parse_duration(s).map(|d| d.as_micros());
+        assert_eq!(ok("10s"), Ok(10_000_000));
+        assert_eq!(ok("500ms"), Ok(500_000));
+        assert_eq!(ok("1.5"), Ok(1_500_000));
+        assert_eq!(ok("2m"), Ok(120_000_000));
+        assert_eq!(ok("250us"), Ok(250));
+        assert_eq!(ok("0s"), Ok(0));
+        for bad in ["", "s", "ten", "5 parsecs", "-1s", "25h", "1.2.3s"] {
+            assert!(parse_duration(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn load_needs_exactly_one_target_and_batching_needs_embedded() {
+        let parse = |args: &[&str]| {
+            Cli::try_parse_from(["suitgraph", "load"].iter().chain(args)).map(|c| c.command)
+        };
+        assert!(parse(&[]).is_err());
+        assert!(parse(&["--embedded", "--url", "http://127.0.0.1:1"]).is_err());
+        assert!(parse(&["--url", "http://127.0.0.1:1", "--compare-batching"]).is_err());
+        assert!(
+            parse(&[
+                "--url",
+                "http://127.0.0.1:1",
+                "--success-probability",
+                "1.5"
+            ])
+            .is_err()
+        );
+        assert!(parse(&["--url", "http://127.0.0.1:1", "--upload-ontology"]).is_err());
+        assert!(parse(&["--url", "http://127.0.0.1:1", "--write-batch-max", "4"]).is_err());
+        assert!(parse(&["--embedded", "--compare-batching", "--write-batch-max", "4"]).is_ok());
+        let Ok(Command::Load(args)) = parse(&["--url", "http://127.0.0.1:1,http://127.0.0.1:2"])
+        else {
+            panic!("valid arguments");
+        };
+        assert_eq!(args.url.len(), 2);
+        assert_eq!((args.clients, args.duration), (64, Duration::from_secs(10)));
+    }
 }

@@ -21,3 +21,5 @@ pub mod simulate;
 pub mod store;
 /// Beta posteriors, the recursive suitability update, model selection and the two heuristics.
 pub mod suitability;
+/// Tools that drive a service over HTTP: the load generator.
+pub mod tools;

@@ -3,7 +3,7 @@ use std::io::Write;
 use anyhow::Context;
 use clap::Parser;
 use suitgraph::app;
-use suitgraph::config::{Cli, ClusterArgs, Command, LogFormat, SimulateArgs};
+use suitgraph::config::{Cli, ClusterArgs, Command, LoadArgs, LogFormat, SimulateArgs};
 use suitgraph::ontology::{self, ClassSet, Format};
 
 #[tokio::main]
@@ -20,7 +20,21 @@ async fn main() -> anyhow::Result<()> {
         }
         Command::Cluster(args) => cluster(args),
         Command::Simulate(args) => simulate(args).await,
+        Command::Load(args) => load(args).await,
     }
+}
+
+async fn load(args: LoadArgs) -> anyhow::Result<()> {
+    use suitgraph::tools::load;
+    let report = load::run(&args).await?;
+    let mut out = std::io::stdout().lock();
+    if args.json {
+        serde_json::to_writer_pretty(&mut out, &report)?;
+        writeln!(out)?;
+    } else {
+        write!(out, "{}", load::render(&report))?;
+    }
+    Ok(())
 }
 
 async fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
