@@ -1,4 +1,5 @@
-//! An outcome answered 201 survives a kill -9 of the server a moment later.
+//! An outcome answered 201 survives a kill -9 of the server, right after
+//! it and in the middle of a load run.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::io::{BufRead, BufReader};
@@ -128,4 +129,95 @@ async fn sigterm_shuts_down_gracefully() {
     assert_eq!(ready.status(), 200);
     child.kill().unwrap();
     child.wait().unwrap();
+}
+
+/// Every outcome id stored in the database behind `base`.
+async fn stored_ids(base: &str) -> std::collections::HashSet<i64> {
+    let mut ids = std::collections::HashSet::new();
+    let mut cursor = String::new();
+    loop {
+        let page: Value = reqwest::get(format!("{base}/v1/outcomes?limit=1000{cursor}"))
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        ids.extend(
+            page["items"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|o| o["outcome_id"].as_i64().unwrap()),
+        );
+        match page["next_cursor"].as_str() {
+            Some(c) => cursor = format!("&cursor={c}"),
+            None => return ids,
+        }
+    }
+}
+
+#[tokio::test]
+async fn kill_9_under_load_loses_no_acknowledged_outcome() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("suitgraph.db").display().to_string();
+    let acked_file = dir.path().join("acked.txt");
+    let (mut server, base) = start(&db);
+    // The load generator is a second process, so the kill cannot touch it.
+    let load = Command::new(env!("CARGO_BIN_EXE_suitgraph"))
+        .args(["load", "--url", &base, "--clients", "8", "--duration", "4s"])
+        .args(["--warmup", "0s", "--probe", "0s", "--json", "--quiet"])
+        .arg("--acked-file")
+        .arg(&acked_file)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("load generator starts");
+    // Kill once outcomes are flowing, well before the load's deadline.
+    let started = Instant::now();
+    while started.elapsed() < Duration::from_secs(3) {
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        let page: Value = reqwest::get(format!("{base}/v1/outcomes?limit=50"))
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        if page["items"].as_array().map_or(0, Vec::len) >= 50 {
+            break;
+        }
+    }
+    server.kill().unwrap();
+    server.wait().unwrap();
+
+    let output = load.wait_with_output().unwrap();
+    assert!(
+        output.status.success(),
+        "load failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let report: Value = serde_json::from_slice(&output.stdout).unwrap();
+    let run = &report["runs"][0];
+    let acknowledged: Vec<i64> = std::fs::read_to_string(&acked_file)
+        .unwrap()
+        .lines()
+        .map(|l| l.parse().unwrap())
+        .collect();
+    assert_eq!(
+        run["acknowledged_outcomes"].as_u64(),
+        Some(acknowledged.len() as u64)
+    );
+    assert!(!acknowledged.is_empty(), "no outcome acknowledged: {run}");
+    // The server died while clients were still sending.
+    assert!(run["error_total"].as_u64().unwrap() > 0, "{run}");
+
+    let (mut server, base) = start(&db);
+    let stored = stored_ids(&base).await;
+    let missing: Vec<_> = acknowledged
+        .iter()
+        .filter(|id| !stored.contains(id))
+        .collect();
+    assert!(missing.is_empty(), "acknowledged but lost: {missing:?}");
+    assert!(stored.len() >= acknowledged.len());
+    server.kill().unwrap();
+    server.wait().unwrap();
 }
