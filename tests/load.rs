@@ -264,3 +264,40 @@ async fn setup_against_a_dead_url_fails_naming_it() {
         .expect_err("nothing listens");
     assert!(e.to_string().contains(&url), "{e}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_token_is_sent_with_every_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = ServeConfig::for_database(dir.path().join("t.db").display().to_string());
+    config.tokens = Some("admin:a1,read:r1".to_string());
+    let server = app::build(config).await.unwrap();
+    let base = format!("http://{}", server.local_addr());
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let task = tokio::spawn(server.run(async {
+        let _ = stopped.await;
+    }));
+    let common = ["--url", &base, "--clients", "2", "--duration", "300ms"];
+    let common = common.iter().chain(&["--warmup", "0s", "--probe", "0s"]);
+    let with = |extra: &[&'static str]| -> Vec<&str> {
+        common
+            .clone()
+            .copied()
+            .chain(extra.iter().copied())
+            .collect()
+    };
+    let e = load::run(&args(&with(&[]))).await.expect_err("no token");
+    assert!(e.to_string().contains("401"), "{e}");
+    let e = load::run(&args(&with(&["--token", "r1"])))
+        .await
+        .expect_err("read token cannot register models");
+    assert!(e.to_string().contains("403"), "{e}");
+    let report = load::run(&args(&with(&["--token", "a1", "--verify"])))
+        .await
+        .unwrap();
+    let run = &report.runs[0];
+    assert_eq!(run.error_total, 0, "{:?}", run.errors);
+    assert!(run.cycles > 0);
+    assert_eq!(run.verification.as_ref().unwrap().missing, 0);
+    let _ = stop.send(());
+    task.await.unwrap().unwrap();
+}

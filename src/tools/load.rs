@@ -566,7 +566,12 @@ async fn drive(
     let auth = args
         .token
         .as_deref()
-        .map(|t| HeaderValue::from_str(&format!("Bearer {t}")))
+        .map(|t| {
+            HeaderValue::from_str(&format!("Bearer {t}")).map(|mut v| {
+                v.set_sensitive(true);
+                v
+            })
+        })
         .transpose()
         .map_err(|_| LoadError::Options("--token must be visible ASCII".into()))?;
     let started = Instant::now();
