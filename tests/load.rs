@@ -44,9 +44,9 @@ fn check_run(run: &RunReport) {
 }
 
 fn check_probe(report: &LoadReport) {
-    let p = report.durable_commits.as_ref().expect("probe ran");
-    assert!(p.commits > 0 && p.commits_per_s > 0.0);
     for run in &report.runs {
+        let p = run.durable_commits.as_ref().expect("probe ran");
+        assert!(p.commits > 0 && p.commits_per_s > 0.0);
         let ratio = run.commit_ratio.expect("ratio");
         assert!((ratio - run.cycles_per_s / p.commits_per_s).abs() < 1e-9);
     }
@@ -91,7 +91,7 @@ async fn embedded_load_reports_consistent_numbers_and_cleans_up() {
     let text = load::render(&report);
     for needle in [
         "embedded",
-        "durable commits of the disk",
+        "durable commit rate",
         "cycles/s",
         "p99",
         "errors none",
@@ -131,7 +131,13 @@ async fn compare_batching_runs_twice_on_fresh_databases() {
     check_probe(&report);
     let ratio = report.batching_ratio.unwrap();
     assert!((ratio - report.runs[1].cycles_per_s / report.runs[0].cycles_per_s).abs() < 1e-9);
-    assert!(load::render(&report).contains("runs"));
+    let by_commits = report.batching_commit_ratio.unwrap();
+    let (a, b) = (
+        report.runs[0].commit_ratio.unwrap(),
+        report.runs[1].commit_ratio.unwrap(),
+    );
+    assert!((by_commits - b / a).abs() < 1e-9);
+    assert!(load::render(&report).contains("x the cycles/s of write_batch_max=1"));
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
 
@@ -170,7 +176,7 @@ async fn url_load_verifies_and_runs_again_on_the_same_service() {
     let first = run("load-a").await;
     assert_eq!(first.target, "url");
     assert_eq!(first.urls.len(), 2);
-    assert!(first.durable_commits.is_none() && first.runs[0].commit_ratio.is_none());
+    assert!(first.runs[0].durable_commits.is_none() && first.runs[0].commit_ratio.is_none());
     check_run(&first.runs[0]);
     // A second run in the same mode finds its models registered (409 is
     // fine) and counts earlier outcomes as stored.

@@ -140,6 +140,8 @@ pub struct RunReport {
     pub requests_per_s: f64,
     /// Selections in the measured time whose decision was `none` (not reported).
     pub none_selections: u64,
+    /// The disk's one-thread durable commit rate, measured just before this run.
+    pub durable_commits: Option<ProbeReport>,
     /// cycles/s ÷ the disk's durable commits/s.
     pub commit_ratio: Option<f64>,
     pub latency: Latencies,
@@ -152,6 +154,15 @@ pub struct RunReport {
     pub verification: Option<Verification>,
     #[serde(skip)]
     pub acknowledged_ids: Vec<i64>,
+}
+
+impl RunReport {
+    fn set_durable_commits(&mut self, probe: Option<ProbeReport>) {
+        self.commit_ratio = probe
+            .as_ref()
+            .map(|p| self.cycles_per_s / p.commits_per_s.max(1e-9));
+        self.durable_commits = probe;
+    }
 }
 
 /// The disk's one-thread durable commit rate.
@@ -176,10 +187,12 @@ pub struct LoadReport {
     pub action: String,
     pub mode: String,
     pub success_probability: f64,
-    pub durable_commits: Option<ProbeReport>,
     pub runs: Vec<RunReport>,
     /// With --compare-batching: the second run's cycles/s ÷ the first's.
     pub batching_ratio: Option<f64>,
+    /// The same for their cycles/s ÷ commits/s ratios, which discounts a
+    /// change of the disk's speed between the runs.
+    pub batching_commit_ratio: Option<f64>,
 }
 
 /// Where the database of `--database` lives: the disk to load and probe.
@@ -633,6 +646,7 @@ async fn drive(
         requests,
         requests_per_s: requests as f64 / elapsed,
         none_selections: total.none,
+        durable_commits: None,
         commit_ratio: None,
         latency: Latencies {
             select: Latency::of(&total.select),
@@ -896,8 +910,34 @@ pub async fn run(args: &LoadArgs) -> Result<LoadReport, LoadError> {
     }
     if let [first, .., last] = report.runs.as_slice() {
         report.batching_ratio = Some(last.cycles_per_s / first.cycles_per_s.max(1e-9));
+        report.batching_commit_ratio = first
+            .commit_ratio
+            .zip(last.commit_ratio)
+            .map(|(a, b)| b / a.max(1e-12));
     }
     Ok(report)
+}
+
+/// The disk's durable commit rate, measured right before a run (a shared
+/// disk drifts, so each run gets its own denominator); None with `--probe 0s`.
+async fn probe(args: &LoadArgs, folder: &Path) -> Result<Option<ProbeReport>, LoadError> {
+    if args.probe.is_zero() {
+        return Ok(None);
+    }
+    if !args.quiet {
+        eprintln!(
+            "load: measuring durable commits in {} for {:.1} s",
+            folder.display(),
+            args.probe.as_secs_f64()
+        );
+    }
+    let rate = store::durable_commit_rate(folder, args.probe).await?;
+    Ok(Some(ProbeReport {
+        folder: folder.display().to_string(),
+        commits: rate.commits,
+        elapsed_s: rate.elapsed.as_secs_f64(),
+        commits_per_s: rate.per_second(),
+    }))
 }
 
 async fn run_in(
@@ -908,24 +948,6 @@ async fn run_in(
     folder: &Path,
 ) -> Result<LoadReport, LoadError> {
     let admin = Admin::new(args.token.clone())?;
-    let durable_commits = if args.probe.is_zero() {
-        None
-    } else {
-        if !args.quiet {
-            eprintln!(
-                "load: measuring durable commits in {} for {:.1} s",
-                folder.display(),
-                args.probe.as_secs_f64()
-            );
-        }
-        let rate = store::durable_commit_rate(folder, args.probe).await?;
-        Some(ProbeReport {
-            folder: folder.display().to_string(),
-            commits: rate.commits,
-            elapsed_s: rate.elapsed.as_secs_f64(),
-            commits_per_s: rate.per_second(),
-        })
-    };
     let mut runs = Vec::new();
     let urls;
     let note;
@@ -936,6 +958,7 @@ async fn run_in(
             vec![args.write_batch_max]
         };
         for batch in batches {
+            let durable_commits = probe(args, folder).await?;
             let server = Embedded::start(args, folder, batch).await?;
             let base = server.endpoint.base.clone();
             let result = async {
@@ -949,6 +972,7 @@ async fn run_in(
                 )
                 .await?;
                 run.verification = Some(admin.verify(&base, args, &run.acknowledged_ids).await?);
+                run.set_durable_commits(durable_commits);
                 Ok::<_, LoadError>(run)
             }
             .await;
@@ -968,20 +992,17 @@ async fn run_in(
             admin.register_models(&e.base, args, classes).await?;
         }
         urls = endpoints.iter().map(|e| e.base.clone()).collect::<Vec<_>>();
+        let durable_commits = probe(args, folder).await?;
         let mut run = drive(args, classes, endpoints, "url".to_string(), None).await?;
         if args.verify
             && let Some(first) = urls.first()
         {
             run.verification = Some(admin.verify(first, args, &run.acknowledged_ids).await?);
         }
+        run.set_durable_commits(durable_commits);
         runs.push(run);
         note = "url: the service runs elsewhere; on the same machine it shares the CPU with the clients"
             .to_string();
-    }
-    if let Some(p) = &durable_commits {
-        for r in &mut runs {
-            r.commit_ratio = Some(r.cycles_per_s / p.commits_per_s.max(1e-9));
-        }
     }
     Ok(LoadReport {
         target: if args.embedded { "embedded" } else { "url" },
@@ -993,9 +1014,9 @@ async fn run_in(
         action: args.action.clone(),
         mode: args.mode.clone(),
         success_probability: args.success_probability,
-        durable_commits,
         runs,
         batching_ratio: None,
+        batching_commit_ratio: None,
     })
 }
 
@@ -1011,44 +1032,45 @@ pub fn render(r: &LoadReport) -> String {
     if !r.urls.is_empty() {
         let _ = writeln!(out, "urls: {}", r.urls.join(", "));
     }
-    match &r.durable_commits {
-        Some(p) => {
-            let _ = writeln!(
-                out,
-                "durable commits of the disk ({}; one thread, one row per commit, WAL, synchronous=FULL): {:.0}/s ({} in {:.1} s)",
-                p.folder, p.commits_per_s, p.commits, p.elapsed_s
-            );
-        }
-        None => {
-            let _ = writeln!(out, "durable commits of the disk: not measured (--probe 0)");
-        }
+    if let Some(p) = r.runs.iter().find_map(|run| run.durable_commits.as_ref()) {
+        let _ = writeln!(
+            out,
+            "commits/s: the disk's durable commit rate in {} (one thread, one row per commit, \
+             WAL, synchronous=FULL), measured for {:.1} s before each run; ratio: cycles/s ÷ commits/s",
+            p.folder, p.elapsed_s
+        );
+    } else {
+        let _ = writeln!(out, "commits/s: not measured (--probe 0s)");
     }
     out.push('\n');
     let _ = writeln!(
         out,
-        "{:<22} {:>10} {:>10} {:>11} {:>7} {:>7} {:>9}",
-        "run", "cycles/s", "req/s", "÷ commits/s", "none", "errors", "acked"
+        "{:<22} {:>9} {:>9} {:>9} {:>10} {:>6} {:>7} {:>8}",
+        "run", "cycles/s", "req/s", "commits/s", "ratio", "none", "errors", "acked"
     );
     for run in &r.runs {
-        let ratio = run
-            .commit_ratio
-            .map_or("-".to_string(), |x| format!("{x:.3}"));
+        let (commits, ratio) = match (&run.durable_commits, run.commit_ratio) {
+            (Some(p), Some(x)) => (format!("{:.0}", p.commits_per_s), format!("{x:.3}")),
+            _ => ("-".to_string(), "-".to_string()),
+        };
         let _ = writeln!(
             out,
-            "{:<22} {:>10.1} {:>10.1} {:>11} {:>7} {:>7} {:>9}",
+            "{:<22} {:>9.1} {:>9.1} {commits:>9} {ratio:>10} {:>6} {:>7} {:>8}",
             run.label,
             run.cycles_per_s,
             run.requests_per_s,
-            ratio,
             run.none_selections,
             run.error_total,
             run.acknowledged_outcomes
         );
     }
     if let (Some(ratio), [first, .., last]) = (r.batching_ratio, r.runs.as_slice()) {
+        let normalised = r.batching_commit_ratio.map_or(String::new(), |x| {
+            format!(" ({x:.2}x by ratio to commits/s)")
+        });
         let _ = writeln!(
             out,
-            "{} runs {ratio:.2}x the cycles/s of {}",
+            "{} runs {ratio:.2}x the cycles/s of {}{normalised}",
             last.label, first.label
         );
     }
