@@ -26,7 +26,11 @@ async fn main() -> anyhow::Result<()> {
 
 async fn load(args: LoadArgs) -> anyhow::Result<()> {
     use suitgraph::tools::load;
-    let report = load::run(&args).await?;
+    // Dropping the run on Ctrl-C removes its temporary databases on the way out.
+    let report = tokio::select! {
+        report = load::run(&args) => report?,
+        _ = tokio::signal::ctrl_c() => anyhow::bail!("interrupted"),
+    };
     let mut out = std::io::stdout().lock();
     if args.json {
         serde_json::to_writer_pretty(&mut out, &report)?;
