@@ -307,3 +307,48 @@ async fn the_token_is_sent_with_every_request() {
     let _ = stop.send(());
     task.await.unwrap().unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn none_decisions_are_counted_and_not_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    // Banana is Apple's sibling; Racquetball shares no branch with a model,
+    // so its cluster is empty and its selections decide 'none'.
+    let ontology = dir.path().join("tiny.ttl");
+    std::fs::write(
+        &ontology,
+        "@prefix owl: <http://www.w3.org/2002/07/owl#> .\n\
+         @prefix rdfs: <http://www.w3.org/2000/01/rdf-schema#> .\n\
+         @prefix : <http://example.org/tiny#> .\n\
+         :Fruit a owl:Class .\n:Toy a owl:Class .\n\
+         :Apple a owl:Class ; rdfs:subClassOf :Fruit .\n\
+         :Banana a owl:Class ; rdfs:subClassOf :Fruit .\n\
+         :Ball a owl:Class ; rdfs:subClassOf :Toy .\n\
+         :Racquetball a owl:Class ; rdfs:subClassOf :Ball .\n",
+    )
+    .unwrap();
+    let db = dir.path().join("db").join("x.db");
+    let report = load::run(&args(&[
+        "--embedded",
+        "--ontology",
+        ontology.to_str().unwrap(),
+        "--database",
+        db.to_str().unwrap(),
+        "--clients",
+        "2",
+        "--duration",
+        "500ms",
+        "--warmup",
+        "0s",
+        "--probe",
+        "0s",
+    ]))
+    .await
+    .unwrap();
+    let run = &report.runs[0];
+    assert!(run.none_selections > 0, "{run:?}");
+    check_run(run);
+    assert!(
+        !db.parent().unwrap().exists(),
+        "the folder made for it is gone"
+    );
+}

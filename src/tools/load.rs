@@ -892,6 +892,12 @@ pub async fn run(args: &LoadArgs) -> Result<LoadReport, LoadError> {
     let classes = choose_classes(&bytes, format, &origin)?;
     let folder = database_folder(&args.database);
     let created = !folder.exists();
+    if args.embedded {
+        std::fs::create_dir_all(&folder).map_err(|source| LoadError::Write {
+            path: folder.display().to_string(),
+            source,
+        })?;
+    }
     let result = run_in(args, &classes, endpoints, (bytes, format), &folder).await;
     if created {
         // Only succeeds when empty: leaves nothing of ours, touches nothing else.
