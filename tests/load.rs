@@ -311,21 +311,7 @@ async fn the_token_is_sent_with_every_request() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn none_decisions_are_counted_and_not_reported() {
     let dir = tempfile::tempdir().unwrap();
-    // Banana is Apple's sibling; Racquetball shares no branch with a model,
-    // so its cluster is empty and its selections decide 'none'.
-    let ontology = dir.path().join("tiny.ttl");
-    std::fs::write(
-        &ontology,
-        "@prefix owl: <http://www.w3.org/2002/07/owl#> .\n\
-         @prefix rdfs: <http://www.w3.org/2000/01/rdf-schema#> .\n\
-         @prefix : <http://example.org/tiny#> .\n\
-         :Fruit a owl:Class .\n:Toy a owl:Class .\n\
-         :Apple a owl:Class ; rdfs:subClassOf :Fruit .\n\
-         :Banana a owl:Class ; rdfs:subClassOf :Fruit .\n\
-         :Ball a owl:Class ; rdfs:subClassOf :Toy .\n\
-         :Racquetball a owl:Class ; rdfs:subClassOf :Ball .\n",
-    )
-    .unwrap();
+    let ontology = tiny_ontology(&dir);
     let db = dir.path().join("db").join("x.db");
     let report = load::run(&args(&[
         "--embedded",
@@ -351,4 +337,75 @@ async fn none_decisions_are_counted_and_not_reported() {
         !db.parent().unwrap().exists(),
         "the folder made for it is gone"
     );
+}
+
+/// Banana is Apple's sibling; Racquetball shares no branch with a model, so
+/// its cluster is empty and its selections decide 'none'.
+fn tiny_ontology(dir: &tempfile::TempDir) -> std::path::PathBuf {
+    let path = dir.path().join("tiny.ttl");
+    std::fs::write(
+        &path,
+        "@prefix owl: <http://www.w3.org/2002/07/owl#> .\n\
+         @prefix rdfs: <http://www.w3.org/2000/01/rdf-schema#> .\n\
+         @prefix : <http://example.org/tiny#> .\n\
+         :Fruit a owl:Class .\n:Toy a owl:Class .\n\
+         :Apple a owl:Class ; rdfs:subClassOf :Fruit .\n\
+         :Banana a owl:Class ; rdfs:subClassOf :Fruit .\n\
+         :Ball a owl:Class ; rdfs:subClassOf :Toy .\n\
+         :Racquetball a owl:Class ; rdfs:subClassOf :Ball .\n",
+    )
+    .unwrap();
+    path
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_url_the_ontology_is_uploaded_only_when_asked() {
+    let dir = tempfile::tempdir().unwrap();
+    let ontology = tiny_ontology(&dir);
+    let db = dir.path().join("served.db").display().to_string();
+    let server = app::build(ServeConfig::for_database(db)).await.unwrap();
+    let base = format!("http://{}", server.local_addr());
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let task = tokio::spawn(server.run(async {
+        let _ = stopped.await;
+    }));
+    let active = || async {
+        let v: serde_json::Value = reqwest::get(format!("{base}/v1/ontologies/active"))
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        v["id"].as_i64().unwrap()
+    };
+    let bundled = active().await;
+    let common = ["--url", &base, "--ontology", ontology.to_str().unwrap()];
+    let common = common.iter().chain(&[
+        "--clients",
+        "2",
+        "--duration",
+        "300ms",
+        "--warmup",
+        "0s",
+        "--probe",
+        "0s",
+    ]);
+    // Without --upload-ontology the file only picks the objects (Banana and
+    // Racquetball, both in the bundled ontology too); the service keeps its own.
+    let a: Vec<&str> = common.clone().copied().chain(["--mode", "m1"]).collect();
+    let report = load::run(&args(&a)).await.unwrap();
+    assert_eq!(report.runs[0].error_total, 0, "{:?}", report.runs[0].errors);
+    assert_eq!(active().await, bundled);
+    let a: Vec<&str> = common
+        .copied()
+        .chain(["--mode", "m2", "--upload-ontology", "--verify"])
+        .collect();
+    let report = load::run(&args(&a)).await.unwrap();
+    assert_ne!(active().await, bundled, "uploaded");
+    let run = &report.runs[0];
+    assert!(run.cycles > 0 && run.none_selections > 0, "{run:?}");
+    assert_eq!(run.error_total, 0, "{:?}", run.errors);
+    assert_eq!(run.verification.as_ref().unwrap().missing, 0);
+    let _ = stop.send(());
+    task.await.unwrap().unwrap();
 }
