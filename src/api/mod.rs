@@ -5,6 +5,8 @@
 
 /// Bearer tokens with roles (read, robot, admin).
 pub mod auth;
+/// The shared error responses of the OpenAPI document.
+pub mod contract;
 /// Response pieces shared by several resources (pair statistics).
 pub mod dto;
 /// The problem+json error type.
@@ -39,7 +41,7 @@ use std::sync::Arc;
 
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
-use utoipa::OpenApi;
+use utoipa::{Modify, OpenApi};
 use utoipa_axum::router::OpenApiRouter;
 
 pub use error::{ApiError, Problem};
@@ -91,13 +93,13 @@ pub type SharedState = Arc<AppState>;
         license(name = "MIT OR Apache-2.0")
     ),
     modifiers(&SecurityAddon),
-    components(schemas(Problem))
+    components(schemas(Problem, export::ExportFormat))
 )]
 struct ApiDoc;
 
 /// Every documented route, with its OpenAPI description.
 pub fn api_router(limits: &BodyLimits) -> OpenApiRouter<SharedState> {
-    OpenApiRouter::with_openapi(ApiDoc::openapi())
+    let mut router = OpenApiRouter::with_openapi(ApiDoc::openapi())
         .merge(ontologies::router(limits.ontology))
         .merge(classes::router())
         .merge(actions::router())
@@ -107,7 +109,10 @@ pub fn api_router(limits: &BodyLimits) -> OpenApiRouter<SharedState> {
         .merge(dashboards::router())
         .merge(heuristics::router())
         .merge(export::router())
-        .merge(ops::router())
+        .merge(ops::router());
+    // After the merge, so it sees every operation.
+    contract::ErrorResponses.modify(router.get_openapi_mut());
+    router
 }
 
 /// The OpenAPI document the router serves at `/openapi.json`.

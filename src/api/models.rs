@@ -86,7 +86,6 @@ pub struct ModelDto {
     pub object_class: ClassDto,
     pub name: String,
     /// Whatever the robot needs to run the model.
-    #[schema(value_type = Object)]
     pub parameters: serde_json::Value,
     pub uri: Option<String>,
     pub training: Training,
@@ -132,7 +131,6 @@ pub struct CreateModel {
     pub name: String,
     /// Any JSON (default null).
     #[serde(default)]
-    #[schema(value_type = Object)]
     pub parameters: serde_json::Value,
     pub uri: Option<String>,
     #[serde(default)]

@@ -44,7 +44,6 @@ pub struct CreateOutcome {
     pub robot_id: Option<String>,
     /// Any JSON the robot wants kept with the outcome (default null).
     #[serde(default)]
-    #[schema(value_type = Object)]
     pub details: Value,
 }
 
@@ -85,7 +84,6 @@ pub struct OutcomeDto {
     pub model_id: Option<i64>,
     pub success: bool,
     pub robot_id: Option<String>,
-    #[schema(value_type = Object)]
     pub details: Value,
     pub created_at: String,
 }

@@ -8,6 +8,7 @@ mod actions;
 mod auth;
 mod classes;
 mod concurrency;
+mod contract;
 mod dashboards;
 mod export;
 mod heuristics;
