@@ -59,16 +59,17 @@ impl From<&ActionRecord> for ActionDto {
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PutAction {
-    #[schema(default = 3.0)]
+    #[schema(default = 3.0, exclusive_minimum = 0.0)]
     pub alpha0: Option<f64>,
-    #[schema(default = 3.0)]
+    #[schema(default = 3.0, exclusive_minimum = 0.0)]
     pub beta0: Option<f64>,
-    #[schema(default = 0.6)]
+    #[schema(default = 0.6, minimum = 0.0, maximum = 1.0)]
     pub tau: Option<f64>,
-    #[schema(default = 100)]
+    #[schema(default = 100, minimum = 1, maximum = 100_000)]
+    #[serde(default, deserialize_with = "super::extract::whole::option_u64")]
     pub samples: Option<u64>,
     /// `paper` or `conjugate`.
-    #[schema(default = "paper")]
+    #[schema(default = "paper", value_type = Option<super::contract::PosteriorSchema>)]
     pub posterior: Option<String>,
 }
 
@@ -110,7 +111,7 @@ async fn list_actions(
     get,
     path = "/v1/actions/{action}",
     tag = "actions",
-    params(("action" = String, Path, description = "Action name")),
+    params(("action" = super::contract::NameSchema, Path, description = "Action name")),
     responses((status = 200, body = ActionDto), (status = 422, body = super::Problem))
 )]
 #[tracing::instrument(skip(state))]
@@ -132,7 +133,7 @@ async fn get_action(
     put,
     path = "/v1/actions/{action}",
     tag = "actions",
-    params(("action" = String, Path, description = "Action name")),
+    params(("action" = super::contract::NameSchema, Path, description = "Action name")),
     request_body = PutAction,
     responses(
         (status = 200, description = "Stored", body = ActionDto),

@@ -35,8 +35,10 @@ pub struct ListClassesQuery {
     /// Case-insensitive substring of the local name, IRI or label.
     pub search: Option<String>,
     /// Page size, 1 to 1000 (default 100).
+    #[param(minimum = 1, maximum = 1000)]
     pub limit: Option<i64>,
     /// The `next_cursor` of the previous page.
+    #[param(value_type = Option<super::contract::CursorSchema>)]
     pub cursor: Option<String>,
 }
 
@@ -102,7 +104,7 @@ pub struct ClassDetail {
     get,
     path = "/v1/classes/{class}",
     tag = "classes",
-    params(("class" = String, Path, description = "IRI (percent-encoded) or unique local name")),
+    params(("class" = super::contract::ClassRefSchema, Path, description = "IRI (percent-encoded) or unique local name")),
     responses(
         (status = 200, body = ClassDetail),
         (status = 404, description = "Unknown class; `suggestions` lists close names", body = super::Problem),
@@ -143,8 +145,10 @@ async fn get_class(
 #[into_params(parameter_in = Query)]
 pub struct SimilarityQuery {
     /// A class (IRI or unique local name).
+    #[param(value_type = super::contract::ClassRefSchema)]
     pub a: String,
     /// Another class.
+    #[param(value_type = super::contract::ClassRefSchema)]
     pub b: String,
 }
 
@@ -195,8 +199,10 @@ async fn similarity(
 #[into_params(parameter_in = Query)]
 pub struct ClusterQuery {
     /// The action whose models count.
+    #[param(value_type = super::contract::NameSchema)]
     pub action: String,
     /// Qualitative mode (default `default`).
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub mode: Option<String>,
 }
 
@@ -230,7 +236,7 @@ pub struct ClusterDto {
     get,
     path = "/v1/clusters/{class}",
     tag = "classes",
-    params(("class" = String, Path, description = "IRI (percent-encoded) or unique local name"), ClusterQuery),
+    params(("class" = super::contract::ClassRefSchema, Path, description = "IRI (percent-encoded) or unique local name"), ClusterQuery),
     responses((status = 200, body = ClusterDto), (status = 404, body = super::Problem))
 )]
 #[tracing::instrument(skip(state))]

@@ -9,12 +9,17 @@
 //! handler documents itself keep their own description but get that media
 //! type too.
 
+use std::borrow::Cow;
+
 use axum::http::{Method, StatusCode};
-use utoipa::Modify;
 use utoipa::openapi::header::HeaderBuilder;
 use utoipa::openapi::path::{Operation, PathItem};
+use utoipa::openapi::schema::{AllOfBuilder, AnyOfBuilder, SchemaType};
 use utoipa::openapi::security::SecurityRequirement;
-use utoipa::openapi::{Content, Object, OpenApi, Ref, RefOr, Response, ResponseBuilder, Type};
+use utoipa::openapi::{
+    Content, Object, ObjectBuilder, OpenApi, Ref, RefOr, Response, ResponseBuilder, Schema, Type,
+};
+use utoipa::{Modify, PartialSchema, ToSchema};
 
 use super::auth::{Role, required_role};
 
@@ -197,4 +202,287 @@ fn reason(code: u16) -> Option<String> {
         .ok()
         .and_then(|s| s.canonical_reason())
         .map(str::to_string)
+}
+
+/// What [`Name::parse`](super::Name::parse) accepts: no control character
+/// anywhere, no white space (as `str::trim` sees it) at either end. Spelled
+/// with `\x`/`\u` escapes so ECMA-262 and Python's `re` (schemathesis)
+/// read it alike.
+pub const NAME_PATTERN: &str = r"^[^\x00-\x20\x7f-\xa0\u1680\u2000-\u200a\u2028\u2029\u202f\u205f\u3000](?:[^\x00-\x1f\x7f-\x9f]*[^\x00-\x20\x7f-\xa0\u1680\u2000-\u200a\u2028\u2029\u202f\u205f\u3000])?$";
+
+/// Canonical unpadded base64url, which is what the class-list cursor
+/// decodes from (trailing bits zero, as the decoder requires).
+pub const CURSOR_PATTERN: &str =
+    r"^(?:[A-Za-z0-9_-]{4})*(?:[A-Za-z0-9_-][AQgw]|[A-Za-z0-9_-]{2}[AEIMQUYcgkosw048])?$";
+
+/// Unpadded base64url of 1 to 18 decimal digits (an id that fits an i64):
+/// three digits make four characters, a trailing one or two make two or
+/// three.
+pub const ID_CURSOR_PATTERN: &str = r"^(?:(?:[MN][DTjz]|O[DT])[AEIMQUYcgk][w-z0-5]){0,5}(?:(?:[MN][DTjz]|O[DT])[AEIMQUYcgk][w-z0-5]|[MN][AQgw]|O[AQ]|(?:[MN][DTjz]|O[DT])[AEIMQUYcgk])$";
+
+fn string_schema(description: &str) -> ObjectBuilder {
+    ObjectBuilder::new()
+        .schema_type(Type::String)
+        .description(Some(description))
+}
+
+/// Schema of an action, mode, robot id or model name ([`Name`](super::Name)).
+#[derive(Debug)]
+pub struct NameSchema;
+
+impl PartialSchema for NameSchema {
+    fn schema() -> RefOr<Schema> {
+        string_schema(
+            "An action, mode, robot id or model name: 1 to 200 characters, no control \
+             characters, no white space at either end.",
+        )
+        .min_length(Some(1))
+        .max_length(Some(super::Name::MAX_LEN))
+        .pattern(Some(NAME_PATTERN))
+        .into()
+    }
+}
+
+impl ToSchema for NameSchema {
+    fn name() -> Cow<'static, str> {
+        "Name".into()
+    }
+}
+
+/// Schema of a class reference: an IRI or a unique local name.
+#[derive(Debug)]
+pub struct ClassRefSchema;
+
+impl PartialSchema for ClassRefSchema {
+    fn schema() -> RefOr<Schema> {
+        string_schema(
+            "A class: its IRI or its local name; an unknown one is a 404, an ambiguous \
+             local name a 422.",
+        )
+        .min_length(Some(1))
+        .into()
+    }
+}
+
+impl ToSchema for ClassRefSchema {
+    fn name() -> Cow<'static, str> {
+        "ClassRef".into()
+    }
+}
+
+/// Schema of the class-list cursor.
+#[derive(Debug)]
+pub struct CursorSchema;
+
+impl PartialSchema for CursorSchema {
+    fn schema() -> RefOr<Schema> {
+        string_schema("The `next_cursor` of the previous page (opaque).")
+            .pattern(Some(CURSOR_PATTERN))
+            .into()
+    }
+}
+
+impl ToSchema for CursorSchema {
+    fn name() -> Cow<'static, str> {
+        "Cursor".into()
+    }
+}
+
+/// Schema of the cursor of the id-ordered lists.
+#[derive(Debug)]
+pub struct IdCursorSchema;
+
+impl PartialSchema for IdCursorSchema {
+    fn schema() -> RefOr<Schema> {
+        string_schema("The `next_cursor` of the previous page (opaque).")
+            .pattern(Some(ID_CURSOR_PATTERN))
+            .into()
+    }
+}
+
+impl ToSchema for IdCursorSchema {
+    fn name() -> Cow<'static, str> {
+        "IdCursor".into()
+    }
+}
+
+/// Schema of a posterior form (`paper` or `conjugate`).
+#[derive(Debug)]
+pub struct PosteriorSchema;
+
+impl PartialSchema for PosteriorSchema {
+    fn schema() -> RefOr<Schema> {
+        string_schema(
+            "`paper`: Beta(alpha0 + N+ - 1, beta0 + N- - 1), needs alpha0 > 1 and beta0 > 1; \
+             `conjugate`: Beta(alpha0 + N+, beta0 + N-).",
+        )
+        .enum_values(Some(["paper", "conjugate"]))
+        .into()
+    }
+}
+
+impl ToSchema for PosteriorSchema {
+    fn name() -> Cow<'static, str> {
+        "Posterior".into()
+    }
+}
+
+/// Rules between fields of a request body that a per-field schema cannot
+/// say, added to the derived schemas so generated clients and schemathesis
+/// see what the handlers check.
+#[derive(Debug)]
+pub struct BodyRules;
+
+impl Modify for BodyRules {
+    fn modify(&self, openapi: &mut OpenApi) {
+        let Some(components) = openapi.components.as_mut() else {
+            return;
+        };
+        let null = || ObjectBuilder::new().schema_type(Type::Null);
+        // A constraint on a field whose type the derived schema already says.
+        let any = || ObjectBuilder::new().schema_type(SchemaType::AnyValue);
+        // The paper posterior needs alpha0 > 1 and beta0 > 1 (a missing
+        // field takes the default, 3).
+        let paper_prior = AnyOfBuilder::new()
+            .item(
+                ObjectBuilder::new()
+                    .property("posterior", any().enum_values(Some(["conjugate"])))
+                    .required("posterior"),
+            )
+            .item(
+                ObjectBuilder::new()
+                    .property("alpha0", any().exclusive_minimum(Some(1)))
+                    .property("beta0", any().exclusive_minimum(Some(1))),
+            )
+            .build();
+        // Either a selection, or the pair given directly; never both.
+        let outcome_target = AnyOfBuilder::new()
+            .item(
+                ObjectBuilder::new()
+                    .property(
+                        "selection_id",
+                        ObjectBuilder::new().schema_type(Type::Integer),
+                    )
+                    .property("action", null())
+                    .property("mode", null())
+                    .property("object_class", null())
+                    .property("model_class", null())
+                    .required("selection_id"),
+            )
+            .item(
+                ObjectBuilder::new()
+                    .property("selection_id", null())
+                    .property("action", ObjectBuilder::new().schema_type(Type::String))
+                    .property(
+                        "object_class",
+                        ObjectBuilder::new().schema_type(Type::String),
+                    )
+                    .property(
+                        "model_class",
+                        ObjectBuilder::new().schema_type(Type::String),
+                    )
+                    .required("action")
+                    .required("object_class")
+                    .required("model_class"),
+            )
+            .build();
+        for (name, rule) in [
+            ("PutAction", paper_prior),
+            ("CreateOutcome", outcome_target),
+        ] {
+            if let Some(schema) = components.schemas.remove(name) {
+                let both = AllOfBuilder::new()
+                    .item(schema)
+                    .item(Schema::AnyOf(rule))
+                    .build();
+                components
+                    .schemas
+                    .insert(name.to_string(), RefOr::T(Schema::AllOf(both)));
+            }
+        }
+    }
+}
+
+/// The document a server without tokens serves: nothing is secured, so no
+/// operation answers 401 or 403.
+pub fn without_auth(openapi: &mut OpenApi) {
+    openapi.security = None;
+    if let Some(components) = openapi.components.as_mut() {
+        components.security_schemes.clear();
+        components.responses.remove("Unauthorized");
+        components.responses.remove("Forbidden");
+    }
+    for item in openapi.paths.paths.values_mut() {
+        for (_, op) in operations(item) {
+            op.security = None;
+            op.responses.responses.remove("401");
+            op.responses.responses.remove("403");
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+    use proptest::string::string_regex;
+
+    use super::*;
+    use crate::api::extract::{decode_cursor, decode_id_cursor, encode_cursor};
+
+    fn pattern(p: &str) -> impl Strategy<Value = String> {
+        // The generator makes whole matches and takes no anchors.
+        let body = p.strip_prefix('^').and_then(|p| p.strip_suffix('$'));
+        string_regex(body.expect("the pattern is anchored")).expect("the pattern compiles")
+    }
+
+    proptest! {
+        // What the schema allows, the server accepts (schemathesis's
+        // positive-data check, without the network).
+        #[test]
+        fn names_the_schema_allows_parse(s in pattern(NAME_PATTERN)) {
+            prop_assume!(s.chars().count() <= super::super::Name::MAX_LEN);
+            prop_assert!(super::super::Name::parse("action", &s).is_ok(), "{s:?}");
+        }
+
+        #[test]
+        fn cursors_the_schema_allows_decode(s in pattern(CURSOR_PATTERN)) {
+            prop_assert!(decode_cursor(Some(&s)).is_ok(), "{s:?}");
+        }
+
+        #[test]
+        fn id_cursors_the_schema_allows_decode(s in pattern(ID_CURSOR_PATTERN)) {
+            prop_assert!(decode_id_cursor(Some(&s)).is_ok(), "{s:?}");
+        }
+
+        // And the cursors the server hands out have the documented alphabet
+        // and length (the regex itself is checked against them below).
+        #[test]
+        fn issued_id_cursors_round_trip(id in 0_i64..=999_999_999_999_999_999) {
+            let c = encode_cursor(&id.to_string());
+            prop_assert_eq!(decode_id_cursor(Some(&c)).ok(), Some(id));
+        }
+    }
+
+    #[test]
+    fn names_the_schema_forbids_do_not_parse() {
+        for bad in [" a", "a ", "a\u{7}b", "\u{3000}a", "a\u{85}", "\t"] {
+            assert!(super::super::Name::parse("action", bad).is_err(), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn body_rules_wrap_the_derived_schemas() {
+        let spec = serde_json::to_value(crate::api::openapi()).expect("spec serialises");
+        for name in ["PutAction", "CreateOutcome"] {
+            let all = &spec["components"]["schemas"][name]["allOf"];
+            assert_eq!(all[0]["type"], "object", "{name}");
+            assert!(all[1]["anyOf"].is_array(), "{name}");
+        }
+        let paper = &spec["components"]["schemas"]["PutAction"]["allOf"][1]["anyOf"][1];
+        // A constraint alone must not restrict the field's type.
+        assert!(
+            paper["properties"]["alpha0"].get("type").is_none(),
+            "{paper}"
+        );
+    }
 }

@@ -27,11 +27,14 @@ pub fn router() -> OpenApiRouter<SharedState> {
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct SuitabilityQuery {
+    #[param(value_type = super::contract::NameSchema)]
     pub action: String,
     /// Qualitative mode (default `default`).
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub mode: Option<String>,
     /// One object class (IRI or unique local name); without it, every class
     /// with outcomes or suitability state for the action and mode.
+    #[param(value_type = Option<super::contract::ClassRefSchema>)]
     pub object_class: Option<String>,
 }
 

@@ -37,9 +37,11 @@ pub struct ExportQuery {
     /// `csv` (default) or `jsonl`.
     pub format: Option<ExportFormat>,
     /// Only this action (default: every action).
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub action: Option<String>,
     /// Only this mode (default: every mode, unlike the per-(action, mode)
     /// endpoints: an export is a filter over the whole log).
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub mode: Option<String>,
 }
 

@@ -214,8 +214,9 @@ pub fn decode_cursor(cursor: Option<&str>) -> Result<Option<String>, ApiError> {
     base64::engine::general_purpose::URL_SAFE_NO_PAD
         .decode(c)
         .ok()
-        .and_then(|b| String::from_utf8(b).ok())
-        .map(Some)
+        // Any canonical base64url is a position (the schema's pattern says
+        // so); bytes that are not UTF-8 still order after some key.
+        .map(|b| Some(String::from_utf8_lossy(&b).into_owned()))
         .ok_or_else(|| ApiError::bad_request(format!("invalid cursor '{c}'")))
 }
 
@@ -235,4 +236,96 @@ pub struct Page<T: ToSchema> {
     pub items: Vec<T>,
     /// Pass as `cursor` to get the next page; absent on the last page.
     pub next_cursor: Option<String>,
+}
+
+/// Integer body fields that also accept a JSON number with no fractional
+/// part (`196.0`): JSON Schema's `integer`, which the OpenAPI document
+/// promises, includes those; serde's integer types do not.
+pub mod whole {
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer};
+
+    // 2^64 and 2^63: the first floats past u64::MAX and i64::MAX.
+    const U64_END: f64 = 18_446_744_073_709_551_616.0;
+    const I64_END: f64 = 9_223_372_036_854_775_808.0;
+
+    fn number<'de, D: Deserializer<'de>>(d: D) -> Result<serde_json::Number, D::Error> {
+        serde_json::Number::deserialize(d)
+    }
+
+    fn to_u64<E: Error>(n: &serde_json::Number) -> Result<u64, E> {
+        if let Some(v) = n.as_u64() {
+            return Ok(v);
+        }
+        match n.as_f64() {
+            Some(f) if f.fract() == 0.0 && (0.0..U64_END).contains(&f) => Ok(f as u64),
+            _ => Err(E::custom(format!(
+                "invalid value: {n}, expected a non-negative integer"
+            ))),
+        }
+    }
+
+    fn to_i64<E: Error>(n: &serde_json::Number) -> Result<i64, E> {
+        if let Some(v) = n.as_i64() {
+            return Ok(v);
+        }
+        match n.as_f64() {
+            Some(f) if f.fract() == 0.0 && (-I64_END..I64_END).contains(&f) => Ok(f as i64),
+            _ => Err(E::custom(format!(
+                "invalid value: {n}, expected a 64-bit integer"
+            ))),
+        }
+    }
+
+    pub fn u64<'de, D: Deserializer<'de>>(d: D) -> Result<u64, D::Error> {
+        to_u64(&number(d)?)
+    }
+
+    pub fn option_u64<'de, D: Deserializer<'de>>(d: D) -> Result<Option<u64>, D::Error> {
+        Option::<serde_json::Number>::deserialize(d)?
+            .map(|n| to_u64(&n))
+            .transpose()
+    }
+
+    pub fn option_i64<'de, D: Deserializer<'de>>(d: D) -> Result<Option<i64>, D::Error> {
+        Option::<serde_json::Number>::deserialize(d)?
+            .map(|n| to_i64(&n))
+            .transpose()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use serde::Deserialize;
+
+    #[derive(Debug, Deserialize)]
+    struct Body {
+        #[serde(default, deserialize_with = "super::whole::option_u64")]
+        n: Option<u64>,
+        #[serde(default, deserialize_with = "super::whole::option_i64")]
+        i: Option<i64>,
+    }
+
+    fn parse(json: &str) -> Result<Body, serde_json::Error> {
+        serde_json::from_str(json)
+    }
+
+    #[test]
+    fn whole_numbers_accept_integral_floats_only() {
+        assert_eq!(parse(r#"{"n": 196.0}"#).expect("integral").n, Some(196));
+        assert_eq!(parse(r#"{"n": 7}"#).expect("integer").n, Some(7));
+        assert_eq!(parse(r#"{"i": -3.0}"#).expect("integral").i, Some(-3));
+        assert_eq!(parse(r#"{"n": null}"#).expect("null").n, None);
+        assert_eq!(parse("{}").expect("absent").n, None);
+        for bad in [
+            r#"{"n": 1.5}"#,
+            r#"{"n": -1}"#,
+            r#"{"n": -1.0}"#,
+            r#"{"n": 1.8446744073709552e19}"#,
+            r#"{"i": 9.3e18}"#,
+            r#"{"n": "1"}"#,
+        ] {
+            assert!(parse(bad).is_err(), "{bad}");
+        }
+    }
 }

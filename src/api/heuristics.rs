@@ -86,10 +86,13 @@ pub(super) fn specify(
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct GeneralisationQuery {
+    #[param(value_type = super::contract::NameSchema)]
     pub action: String,
     /// Qualitative mode (default `default`).
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub mode: Option<String>,
     /// The class o whose model M_o is checked (IRI or unique local name).
+    #[param(value_type = super::contract::ClassRefSchema)]
     pub model_class: String,
 }
 
@@ -225,10 +228,13 @@ fn no_model(catalog: &Catalog, o: ClassId, action: &Name, mode: &Name) -> ApiErr
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct SpecificationQuery {
+    #[param(value_type = super::contract::NameSchema)]
     pub action: String,
     /// Qualitative mode (default `default`).
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub mode: Option<String>,
     /// The object class o (IRI or unique local name).
+    #[param(value_type = super::contract::ClassRefSchema)]
     pub object_class: String,
 }
 

@@ -93,7 +93,15 @@ pub type SharedState = Arc<AppState>;
         license(name = "MIT OR Apache-2.0")
     ),
     modifiers(&SecurityAddon),
-    components(schemas(Problem, export::ExportFormat))
+    components(schemas(
+        Problem,
+        export::ExportFormat,
+        contract::NameSchema,
+        contract::ClassRefSchema,
+        contract::CursorSchema,
+        contract::IdCursorSchema,
+        contract::PosteriorSchema
+    ))
 )]
 struct ApiDoc;
 
@@ -112,6 +120,7 @@ pub fn api_router(limits: &BodyLimits) -> OpenApiRouter<SharedState> {
         .merge(ops::router());
     // After the merge, so it sees every operation.
     contract::ErrorResponses.modify(router.get_openapi_mut());
+    contract::BodyRules.modify(router.get_openapi_mut());
     router
 }
 
@@ -122,7 +131,11 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
 
 /// The complete application router.
 pub fn router(state: SharedState) -> Router {
-    let (routes, spec) = api_router(&state.limits).split_for_parts();
+    let (routes, mut spec) = api_router(&state.limits).split_for_parts();
+    // Without tokens nothing is secured, and the served contract says so.
+    if !state.auth.is_enabled() {
+        contract::without_auth(&mut spec);
+    }
     let spec = Arc::new(spec);
     routes
         .route(

@@ -69,10 +69,12 @@ fn looks_like_iri(reference: &str) -> bool {
 #[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, ToSchema, PartialEq, Eq)]
 #[serde(deny_unknown_fields)]
 pub struct Training {
-    #[serde(default)]
+    #[schema(maximum = 9223372036854775807_u64)]
+    #[serde(default, deserialize_with = "super::extract::whole::u64")]
     pub executions: u64,
     /// At most `executions`.
-    #[serde(default)]
+    #[schema(maximum = 9223372036854775807_u64)]
+    #[serde(default, deserialize_with = "super::extract::whole::u64")]
     pub successes: u64,
 }
 
@@ -123,15 +125,20 @@ impl ModelDto {
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CreateModel {
+    #[schema(value_type = super::contract::NameSchema)]
     pub action: String,
     /// Qualitative mode (default `default`).
+    #[schema(value_type = Option<super::contract::NameSchema>)]
     pub mode: Option<String>,
     /// The class the model was learned for (IRI or unique local name).
+    #[schema(value_type = super::contract::ClassRefSchema)]
     pub object_class: String,
+    #[schema(value_type = super::contract::NameSchema)]
     pub name: String,
     /// Any JSON (default null).
     #[serde(default)]
     pub parameters: serde_json::Value,
+    #[schema(min_length = 1, max_length = 2048)]
     pub uri: Option<String>,
     #[serde(default)]
     pub training: Training,
@@ -177,10 +184,10 @@ async fn create_model(
     let mode = Name::mode(body.mode.as_deref())?;
     let name = Name::parse("name", &body.name)?;
     if let Some(uri) = &body.uri
-        && (uri.is_empty() || uri.len() > MAX_URI_LEN)
+        && (uri.is_empty() || uri.chars().count() > MAX_URI_LEN)
     {
         return Err(ApiError::unprocessable(format!(
-            "'uri' must be 1 to {MAX_URI_LEN} bytes long"
+            "'uri' must be 1 to {MAX_URI_LEN} characters long"
         )));
     }
     let Training {
@@ -259,16 +266,21 @@ async fn create_model(
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct ListModelsQuery {
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub action: Option<String>,
     /// Only this mode (any mode when absent).
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub mode: Option<String>,
     /// IRI or unique local name.
+    #[param(value_type = Option<super::contract::ClassRefSchema>)]
     pub object_class: Option<String>,
     /// Include retired models (default false).
     pub include_retired: Option<bool>,
     /// Page size, 1 to 1000 (default 100).
+    #[param(minimum = 1, maximum = 1000)]
     pub limit: Option<i64>,
     /// The `next_cursor` of the previous page.
+    #[param(value_type = Option<super::contract::IdCursorSchema>)]
     pub cursor: Option<String>,
 }
 

@@ -32,15 +32,21 @@ const MAX_KEY_LEN: usize = 255;
 pub struct CreateOutcome {
     /// The selection whose model was executed. Without it, give `action`,
     /// `object_class` and `model_class`.
+    #[serde(default, deserialize_with = "super::extract::whole::option_i64")]
     pub selection_id: Option<i64>,
+    #[schema(value_type = Option<super::contract::NameSchema>)]
     pub action: Option<String>,
     /// Qualitative mode (default `default`).
+    #[schema(value_type = Option<super::contract::NameSchema>)]
     pub mode: Option<String>,
     /// The object class acted on (IRI or unique local name).
+    #[schema(value_type = Option<super::contract::ClassRefSchema>)]
     pub object_class: Option<String>,
     /// The class whose model was executed (IRI or unique local name).
+    #[schema(value_type = Option<super::contract::ClassRefSchema>)]
     pub model_class: Option<String>,
     pub success: bool,
+    #[schema(value_type = Option<super::contract::NameSchema>)]
     pub robot_id: Option<String>,
     /// Any JSON the robot wants kept with the outcome (default null).
     #[serde(default)]
@@ -186,7 +192,7 @@ struct Pair {
     path = "/v1/outcomes",
     tag = "outcomes",
     request_body = CreateOutcome,
-    params(("Idempotency-Key" = Option<String>, Header, description = "1 to 255 characters; a retry with the same key and body counts once")),
+    params(("Idempotency-Key" = Option<String>, Header, min_length = 1, max_length = 255, pattern = r"^[!-~](?:[ -~]*[!-~])?$", description = "1 to 255 characters; a retry with the same key and body counts once")),
     responses(
         (status = 201, description = "Recorded", body = OutcomeCreated),
         (status = 200, description = "A retry: the first response", body = OutcomeCreated),
@@ -372,19 +378,27 @@ fn parse_since(s: &str) -> Result<String, ApiError> {
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct ListOutcomesQuery {
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub action: Option<String>,
     /// Only this mode (any mode when absent).
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub mode: Option<String>,
     /// IRI or unique local name.
+    #[param(value_type = Option<super::contract::ClassRefSchema>)]
     pub object_class: Option<String>,
     /// IRI or unique local name.
+    #[param(value_type = Option<super::contract::ClassRefSchema>)]
     pub model_class: Option<String>,
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub robot_id: Option<String>,
     /// Only outcomes recorded at or after this RFC 3339 time.
+    #[param(format = DateTime)]
     pub since: Option<String>,
     /// Page size, 1 to 1000 (default 100).
+    #[param(minimum = 1, maximum = 1000)]
     pub limit: Option<i64>,
     /// The `next_cursor` of the previous page.
+    #[param(value_type = Option<super::contract::IdCursorSchema>)]
     pub cursor: Option<String>,
 }
 

@@ -70,18 +70,24 @@ impl Decision {
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CreateSelection {
+    #[schema(value_type = super::contract::NameSchema)]
     pub action: String,
     /// Qualitative mode (default `default`).
+    #[schema(value_type = Option<super::contract::NameSchema>)]
     pub mode: Option<String>,
     /// The object class to act on (IRI or unique local name).
+    #[schema(value_type = super::contract::ClassRefSchema)]
     pub object_class: String,
+    #[schema(value_type = Option<super::contract::NameSchema>)]
     pub robot_id: Option<String>,
     /// Seeds the sampling; the same seed on the same state gives the same
     /// answer. Without it a seed is drawn from OS entropy (and reported).
+    #[serde(default, deserialize_with = "super::extract::whole::option_u64")]
     pub seed: Option<u64>,
     /// Model classes not to use this time (IRIs or unique local names).
     /// Excluding the object class itself skips its own model.
     #[serde(default)]
+    #[schema(value_type = Vec<super::contract::ClassRefSchema>, max_items = 1000)]
     pub exclude: Vec<String>,
 }
 
@@ -427,15 +433,21 @@ pub struct ListSelectionsQuery {
     /// `true`: only selections with a model still waiting for their outcome
     /// (a late outcome is still accepted); `false`: only the others.
     pub pending: Option<bool>,
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub action: Option<String>,
     /// Only this mode (any mode when absent).
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub mode: Option<String>,
     /// IRI or unique local name.
+    #[param(value_type = Option<super::contract::ClassRefSchema>)]
     pub object_class: Option<String>,
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub robot_id: Option<String>,
     /// Page size, 1 to 1000 (default 100).
+    #[param(minimum = 1, maximum = 1000)]
     pub limit: Option<i64>,
     /// The `next_cursor` of the previous page.
+    #[param(value_type = Option<super::contract::IdCursorSchema>)]
     pub cursor: Option<String>,
 }
 

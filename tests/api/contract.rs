@@ -134,7 +134,12 @@ fn any_json_fields_allow_null() {
         ("CreateOutcome", "details"),
         ("CreateModel", "parameters"),
     ] {
-        let s = &schemas[schema]["properties"][field];
+        // A schema with rules between fields is allOf [derived, rules].
+        let derived = match schemas[schema].get("allOf") {
+            Some(all) => &all[0],
+            None => &schemas[schema],
+        };
+        let s = &derived["properties"][field];
         assert!(s.is_object(), "{schema}.{field} missing");
         assert!(
             s.get("type").is_none(),

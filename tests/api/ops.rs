@@ -1,6 +1,6 @@
 use reqwest::StatusCode;
 
-use crate::helpers::{json, problem, spawn};
+use crate::helpers::{json, problem, spawn, spawn_with};
 
 #[tokio::test]
 async fn health_ready_and_metrics() {
@@ -35,10 +35,23 @@ async fn unknown_routes_and_methods_are_problems() {
 
 #[tokio::test]
 async fn openapi_is_served_and_matches_the_committed_file() {
-    let app = spawn().await;
+    // The full contract is the one of a server with tokens; one without
+    // serves it less the security and the 401/403 answers.
+    let mut app = spawn_with(|c| c.tokens = Some("read:r1".into())).await;
+    app.token = Some("r1".into());
     let served = json(app.get("/openapi.json").await, StatusCode::OK).await;
     let generated = serde_json::to_value(suitgraph::api::openapi()).unwrap();
     assert_eq!(served, generated);
+    let open = spawn().await;
+    let unsecured = json(open.get("/openapi.json").await, StatusCode::OK).await;
+    assert!(
+        unsecured.get("security").is_none(),
+        "{}",
+        unsecured["security"]
+    );
+    let text = unsecured.to_string();
+    assert!(!text.contains("\"401\"") && !text.contains("bearer"));
+    assert!(text.contains("\"503\""));
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/openapi/openapi.json");
     let committed: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(path).expect("openapi/openapi.json is committed"),
