@@ -9,7 +9,7 @@
 #
 # Environment: SUITGRAPH_BIN (default target/debug/suitgraph), VENV (default
 # target/ci-venv; schemathesis is installed into it when missing),
-# ST_MAX_EXAMPLES (default 25), ST_SEED (default 20261214), ST_TIMEOUT
+# ST_MAX_EXAMPLES (default 50), ST_SEED (default 20261214), ST_TIMEOUT
 # (seconds per run, default 600). Reports go to target/schemathesis/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,7 +17,7 @@ cd "$(dirname "$0")/.."
 SCHEMATHESIS_VERSION=4.32.5
 BIN="${SUITGRAPH_BIN:-$PWD/target/debug/suitgraph}"
 VENV="${VENV:-$PWD/target/ci-venv}"
-MAX_EXAMPLES="${ST_MAX_EXAMPLES:-25}"
+MAX_EXAMPLES="${ST_MAX_EXAMPLES:-50}"
 SEED="${ST_SEED:-20261214}"
 RUN_TIMEOUT="${ST_TIMEOUT:-600}"
 REPORTS="$PWD/target/schemathesis"

@@ -179,6 +179,12 @@ impl App {
         self.local_addr().port()
     }
 
+    /// The router `run` serves, for driving requests in-process (the fuzz
+    /// targets do, without the listener).
+    pub fn router(&self) -> axum::Router {
+        api::router(Arc::clone(&self.state))
+    }
+
     /// Serves until `shutdown` completes, then lets in-flight requests
     /// finish and closes the database.
     pub async fn run(

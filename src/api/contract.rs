@@ -239,6 +239,7 @@ impl PartialSchema for NameSchema {
         .min_length(Some(1))
         .max_length(Some(super::Name::MAX_LEN))
         .pattern(Some(NAME_PATTERN))
+        .examples(["grasp"])
         .into()
     }
 }
@@ -260,6 +261,7 @@ impl PartialSchema for ClassRefSchema {
              local name a 422.",
         )
         .min_length(Some(1))
+        .examples(["Apple", "https://suitgraph.dev/ontologies/household#Orange"])
         .into()
     }
 }
