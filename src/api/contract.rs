@@ -329,6 +329,9 @@ impl ToSchema for PosteriorSchema {
     }
 }
 
+/// The least prior the `paper` posterior accepts.
+const PAPER_MIN_PRIOR: f64 = 1.0 + crate::suitability::Hyperparameters::MIN_PRIOR;
+
 /// Rules between fields of a request body that a per-field schema cannot
 /// say, added to the derived schemas so generated clients and schemathesis
 /// see what the handlers check.
@@ -343,8 +346,8 @@ impl Modify for BodyRules {
         let null = || ObjectBuilder::new().schema_type(Type::Null);
         // A constraint on a field whose type the derived schema already says.
         let any = || ObjectBuilder::new().schema_type(SchemaType::AnyValue);
-        // The paper posterior needs alpha0 > 1 and beta0 > 1 (a missing
-        // field takes the default, 3).
+        // The paper posterior needs alpha0 and beta0 of at least 1.01 (it
+        // subtracts 1; a missing field takes the default, 3).
         let paper_prior = AnyOfBuilder::new()
             .item(
                 ObjectBuilder::new()
@@ -353,8 +356,8 @@ impl Modify for BodyRules {
             )
             .item(
                 ObjectBuilder::new()
-                    .property("alpha0", any().exclusive_minimum(Some(1)))
-                    .property("beta0", any().exclusive_minimum(Some(1))),
+                    .property("alpha0", any().minimum(Some(PAPER_MIN_PRIOR)))
+                    .property("beta0", any().minimum(Some(PAPER_MIN_PRIOR))),
             )
             .build();
         // Either a selection, or the pair given directly; never both.
