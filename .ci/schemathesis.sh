@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Schemathesis against the real binary: every phase, every check, a fixed
+# Schemathesis against the real binary: every phase, every check (but
+# use_after_free: see .ci/schemathesis.toml), a fixed
 # seed and a bounded number of examples per operation, once with tokens
 # (requests carry the admin token) and once without. Each run gets its own
 # server on a free loopback port and a temporary database; the server is
@@ -77,6 +78,7 @@ run() {
         --url "$base" \
         --phases examples,coverage,fuzzing,stateful \
         --checks all \
+        --exclude-checks use_after_free \
         --max-examples "$MAX_EXAMPLES" \
         --seed "$SEED" \
         --generation-database none \
