@@ -192,7 +192,7 @@ struct Pair {
     path = "/v1/outcomes",
     tag = "outcomes",
     request_body = CreateOutcome,
-    params(("Idempotency-Key" = Option<String>, Header, min_length = 1, max_length = 255, pattern = r"^[!-~](?:[ -~]*[!-~])?$", description = "1 to 255 characters; a retry with the same key and body counts once")),
+    params(("Idempotency-Key" = Option<String>, Header, nullable = false, min_length = 1, max_length = 255, pattern = r"^[!-~](?:[ -~]*[!-~])?$", description = "1 to 255 characters; a retry with the same key and body counts once")),
     responses(
         (status = 201, description = "Recorded", body = OutcomeCreated),
         (status = 200, description = "A retry: the first response", body = OutcomeCreated),
