@@ -1,12 +1,14 @@
 //! The paper's probabilistic model, with no I/O: Beta success posteriors
 //! (Eq. 3), the recursive suitability update and model selection (Eq. 1,
-//! Algorithm 1), and the generalisation and specification heuristics.
+//! Algorithm 1), Thompson sampling as an alternative policy, and the
+//! generalisation and specification heuristics.
 //!
 //! Every random draw comes from an RNG the caller passes in, so a seeded
 //! caller gets a reproducible result.
 
 mod beta;
 mod heuristics;
+mod policy;
 #[cfg(test)]
 mod properties;
 mod quantile;
@@ -16,6 +18,9 @@ pub use beta::{BetaParams, Counts, Hyperparameters, PosteriorForm, Probability};
 pub use heuristics::{
     Generalisation, GeneralisationReason, Specification, SpecificationReason, best_generalising,
     generalisation, specification,
+};
+pub use policy::{
+    Policy, PolicyKind, PolicySelection, ThompsonScored, ThompsonSelection, thompson,
 };
 pub use recursive::{Candidate, Scored, Selection, SuitabilityState, select};
 
@@ -47,6 +52,10 @@ pub enum SuitabilityError {
     Samples { value: u64, max: u32 },
     #[error("unknown posterior form '{0}': use 'paper' or 'conjugate'")]
     UnknownPosterior(String),
+    #[error("unknown policy '{0}': use 'paper', 'thompson' or 'thompson:w=W'")]
+    UnknownPolicy(String),
+    #[error("similarity_weight applies only to the 'thompson' policy")]
+    WeightWithoutThompson,
     #[error("every candidate model is excluded; nothing is left to select")]
     AllExcluded,
 }

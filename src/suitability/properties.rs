@@ -7,7 +7,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::quantile::exact_path_converges;
-use super::{Candidate, Counts, Hyperparameters, PosteriorForm, SuitabilityState, select};
+use super::{
+    Candidate, Counts, Hyperparameters, Policy, PosteriorForm, SuitabilityState, select, thompson,
+};
 
 const MAX_COUNT: u64 = 1_000_000_000;
 
@@ -131,6 +133,61 @@ proptest! {
             prop_assert!(s.next.log_p.iter().all(|(_, lp)| lp.is_finite()));
             state = s.next;
         }
+    }
+}
+
+/// A similarity weight over the accepted range, both ends drawn often.
+fn weight() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        1 => Just(0.0),
+        1 => Just(Policy::MAX_SIMILARITY_WEIGHT),
+        4 => 0.0..=Policy::MAX_SIMILARITY_WEIGHT,
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(1000))]
+
+    #[test]
+    fn thompson_is_finite_and_chooses_an_eligible_argmax(
+        h in hyper_with(Just(1u64)),
+        cs in proptest::collection::vec(counts(), 1..=4),
+        sims in proptest::collection::vec(prop_oneof![Just(0.0), Just(1.0), 0.0..=1.0f64], 4),
+        eligible in proptest::collection::vec(any::<bool>(), 4),
+        w in weight(),
+        seed in any::<u64>(),
+    ) {
+        prop_assert!(Policy::thompson(w).is_ok());
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let keys = ["A", "B", "C", "D"];
+        let mut candidates: Vec<Candidate<'_>> = cs
+            .iter()
+            .zip(keys)
+            .zip(&sims)
+            .zip(&eligible)
+            .map(|(((c, key), &similarity), &eligible)| Candidate {
+                key,
+                similarity,
+                beta: h.posterior(*c),
+                eligible,
+            })
+            .collect();
+        candidates[0].eligible |= !candidates.iter().any(|c| c.eligible);
+        let s = thompson(&candidates, w, &mut rng).expect("one is eligible");
+        prop_assert!(s.chosen < candidates.len() && candidates[s.chosen].eligible);
+        prop_assert_eq!(s.scored.len(), candidates.len());
+        for (sc, c) in s.scored.iter().zip(&candidates) {
+            prop_assert_eq!(sc.theta.is_some(), c.eligible);
+            if let (Some(theta), Some(score)) = (sc.theta, sc.score) {
+                prop_assert!((0.0..=1.0).contains(&theta), "{:?}: {theta}", c.beta);
+                prop_assert!((0.0..=1.0).contains(&score), "{:?}: {score}", c.beta);
+            }
+        }
+        let best = s.scored.iter().filter_map(|x| x.score).fold(f64::NEG_INFINITY, f64::max);
+        let chosen = s.scored[s.chosen].score.unwrap_or(f64::NAN);
+        // The argmax compares floored logarithms, so it may pick among
+        // scores that underflow alike; above the floor it is the largest.
+        prop_assert!(chosen == best || best < 1e-300, "{chosen} < {best}");
     }
 }
 

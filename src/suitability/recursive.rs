@@ -90,7 +90,7 @@ pub struct Selection {
 /// sample would otherwise make ln -inf and poison the renormalisation.
 const LOG_FLOOR: f64 = -700.0;
 
-fn ln_floor(x: f64) -> f64 {
+pub(super) fn ln_floor(x: f64) -> f64 {
     if x > 0.0 {
         x.ln().max(LOG_FLOOR)
     } else {
@@ -109,7 +109,7 @@ fn log_sum_exp(values: impl Iterator<Item = f64> + Clone) -> f64 {
 /// The index with the largest value; exact ties are broken uniformly at
 /// random (paper: "one of the models is chosen at random"). Reservoir
 /// sampling over the tied entries keeps this allocation-free.
-fn argmax_random_tie<R: Rng + ?Sized>(
+pub(super) fn argmax_random_tie<R: Rng + ?Sized>(
     values: impl Iterator<Item = (usize, f64)>,
     rng: &mut R,
 ) -> usize {
