@@ -23,6 +23,9 @@ pub enum Command {
     Cluster(ClusterArgs),
     /// Replay the paper's experiment (Table II) against a service over HTTP.
     Simulate(SimulateArgs),
+    /// Compare selection policies (the paper's rule, Thompson sampling) by
+    /// simulation, in process, on a scenario file or a fleet's learned data.
+    Evaluate(EvaluateArgs),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -178,6 +181,43 @@ pub struct SimulateArgs {
     #[arg(long, default_value = "simulation.csv")]
     pub csv: PathBuf,
     /// No progress bar on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct EvaluateArgs {
+    /// Scenario JSON (the `simulate` format, optionally with explicit
+    /// clusters); default: examples/paper-scenario.json (bundled).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Ontology giving the clusters of a scenario without explicit ones
+    /// (RDF/XML or Turtle). Default: the bundled household ontology.
+    #[arg(long)]
+    pub ontology: Option<PathBuf>,
+    /// Policies to compare, comma-separated: `paper`, `thompson` or
+    /// `thompson:w=W` (similarity weight W in [0, 10]).
+    #[arg(long, value_delimiter = ',', default_value = "paper,thompson")]
+    pub policies: Vec<crate::suitability::Policy>,
+    /// Trials per object and run.
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub trials: u32,
+    /// Runs per policy; the intervals hold the middle 90% of them.
+    #[arg(long, default_value_t = 400, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub runs: u32,
+    /// Seed of the first run; run r uses seed + r.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Only these test objects (comma-separated names).
+    #[arg(long, value_delimiter = ',')]
+    pub objects: Vec<String>,
+    /// Print the report as JSON instead of tables.
+    #[arg(long)]
+    pub json: bool,
+    /// Also write an SVG plot of mean cumulative regret against trials here.
+    #[arg(long)]
+    pub svg: Option<PathBuf>,
+    /// No progress on stderr.
     #[arg(long)]
     pub quiet: bool,
 }

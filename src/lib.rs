@@ -23,3 +23,5 @@ pub mod simulate;
 pub mod store;
 /// Beta posteriors, the recursive suitability update, model selection and the two heuristics.
 pub mod suitability;
+/// Offline tools over the pure core: `suitgraph evaluate`.
+pub mod tools;

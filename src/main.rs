@@ -3,7 +3,7 @@ use std::io::Write;
 use anyhow::Context;
 use clap::Parser;
 use suitgraph::app;
-use suitgraph::config::{Cli, ClusterArgs, Command, LogFormat, SimulateArgs};
+use suitgraph::config::{Cli, ClusterArgs, Command, EvaluateArgs, LogFormat, SimulateArgs};
 use suitgraph::ontology::{self, ClassSet, Format};
 
 #[tokio::main]
@@ -20,7 +20,86 @@ async fn main() -> anyhow::Result<()> {
         }
         Command::Cluster(args) => cluster(args),
         Command::Simulate(args) => simulate(args).await,
+        Command::Evaluate(args) => evaluate(args),
     }
+}
+
+fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
+    use suitgraph::simulate::{self, Scenario};
+    use suitgraph::suitability::Hyperparameters;
+    use suitgraph::tools::evaluate::{self as eval, Options};
+    let text = match &args.scenario {
+        Some(p) => {
+            std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?
+        }
+        None => simulate::PAPER_SCENARIO.to_string(),
+    };
+    let scenario = Scenario::parse(&text)?;
+    let loaded = if scenario.clusters.is_empty() {
+        let (bytes, format) = read_ontology(args.ontology.as_ref())?;
+        Some(ontology::load(
+            &bytes,
+            format,
+            &ontology::Limits::default(),
+        )?)
+    } else {
+        None
+    };
+    let mut cases = eval::cases_from_scenario(
+        &scenario,
+        loaded.as_ref().map(|l| &l.taxonomy),
+        Hyperparameters::default(),
+    )?;
+    if !args.objects.is_empty() {
+        for o in &args.objects {
+            if !scenario.test_objects.contains(o) {
+                anyhow::bail!("--objects: {o} is not a test object of the scenario");
+            }
+        }
+        cases.retain(|c| args.objects.contains(&c.object));
+    }
+    let opts = Options {
+        policies: args.policies.clone(),
+        trials: args.trials,
+        runs: args.runs,
+        seed: args.seed,
+        progress: !args.quiet,
+    };
+    if !args.quiet {
+        eprintln!(
+            "evaluating {} polic(ies) x {} run(s) x {} case(s) x {} trials",
+            opts.policies.len(),
+            opts.runs,
+            cases.len(),
+            opts.trials
+        );
+    }
+    let report = eval::evaluate(&cases, &opts)?;
+    let mut out = std::io::stdout().lock();
+    if args.json {
+        serde_json::to_writer_pretty(&mut out, &report)?;
+        writeln!(out)?;
+    } else {
+        write!(out, "{}", eval::render_text(&report))?;
+    }
+    if let Some(path) = &args.svg {
+        std::fs::write(path, eval::render_svg(&report))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        if !args.quiet {
+            eprintln!("wrote {}", path.display());
+        }
+    }
+    Ok(())
+}
+
+fn read_ontology(path: Option<&std::path::PathBuf>) -> anyhow::Result<(Vec<u8>, Format)> {
+    Ok(match path {
+        Some(path) => (
+            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?,
+            Format::from_path(path)?,
+        ),
+        None => (app::BUNDLED_ONTOLOGY.to_vec(), Format::RdfXml),
+    })
 }
 
 async fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
@@ -32,6 +111,11 @@ async fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
         None => simulate::PAPER_SCENARIO.to_string(),
     };
     let scenario = Scenario::parse(&text)?;
+    if !scenario.clusters.is_empty() {
+        anyhow::bail!(
+            "this scenario gives its clusters explicitly, which a service cannot use (it derives C_o from its ontology); run it with `suitgraph evaluate --scenario`"
+        );
+    }
     let opts = Options {
         robots: usize::from(args.robots),
         trials: args.trials,
@@ -126,13 +210,7 @@ fn init_tracing(format: LogFormat) {
 }
 
 fn cluster(args: ClusterArgs) -> anyhow::Result<()> {
-    let (bytes, format) = match &args.ontology {
-        Some(path) => (
-            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?,
-            Format::from_path(path)?,
-        ),
-        None => (app::BUNDLED_ONTOLOGY.to_vec(), Format::RdfXml),
-    };
+    let (bytes, format) = read_ontology(args.ontology.as_ref())?;
     let loaded = ontology::load(&bytes, format, &ontology::Limits::default())?;
     let t = &loaded.taxonomy;
     let o = t.lookup(&args.class)?;

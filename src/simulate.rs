@@ -39,6 +39,11 @@ pub struct Scenario {
     /// The paper's |C_o| per test object.
     #[serde(default)]
     pub paper_cluster_sizes: BTreeMap<String, usize>,
+    /// Explicit clusters instead of an ontology: test object -> training
+    /// class -> s(o, õ) in (0, 1]. Only `suitgraph evaluate` reads them; a
+    /// service derives C_o from its ontology, so `simulate` refuses them.
+    #[serde(default)]
+    pub clusters: BTreeMap<String, BTreeMap<String, f64>>,
     pub actions: BTreeMap<String, ActionScenario>,
 }
 
@@ -88,6 +93,25 @@ impl Scenario {
                     "{action}: default_probability {} is not in [0, 1]",
                     a.default_probability
                 )));
+            }
+        }
+        for (object, row) in &s.clusters {
+            if !s.test_objects.contains(object) {
+                return Err(SimError::Scenario(format!(
+                    "clusters: {object} is not one of the test objects"
+                )));
+            }
+            for (model, sim) in row {
+                if !s.training.contains(model) {
+                    return Err(SimError::Scenario(format!(
+                        "clusters: {model} (in the cluster of {object}) is not a training class"
+                    )));
+                }
+                if !(*sim > 0.0 && *sim <= 1.0) {
+                    return Err(SimError::Scenario(format!(
+                        "clusters: similarity of {model} to {object} is {sim}, not in (0, 1]"
+                    )));
+                }
             }
         }
         if s.test_objects.is_empty() || s.training.is_empty() || s.actions.is_empty() {
@@ -262,7 +286,7 @@ fn q(s: &str) -> String {
 }
 
 /// A seed for one (run, action, object) pair, stable across platforms.
-fn pair_seed(seed: u64, action: &str, object: &str) -> u64 {
+pub fn pair_seed(seed: u64, action: &str, object: &str) -> u64 {
     // FNV-1a over the names, mixed with the run seed.
     let mut h: u64 = 0xcbf2_9ce4_8422_2325 ^ seed.wrapping_mul(0x9e37_79b9_7f4a_7c15);
     for b in action.bytes().chain([0]).chain(object.bytes()) {
