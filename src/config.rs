@@ -189,12 +189,26 @@ pub struct SimulateArgs {
 pub struct EvaluateArgs {
     /// Scenario JSON (the `simulate` format, optionally with explicit
     /// clusters); default: examples/paper-scenario.json (bundled).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "url")]
     pub scenario: Option<PathBuf>,
     /// Ontology giving the clusters of a scenario without explicit ones
     /// (RDF/XML or Turtle). Default: the bundled household ontology.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "url")]
     pub ontology: Option<PathBuf>,
+    /// Evaluate on a fleet's own data instead of a scenario: read the
+    /// clusters and learned posteriors from this service (read-only GETs;
+    /// each run draws every pair's true success probability from its posterior).
+    #[arg(long)]
+    pub url: Option<String>,
+    /// Bearer token for --url (the read role suffices).
+    #[arg(long, env = "SUITGRAPH_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// With --url: only these actions (comma-separated); default every action.
+    #[arg(long, value_delimiter = ',', requires = "url")]
+    pub actions: Vec<String>,
+    /// With --url: the qualitative mode whose experience to use.
+    #[arg(long, default_value = "default", requires = "url")]
+    pub mode: String,
     /// Policies to compare, comma-separated: `paper`, `thompson` or
     /// `thompson:w=W` (similarity weight W in [0, 10]).
     #[arg(long, value_delimiter = ',', default_value = "paper,thompson")]

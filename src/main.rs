@@ -20,40 +20,53 @@ async fn main() -> anyhow::Result<()> {
         }
         Command::Cluster(args) => cluster(args),
         Command::Simulate(args) => simulate(args).await,
-        Command::Evaluate(args) => evaluate(args),
+        Command::Evaluate(args) => evaluate(args).await,
     }
 }
 
-fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
-    use suitgraph::simulate::{self, Scenario};
+async fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
+    use suitgraph::simulate::{self, Api, Scenario};
     use suitgraph::suitability::Hyperparameters;
     use suitgraph::tools::evaluate::{self as eval, Options};
-    let text = match &args.scenario {
-        Some(p) => {
-            std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?
+    let (mut cases, objects) = if let Some(url) = &args.url {
+        let api = Api::new(url, args.token.clone())?;
+        let cases = eval::cases_from_service(&api, &args.actions, &args.mode).await?;
+        if cases.is_empty() {
+            anyhow::bail!(
+                "{url} has no object class with experience under mode '{}' that reuses other classes' models",
+                args.mode
+            );
         }
-        None => simulate::PAPER_SCENARIO.to_string(),
-    };
-    let scenario = Scenario::parse(&text)?;
-    let loaded = if scenario.clusters.is_empty() {
-        let (bytes, format) = read_ontology(args.ontology.as_ref())?;
-        Some(ontology::load(
-            &bytes,
-            format,
-            &ontology::Limits::default(),
-        )?)
+        let objects: Vec<String> = cases.iter().map(|c| c.object.clone()).collect();
+        (cases, objects)
     } else {
-        None
+        let text = match &args.scenario {
+            Some(p) => std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?,
+            None => simulate::PAPER_SCENARIO.to_string(),
+        };
+        let scenario = Scenario::parse(&text)?;
+        let loaded = if scenario.clusters.is_empty() {
+            let (bytes, format) = read_ontology(args.ontology.as_ref())?;
+            Some(ontology::load(
+                &bytes,
+                format,
+                &ontology::Limits::default(),
+            )?)
+        } else {
+            None
+        };
+        let cases = eval::cases_from_scenario(
+            &scenario,
+            loaded.as_ref().map(|l| &l.taxonomy),
+            Hyperparameters::default(),
+        )?;
+        (cases, scenario.test_objects)
     };
-    let mut cases = eval::cases_from_scenario(
-        &scenario,
-        loaded.as_ref().map(|l| &l.taxonomy),
-        Hyperparameters::default(),
-    )?;
     if !args.objects.is_empty() {
         for o in &args.objects {
-            if !scenario.test_objects.contains(o) {
-                anyhow::bail!("--objects: {o} is not a test object of the scenario");
+            if !objects.contains(o) {
+                anyhow::bail!("--objects: {o} is not one of the objects to evaluate");
             }
         }
         cases.retain(|c| args.objects.contains(&c.object));

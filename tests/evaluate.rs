@@ -231,3 +231,97 @@ fn bad_arguments_fail_with_a_message() {
         assert!(err.contains(needle), "{args:?}: {err}");
     }
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_fleets_own_data_is_read_over_http_and_replayed() {
+    use serde_json::json;
+    use suitgraph::simulate::{Api, Embedded};
+    use suitgraph::tools::evaluate::{Truth, cases_from_service};
+
+    let server = Embedded::start(None).await.unwrap();
+    let api = Api::new(&server.base, None).unwrap();
+    for class in ["SugarBox", "ChipsCan", "Orange"] {
+        api.post(
+            "/v1/models",
+            &json!({
+                "action": "grasp",
+                "object_class": class,
+                "name": format!("grasp-{class}"),
+                "parameters": {},
+                "uri": format!("sim://grasp/{class}"),
+            }),
+        )
+        .await
+        .unwrap();
+    }
+    // CrackerBox has learned that the sugar box model works and the chips
+    // can one does not; Orange has a model of its own and is left out.
+    for (object, model, successes, failures) in [
+        ("CrackerBox", "SugarBox", 18, 2),
+        ("CrackerBox", "ChipsCan", 2, 18),
+        ("Orange", "Orange", 3, 0),
+    ] {
+        for k in 0..successes + failures {
+            api.post(
+                "/v1/outcomes",
+                &json!({
+                    "action": "grasp",
+                    "object_class": object,
+                    "model_class": model,
+                    "success": k < successes,
+                }),
+            )
+            .await
+            .unwrap();
+        }
+    }
+    let cases = cases_from_service(&api, &[], "default").await.unwrap();
+    let base = server.base.clone();
+    let (json, empty) = tokio::task::spawn_blocking(move || {
+        let run = |extra: &[&str]| {
+            let mut args = vec!["evaluate", "--url", &base, "--trials", "20", "--runs", "4"];
+            args.extend_from_slice(extra);
+            suitgraph(&args)
+        };
+        (run(&["--json", "--quiet"]), run(&["--mode", "elsewhere"]))
+    })
+    .await
+    .unwrap();
+    server.stop().await;
+    assert!(
+        json.status.success(),
+        "{}",
+        String::from_utf8_lossy(&json.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
+    assert_eq!(report["policies"][0]["cases"][0]["object"], "CrackerBox");
+    assert!(!empty.status.success());
+    let err = String::from_utf8_lossy(&empty.stderr);
+    assert!(
+        err.contains("no object class with experience under mode 'elsewhere'"),
+        "{err}"
+    );
+    assert_eq!(cases.len(), 1, "{cases:?}");
+    let case = &cases[0];
+    assert_eq!(
+        (case.action.as_str(), case.object.as_str()),
+        ("grasp", "CrackerBox")
+    );
+    let sugar = case.arms.iter().find(|a| a.class == "SugarBox").unwrap();
+    // The paper's posterior: Beta(3 + 18 - 1, 3 + 2 - 1).
+    let Truth::Posterior(b) = sugar.truth else {
+        panic!("{:?}", sugar.truth)
+    };
+    assert_eq!((b.alpha(), b.beta()), (20.0, 4.0));
+    assert!(sugar.similarity > 0.0 && sugar.similarity <= 1.0);
+
+    let policies = [Policy::Paper, Policy::thompson(0.5).unwrap()];
+    let report = evaluate(&cases, &options(&policies, 50, 20, 3)).unwrap();
+    for p in &report.policies {
+        let m = &p.cases[0].metrics;
+        // The true p are drawn near 0.83 and 0.17: the oracle fails about
+        // 8.5 times in 50, and it is the floor.
+        assert!((4.0..=14.0).contains(&m.oracle_failures.mean), "{m:?}");
+        assert!(m.regret.lo >= 0.0);
+    }
+}

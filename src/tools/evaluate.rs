@@ -17,7 +17,7 @@ use serde::Serialize;
 use thiserror::Error;
 
 use crate::ontology::{ClassSet, LookupError, Taxonomy};
-use crate::simulate::{Scenario, pair_seed};
+use crate::simulate::{Api, Scenario, SimError, pair_seed};
 use crate::suitability::{
     BetaParams, Candidate, Counts, Hyperparameters, Policy, PolicySelection, SuitabilityError,
     SuitabilityState, best_generalising,
@@ -31,6 +31,8 @@ pub enum EvaluateError {
     Lookup(#[from] LookupError),
     #[error("{0}")]
     Input(String),
+    #[error("{0}")]
+    Service(#[from] SimError),
 }
 
 /// The true success probability of a candidate on the case's object.
@@ -109,6 +111,153 @@ pub fn cases_from_scenario(
                 arms,
                 hyper,
                 paper_o_star: a.paper.get(object).map(|p| p.o_star.clone()),
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Percent-encodes a query or path value.
+fn encode(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for b in s.bytes() {
+        if b.is_ascii_alphanumeric() || b"-._~".contains(&b) {
+            out.push(b as char);
+        } else {
+            let _ = write!(out, "%{b:02X}");
+        }
+    }
+    out
+}
+
+fn unexpected(path: &str, detail: impl Into<String>) -> EvaluateError {
+    EvaluateError::Service(SimError::Response {
+        path: path.to_string(),
+        detail: detail.into(),
+    })
+}
+
+fn number(v: &serde_json::Value, path: &str, key: &str) -> Result<f64, EvaluateError> {
+    v[key]
+        .as_f64()
+        .ok_or_else(|| unexpected(path, format!("no number '{key}' in {v}")))
+}
+
+/// The action's hyperparameters, from `GET /v1/actions/{action}`.
+async fn service_hyper(api: &Api, action: &str) -> Result<Hyperparameters, EvaluateError> {
+    let path = format!("/v1/actions/{}", encode(action));
+    let a = api.get(&path).await?;
+    let samples = a["samples"]
+        .as_u64()
+        .ok_or_else(|| unexpected(&path, "no 'samples'"))?;
+    let posterior = a["posterior"]
+        .as_str()
+        .ok_or_else(|| unexpected(&path, "no 'posterior'"))?
+        .parse()?;
+    Ok(Hyperparameters::new(
+        number(&a, &path, "alpha0")?,
+        number(&a, &path, "beta0")?,
+        number(&a, &path, "tau")?,
+        samples,
+        posterior,
+    )?)
+}
+
+/// The most pages of `GET /v1/models` read: a million models.
+const MAX_MODEL_PAGES: usize = 1000;
+
+/// The actions with an active model under `mode`, from `GET /v1/models`
+/// (`GET /v1/actions` lists only actions with stored hyperparameters).
+async fn service_actions(api: &Api, mode: &str) -> Result<Vec<String>, EvaluateError> {
+    let mut actions = std::collections::BTreeSet::new();
+    let mut cursor: Option<String> = None;
+    for _ in 0..MAX_MODEL_PAGES {
+        let mut path = format!("/v1/models?mode={}&limit=1000", encode(mode));
+        if let Some(c) = &cursor {
+            let _ = write!(path, "&cursor={}", encode(c));
+        }
+        let page = api.get(&path).await?;
+        let items = page["items"]
+            .as_array()
+            .ok_or_else(|| unexpected(&path, "no 'items'"))?;
+        actions.extend(
+            items
+                .iter()
+                .filter_map(|m| m["action"].as_str().map(str::to_string)),
+        );
+        match page["next_cursor"].as_str() {
+            Some(c) => cursor = Some(c.to_string()),
+            None => return Ok(actions.into_iter().collect()),
+        }
+    }
+    Err(unexpected(
+        "/v1/models",
+        format!("more than {MAX_MODEL_PAGES} pages of models"),
+    ))
+}
+
+/// The fleet's own cases, read through a service's read-only endpoints:
+/// every object class with experience under `mode` (`GET /v1/suitability`)
+/// that has no model of its own and a non-empty C_o, with the similarities
+/// the service computes and, as each candidate's truth, its learned Beta
+/// posterior. `actions` empty means every action with a model under `mode`.
+pub async fn cases_from_service(
+    api: &Api,
+    actions: &[String],
+    mode: &str,
+) -> Result<Vec<Case>, EvaluateError> {
+    let actions = if actions.is_empty() {
+        service_actions(api, mode).await?
+    } else {
+        actions.to_vec()
+    };
+    let mut out = Vec::new();
+    for action in &actions {
+        let hyper = service_hyper(api, action).await?;
+        let path = format!(
+            "/v1/suitability?action={}&mode={}",
+            encode(action),
+            encode(mode)
+        );
+        let suit = api.get(&path).await?;
+        let objects = suit["objects"]
+            .as_array()
+            .ok_or_else(|| unexpected(&path, "no 'objects'"))?;
+        for o in objects {
+            let candidates = o["candidates"].as_array().map_or(&[][..], Vec::as_slice);
+            if !o["own_model"].is_null() || candidates.is_empty() {
+                // A class with its own model never consults a policy.
+                continue;
+            }
+            let name = |c: &serde_json::Value| -> Option<String> {
+                c["object_class"]["name"].as_str().map(str::to_string)
+            };
+            let mut arms = Vec::with_capacity(candidates.len());
+            for c in candidates {
+                let class = name(c).ok_or_else(|| unexpected(&path, "a candidate has no name"))?;
+                let beta = BetaParams::new(number(c, &path, "alpha")?, number(c, &path, "beta")?)?;
+                arms.push(Arm {
+                    class,
+                    similarity: number(c, &path, "similarity")?,
+                    truth: Truth::Posterior(beta),
+                });
+            }
+            // Local names key the candidates; two equal ones fall back to IRIs.
+            let mut names: Vec<&str> = arms.iter().map(|a| a.class.as_str()).collect();
+            names.sort_unstable();
+            if names.windows(2).any(|w| w[0] == w[1]) {
+                for (arm, c) in arms.iter_mut().zip(candidates) {
+                    if let Some(iri) = c["object_class"]["iri"].as_str() {
+                        arm.class = iri.to_string();
+                    }
+                }
+            }
+            out.push(Case {
+                action: action.clone(),
+                object: name(o).unwrap_or_default(),
+                arms,
+                hyper,
+                paper_o_star: None,
             });
         }
     }
