@@ -170,7 +170,7 @@ fn the_command_writes_json_and_svg_and_is_deterministic() {
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(report["trials"], 30);
     assert_eq!(report["policies"][1]["policy"], "thompson:w=0.5");
-    assert_eq!(report["policies"][0]["cases"].as_array().unwrap().len(), 3);
+    assert_eq!(report["policies"][0]["cases"].as_array().unwrap().len(), 4);
     let total = &report["policies"][0]["total"];
     for key in ["failures", "regret", "best_share_last", "best_share"] {
         assert!(total[key]["lo"].as_f64().unwrap() <= total[key]["hi"].as_f64().unwrap());

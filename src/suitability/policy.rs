@@ -43,9 +43,13 @@ impl Policy {
     /// there to avoid.
     pub const MAX_SIMILARITY_WEIGHT: f64 = 10.0;
 
-    /// The weight `thompson` gets when none is given: see the README,
-    /// "Policies", for the evaluation it comes from.
-    pub const DEFAULT_SIMILARITY_WEIGHT: f64 = 1.0;
+    /// The weight `thompson` gets when none is given (README, "Policies",
+    /// has the evaluation). A weight is never washed out by evidence: in the
+    /// long run Thompson settles on the argmax of p · s^w, not of p. With
+    /// w = 1 a worse model wins for good as soon as the similarity ratio
+    /// exceeds the success ratio; w = 0.5 needs the square of it, and still
+    /// lets a right ontology halve the regret of w = 0.
+    pub const DEFAULT_SIMILARITY_WEIGHT: f64 = 0.5;
 
     /// Thompson sampling with similarity weight `w`, which must be finite
     /// and in [0, [`Policy::MAX_SIMILARITY_WEIGHT`]].

@@ -735,16 +735,14 @@ pub fn render_svg(report: &Report) -> String {
         left + pw / 2.0,
         report.runs
     );
-    // Axes, ticks and grid.
-    let _ = writeln!(
-        s,
-        "<path d=\"M{left},{top} V{} H{}\" stroke=\"black\" fill=\"none\"/>",
-        top + ph,
-        left + pw
-    );
+    // Grid and ticks first, so the axes are drawn over the grid.
     for k in 0..=5 {
         let f = f64::from(k) / 5.0;
-        let (tx, ty) = (x(trials * f), y(ymax * f));
+        // Rounded so the file has no 101.99999999999999.
+        let (tx, ty) = (
+            (x(trials * f) * 100.0).round() / 100.0,
+            (y(ymax * f) * 100.0).round() / 100.0,
+        );
         let _ = writeln!(
             s,
             "<line x1=\"{tx}\" y1=\"{}\" x2=\"{tx}\" y2=\"{}\" stroke=\"black\"/><text x=\"{tx}\" y=\"{}\" text-anchor=\"middle\">{}</text>",
@@ -763,6 +761,12 @@ pub fn render_svg(report: &Report) -> String {
             format_tick(ymax * f)
         );
     }
+    let _ = writeln!(
+        s,
+        "<path d=\"M{left},{top} V{} H{}\" stroke=\"black\" fill=\"none\"/>",
+        top + ph,
+        left + pw
+    );
     let _ = writeln!(
         s,
         "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">trials</text>",
