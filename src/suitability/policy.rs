@@ -251,7 +251,12 @@ pub fn thompson<R: Rng + ?Sized>(
             continue;
         }
         let theta = draw(c, rng);
-        let s = c.similarity.clamp(0.0, 1.0);
+        // s is in (0, 1] from any taxonomy; a NaN counts as no similarity.
+        let s = if c.similarity.is_nan() {
+            0.0
+        } else {
+            c.similarity.clamp(0.0, 1.0)
+        };
         // powf(0, 0) is 1: with w = 0 a zero similarity does not matter.
         let score = theta * s.powf(w);
         scored.push(ThompsonScored {
@@ -517,6 +522,14 @@ mod tests {
             (k - n / 2.0).abs() <= 4.0 * (n / 4.0).sqrt(),
             "{first} of {ties}"
         );
+        let odd = [cand("A", f64::NAN, 2.0, 2.0), cand("B", 7.0, 2.0, 2.0)];
+        for w in [f64::NAN, -1.0, 0.0, 1.0, 1e9] {
+            let s = thompson(&odd, w, &mut r).expect("selects");
+            assert!(
+                s.scored.iter().all(|x| x.score.is_some_and(f64::is_finite)),
+                "{s:?}"
+            );
+        }
         for x in &mut c {
             x.eligible = false;
         }
