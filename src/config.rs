@@ -217,7 +217,7 @@ pub struct EvaluateArgs {
     #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub trials: u32,
     /// Runs per policy; the intervals hold the middle 90% of them.
-    #[arg(long, default_value_t = 400, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    #[arg(long, default_value_t = 400, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub runs: u32,
     /// Seed of the first run; run r uses seed + r.
     #[arg(long, default_value_t = 1)]

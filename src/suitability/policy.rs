@@ -166,9 +166,10 @@ impl FromStr for PolicyKind {
 
 /// The wire form `{"policy": "thompson", "similarity_weight": 0.5}`, so the
 /// two sit beside the other hyperparameters. A weight given with `paper` is
-/// rejected rather than silently dropped.
+/// rejected rather than silently dropped. Other keys are left to the
+/// containing document (`#[serde(flatten)]` hands them all to this struct,
+/// so denying them here would reject the hyperparameters beside it).
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 struct PolicySpec {
     policy: PolicyKind,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -409,10 +410,26 @@ mod tests {
             r#"{"policy":"thompson","similarity_weight":-1}"#,
             r#"{"policy":"paper","similarity_weight":1}"#,
             r#"{"policy":"ucb"}"#,
-            r#"{"policy":"thompson","weight":1}"#,
+            r#"{"similarity_weight":1}"#,
         ] {
             assert!(serde_json::from_str::<Policy>(bad).is_err(), "{bad}");
         }
+        // Flattened beside other settings, as the action DTO will hold it.
+        #[derive(Deserialize)]
+        struct Action {
+            tau: f64,
+            #[serde(flatten)]
+            policy: Policy,
+        }
+        let a: Action =
+            serde_json::from_str(r#"{"tau":0.6,"policy":"thompson","similarity_weight":2}"#)
+                .expect("valid");
+        assert_eq!((a.tau, a.policy.similarity_weight()), (0.6, Some(2.0)));
+        let bad = r#"{"tau":0.6,"policy":"thompson","similarity_weight":20}"#;
+        let e = serde_json::from_str::<Action>(bad)
+            .err()
+            .expect("out of range");
+        assert!(e.to_string().contains("similarity_weight"), "{e}");
     }
 
     #[test]
