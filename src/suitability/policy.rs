@@ -241,42 +241,50 @@ pub fn thompson<R: Rng + ?Sized>(
         similarity_weight.clamp(0.0, Policy::MAX_SIMILARITY_WEIGHT)
     };
     let mut scored = Vec::with_capacity(candidates.len());
-    let mut keys = Vec::with_capacity(candidates.len());
     for c in candidates {
-        if !c.eligible {
-            scored.push(ThompsonScored {
+        scored.push(if c.eligible {
+            let theta = draw(c, rng);
+            // powf(0, 0) is 1: with w = 0 a zero similarity does not matter.
+            ThompsonScored {
+                theta: Some(theta),
+                score: Some(theta * similarity(c).powf(w)),
+            }
+        } else {
+            ThompsonScored {
                 theta: None,
                 score: None,
-            });
-            keys.push(f64::NEG_INFINITY);
-            continue;
-        }
-        let theta = draw(c, rng);
-        // s is in (0, 1] from any taxonomy; a NaN counts as no similarity.
-        let s = if c.similarity.is_nan() {
+            }
+        });
+    }
+    // The keys are recomputed from the draws rather than kept in a second
+    // vector: the selection path allocates only what it returns.
+    let key = |c: &Candidate<'_>, theta: f64| {
+        let weighted = if w == 0.0 {
             0.0
         } else {
-            c.similarity.clamp(0.0, 1.0)
+            w * ln_floor(similarity(c))
         };
-        // powf(0, 0) is 1: with w = 0 a zero similarity does not matter.
-        let score = theta * s.powf(w);
-        scored.push(ThompsonScored {
-            theta: Some(theta),
-            score: Some(score),
-        });
-        let weighted = if w == 0.0 { 0.0 } else { w * ln_floor(s) };
-        keys.push(ln_floor(theta) + weighted);
-    }
+        ln_floor(theta) + weighted
+    };
     let chosen = argmax_random_tie(
         candidates
             .iter()
-            .zip(&keys)
+            .zip(&scored)
             .enumerate()
-            .filter(|(_, (c, _))| c.eligible)
-            .map(|(i, (_, &k))| (i, k)),
+            .filter_map(|(i, (c, x))| x.theta.map(|theta| (i, key(c, theta)))),
         rng,
     );
     Ok(ThompsonSelection { chosen, scored })
+}
+
+/// s(o, õ) within [0, 1]; it is in (0, 1] from any taxonomy, and a NaN
+/// counts as no similarity.
+fn similarity(c: &Candidate<'_>) -> f64 {
+    if c.similarity.is_nan() {
+        0.0
+    } else {
+        c.similarity.clamp(0.0, 1.0)
+    }
 }
 
 /// One θ from the candidate's Beta, within [0, 1].
