@@ -319,6 +319,25 @@ impl TaxonomyBuilder {
             }
         }
 
+        // Perception systems emit lower-case labels ("wine glass"), so a
+        // reference that matches no IRI or exact local name is tried
+        // case-insensitively against local names and labels.
+        let mut folded: HashMap<Box<str>, NameEntry> = map(n);
+        for (i, iri) in self.iris.iter().enumerate() {
+            let id = ClassId::new(i);
+            let name = local_name(iri);
+            let keys = [
+                (name != &**iri).then(|| name.to_lowercase()),
+                labels[i].as_deref().map(str::to_lowercase),
+            ];
+            for key in keys.into_iter().flatten() {
+                if key.is_empty() {
+                    continue;
+                }
+                add_name(&mut folded, key.into(), id);
+            }
+        }
+
         for ps in &mut parents {
             ps.sort_unstable();
         }
@@ -338,6 +357,7 @@ impl TaxonomyBuilder {
             labels,
             ids: self.ids,
             names,
+            folded,
             parents,
             children,
             depth,
@@ -396,6 +416,28 @@ fn topological_order(
     Err(OntologyError::Cycle { classes })
 }
 
+/// Adds `id` under `key`, turning the entry ambiguous when another class
+/// already holds it; the same class twice (name and label alike) stays unique.
+fn add_name(names: &mut HashMap<Box<str>, NameEntry>, key: Box<str>, id: ClassId) {
+    match names.entry(key) {
+        Entry::Vacant(e) => {
+            e.insert(NameEntry::Unique(id));
+        }
+        Entry::Occupied(mut e) => match e.get_mut() {
+            NameEntry::Unique(first) if *first == id => {}
+            NameEntry::Unique(first) => {
+                let first = *first;
+                e.insert(NameEntry::Ambiguous(vec![first, id]));
+            }
+            NameEntry::Ambiguous(ids) => {
+                if !ids.contains(&id) {
+                    ids.push(id);
+                }
+            }
+        },
+    }
+}
+
 /// A class hierarchy rooted at `owl:Thing`, immutable once built.
 #[derive(Debug, Clone)]
 pub struct Taxonomy {
@@ -404,6 +446,9 @@ pub struct Taxonomy {
     labels: Vec<Option<Box<str>>>,
     ids: HashMap<Arc<str>, u32>,
     names: HashMap<Box<str>, NameEntry>,
+    /// Lower-cased local names and labels, for references that match no
+    /// IRI or exact local name.
+    folded: HashMap<Box<str>, NameEntry>,
     parents: Vec<Vec<ClassId>>,
     children: Vec<Vec<ClassId>>,
     depth: Vec<u32>,
@@ -480,12 +525,17 @@ impl Taxonomy {
             .is_ok()
     }
 
-    /// Resolves a class by full IRI or by unique local name.
+    /// Resolves a class by full IRI, by unique local name, or else by local
+    /// name or `rdfs:label` compared case-insensitively when that is unique.
     pub fn lookup(&self, reference: &str) -> Result<ClassId, LookupError> {
         if let Some(&id) = self.ids.get(reference) {
             return Ok(ClassId(id));
         }
-        match self.names.get(reference) {
+        let entry = match self.names.get(reference) {
+            Some(e) => Some(e),
+            None => self.folded.get(reference.trim().to_lowercase().as_str()),
+        };
+        match entry {
             Some(NameEntry::Unique(id)) => Ok(*id),
             Some(NameEntry::Ambiguous(ids)) => {
                 let mut iris: Vec<String> = ids.iter().map(|&c| self.iri(c).to_string()).collect();
@@ -950,6 +1000,46 @@ mod tests {
             }
             other => panic!("expected unknown, got {other:?}"),
         }
+    }
+
+    #[test]
+    fn lookup_by_label_and_case_insensitively_when_unambiguous() {
+        let mut b = TaxonomyBuilder::new();
+        b.declare_class("http://a.org/x#Orange");
+        b.set_label("http://a.org/x#Orange", "orange", None);
+        b.declare_class("http://a.org/x#WineGlass");
+        b.set_label("http://a.org/x#WineGlass", "wine glass", Some("en"));
+        b.declare_class("http://a.org/x#Mug");
+        b.declare_class("http://a.org/x#Cup");
+        b.set_label("http://a.org/x#Cup", "mug", None);
+        b.declare_class("http://a.org/x#Apple");
+        b.declare_class("http://a.org/x#apple");
+        let (t, _) = b.build().expect("builds");
+        let orange = t.lookup("Orange").expect("local name");
+        assert_eq!(t.lookup("orange"), Ok(orange));
+        assert_eq!(t.lookup("ORANGE"), Ok(orange));
+        let glass = t.lookup("WineGlass").expect("local name");
+        assert_eq!(t.lookup("wine glass"), Ok(glass));
+        assert_eq!(t.lookup("Wine Glass"), Ok(glass));
+        assert_eq!(t.lookup(" wineglass "), Ok(glass));
+        // An exact local name wins over another class's label.
+        assert_eq!(
+            t.lookup("Mug"),
+            Ok(t.lookup("http://a.org/x#Mug").expect("iri"))
+        );
+        match t.lookup("mug") {
+            Err(LookupError::Ambiguous { iris, .. }) => {
+                assert_eq!(iris, vec!["http://a.org/x#Cup", "http://a.org/x#Mug"])
+            }
+            other => panic!("expected ambiguity, got {other:?}"),
+        }
+        // Exact spellings of names that differ only in case stay distinct.
+        assert_ne!(t.lookup("Apple"), t.lookup("apple"));
+        assert!(matches!(
+            t.lookup("APPLE"),
+            Err(LookupError::Ambiguous { .. })
+        ));
+        assert!(matches!(t.lookup("pear"), Err(LookupError::Unknown { .. })));
     }
 
     #[test]

@@ -26,6 +26,27 @@ async fn class_by_local_name_and_by_encoded_iri() {
 }
 
 #[tokio::test]
+async fn class_by_label_and_case_insensitively() {
+    let app = spawn().await;
+    for reference in ["wine%20glass", "Wine%20Glass", "wineglass", "WINEGLASS"] {
+        let c = json(
+            app.get(&format!("/v1/classes/{reference}")).await,
+            StatusCode::OK,
+        )
+        .await;
+        assert_eq!(c["iri"], format!("{HH}WineGlass"), "{reference}");
+    }
+    let o = json(app.get("/v1/classes/orange").await, StatusCode::OK).await;
+    assert_eq!(o["iri"], format!("{HH}Orange"));
+    let s = json(
+        app.get("/v1/similarity?a=orange&b=wine%20glass").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(s["a"]["name"], "Orange", "{s}");
+}
+
+#[tokio::test]
 async fn unknown_class_is_404_with_suggestions() {
     let app = spawn().await;
     let p = problem(
