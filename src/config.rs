@@ -153,17 +153,26 @@ pub struct ClusterArgs {
 
 #[derive(Debug, Clone, Args)]
 pub struct SimulateArgs {
-    /// Base URL of the service to run against.
+    /// Base URL of the service to run against. It writes models, selections
+    /// and outcomes there (robots `sim-robot-N`, modes `sim-<time>-<seed>`), so
+    /// a service that already holds data needs --allow-writes.
     #[arg(long, env = "SUITGRAPH_URL", default_value = "http://127.0.0.1:8080")]
     pub url: String,
     /// Start an in-process service on a temporary database instead of using --url.
     #[arg(long)]
     pub embedded: bool,
+    /// Run against a --url service that already holds models or robots. Its
+    /// views stay clean when filtered by mode; the simulated models can be
+    /// retired with `DELETE /v1/models/{id}` (listed by `GET /v1/models?mode=...`).
+    #[arg(long, conflicts_with = "embedded")]
+    pub allow_writes: bool,
     /// Bearer token for the service (needs the admin role: it registers models).
     #[arg(long, env = "SUITGRAPH_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
-    /// Ontology to run on (RDF/XML or Turtle). With --url it is uploaded and
-    /// becomes the service's active ontology. Default: the bundled household ontology.
+    /// Ontology to run on (RDF/XML or Turtle). With --embedded it is loaded
+    /// into the temporary service (default: the bundled household ontology).
+    /// With --url it is uploaded and becomes the service's active ontology;
+    /// without it the service's active ontology is used as it is.
     #[arg(long)]
     pub ontology: Option<PathBuf>,
     /// Scenario JSON with the success probabilities; default: examples/paper-scenario.json (bundled).
@@ -181,9 +190,9 @@ pub struct SimulateArgs {
     /// Repetitions over consecutive seeds; prints how often o* agrees with the paper.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub runs: u32,
-    /// Where to write the results as CSV.
-    #[arg(long, default_value = "simulation.csv")]
-    pub csv: PathBuf,
+    /// Also write the results of every run as CSV to this file (replacing it).
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
     /// No progress bar on stderr.
     #[arg(long)]
     pub quiet: bool,

@@ -168,6 +168,7 @@ async fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
     let prefix = if embedded.is_some() {
         "sim".to_string()
     } else {
+        simulate::check_target(&api, args.allow_writes).await?;
         if let Some(path) = &args.ontology {
             let bytes =
                 std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
@@ -193,6 +194,7 @@ async fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
         opts.robots
     );
     let runs = simulate::run_all(&api, &scenario, &opts, &prefix).await;
+    let embedded_run = embedded.is_some();
     if let Some(e) = embedded {
         e.stop().await;
     }
@@ -226,9 +228,24 @@ async fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
         writeln!(out)?;
         write!(out, "{}", simulate::render_agreement(&scenario, &runs))?;
     }
-    std::fs::write(&args.csv, simulate::to_csv(&scenario, &runs))
-        .with_context(|| format!("cannot write {}", args.csv.display()))?;
-    writeln!(out, "wrote {}", args.csv.display())?;
+    if embedded_run {
+        writeln!(out, "(the temporary service and its data are gone)")?;
+    } else {
+        let modes: Vec<String> = runs
+            .iter()
+            .map(|r| format!("{prefix}-{}", r.seed))
+            .collect();
+        writeln!(
+            out,
+            "wrote under robot ids sim-robot-* and mode(s) {}; list the models with GET /v1/models?mode=MODE and retire each with DELETE /v1/models/{{id}}",
+            modes.join(", ")
+        )?;
+    }
+    if let Some(path) = &args.csv {
+        std::fs::write(path, simulate::to_csv(&scenario, &runs))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        writeln!(out, "wrote {}", path.display())?;
+    }
     Ok(())
 }
 

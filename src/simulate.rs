@@ -2,7 +2,7 @@
 //! suitgraph service over HTTP, with simulated executions whose success
 //! probabilities come from a scenario file.
 //!
-//! Every run uses its own qualitative mode (`sim-<seed>...`), so runs never
+//! Every run uses its own qualitative mode (`<prefix>-<seed>`), so runs never
 //! share experience even on one long-lived server. Each (action, object)
 //! pair draws from its own RNG seeded from the run seed, so a run's result
 //! does not depend on how the robots' tasks interleave.
@@ -149,6 +149,10 @@ pub enum SimError {
     },
     #[error("unexpected response from {path}: {detail}")]
     Response { path: String, detail: String },
+    #[error(
+        "{0} already holds models or robots, and a simulation writes permanent models, selections and outcomes into it; run with --embedded, against an empty service, or pass --allow-writes"
+    )]
+    Refused(String),
     #[error("embedded service: {0}")]
     Embedded(String),
     #[error("cannot read {path}: {source}")]
@@ -562,6 +566,24 @@ pub async fn run_all(
     Ok(out)
 }
 
+/// Refuses a `--url` service that already holds models or robots unless
+/// `allow_writes`: the simulator's models, selections and outcomes are
+/// permanent there.
+pub async fn check_target(api: &Api, allow_writes: bool) -> Result<(), SimError> {
+    if allow_writes {
+        return Ok(());
+    }
+    let models = api.get("/v1/models?include_retired=true&limit=1").await?;
+    let has_models = models["items"].as_array().is_some_and(|m| !m.is_empty());
+    let robots = api.get("/v1/robots").await?;
+    let robot_list = robots.get("items").unwrap_or(&robots);
+    let has_robots = robot_list.as_array().is_some_and(|r| !r.is_empty());
+    if has_models || has_robots {
+        return Err(SimError::Refused(api.base.clone()));
+    }
+    Ok(())
+}
+
 /// A running in-process service on a temporary database.
 #[derive(Debug)]
 pub struct Embedded {
@@ -615,55 +637,88 @@ fn dash(o: &Option<String>) -> String {
     o.clone().unwrap_or_else(|| "/".to_string())
 }
 
-/// The results in the layout of the paper's Table II.
+/// The results in the layout of the paper's Table II, each cell as
+/// `simulated (paper)`, followed by a legend.
 pub fn render_table(scenario: &Scenario, run: &RunResult) -> String {
     let objects = &scenario.test_objects;
-    let width = objects.iter().map(String::len).max().unwrap_or(6).max(10);
     let mut out = String::new();
-    let row = |out: &mut String, action: &str, label: &str, cells: Vec<String>| {
-        let _ = write!(out, "{action:<7}| {label:<8}");
-        for c in cells {
-            let _ = write!(out, "| {c:<width$} ");
-        }
-        out.push('\n');
+    let paper_of = |action: &str, object: &str| {
+        scenario
+            .actions
+            .get(action)
+            .and_then(|a| a.paper.get(object))
     };
-    row(&mut out, "Action", "Object", objects.clone());
+    let beside = |sim: String, paper: Option<String>| match paper {
+        Some(p) => format!("{sim} ({p})"),
+        None => sim,
+    };
+    let mut rows: Vec<(String, &str, Vec<String>)> = Vec::new();
+    rows.push(("Action".into(), "Object", objects.clone()));
     let first = run.actions.values().next();
-    row(
-        &mut out,
-        "",
+    rows.push((
+        String::new(),
         "|C_o|",
         objects
             .iter()
             .enumerate()
-            .map(|(i, _)| {
-                first
+            .map(|(i, o)| {
+                let sim = first
                     .and_then(|c| c.get(i))
-                    .map_or("-".into(), |c| c.cluster_size.to_string())
+                    .map_or("-".into(), |c| c.cluster_size.to_string());
+                beside(
+                    sim,
+                    scenario.paper_cluster_sizes.get(o).map(ToString::to_string),
+                )
             })
             .collect(),
-    );
+    ));
     for (action, cells) in &run.actions {
-        let name = capitalise(action);
-        row(
-            &mut out,
-            &name,
+        let paper = |c: &Cell| paper_of(action, &c.object);
+        rows.push((
+            capitalise(action),
             "#models",
-            cells.iter().map(|c| c.models.to_string()).collect(),
-        );
-        row(
-            &mut out,
-            "",
+            cells
+                .iter()
+                .map(|c| beside(c.models.to_string(), paper(c).map(|p| p.models.to_string())))
+                .collect(),
+        ));
+        rows.push((
+            String::new(),
             "o*",
-            cells.iter().map(|c| dash(&c.o_star)).collect(),
-        );
-        row(
-            &mut out,
-            "",
+            cells
+                .iter()
+                .map(|c| beside(dash(&c.o_star), paper(c).map(|p| dash(&p.o_star))))
+                .collect(),
+        ));
+        rows.push((
+            String::new(),
             "N+",
-            cells.iter().map(|c| c.n_plus.to_string()).collect(),
-        );
+            cells
+                .iter()
+                .map(|c| beside(c.n_plus.to_string(), paper(c).map(|p| p.n_plus.to_string())))
+                .collect(),
+        ));
     }
+    let mut widths = vec![0; objects.len()];
+    for (_, _, cells) in &rows {
+        for (w, c) in widths.iter_mut().zip(cells) {
+            *w = (*w).max(c.chars().count());
+        }
+    }
+    for (action, label, cells) in rows {
+        let _ = write!(out, "{action:<7}| {label:<8}");
+        for (c, width) in cells.iter().zip(&widths) {
+            let _ = write!(out, "| {c:<width$} ");
+        }
+        out.push('\n');
+    }
+    let trials = first.and_then(|c| c.first()).map_or(0, |c| c.trials);
+    let _ = writeln!(
+        out,
+        "Each cell: simulated (the paper's Table II). |C_o|: models in the object's cluster; \
+         #models: distinct models executed; o*: the model whose posterior mean met tau at the end; \
+         '/': none did, so a new model is needed; N+: successes out of {trials} trials (the paper's out of 10)."
+    );
     out
 }
 
@@ -845,6 +900,15 @@ mod tests {
                 .lines()
                 .any(|l| l.contains("o*") && l.contains("Apple") && l.contains('/'))
         );
+        // The paper's value sits beside each simulated one: Orange is
+        // Apple/7 in both, Banana '/' in the paper and here.
+        assert!(table.contains("Apple (Apple)"), "{table}");
+        assert!(
+            table.contains("7 (7)") && table.contains("7 (4)"),
+            "{table}"
+        );
+        assert!(table.contains("/ (/)"), "{table}");
+        assert!(table.contains("'/': none did"), "{table}");
         let csv = to_csv(&s, std::slice::from_ref(&run));
         assert_eq!(csv.lines().count(), 11);
         assert!(csv.contains("3,grasp,Orange,1,1,Apple,7,10,1,1,Apple,7"));

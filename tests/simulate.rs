@@ -1,5 +1,7 @@
 //! The fleet simulator in embedded mode: the paper's |C_o| row, and over
-//! 50 seeds the cells whose outcome is clear-cut agree with Table II.
+//! 50 seeds the cells whose outcome is clear-cut agree with Table II. Against
+//! a live `--url` it refuses a service with data unless told otherwise, and it
+//! writes a CSV only when asked.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::PathBuf;
@@ -125,4 +127,72 @@ async fn the_apartment_ontology_gives_the_papers_cluster_sizes() {
     )
     .await;
     assert_eq!(cluster_row(&runs[0]), paper_row(&scenario()));
+}
+
+#[tokio::test]
+async fn a_service_with_data_is_refused_unless_writes_are_allowed() {
+    let server = Embedded::start(None).await.unwrap();
+    let api = Api::new(&server.base, None).unwrap();
+    simulate::check_target(&api, false)
+        .await
+        .expect("an empty service is fine");
+    api.post(
+        "/v1/models",
+        &serde_json::json!({"action": "grasp", "object_class": "Apple", "name": "real"}),
+    )
+    .await
+    .unwrap();
+    let e = simulate::check_target(&api, false).await.unwrap_err();
+    assert!(e.to_string().contains("--allow-writes"), "{e}");
+    simulate::check_target(&api, true).await.unwrap();
+
+    // The binary refuses before writing anything.
+    let base = server.base.clone();
+    let out = tokio::task::spawn_blocking(move || {
+        std::process::Command::new(env!("CARGO_BIN_EXE_suitgraph"))
+            .args(["simulate", "--quiet", "--trials", "1", "--url", &base])
+            .env_remove("SUITGRAPH_TOKEN")
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("--allow-writes"), "{stderr}");
+    let models = api.get("/v1/models?include_retired=true").await.unwrap();
+    assert_eq!(models["items"].as_array().unwrap().len(), 1, "{models}");
+    server.stop().await;
+}
+
+fn run_binary(dir: &std::path::Path, extra: &[&str]) -> String {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_suitgraph"))
+        .args(["simulate", "--embedded", "--quiet", "--trials", "1"])
+        .args(extra)
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+#[test]
+fn the_csv_is_written_only_when_asked() {
+    let dir = tempfile::tempdir().unwrap();
+    let table = run_binary(dir.path(), &[]);
+    assert!(
+        table.contains("simulated (the paper's Table II)"),
+        "{table}"
+    );
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    let path = dir.path().join("out.csv");
+    let text = run_binary(dir.path(), &["--csv", path.to_str().unwrap()]);
+    assert!(text.contains("wrote"), "{text}");
+    let csv = std::fs::read_to_string(&path).unwrap();
+    assert!(csv.starts_with("run_seed,action,object"), "{csv}");
+    assert_eq!(csv.lines().count(), 21);
 }
