@@ -133,13 +133,18 @@ pub async fn build(config: ServeConfig) -> Result<App, AppError> {
         return Err(AppError::PublicWithoutTokens(config.listen));
     }
     let store = Store::connect(&config.database).await?;
+    // The ancestor budget protects memory, so it applies to every source.
+    let file_limits = ontology::Limits {
+        max_ancestor_entries: usize::try_from(config.max_ancestor_entries).unwrap_or(usize::MAX),
+        ..ontology::Limits::default()
+    };
     let ontology_limits = ontology::Limits {
         max_bytes: config.max_ontology,
-        ..ontology::Limits::default()
+        ..file_limits.clone()
     };
     // The upload limit is for the network; a file the operator names, or one
     // already stored, is read with the parser's own bounds.
-    let active = active_ontology(&store, &config, &ontology::Limits::default()).await?;
+    let active = active_ontology(&store, &config, &file_limits).await?;
     let (models, actions) = {
         let mut conn = store.read().await?;
         (

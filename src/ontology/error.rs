@@ -30,6 +30,22 @@ pub enum OntologyError {
     /// More classes than the configured limit.
     #[error("the document declares at least {count} classes, more than the limit of {limit}")]
     TooManyClasses { count: usize, limit: usize },
+    /// The ancestor lists would need more entries than the configured
+    /// budget (`Limits::max_ancestor_entries`); refused before allocating them.
+    #[error(
+        "the class hierarchy needs more than {limit} ancestor entries, the limit set by \
+         --max-ancestor-entries (SUITGRAPH_MAX_ANCESTOR_ENTRIES): {stored} were already stored \
+         for {classes_done} of {classes} classes when {class} needed more. Every class keeps \
+         all its ancestors, so the total grows with classes x depth (a long rdfs:subClassOf \
+         chain of N classes needs N(N+1)/2)"
+    )]
+    TooManyAncestorEntries {
+        limit: usize,
+        stored: usize,
+        classes_done: usize,
+        classes: usize,
+        class: String,
+    },
     /// The format (media type or file extension) is not one we read.
     #[error(
         "unsupported ontology format '{0}': use RDF/XML (application/rdf+xml, .owl, .rdf) or Turtle (text/turtle, .ttl)"

@@ -15,8 +15,8 @@ mod taxonomy;
 pub use error::{LookupError, OntologyError};
 pub use parse::{Format, Limits, Loaded, load};
 pub use taxonomy::{
-    ClassId, ClassSet, ClusterMember, Relation, Similarity, Taxonomy, TaxonomyBuilder,
-    TaxonomyStats,
+    ClassId, ClassSet, ClusterMember, DEFAULT_MAX_ANCESTOR_ENTRIES, Relation, Similarity, Taxonomy,
+    TaxonomyBuilder, TaxonomyStats,
 };
 
 /// The IRI of `owl:Thing`, the single root of every taxonomy.

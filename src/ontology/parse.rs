@@ -88,6 +88,9 @@ pub struct Limits {
     pub max_entities: usize,
     /// Most bytes of text that entity expansion may produce in total.
     pub max_entity_expansion: usize,
+    /// Most entries all ancestor lists together may hold (8 bytes each);
+    /// see [`TaxonomyBuilder::build_within`].
+    pub max_ancestor_entries: usize,
 }
 
 impl Default for Limits {
@@ -97,6 +100,7 @@ impl Default for Limits {
             max_classes: 5_000_000,
             max_entities: 1_000,
             max_entity_expansion: 64 * 1024 * 1024,
+            max_ancestor_entries: super::taxonomy::DEFAULT_MAX_ANCESTOR_ENTRIES,
         }
     }
 }
@@ -116,7 +120,7 @@ pub fn load(bytes: &[u8], format: Format, limits: &Limits) -> Result<Loaded, Ont
             limit: limits.max_bytes,
         });
     }
-    let mut collector = Collector::new(limits.max_classes);
+    let mut collector = Collector::new(limits.max_classes, limits.max_ancestor_entries);
     match format {
         Format::RdfXml => {
             // oxrdfxml expands DTD entities without bound (and aborts the
@@ -391,6 +395,7 @@ fn worker_result(
 struct Collector {
     builder: TaxonomyBuilder,
     max_classes: usize,
+    max_ancestor_entries: usize,
     /// Statements dropped because they make owl:Nothing a class or a parent.
     nothing: usize,
     /// `owl:Thing rdfs:subClassOf X` statements dropped (the root has no
@@ -400,10 +405,11 @@ struct Collector {
 }
 
 impl Collector {
-    fn new(max_classes: usize) -> Self {
+    fn new(max_classes: usize, max_ancestor_entries: usize) -> Self {
         Self {
             builder: TaxonomyBuilder::new(),
             max_classes,
+            max_ancestor_entries,
             nothing: 0,
             thing_parents: 0,
             first_thing_parent: None,
@@ -462,7 +468,7 @@ impl Collector {
                 self.thing_parents
             ));
         }
-        let (taxonomy, built) = self.builder.build()?;
+        let (taxonomy, built) = self.builder.build_within(self.max_ancestor_entries)?;
         warnings.extend(built);
         Ok(Loaded { taxonomy, warnings })
     }
@@ -855,6 +861,7 @@ mod tests {
             max_classes: 1_000,
             max_entities: 16,
             max_entity_expansion: 1 << 16,
+            max_ancestor_entries: 100_000,
         }
     }
 

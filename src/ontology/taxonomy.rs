@@ -205,9 +205,22 @@ impl TaxonomyBuilder {
         self.iris.len()
     }
 
+    /// [`TaxonomyBuilder::build_within`] with the default ancestor budget.
+    pub fn build(self) -> Result<(Taxonomy, Vec<String>), OntologyError> {
+        self.build_within(DEFAULT_MAX_ANCESTOR_ENTRIES)
+    }
+
     /// Checks the hierarchy and pre-computes depths, ancestor lists and the
     /// name index. Returns the taxonomy and warnings about what was ignored.
-    pub fn build(mut self) -> Result<(Taxonomy, Vec<String>), OntologyError> {
+    ///
+    /// The ancestor lists together may hold at most `max_ancestor_entries`
+    /// entries (8 bytes each): they grow with classes × depth, so a long
+    /// chain would otherwise exhaust memory. The count is exact and kept
+    /// while building, and the build stops before storing one entry more.
+    pub fn build_within(
+        mut self,
+        max_ancestor_entries: usize,
+    ) -> Result<(Taxonomy, Vec<String>), OntologyError> {
         if self.iris.is_empty() {
             return Err(OntologyError::NoClasses);
         }
@@ -250,46 +263,8 @@ impl TaxonomyBuilder {
 
         let order = topological_order(&parents, &children, root, &self.iris)?;
 
-        // Depth is the longest path from the root; ancestor lists carry the
-        // shortest upward distance. Both follow from the parents' values when
-        // classes are visited parents-first.
-        let mut depth = vec![0u32; n];
-        let mut anc_start = vec![0u32; n + 1];
-        let mut anc_slots: Vec<Option<(u32, u32)>> = vec![None; n];
-        let mut anc: Vec<(ClassId, u32)> = Vec::with_capacity(n * 4);
-        let mut scratch: Vec<(ClassId, u32)> = Vec::new();
-        for &c in &order {
-            let ci = c.index();
-            scratch.clear();
-            scratch.push((c, 0));
-            let mut d = 0;
-            for p in &parents[ci] {
-                d = d.max(depth[p.index()]);
-                if let Some((s, e)) = anc_slots[p.index()] {
-                    scratch.extend(
-                        anc[s as usize..e as usize]
-                            .iter()
-                            .map(|&(a, dist)| (a, dist + 1)),
-                    );
-                }
-            }
-            depth[ci] = d + 1;
-            scratch.sort_unstable();
-            scratch.dedup_by_key(|x| x.0); // keeps the smallest distance per ancestor
-            let s = anc.len() as u32;
-            anc.extend_from_slice(&scratch);
-            anc_slots[ci] = Some((s, anc.len() as u32));
-        }
-        // Re-pack in id order so a class's slice is anc[start[i]..start[i+1]].
-        let mut ancestors: Vec<(ClassId, u32)> = Vec::with_capacity(anc.len());
-        for i in 0..n {
-            anc_start[i] = ancestors.len() as u32;
-            if let Some((s, e)) = anc_slots[i] {
-                ancestors.extend_from_slice(&anc[s as usize..e as usize]);
-            }
-        }
-        anc_start[n] = ancestors.len() as u32;
-        drop(anc);
+        let (depth, anc_span, ancestors) =
+            ancestor_lists(&parents, &order, &self.iris, max_ancestor_entries)?;
 
         let mut labels: Vec<Option<Box<str>>> = vec![None; n];
         for (iri, (_, label)) in self.labels.drain() {
@@ -341,12 +316,110 @@ impl TaxonomyBuilder {
             parents,
             children,
             depth,
-            anc_start,
+            anc_span,
             ancestors,
             stats,
         };
         Ok((taxonomy, warnings))
     }
+}
+
+/// Default of [`TaxonomyBuilder::build_within`]'s budget: 32 million
+/// entries, 256 MiB of ancestor lists. A balanced million-class tree needs
+/// about 8 million; a plain chain of 8,000 classes needs 32 million.
+pub const DEFAULT_MAX_ANCESTOR_ENTRIES: usize = 32_000_000;
+
+/// Depths (longest path from the root) and ancestor lists (shortest upward
+/// distance per ancestor, sorted by id), both computed from the parents'
+/// values while visiting classes parents-first.
+///
+/// A class's list is the union of its parents' lists, deduplicated with a
+/// per-class stamp instead of sort-and-dedup, so the scratch list never
+/// holds more than the class's real ancestors and the running total is
+/// exact: a DAG whose paths multiply (a ladder of classes with two parents
+/// each) is charged for its distinct ancestors, not for its paths.
+#[allow(clippy::type_complexity)]
+fn ancestor_lists(
+    parents: &[Vec<ClassId>],
+    order: &[ClassId],
+    iris: &[Arc<str>],
+    max_entries: usize,
+) -> Result<(Vec<u32>, Vec<(u32, u32)>, Vec<(ClassId, u32)>), OntologyError> {
+    let n = parents.len();
+    // Spans are u32 offsets; the budget keeps the total below that.
+    let limit = max_entries.min(u32::MAX as usize);
+    let mut depth = vec![0u32; n];
+    let mut span = vec![(0u32, 0u32); n];
+    let mut anc: Vec<(ClassId, u32)> = Vec::new();
+    // seen[a] == c marks `a` as already in class c's scratch list, at slot[a].
+    let mut seen = vec![u32::MAX; n];
+    let mut slot = vec![0u32; n];
+    let mut scratch: Vec<(ClassId, u32)> = Vec::new();
+    for (done, &c) in order.iter().enumerate() {
+        let ci = c.index();
+        let over = |stored: usize| OntologyError::TooManyAncestorEntries {
+            limit: max_entries,
+            stored,
+            classes_done: done,
+            classes: n,
+            class: iris[ci].to_string(),
+        };
+        if anc.len() >= limit {
+            return Err(over(anc.len()));
+        }
+        let stamp = c.0;
+        scratch.clear();
+        scratch.push((c, 0));
+        seen[ci] = stamp;
+        slot[ci] = 0;
+        let mut d = 0;
+        if let [p] = parents[ci][..] {
+            // One parent (trees, chains): its list shifted by one, plus `c`.
+            // `c` is not among its parent's ancestors, so nothing to dedup.
+            let (s, e) = span[p.index()];
+            if anc.len() + 1 + (e - s) as usize > limit {
+                return Err(over(anc.len()));
+            }
+            d = depth[p.index()];
+            scratch.extend(
+                anc[s as usize..e as usize]
+                    .iter()
+                    .map(|&(a, dist)| (a, dist + 1)),
+            );
+        }
+        for p in parents[ci].iter().filter(|_| parents[ci].len() > 1) {
+            d = d.max(depth[p.index()]);
+            let (s, e) = span[p.index()];
+            for &(a, dist) in &anc[s as usize..e as usize] {
+                let ai = a.index();
+                if seen[ai] == stamp {
+                    let k = slot[ai] as usize;
+                    scratch[k].1 = scratch[k].1.min(dist + 1);
+                } else {
+                    if anc.len() + scratch.len() >= limit {
+                        return Err(over(anc.len()));
+                    }
+                    seen[ai] = stamp;
+                    slot[ai] = scratch.len() as u32;
+                    scratch.push((a, dist + 1));
+                }
+            }
+        }
+        depth[ci] = d + 1;
+        scratch.sort_unstable_by_key(|x| x.0);
+        let needed = anc.len() + scratch.len();
+        if needed > anc.capacity() {
+            // Grow by doubling but never past the budget, so the peak while
+            // reallocating stays near 1.5 times the budget, not 3 times.
+            let target = needed.max(anc.capacity() * 2).min(limit).max(needed);
+            anc.reserve_exact(target - anc.len());
+        }
+        let s = anc.len() as u32;
+        anc.extend_from_slice(&scratch);
+        span[ci] = (s, anc.len() as u32);
+    }
+    anc.shrink_to_fit();
+    Ok((depth, span, anc))
 }
 
 /// Kahn's algorithm from the root. A class left unordered still has an
@@ -407,7 +480,9 @@ pub struct Taxonomy {
     parents: Vec<Vec<ClassId>>,
     children: Vec<Vec<ClassId>>,
     depth: Vec<u32>,
-    anc_start: Vec<u32>,
+    /// `ancestors[s..e]` is a class's ancestor list; lists are stored in
+    /// topological order, so the spans are not sorted by class id.
+    anc_span: Vec<(u32, u32)>,
     ancestors: Vec<(ClassId, u32)>,
     stats: TaxonomyStats,
 }
@@ -468,9 +543,8 @@ impl Taxonomy {
     /// Every ancestor of `c`, `c` itself included (distance 0), sorted by id,
     /// each with the shortest upward path length to it.
     pub fn ancestors(&self, c: ClassId) -> &[(ClassId, u32)] {
-        let s = self.anc_start[c.index()] as usize;
-        let e = self.anc_start[c.index() + 1] as usize;
-        &self.ancestors[s..e]
+        let (s, e) = self.anc_span[c.index()];
+        &self.ancestors[s as usize..e as usize]
     }
 
     /// Whether `a` is an ancestor of `c` (every class is its own ancestor).
@@ -949,6 +1023,126 @@ mod tests {
                 assert_eq!(suggestions, vec!["Apple".to_string()])
             }
             other => panic!("expected unknown, got {other:?}"),
+        }
+    }
+
+    fn chain(classes: usize) -> TaxonomyBuilder {
+        let mut b = TaxonomyBuilder::new();
+        b.declare_class(&iri("C0"));
+        for i in 1..classes {
+            b.add_subclass(&iri(&format!("C{i}")), &iri(&format!("C{}", i - 1)));
+        }
+        b
+    }
+
+    /// `layers` layers of `width` classes; every class below the first has
+    /// every class of the layer above as a parent, so the number of paths
+    /// to the top grows as width^depth while the ancestors grow linearly.
+    fn ladder(width: usize, layers: usize) -> TaxonomyBuilder {
+        let mut b = TaxonomyBuilder::new();
+        for k in 0..width {
+            b.declare_class(&iri(&format!("L0_{k}")));
+        }
+        for l in 1..layers {
+            for k in 0..width {
+                for j in 0..width {
+                    b.add_subclass(&iri(&format!("L{l}_{k}")), &iri(&format!("L{}_{j}", l - 1)));
+                }
+            }
+        }
+        b
+    }
+
+    fn total_entries(t: &Taxonomy) -> usize {
+        t.classes().map(|c| t.ancestors(c).len()).sum()
+    }
+
+    #[test]
+    fn a_long_chain_is_refused_before_its_ancestor_lists_are_built() {
+        // Chains of 30,000 and 1,000,000 classes need 450 million and 5e11
+        // entries; the budget (small here to keep debug runs short) stops
+        // the build a few thousand classes in.
+        let budget = 2_000_000;
+        for n in [30_000usize, 1_000_000] {
+            match chain(n).build_within(budget) {
+                Err(OntologyError::TooManyAncestorEntries {
+                    limit,
+                    stored,
+                    classes_done,
+                    classes,
+                    class,
+                }) => {
+                    assert_eq!(limit, budget);
+                    assert_eq!(classes, n + 1, "owl:Thing included");
+                    // Thing and C0..C{k-1} were stored: 1 + 2 + ... + (k+1)
+                    // entries; C{k} needs k + 2 more.
+                    let k = classes_done - 1;
+                    assert_eq!(stored, (k + 1) * (k + 2) / 2);
+                    assert!(stored <= limit && stored + k + 2 > limit);
+                    assert_eq!(class, iri(&format!("C{k}")));
+                }
+                other => panic!("expected the ancestor budget to refuse, got {other:?}"),
+            }
+        }
+        let message = chain(30_000)
+            .build_within(budget)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        for part in [
+            "--max-ancestor-entries",
+            "SUITGRAPH_MAX_ANCESTOR_ENTRIES",
+            "more than 2000000 ancestor entries",
+            "of 30001 classes",
+        ] {
+            assert!(message.contains(part), "{part}: {message}");
+        }
+        // The default budget holds a 1M-class balanced tree (about 8M
+        // entries) but not a 30k chain.
+        const { assert!(DEFAULT_MAX_ANCESTOR_ENTRIES < 30_000 * 30_001 / 2) };
+        const { assert!(DEFAULT_MAX_ANCESTOR_ENTRIES > 8_000_000) };
+    }
+
+    #[test]
+    fn the_budget_is_the_exact_number_of_entries() {
+        for builder in [|| chain(300), || ladder(2, 40), || ladder(5, 12)] {
+            let (t, _) = builder().build().expect("fits the default budget");
+            let exact = total_entries(&t);
+            let (again, _) = builder()
+                .build_within(exact)
+                .expect("exact budget suffices");
+            assert_eq!(total_entries(&again), exact);
+            assert!(matches!(
+                builder().build_within(exact - 1),
+                Err(OntologyError::TooManyAncestorEntries { .. })
+            ));
+        }
+    }
+
+    #[test]
+    fn wide_ladders_are_charged_for_ancestors_not_paths() {
+        // Width 2, 600 layers: 2^599 paths to the top but only 2d + 2
+        // ancestors per class on layer d, 360,000 entries in all.
+        for (width, layers) in [(2usize, 600usize), (3, 200), (8, 40)] {
+            let (t, _) = ladder(width, layers)
+                .build()
+                .unwrap_or_else(|e| panic!("width {width}: {e}"));
+            let bottom = id(&t, &format!("L{}_0", layers - 1));
+            assert_eq!(t.depth(bottom) as usize, layers + 1);
+            assert_eq!(t.ancestors(bottom).len(), width * (layers - 1) + 2);
+            let top = id(&t, &format!("L0_{}", width - 1));
+            let dist = t
+                .ancestors(bottom)
+                .iter()
+                .find(|(c, _)| *c == top)
+                .map(|x| x.1);
+            assert_eq!(dist, Some(layers as u32 - 1));
+            let per_layer: usize = (0..layers).map(|l| width * (width * l + 2)).sum();
+            assert_eq!(total_entries(&t), per_layer + 1, "width {width}");
+            let other = id(&t, &format!("L{}_1", layers - 1));
+            // Same parents: the LCS is a parent, one step from each.
+            let s = t.similarity_detail(bottom, other);
+            assert_eq!(s.depth_lcs as usize, layers);
         }
     }
 

@@ -184,3 +184,89 @@ async fn replacing_the_ontology_keeps_every_outcome() {
     .await;
     assert_eq!(again["candidates"][0]["successes"], 2);
 }
+
+/// A `layers` x `width` ladder in Turtle: every class below the first layer
+/// has every class of the layer above as a parent.
+fn ladder_turtle(width: usize, layers: usize) -> String {
+    let mut t = String::from(
+        "@prefix owl: <http://www.w3.org/2002/07/owl#> .\n\
+         @prefix rdfs: <http://www.w3.org/2000/01/rdf-schema#> .\n\
+         @prefix : <http://example.org/ladder#> .\n",
+    );
+    for l in 0..layers {
+        for k in 0..width {
+            t.push_str(&format!(":L{l}_{k} a owl:Class"));
+            if l > 0 {
+                for j in 0..width {
+                    t.push_str(&format!(" ; rdfs:subClassOf :L{}_{j}", l - 1));
+                }
+            }
+            t.push_str(" .\n");
+        }
+    }
+    t
+}
+
+#[tokio::test]
+async fn an_ontology_over_the_ancestor_budget_is_a_422_without_a_change() {
+    let app = crate::helpers::spawn_with(|c| c.max_ancestor_entries = 1_000_000).await;
+    let before = json(app.get("/v1/ontologies/active").await, StatusCode::OK).await;
+    // 30,000 classes in one chain: 450 million entries, 1 MB of Turtle.
+    let chain = suitgraph::ontology::generate::tree_turtle(30_000, 1);
+    let p = problem(
+        app.post_raw("/v1/ontologies", "text/turtle", chain.into_bytes())
+            .await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "--max-ancestor-entries",
+    )
+    .await;
+    let detail = p["detail"].as_str().unwrap();
+    for part in [
+        "SUITGRAPH_MAX_ANCESTOR_ENTRIES",
+        "more than 1000000 ancestor entries",
+        "of 30001 classes",
+    ] {
+        assert!(detail.contains(part), "{part}: {detail}");
+    }
+    let after = json(app.get("/v1/ontologies/active").await, StatusCode::OK).await;
+    assert_eq!(before, after);
+    json(app.get("/v1/classes/Apple").await, StatusCode::OK).await;
+
+    // A width-3 ladder with 3^199 paths needs only 180,301 entries: it loads.
+    let ladder = ladder_turtle(3, 200);
+    let up = json(
+        app.post_raw("/v1/ontologies", "text/turtle", ladder.into_bytes())
+            .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    assert_eq!(up["classes"], 601);
+    assert_eq!(up["max_depth"], 201);
+    let s = json(
+        app.get("/v1/similarity?a=L199_0&b=L199_2").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert!(s["similarity"].as_f64().unwrap() > 0.99, "{s}");
+}
+
+#[tokio::test]
+async fn an_ontology_file_over_the_ancestor_budget_is_a_start_up_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("chain.ttl");
+    std::fs::write(&file, suitgraph::ontology::generate::tree_turtle(3_000, 1)).unwrap();
+    let mut config = suitgraph::config::ServeConfig::for_database(crate::helpers::db_path(&dir));
+    config.ontology = Some(file.clone());
+    config.max_ancestor_entries = 100_000;
+    let message = match suitgraph::app::build(config.clone()).await {
+        Ok(_) => panic!("a chain over the budget must not start"),
+        Err(e) => e.to_string(),
+    };
+    assert!(message.contains("chain.ttl"), "{message}");
+    assert!(message.contains("--max-ancestor-entries"), "{message}");
+    // With room for the 4.5 million entries it starts.
+    config.max_ancestor_entries = 4_600_000;
+    suitgraph::app::build(config)
+        .await
+        .expect("starts within the budget");
+}
