@@ -177,9 +177,9 @@ impl ClassDto {
     /// A class known only by IRI (for example a model whose class is not in
     /// the active ontology).
     pub fn from_iri(t: &Taxonomy, iri: &str) -> Self {
-        match t.lookup(iri) {
-            Ok(c) if t.iri(c) == iri => ClassDto::new(t, c),
-            _ => ClassDto {
+        match t.find(iri) {
+            Some(c) => ClassDto::new(t, c),
+            None => ClassDto {
                 iri: iri.to_string(),
                 name: crate::ontology::local_name(iri).to_string(),
                 label: None,

@@ -82,3 +82,15 @@ fn suggest(suggestions: &[String]) -> String {
         format!(" (did you mean {}?)", suggestions.join(", "))
     }
 }
+
+/// Characters of a reference an error message repeats; the rest is cut.
+pub const MAX_ECHOED_CHARS: usize = 200;
+
+/// `text` for an error message: at most [`MAX_ECHOED_CHARS`] characters,
+/// with an ellipsis when cut, so a huge reference is not echoed back whole.
+pub fn excerpt(text: &str) -> String {
+    match text.char_indices().nth(MAX_ECHOED_CHARS) {
+        Some((cut, _)) => format!("{}…", &text[..cut]),
+        None => text.to_string(),
+    }
+}

@@ -10,10 +10,12 @@ mod error;
 pub mod generate;
 mod guard;
 pub mod parse;
+mod suggest;
 mod taxonomy;
 
-pub use error::{LookupError, OntologyError};
+pub use error::{LookupError, MAX_ECHOED_CHARS, OntologyError, excerpt};
 pub use parse::{Format, Limits, Loaded, load};
+pub use suggest::MAX_SUGGEST_REFERENCE;
 pub use taxonomy::{
     ClassId, ClassSet, ClusterMember, DEFAULT_MAX_ANCESTOR_ENTRIES, Relation, Similarity, Taxonomy,
     TaxonomyBuilder, TaxonomyStats,

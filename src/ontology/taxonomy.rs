@@ -18,7 +18,8 @@ fn map<K, V>(capacity: usize) -> HashMap<K, V> {
     HashMap::with_capacity_and_hasher(capacity, foldhash::fast::RandomState::default())
 }
 
-use super::{LookupError, OWL_THING, OntologyError, local_name};
+use super::suggest::{MAX_SUGGEST_REFERENCE, NameIndex};
+use super::{LookupError, OWL_THING, OntologyError, excerpt, local_name};
 
 /// Index of a class in its [`Taxonomy`]. Only meaningful for the taxonomy
 /// that produced it.
@@ -31,7 +32,7 @@ impl ClassId {
         self.0 as usize
     }
 
-    fn new(i: usize) -> Self {
+    pub(super) fn new(i: usize) -> Self {
         // Class counts are bounded by `Limits::max_classes`, far below u32::MAX.
         Self(i as u32)
     }
@@ -293,6 +294,17 @@ impl TaxonomyBuilder {
                 },
             }
         }
+        let iris = &self.iris;
+        let suggestions = NameIndex::new(
+            names.iter().map(|(name, entry)| {
+                let id = match entry {
+                    NameEntry::Unique(id) => *id,
+                    NameEntry::Ambiguous(ids) => ids.first().copied().unwrap_or(ClassId(0)),
+                };
+                (&**name, id)
+            }),
+            |c| local_name(&iris[c.index()]),
+        );
 
         for ps in &mut parents {
             ps.sort_unstable();
@@ -312,6 +324,7 @@ impl TaxonomyBuilder {
             iris: self.iris,
             labels,
             ids: self.ids,
+            suggestions,
             names,
             parents,
             children,
@@ -477,6 +490,7 @@ pub struct Taxonomy {
     labels: Vec<Option<Box<str>>>,
     ids: HashMap<Arc<str>, u32>,
     names: HashMap<Box<str>, NameEntry>,
+    suggestions: NameIndex,
     parents: Vec<Vec<ClassId>>,
     children: Vec<Vec<ClassId>>,
     depth: Vec<u32>,
@@ -554,10 +568,16 @@ impl Taxonomy {
             .is_ok()
     }
 
-    /// Resolves a class by full IRI or by unique local name.
+    /// The class with exactly this IRI, if any; no suggestions computed.
+    pub fn find(&self, iri: &str) -> Option<ClassId> {
+        self.ids.get(iri).map(|&id| ClassId(id))
+    }
+
+    /// Resolves a class by full IRI or by unique local name. The name an
+    /// error echoes is cut to 200 characters.
     pub fn lookup(&self, reference: &str) -> Result<ClassId, LookupError> {
-        if let Some(&id) = self.ids.get(reference) {
-            return Ok(ClassId(id));
+        if let Some(id) = self.find(reference) {
+            return Ok(id);
         }
         match self.names.get(reference) {
             Some(NameEntry::Unique(id)) => Ok(*id),
@@ -565,48 +585,32 @@ impl Taxonomy {
                 let mut iris: Vec<String> = ids.iter().map(|&c| self.iri(c).to_string()).collect();
                 iris.sort();
                 Err(LookupError::Ambiguous {
-                    name: reference.to_string(),
+                    name: excerpt(reference),
                     iris,
                 })
             }
             None => Err(LookupError::Unknown {
-                name: reference.to_string(),
+                name: excerpt(reference),
                 suggestions: self.suggest(reference, 3),
             }),
         }
     }
 
-    /// Up to `max` local names close to `reference` (case-insensitive edit
-    /// distance at most 2, or a case-insensitive prefix match), closest first.
+    /// Up to `max` local names close to `reference`'s local name: within
+    /// two edits, case-insensitively, closest first; then names it is a
+    /// case-insensitive prefix of (3 bytes or more). Ties go by
+    /// case-insensitive name, then name. A local name longer than
+    /// 1024 bytes gets none. Served from an index built at load time, so the
+    /// cost does not grow with the number of classes.
     pub fn suggest(&self, reference: &str, max: usize) -> Vec<String> {
-        let wanted = local_name(reference).to_lowercase();
-        if wanted.is_empty() {
+        let name = local_name(reference);
+        if name.len() > MAX_SUGGEST_REFERENCE {
             return Vec::new();
         }
-        let mut scored: Vec<(usize, &str)> = Vec::new();
-        for name in self.names.keys() {
-            let lower = name.to_lowercase();
-            let len_gap = lower.chars().count().abs_diff(wanted.chars().count());
-            let score = if lower == wanted {
-                0
-            } else if len_gap <= 2 {
-                match bounded_levenshtein(&lower, &wanted, 2) {
-                    Some(d) => d,
-                    None if lower.starts_with(&wanted) || wanted.starts_with(&lower) => 3,
-                    None => continue,
-                }
-            } else if wanted.len() >= 3 && lower.starts_with(&wanted) {
-                3
-            } else {
-                continue;
-            };
-            scored.push((score, name));
-        }
-        scored.sort_unstable();
-        scored
+        self.suggestions
+            .suggest(&name.to_lowercase(), max)
             .into_iter()
-            .take(max)
-            .map(|(_, n)| n.to_string())
+            .map(|c| self.name(c).to_string())
             .collect()
     }
 
@@ -763,31 +767,6 @@ impl Taxonomy {
                 .then_with(|| self.iri(x.class).cmp(self.iri(y.class)))
         });
     }
-}
-
-/// Levenshtein distance if it is at most `bound`, else `None`.
-fn bounded_levenshtein(a: &str, b: &str, bound: usize) -> Option<usize> {
-    let a: Vec<char> = a.chars().collect();
-    let b: Vec<char> = b.chars().collect();
-    if a.len().abs_diff(b.len()) > bound {
-        return None;
-    }
-    let mut prev: Vec<usize> = (0..=b.len()).collect();
-    let mut cur = vec![0; b.len() + 1];
-    for (i, ca) in a.iter().enumerate() {
-        cur[0] = i + 1;
-        let mut row_min = cur[0];
-        for (j, cb) in b.iter().enumerate() {
-            let cost = usize::from(ca != cb);
-            cur[j + 1] = (prev[j] + cost).min(prev[j + 1] + 1).min(cur[j] + 1);
-            row_min = row_min.min(cur[j + 1]);
-        }
-        if row_min > bound {
-            return None;
-        }
-        std::mem::swap(&mut prev, &mut cur);
-    }
-    (prev[b.len()] <= bound).then_some(prev[b.len()])
 }
 
 #[cfg(test)]
@@ -1000,6 +979,32 @@ mod tests {
     }
 
     #[test]
+    fn unknown_references_are_echoed_cut_and_long_ones_get_no_suggestions() {
+        let t = household();
+        let long = format!("Apple{}", "é".repeat(5_000));
+        match t.lookup(&long) {
+            Err(LookupError::Unknown { name, suggestions }) => {
+                assert_eq!(name.chars().count(), crate::ontology::MAX_ECHOED_CHARS + 1);
+                assert!(name.starts_with("Appleéé") && name.ends_with('…'), "{name}");
+                assert!(suggestions.is_empty());
+            }
+            other => panic!("expected unknown, got {other:?}"),
+        }
+        let short = "Oragne";
+        match t.lookup(short) {
+            Err(LookupError::Unknown { name, suggestions }) => {
+                assert_eq!(name, short);
+                assert_eq!(suggestions, vec!["Orange".to_string()]);
+            }
+            other => panic!("expected unknown, got {other:?}"),
+        }
+        // Full IRIs resolve without a name lookup; unknown ones are None.
+        assert_eq!(t.find(&iri("Apple")), Some(id(&t, "Apple")));
+        assert_eq!(t.find("Apple"), None);
+        assert_eq!(t.suggest(&iri("Aple"), 3), vec!["Apple".to_string()]);
+    }
+
+    #[test]
     fn lookup_by_iri_local_name_ambiguity_and_suggestions() {
         let mut b = TaxonomyBuilder::new();
         b.declare_class("http://a.org/x#Cup");
@@ -1144,12 +1149,5 @@ mod tests {
             let s = t.similarity_detail(bottom, other);
             assert_eq!(s.depth_lcs as usize, layers);
         }
-    }
-
-    #[test]
-    fn levenshtein_bounds() {
-        assert_eq!(bounded_levenshtein("apple", "aple", 2), Some(1));
-        assert_eq!(bounded_levenshtein("apple", "apple", 2), Some(0));
-        assert_eq!(bounded_levenshtein("apple", "orange", 2), None);
     }
 }

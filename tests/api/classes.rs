@@ -38,6 +38,47 @@ async fn unknown_class_is_404_with_suggestions() {
 }
 
 #[tokio::test]
+async fn a_huge_unknown_name_is_a_404_that_does_not_echo_it_whole() {
+    let app = spawn().await;
+    // 60 KB of name: no suggestions are searched, the detail shows 200
+    // characters and an ellipsis, and nothing is registered.
+    let huge = format!("Apple{}", "x".repeat(60_000));
+    let body = serde_json::json!({"action": "grasp", "object_class": huge, "name": "m"});
+    let p = problem(
+        app.post_json("/v1/models", &body).await,
+        StatusCode::NOT_FOUND,
+        "unknown class 'Applexxx",
+    )
+    .await;
+    let detail = p["detail"].as_str().unwrap();
+    assert!(detail.len() < 400, "{} bytes", detail.len());
+    assert!(
+        detail.contains(&format!("{}…'", "x".repeat(195))),
+        "{detail}"
+    );
+    assert_eq!(p["suggestions"], serde_json::json!([]));
+    let models = json(app.get("/v1/models").await, StatusCode::OK).await;
+    assert_eq!(models["items"], serde_json::json!([]));
+    // Just over the suggestion cap, a near miss still gets none; a short
+    // one still does.
+    let p = problem(
+        app.get(&format!("/v1/classes/{}", "Aple".repeat(300)))
+            .await,
+        StatusCode::NOT_FOUND,
+        "unknown class",
+    )
+    .await;
+    assert_eq!(p["suggestions"], serde_json::json!([]));
+    let p = problem(
+        app.get("/v1/classes/apple").await,
+        StatusCode::NOT_FOUND,
+        "apple",
+    )
+    .await;
+    assert_eq!(p["suggestions"][0], "Apple");
+}
+
+#[tokio::test]
 async fn similarity_is_wu_palmer() {
     let app = spawn().await;
     let s = json(
