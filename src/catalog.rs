@@ -21,12 +21,13 @@ pub struct ActiveOntology {
 }
 
 /// Active models of one (action, mode).
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone, PartialEq)]
 pub struct ModelGroup {
     /// Classes of the active taxonomy that have a model.
     pub classes: ClassSet,
     by_class: HashMap<ClassId, Arc<ModelRecord>>,
-    /// Models whose class is not in the active taxonomy (kept, not usable).
+    /// Models whose class is not in the active taxonomy (kept, not usable),
+    /// by id.
     pub unresolved: Vec<Arc<ModelRecord>>,
 }
 
@@ -35,52 +36,162 @@ impl ModelGroup {
     pub fn model(&self, class: ClassId) -> Option<&Arc<ModelRecord>> {
         self.by_class.get(&class)
     }
+
+    fn is_empty(&self) -> bool {
+        self.by_class.is_empty() && self.unresolved.is_empty()
+    }
+
+    fn insert(&mut self, taxonomy: &Taxonomy, model: Arc<ModelRecord>) {
+        match taxonomy.find(&model.object_class) {
+            Some(c) => {
+                self.classes.insert(c);
+                self.by_class.insert(c, model);
+            }
+            None => {
+                let at = self.unresolved.partition_point(|m| m.id < model.id);
+                self.unresolved.insert(at, model);
+            }
+        }
+    }
+
+    fn remove(&mut self, taxonomy: &Taxonomy, model: &ModelRecord) {
+        match taxonomy.find(&model.object_class) {
+            Some(c) => {
+                if self.by_class.get(&c).is_some_and(|m| m.id == model.id) {
+                    self.by_class.remove(&c);
+                    self.classes.remove(c);
+                }
+            }
+            None => self.unresolved.retain(|m| m.id != model.id),
+        }
+    }
 }
 
 /// Everything a request needs from memory.
+///
+/// Groups are shared between catalogs: a model change copies the small
+/// action and mode maps and rebuilds only the one group it touches, so its
+/// cost follows that group's size, never the taxonomy's.
 #[derive(Debug)]
 pub struct Catalog {
     pub ontology: Arc<ActiveOntology>,
     /// action -> mode -> group, so lookups by &str need no allocation.
-    groups: HashMap<String, HashMap<String, ModelGroup>>,
-    actions: HashMap<String, ActionRecord>,
+    groups: HashMap<String, HashMap<String, Arc<ModelGroup>>>,
+    actions: Arc<HashMap<String, ActionRecord>>,
 }
 
 static EMPTY_GROUP: std::sync::LazyLock<ModelGroup> = std::sync::LazyLock::new(ModelGroup::default);
 
 impl Catalog {
+    /// The full build, for start-up and an ontology change: every model is
+    /// resolved against the taxonomy.
     pub fn new(
         ontology: Arc<ActiveOntology>,
         models: Vec<ModelRecord>,
         actions: Vec<ActionRecord>,
     ) -> Catalog {
         let taxonomy = &ontology.taxonomy;
-        let mut members: HashMap<(String, String), Vec<Arc<ModelRecord>>> = HashMap::new();
-        for m in models {
-            members
-                .entry((m.action.clone(), m.mode.clone()))
-                .or_default()
-                .push(Arc::new(m));
-        }
         let mut groups: HashMap<String, HashMap<String, ModelGroup>> = HashMap::new();
-        for ((action, mode), ms) in members {
-            let mut group = ModelGroup::default();
-            for m in ms {
-                match taxonomy.lookup(&m.object_class) {
-                    Ok(c) if taxonomy.iri(c) == m.object_class => {
-                        group.by_class.insert(c, m);
-                    }
-                    _ => group.unresolved.push(m),
-                }
-            }
-            group.classes = ClassSet::new(group.by_class.keys().copied());
-            groups.entry(action).or_default().insert(mode, group);
+        for m in models {
+            let group = groups
+                .entry(m.action.clone())
+                .or_default()
+                .entry(m.mode.clone())
+                .or_default();
+            group.insert(taxonomy, Arc::new(m));
         }
+        let groups = groups
+            .into_iter()
+            .map(|(a, modes)| {
+                (
+                    a,
+                    modes.into_iter().map(|(m, g)| (m, Arc::new(g))).collect(),
+                )
+            })
+            .collect();
         let actions = actions.into_iter().map(|a| (a.action.clone(), a)).collect();
         Catalog {
             ontology,
             groups,
-            actions,
+            actions: Arc::new(actions),
+        }
+    }
+
+    /// This catalog with `model` registered, and the model `retired` in its
+    /// place (if any) gone: what [`Catalog::new`] would build from the
+    /// stored models after the registration.
+    pub fn with_model(&self, model: ModelRecord, retired: Option<i64>) -> Catalog {
+        let (action, mode) = (model.action.clone(), model.mode.clone());
+        self.changing(&action, &mode, |group, taxonomy| {
+            if let Some(id) = retired {
+                let class = group
+                    .by_class
+                    .iter()
+                    .find(|(_, m)| m.id == id)
+                    .map(|(&c, _)| c);
+                if let Some(c) = class {
+                    group.by_class.remove(&c);
+                    group.classes.remove(c);
+                }
+                group.unresolved.retain(|m| m.id != id);
+            }
+            group.insert(taxonomy, Arc::new(model));
+        })
+    }
+
+    /// This catalog with several new models (each in its own group).
+    pub fn with_models(&self, models: impl IntoIterator<Item = ModelRecord>) -> Catalog {
+        let mut next = Catalog {
+            ontology: Arc::clone(&self.ontology),
+            groups: self.groups.clone(),
+            actions: Arc::clone(&self.actions),
+        };
+        for m in models {
+            next = next.with_model(m, None);
+        }
+        next
+    }
+
+    /// This catalog without `model` (just retired); unchanged if it was not
+    /// active.
+    pub fn without_model(&self, model: &ModelRecord) -> Catalog {
+        self.changing(&model.action, &model.mode, |group, taxonomy| {
+            group.remove(taxonomy, model)
+        })
+    }
+
+    /// A copy sharing every group but (action, mode), which `change` edits;
+    /// an emptied group is dropped, as [`Catalog::new`] would not have it.
+    fn changing(
+        &self,
+        action: &str,
+        mode: &str,
+        change: impl FnOnce(&mut ModelGroup, &Taxonomy),
+    ) -> Catalog {
+        let mut groups = self.groups.clone();
+        let mut group: ModelGroup = groups
+            .get(action)
+            .and_then(|modes| modes.get(mode))
+            .map(|g| ModelGroup::clone(g))
+            .unwrap_or_default();
+        change(&mut group, &self.ontology.taxonomy);
+        if group.is_empty() {
+            if let Some(modes) = groups.get_mut(action) {
+                modes.remove(mode);
+                if modes.is_empty() {
+                    groups.remove(action);
+                }
+            }
+        } else {
+            groups
+                .entry(action.to_string())
+                .or_default()
+                .insert(mode.to_string(), Arc::new(group));
+        }
+        Catalog {
+            ontology: Arc::clone(&self.ontology),
+            groups,
+            actions: Arc::clone(&self.actions),
         }
     }
 
@@ -93,14 +204,16 @@ impl Catalog {
         self.groups
             .get(action)
             .and_then(|modes| modes.get(mode))
-            .unwrap_or(&EMPTY_GROUP)
+            .map_or(&EMPTY_GROUP, |g| g)
     }
 
     /// Every (action, mode) with active models.
     pub fn groups(&self) -> impl Iterator<Item = (&str, &str, &ModelGroup)> {
-        self.groups
-            .iter()
-            .flat_map(|(a, modes)| modes.iter().map(move |(m, g)| (a.as_str(), m.as_str(), g)))
+        self.groups.iter().flat_map(|(a, modes)| {
+            modes
+                .iter()
+                .map(move |(m, g)| (a.as_str(), m.as_str(), &**g))
+        })
     }
 
     /// The stored hyperparameters of an action, or the paper's defaults.
@@ -159,5 +272,138 @@ impl Knowledge {
             Ok(mut g) => *g = new,
             Err(poisoned) => *poisoned.into_inner() = new,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ontology::{Format, Limits, load};
+
+    fn ontology() -> Arc<ActiveOntology> {
+        let bytes = include_bytes!("../ontologies/household.owl");
+        let taxonomy = load(bytes, Format::RdfXml, &Limits::default())
+            .expect("household loads")
+            .taxonomy;
+        Arc::new(ActiveOntology {
+            record: OntologyRecord {
+                id: 1,
+                sha256: String::new(),
+                format: "rdfxml".into(),
+                classes: 0,
+                subclass_edges: 0,
+                max_depth: 0,
+                multi_parent_classes: 0,
+                warnings: Vec::new(),
+                active: true,
+                created_at: String::new(),
+            },
+            taxonomy,
+        })
+    }
+
+    fn model(id: i64, action: &str, mode: &str, class: &str) -> ModelRecord {
+        ModelRecord {
+            id,
+            action: action.into(),
+            mode: mode.into(),
+            object_class: format!("https://suitgraph.dev/ontologies/household#{class}"),
+            name: format!("m{id}"),
+            parameters: serde_json::Value::Null,
+            uri: None,
+            training_executions: 0,
+            training_successes: 0,
+            promoted_from: None,
+            created_at: String::new(),
+            retired_at: None,
+        }
+    }
+
+    /// Every group, keyed and sorted, for comparing two catalogs.
+    fn groups(c: &Catalog) -> Vec<(String, String, ModelGroup)> {
+        let mut v: Vec<_> = c
+            .groups()
+            .map(|(a, m, g)| (a.to_string(), m.to_string(), g.clone()))
+            .collect();
+        v.sort_by(|x, y| (&x.0, &x.1).cmp(&(&y.0, &y.1)));
+        v
+    }
+
+    #[test]
+    fn incremental_changes_match_a_full_rebuild() {
+        let o = ontology();
+        let base = vec![
+            model(1, "grasp", "default", "Apple"),
+            model(2, "grasp", "default", "Orange"),
+            model(3, "grasp", "side", "Apple"),
+            model(4, "pour", "default", "Mug"),
+            model(5, "grasp", "default", "NotInTheOntology"),
+        ];
+        let mut active = base.clone();
+        let mut c = Catalog::new(Arc::clone(&o), base, Vec::new());
+        let check = |c: &Catalog, active: &[ModelRecord]| {
+            let full = Catalog::new(Arc::clone(&o), active.to_vec(), Vec::new());
+            assert_eq!(groups(c), groups(&full));
+            assert!(Arc::ptr_eq(&c.ontology, &full.ontology));
+        };
+        // A new class in an existing group, and a new group.
+        c = c.with_model(model(6, "grasp", "default", "Banana"), None);
+        active.push(model(6, "grasp", "default", "Banana"));
+        check(&c, &active);
+        c = c.with_model(model(7, "wipe", "default", "Apple"), None);
+        active.push(model(7, "wipe", "default", "Apple"));
+        check(&c, &active);
+        // Replacing the Apple model retires 1.
+        c = c.with_model(model(8, "grasp", "default", "Apple"), Some(1));
+        active.retain(|m| m.id != 1);
+        active.push(model(8, "grasp", "default", "Apple"));
+        check(&c, &active);
+        let apple = o.taxonomy.lookup("Apple").expect("Apple");
+        assert_eq!(
+            c.group("grasp", "default").model(apple).map(|m| m.id),
+            Some(8)
+        );
+        // An unresolved model, retired; a retired model again changes nothing.
+        c = c.with_model(model(9, "grasp", "default", "Elsewhere"), None);
+        active.push(model(9, "grasp", "default", "Elsewhere"));
+        check(&c, &active);
+        let m5 = model(5, "grasp", "default", "NotInTheOntology");
+        c = c.without_model(&m5).without_model(&m5);
+        active.retain(|m| m.id != 5);
+        check(&c, &active);
+        // Emptying a group drops it, like a rebuild would.
+        c = c.without_model(&model(4, "pour", "default", "Mug"));
+        active.retain(|m| m.id != 4);
+        check(&c, &active);
+        assert!(c.groups().all(|(a, _, _)| a != "pour"));
+        assert!(c.group("pour", "default").classes.is_empty());
+        // Promotion registers several at once.
+        let promoted = [
+            model(10, "grasp", "default", "Fruit"),
+            model(11, "grasp", "side", "Fruit"),
+        ];
+        c = c.with_models(promoted.clone());
+        active.extend(promoted);
+        check(&c, &active);
+    }
+
+    #[test]
+    fn untouched_groups_are_shared_not_copied() {
+        let c = Catalog::new(
+            ontology(),
+            vec![
+                model(1, "grasp", "default", "Apple"),
+                model(2, "pour", "default", "Mug"),
+            ],
+            Vec::new(),
+        );
+        let next = c.with_model(model(3, "grasp", "default", "Orange"), None);
+        let pour = |c: &Catalog| Arc::clone(&c.groups["pour"]["default"]);
+        let grasp = |c: &Catalog| Arc::clone(&c.groups["grasp"]["default"]);
+        assert!(Arc::ptr_eq(&pour(&c), &pour(&next)));
+        assert!(!Arc::ptr_eq(&grasp(&c), &grasp(&next)));
+        assert!(Arc::ptr_eq(&c.actions, &next.actions));
+        assert_eq!(c.group("grasp", "default").classes.len(), 1);
+        assert_eq!(next.group("grasp", "default").classes.len(), 2);
     }
 }

@@ -3,7 +3,6 @@
 //! heuristic holds.
 
 use std::collections::HashMap;
-use std::sync::Arc;
 
 use axum::extract::State;
 use axum::http::{HeaderValue, StatusCode, header};
@@ -520,9 +519,7 @@ async fn promote(
         .await?;
         created.push(model);
     }
-    let models = store::active_models(&mut tx).await?;
-    let actions = store::list_actions(&mut tx).await?;
-    let next = Catalog::new(Arc::clone(&catalog.ontology), models, actions);
+    let next = catalog.with_models(created.iter().cloned());
     tx.commit().await.map_err(StoreError::from)?;
     state.knowledge.replace(next);
     tracing::info!(

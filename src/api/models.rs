@@ -245,7 +245,7 @@ async fn create_model(
         body.replace,
     )
     .await?;
-    let next = rebuild_catalog(&catalog, &mut tx).await?;
+    let next = catalog.with_model(record.clone(), retired);
     tx.commit().await.map_err(StoreError::from)?;
     state.knowledge.replace(next);
     tracing::info!(id = record.id, retired, object_class = %record.object_class, "model registered");
@@ -389,7 +389,7 @@ async fn delete_model(
     let model = store::retire_model(&mut tx, id)
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no model with id {id}")))?;
-    let next = rebuild_catalog(&catalog, &mut tx).await?;
+    let next = catalog.without_model(&model);
     tx.commit().await.map_err(StoreError::from)?;
     let dto = ModelDto::new(next.taxonomy(), &model);
     state.knowledge.replace(next);

@@ -106,6 +106,20 @@ impl ClassSet {
         self.sorted.binary_search(&c).is_ok()
     }
 
+    /// Adds `c`; O(len) for the shift, independent of the taxonomy's size.
+    pub fn insert(&mut self, c: ClassId) {
+        if let Err(at) = self.sorted.binary_search(&c) {
+            self.sorted.insert(at, c);
+        }
+    }
+
+    /// Removes `c` if present.
+    pub fn remove(&mut self, c: ClassId) {
+        if let Ok(at) = self.sorted.binary_search(&c) {
+            self.sorted.remove(at);
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.sorted.len()
     }
