@@ -11,7 +11,11 @@ use std::time::Duration;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use suitgraph::ontology::{self, ClassId, ClassSet, Format, Limits, generate};
+use std::sync::Arc;
+
+use suitgraph::catalog::{ActiveOntology, Catalog};
+use suitgraph::ontology::{self, ClassId, ClassSet, Format, Limits, OntologyError, generate};
+use suitgraph::store::{ModelRecord, OntologyRecord};
 use suitgraph::suitability::{self, Candidate, Counts, Hyperparameters, SuitabilityState};
 
 fn shared(name: &str) -> Option<Vec<u8>> {
@@ -102,6 +106,110 @@ fn cluster(c: &mut Criterion) {
     g.finish();
 }
 
+/// A chain of a million classes would need 5e11 ancestor entries: it must
+/// be refused, and quickly (the budget stops it a few thousand classes in).
+fn hostile(c: &mut Criterion) {
+    let mut g = c.benchmark_group("hostile");
+    g.sample_size(10).measurement_time(Duration::from_secs(10));
+    let chain = generate::tree_turtle(1_000_000, 1);
+    g.bench_function("chain_1m_refused", |b| {
+        b.iter(|| {
+            let r = ontology::load(
+                black_box(chain.as_bytes()),
+                Format::Turtle,
+                &Limits::default(),
+            );
+            assert!(matches!(
+                r,
+                Err(OntologyError::TooManyAncestorEntries { .. })
+            ));
+        })
+    });
+    g.finish();
+}
+
+fn model(id: i64, action: &str, iri: &str) -> ModelRecord {
+    ModelRecord {
+        id,
+        action: action.to_string(),
+        mode: "default".to_string(),
+        object_class: iri.to_string(),
+        name: format!("model-{id}"),
+        parameters: serde_json::Value::Null,
+        uri: None,
+        training_executions: 0,
+        training_successes: 0,
+        promoted_from: None,
+        created_at: String::new(),
+        retired_at: None,
+    }
+}
+
+/// On the 1M-class ontology: registering one model (incremental catalog
+/// update vs. the full rebuild it replaced) and resolving unknown names.
+fn catalog_and_lookup(c: &mut Criterion) {
+    let doc = generate::tree_rdfxml(1_000_000, 10);
+    let t = ontology::load(doc.as_bytes(), Format::RdfXml, &Limits::default())
+        .unwrap()
+        .taxonomy;
+    drop(doc);
+    // 1,000 models in the group that changes, 10,000 more in 10 others.
+    let mut models = Vec::new();
+    for (i, cls) in t.classes().skip(1).step_by(997).take(1_000).enumerate() {
+        models.push(model(i as i64 + 1, "grasp", t.iri(cls)));
+    }
+    for (i, cls) in t.classes().skip(2).step_by(97).take(10_000).enumerate() {
+        models.push(model(
+            10_000 + i as i64,
+            &format!("act{}", i % 10),
+            t.iri(cls),
+        ));
+    }
+    let new_iri = t.iri(t.classes().nth(500_001).unwrap()).to_string();
+    let record = OntologyRecord {
+        id: 1,
+        sha256: String::new(),
+        format: "rdfxml".to_string(),
+        classes: 0,
+        subclass_edges: 0,
+        max_depth: 0,
+        multi_parent_classes: 0,
+        warnings: Vec::new(),
+        active: true,
+        created_at: String::new(),
+    };
+    let active = Arc::new(ActiveOntology {
+        record,
+        taxonomy: t,
+    });
+    let catalog = Catalog::new(Arc::clone(&active), models.clone(), Vec::new());
+    let mut g = c.benchmark_group("catalog_1m");
+    g.bench_function("register_one_model", |b| {
+        b.iter(|| catalog.with_model(black_box(model(99_999, "grasp", &new_iri)), None))
+    });
+    g.sample_size(10);
+    g.bench_function("full_rebuild_11k_models", |b| {
+        b.iter(|| Catalog::new(Arc::clone(&active), black_box(models.clone()), Vec::new()))
+    });
+    g.finish();
+
+    let t = &active.taxonomy;
+    let mut g = c.benchmark_group("lookup_1m");
+    let near_miss = "C12345x";
+    let long_near = format!("C{}", "1".repeat(1000));
+    let huge = format!("C{}", "x".repeat(60_000));
+    for (name, reference) in [
+        ("near_miss_with_suggestions", near_miss),
+        ("unknown_1000_bytes", long_near.as_str()),
+        ("unknown_60kb", huge.as_str()),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| t.lookup(black_box(reference)).unwrap_err())
+        });
+    }
+    g.finish();
+}
+
 fn selection(c: &mut Criterion) {
     let hyper = Hyperparameters::default();
     let mut g = c.benchmark_group("selection");
@@ -135,5 +243,12 @@ fn selection(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, load, cluster, selection);
+criterion_group!(
+    benches,
+    load,
+    cluster,
+    hostile,
+    catalog_and_lookup,
+    selection
+);
 criterion_main!(benches);
