@@ -46,6 +46,18 @@ pub enum OntologyError {
         classes: usize,
         class: String,
     },
+    /// Memory for the ancestor lists could not be allocated (the budget is
+    /// set higher than the process can hold).
+    #[error(
+        "could not allocate {bytes} bytes for the ancestor lists ({entries} entries stored so far, \
+         at {class}): lower --max-ancestor-entries (SUITGRAPH_MAX_ANCESTOR_ENTRIES) so such an \
+         ontology is refused up front"
+    )]
+    OutOfMemory {
+        bytes: usize,
+        entries: usize,
+        class: String,
+    },
     /// The format (media type or file extension) is not one we read.
     #[error(
         "unsupported ontology format '{0}': use RDF/XML (application/rdf+xml, .owl, .rdf) or Turtle (text/turtle, .ttl)"

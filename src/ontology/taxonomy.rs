@@ -439,7 +439,15 @@ fn ancestor_lists(
             // Grow by doubling but never past the budget, so the peak while
             // reallocating stays near 1.5 times the budget, not 3 times.
             let target = needed.max(anc.capacity() * 2).min(limit).max(needed);
-            anc.reserve_exact(target - anc.len());
+            // A budget set higher than the machine can hold must still not
+            // abort the process: a failed allocation is an error like any other.
+            if anc.try_reserve_exact(target - anc.len()).is_err() {
+                return Err(OntologyError::OutOfMemory {
+                    bytes: target.saturating_mul(std::mem::size_of::<(ClassId, u32)>()),
+                    entries: anc.len(),
+                    class: iris[ci].to_string(),
+                });
+            }
         }
         let s = anc.len() as u32;
         anc.extend_from_slice(&scratch);
