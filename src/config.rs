@@ -60,7 +60,8 @@ pub struct ServeConfig {
     /// each; every class keeps all its ancestors, so this grows with classes
     /// x depth). An ontology needing more is refused: 422 on upload, an
     /// error at start-up for a file or stored version.
-    #[arg(long, env = "SUITGRAPH_MAX_ANCESTOR_ENTRIES", default_value_t = 32_000_000,
+    #[arg(long, env = "SUITGRAPH_MAX_ANCESTOR_ENTRIES",
+          default_value_t = crate::ontology::DEFAULT_MAX_ANCESTOR_ENTRIES as u64,
           value_parser = clap::value_parser!(u64).range(1..=u64::from(u32::MAX)))]
     pub max_ancestor_entries: u64,
     /// Most write operations (selections, outcomes, catalog changes) committed
@@ -92,7 +93,7 @@ impl ServeConfig {
             tokens: None,
             max_body: 1024 * 1024,
             max_ontology: 64 * 1024 * 1024,
-            max_ancestor_entries: 32_000_000,
+            max_ancestor_entries: crate::ontology::DEFAULT_MAX_ANCESTOR_ENTRIES as u64,
             write_batch_max: 256,
             write_batch_wait_us: 0,
             write_queue: 4096,
