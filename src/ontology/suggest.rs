@@ -85,7 +85,17 @@ impl NameIndex {
             return Vec::new();
         }
         let query: Vec<char> = wanted.chars().collect();
-        let mut scored = self.within_edits(&query);
+        // Widen the bound only while too few names are found: everything
+        // within `bound` is found, so once there are `max` of them no name
+        // further away can rank higher, and the wide search (which visits
+        // far more of the trie in a dense namespace) is skipped.
+        let mut scored = Vec::new();
+        for bound in 0..=MAX_EDITS {
+            scored = self.within_edits(&query, bound);
+            if scored.len() >= max {
+                break;
+            }
+        }
         scored.sort_unstable_by_key(|&(score, i)| (score, i));
         let mut out: Vec<ClassId> = scored
             .iter()
@@ -106,8 +116,9 @@ impl NameIndex {
         out
     }
 
-    /// (distance, entry index) of every name within `MAX_EDITS` of `query`.
-    fn within_edits(&self, query: &[char]) -> Vec<(u8, usize)> {
+    /// (distance, entry index) of every name within `bound` (at most
+    /// `MAX_EDITS`) edits of `query`.
+    fn within_edits(&self, query: &[char], bound: u8) -> Vec<(u8, usize)> {
         struct Level {
             /// The names below this trie node: entries[cursor..hi] are the
             /// children not yet visited.
@@ -143,7 +154,9 @@ impl NameIndex {
                     && self.entries[top.cursor].end - self.entries[top.cursor].start
                         == top.bytes as u32
                 {
-                    if let Some(d) = distance_at_end(&top.band, top.chars, m) {
+                    if let Some(d) = distance_at_end(&top.band, top.chars, m)
+                        && d <= bound
+                    {
                         found.push((d, top.cursor));
                     }
                     top.cursor += 1;
@@ -162,13 +175,15 @@ impl NameIndex {
             let mut buf = [0u8; 4];
             let step: &str = ch.encode_utf8(&mut buf);
             let (lo, hi, bytes) = (top.cursor, top.hi, top.bytes);
+            let text = self.text.as_bytes();
+            let step = step.as_bytes();
             let group_end = lo
                 + self.entries[lo..hi].partition_point(|x| {
-                    self.text[x.start as usize + bytes..x.end as usize].starts_with(step)
+                    text[x.start as usize + bytes..x.end as usize].starts_with(step)
                 });
             top.cursor = group_end;
             let band = next_band(&top.band, top.chars, query, ch);
-            if band.iter().any(|&v| v <= MAX_EDITS) {
+            if band.iter().any(|&v| v <= bound) {
                 let level = Level {
                     cursor: lo,
                     hi: group_end,
