@@ -15,8 +15,9 @@ async fn main() -> anyhow::Result<()> {
         Command::Serve(config) => {
             init_tracing(config.log_format);
             let app = app::build(config).await?;
+            let shutdown = app::shutdown_signal();
             tracing::info!("suitgraph listening on http://{}", app.local_addr());
-            app.run(app::shutdown_signal()).await?;
+            app.run(shutdown).await?;
             tracing::info!("suitgraph stopped");
             Ok(())
         }
