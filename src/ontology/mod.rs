@@ -10,13 +10,15 @@ mod error;
 pub mod generate;
 mod guard;
 pub mod parse;
+mod suggest;
 mod taxonomy;
 
-pub use error::{LookupError, OntologyError};
+pub use error::{LookupError, MAX_ECHOED_CHARS, OntologyError, excerpt};
 pub use parse::{Format, Limits, Loaded, load};
+pub use suggest::MAX_SUGGEST_REFERENCE;
 pub use taxonomy::{
-    ClassId, ClassSet, ClusterMember, Relation, Similarity, Taxonomy, TaxonomyBuilder,
-    TaxonomyStats,
+    ClassId, ClassSet, ClusterMember, DEFAULT_MAX_ANCESTOR_ENTRIES, Relation, Similarity, Taxonomy,
+    TaxonomyBuilder, TaxonomyStats,
 };
 
 /// The IRI of `owl:Thing`, the single root of every taxonomy.
