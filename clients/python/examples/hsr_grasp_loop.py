@@ -41,8 +41,12 @@ def grasp(client: Client, object_class: str, robot_id: str) -> None:
     success = execute_grasp_on_robot(selection.model, detected)
     outcome = client.report(selection, success, details={"robot": robot_id})
     pair = outcome.pair
+    lo, hi = pair.interval
     print(f"  reported {'success' if success else 'failure'}: "
-          f"{pair.successes}/{pair.successes + pair.failures} so far, P(S=1) = {pair.p_success:.2f}")
+          f"{pair.successes}/{pair.successes + pair.failures} so far, "
+          f"posterior mean {pair.mean:.2f} (95% {lo:.2f}-{hi:.2f})")
+    if selection.new_model_needed:
+        print(f"  no model is suitable enough for {detected} ({selection.new_model_reason}): learn one too")
 
 
 def main() -> int:

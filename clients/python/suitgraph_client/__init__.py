@@ -10,22 +10,63 @@ and reports the outcome::
     if selection.model is not None:
         success = execute(selection.model.parameters)   # your robot code
         client.report(selection, success)
+    if selection.new_model_needed:
+        learn_a_model("grasp", "Orange")                 # and register it
 """
 
 from .client import Client
 from .errors import ProblemError, SuitgraphError, TransportError
-from .types import Candidate, ClassRef, Model, Outcome, PairStats, Selection
+from .types import (
+    ActionSettings,
+    Candidate,
+    ClassInfo,
+    ClassRef,
+    Cluster,
+    Generalisation,
+    Model,
+    ObjectSuitability,
+    OntologyVersion,
+    Outcome,
+    OutcomeRecord,
+    PairStats,
+    Promotion,
+    RobotStats,
+    Selection,
+    SelectionSummary,
+    SiblingStats,
+    SimilarityResult,
+    Specification,
+    SpecificationCandidate,
+    Suitability,
+    Training,
+)
 
 __all__ = [
+    "ActionSettings",
     "Candidate",
+    "ClassInfo",
     "ClassRef",
     "Client",
+    "Cluster",
+    "Generalisation",
     "Model",
+    "ObjectSuitability",
+    "OntologyVersion",
     "Outcome",
+    "OutcomeRecord",
     "PairStats",
     "ProblemError",
+    "Promotion",
+    "RobotStats",
     "Selection",
+    "SelectionSummary",
+    "SiblingStats",
+    "SimilarityResult",
+    "Specification",
+    "SpecificationCandidate",
+    "Suitability",
     "SuitgraphError",
+    "Training",
     "TransportError",
 ]
 __version__ = "0.1.0"

@@ -9,7 +9,24 @@ from urllib.parse import quote
 import requests
 
 from .errors import ProblemError, TransportError
-from .types import Outcome, Selection
+from .types import (
+    ActionSettings,
+    ClassInfo,
+    ClassRef,
+    Cluster,
+    Generalisation,
+    Model,
+    OntologyVersion,
+    Outcome,
+    OutcomeRecord,
+    Promotion,
+    RobotStats,
+    Selection,
+    SelectionSummary,
+    SimilarityResult,
+    Specification,
+    Suitability,
+)
 
 RETRY_STATUSES = frozenset({429, 502, 503, 504})
 
@@ -173,39 +190,44 @@ class Client:
 
     # -- ontology and classes ---------------------------------------------
 
-    def upload_ontology(self, document: bytes, content_type: str = "application/rdf+xml") -> Dict[str, Any]:
+    def upload_ontology(self, document: bytes, content_type: str = "application/rdf+xml") -> OntologyVersion:
         """Stores a new ontology version (RDF/XML or Turtle) and makes it active."""
-        return self._request(
-            "POST", "/v1/ontologies", data=document, headers={"Content-Type": content_type}
-        ).json()
+        return OntologyVersion.from_json(
+            self._request("POST", "/v1/ontologies", data=document, headers={"Content-Type": content_type}).json()
+        )
 
-    def active_ontology(self) -> Dict[str, Any]:
-        return self._get("/v1/ontologies/active")
+    def active_ontology(self) -> OntologyVersion:
+        return OntologyVersion.from_json(self._get("/v1/ontologies/active"))
 
-    def ontologies(self) -> List[Dict[str, Any]]:
-        return self._get("/v1/ontologies")
+    def ontologies(self) -> List[OntologyVersion]:
+        return [OntologyVersion.from_json(v) for v in _items(self._get("/v1/ontologies"))]
 
-    def get_class(self, class_ref: str) -> Dict[str, Any]:
-        return self._get("/v1/classes/" + quote(class_ref, safe=""))
+    def get_class(self, class_ref: str) -> ClassInfo:
+        """A class by IRI, local name or label (case-insensitive when unambiguous)."""
+        return ClassInfo.from_json(self._get("/v1/classes/" + quote(class_ref, safe="")))
 
-    def classes(self, search: Optional[str] = None, limit: Optional[int] = None) -> Iterator[Dict[str, Any]]:
+    def classes(self, search: Optional[str] = None, limit: Optional[int] = None) -> Iterator[ClassRef]:
         """Every class matching ``search``, following the pages."""
-        return self._paged("/v1/classes", search=search, limit=limit)
+        return (ClassRef.from_json(c) for c in self._paged("/v1/classes", search=search, limit=limit))
 
-    def similarity(self, a: str, b: str) -> Dict[str, Any]:
-        return self._get("/v1/similarity", a=a, b=b)
+    def similarity(self, a: str, b: str) -> SimilarityResult:
+        return SimilarityResult.from_json(self._get("/v1/similarity", a=a, b=b))
 
-    def cluster(self, object_class: str, action: str, mode: Optional[str] = None) -> Dict[str, Any]:
-        return self._get("/v1/clusters/" + quote(object_class, safe=""), action=action, mode=mode)
+    def cluster(self, object_class: str, action: str, mode: Optional[str] = None) -> Cluster:
+        return Cluster.from_json(
+            self._get("/v1/clusters/" + quote(object_class, safe=""), action=action, mode=mode)
+        )
 
     # -- actions and models -------------------------------------------------
 
-    def set_action(self, action: str, **hyperparameters: Any) -> Dict[str, Any]:
+    def set_action(self, action: str, **hyperparameters: Any) -> ActionSettings:
         """Sets an action's alpha0, beta0, tau, samples and posterior form."""
-        return self._request("PUT", "/v1/actions/" + quote(action, safe=""), json=hyperparameters).json()
+        return ActionSettings.from_json(
+            self._request("PUT", "/v1/actions/" + quote(action, safe=""), json=hyperparameters).json()
+        )
 
-    def get_action(self, action: str) -> Dict[str, Any]:
-        return self._get("/v1/actions/" + quote(action, safe=""))
+    def get_action(self, action: str) -> ActionSettings:
+        return ActionSettings.from_json(self._get("/v1/actions/" + quote(action, safe="")))
 
     def register_model(
         self,
@@ -217,49 +239,63 @@ class Client:
         mode: Optional[str] = None,
         training: Optional[Dict[str, int]] = None,
         replace: bool = False,
-    ) -> Dict[str, Any]:
+    ) -> Model:
+        """Registers an execution model. ``training`` (executions, successes)
+        is stored and shown for information; no posterior uses it."""
         body: Dict[str, Any] = {"action": action, "object_class": object_class, "name": name}
         for k, v in (("parameters", parameters), ("uri", uri), ("mode", mode), ("training", training)):
             if v is not None:
                 body[k] = v
         if replace:
             body["replace"] = True
-        return self._request("POST", "/v1/models", json=body).json()
+        return Model.from_json(self._request("POST", "/v1/models", json=body).json())
 
     def models(self, action: Optional[str] = None, mode: Optional[str] = None,
-               object_class: Optional[str] = None) -> Iterator[Dict[str, Any]]:
-        return self._paged("/v1/models", action=action, mode=mode, object_class=object_class)
+               object_class: Optional[str] = None) -> Iterator[Model]:
+        return (
+            Model.from_json(m)
+            for m in self._paged("/v1/models", action=action, mode=mode, object_class=object_class)
+        )
 
-    def get_model(self, model_id: int) -> Dict[str, Any]:
-        return self._get(f"/v1/models/{int(model_id)}")
+    def get_model(self, model_id: int) -> Model:
+        return Model.from_json(self._get(f"/v1/models/{int(model_id)}"))
 
-    def retire_model(self, model_id: int) -> Dict[str, Any]:
-        return self._request("DELETE", f"/v1/models/{int(model_id)}").json()
+    def retire_model(self, model_id: int) -> Model:
+        return Model.from_json(self._request("DELETE", f"/v1/models/{int(model_id)}").json())
 
-    def promote_model(self, model_id: int) -> Dict[str, Any]:
+    def promote_model(self, model_id: int) -> Promotion:
         """Registers the model for its class's parent when the generalisation heuristic holds."""
-        return self._request("POST", f"/v1/models/{int(model_id)}/promote").json()
+        return Promotion.from_json(self._request("POST", f"/v1/models/{int(model_id)}/promote").json())
 
     # -- dashboards and heuristics -------------------------------------------
 
     def suitability(self, action: str, object_class: Optional[str] = None,
-                    mode: Optional[str] = None) -> Dict[str, Any]:
-        return self._get("/v1/suitability", action=action, object_class=object_class, mode=mode)
+                    mode: Optional[str] = None) -> Suitability:
+        return Suitability.from_json(
+            self._get("/v1/suitability", action=action, object_class=object_class, mode=mode)
+        )
 
-    def generalisation(self, action: str, model_class: str, mode: Optional[str] = None) -> Dict[str, Any]:
-        return self._get("/v1/heuristics/generalisation", action=action, model_class=model_class, mode=mode)
+    def generalisation(self, action: str, model_class: str, mode: Optional[str] = None) -> Generalisation:
+        return Generalisation.from_json(
+            self._get("/v1/heuristics/generalisation", action=action, model_class=model_class, mode=mode)
+        )
 
-    def specification(self, action: str, object_class: str, mode: Optional[str] = None) -> Dict[str, Any]:
-        return self._get("/v1/heuristics/specification", action=action, object_class=object_class, mode=mode)
+    def specification(self, action: str, object_class: str, mode: Optional[str] = None) -> Specification:
+        return Specification.from_json(
+            self._get("/v1/heuristics/specification", action=action, object_class=object_class, mode=mode)
+        )
 
-    def pending_selections(self, robot_id: Optional[str] = None) -> Iterator[Dict[str, Any]]:
-        return self._paged("/v1/selections", pending="true", robot_id=robot_id)
+    def pending_selections(self, robot_id: Optional[str] = None) -> Iterator[SelectionSummary]:
+        return (
+            SelectionSummary.from_json(s)
+            for s in self._paged("/v1/selections", pending="true", robot_id=robot_id)
+        )
 
-    def outcomes(self, **filters: Any) -> Iterator[Dict[str, Any]]:
-        return self._paged("/v1/outcomes", **filters)
+    def outcomes(self, **filters: Any) -> Iterator[OutcomeRecord]:
+        return (OutcomeRecord.from_json(o) for o in self._paged("/v1/outcomes", **filters))
 
-    def robots(self) -> Any:
-        return self._get("/v1/robots")
+    def robots(self) -> List[RobotStats]:
+        return [RobotStats.from_json(r) for r in _items(self._get("/v1/robots"))]
 
     def _paged(self, path: str, **params: Any) -> Iterator[Dict[str, Any]]:
         cursor = None
@@ -269,6 +305,13 @@ class Client:
             cursor = page.get("next_cursor")
             if not cursor:
                 return
+
+
+def _items(body: Any) -> List[Any]:
+    """A list answered bare or in the ``{items, next_cursor}`` envelope."""
+    if isinstance(body, dict):
+        return list(body.get("items", []))
+    return list(body)
 
 
 def _problem(response: requests.Response) -> ProblemError:

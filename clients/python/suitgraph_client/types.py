@@ -1,7 +1,52 @@
-"""Typed views of the service's JSON responses."""
+"""Typed views of the service's JSON responses.
 
+Every result is a frozen dataclass built from the JSON answer. Fields the
+service adds later are kept in ``raw`` (never lost, never an error), and a
+missing optional field is None. ``result["field"]`` still reads the JSON
+answer as it did when these calls returned plain dicts; it is kept for
+0.x only, so new code should use the attributes.
+"""
+
+import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional
+from typing import Any, Callable, ClassVar, Dict, List, Optional, Tuple
+
+
+class _Typed:
+    """Builds a dataclass from JSON, converting nested values per ``_nested``."""
+
+    _nested: ClassVar[Dict[str, Callable[[Any], Any]]] = {}
+
+    @classmethod
+    def from_json(cls, d: Any):
+        if d is None:
+            return None
+        values: Dict[str, Any] = {}
+        for f in dataclasses.fields(cls):
+            if f.name == "raw":
+                continue
+            if f.name not in d:
+                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                    values[f.name] = None
+                continue
+            value = d[f.name]
+            convert = cls._nested.get(f.name)
+            values[f.name] = convert(value) if convert is not None and value is not None else value
+        return cls(raw=d, **values)
+
+    def __getitem__(self, key: str) -> Any:
+        return self.raw[key]
+
+    def get(self, key: str, default: Any = None) -> Any:
+        return self.raw.get(key, default)
+
+
+def _list(of: Callable[[Any], Any]) -> Callable[[Any], List[Any]]:
+    return lambda items: [of(x) for x in items]
+
+
+def _interval(v: Any) -> Tuple[float, float]:
+    return (float(v[0]), float(v[1]))
 
 
 @dataclass(frozen=True)
@@ -20,9 +65,30 @@ class ClassRef:
             return cls(iri=d, name=name or d, label=None)
         return cls(iri=d["iri"], name=d["name"], label=d.get("label"))
 
+    def __getitem__(self, key: str) -> Any:
+        # The 0.x dict reading, like the other results.
+        if key not in ("iri", "name", "label"):
+            raise KeyError(key)
+        return getattr(self, key)
+
+
+_class = ClassRef.from_json
+_classes = _list(ClassRef.from_json)
+
 
 @dataclass(frozen=True)
-class Model:
+class Training(_Typed):
+    """Evidence from the model's training data. Informational only: it is
+    stored and shown, and no posterior uses it (the paper's priors come from
+    similarity, not training)."""
+
+    executions: int
+    successes: int
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Model(_Typed):
     id: int
     action: str
     mode: str
@@ -30,65 +96,60 @@ class Model:
     name: str
     parameters: Any
     uri: Optional[str]
+    training: Optional[Training] = None
+    promoted_from: Optional[int] = None
+    active: bool = True
+    created_at: Optional[str] = None
+    retired_at: Optional[str] = None
+    #: Set by ``register_model(replace=True)``: the model it retired.
+    retired_model_id: Optional[int] = None
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
 
-    @classmethod
-    def from_json(cls, d: Optional[Dict[str, Any]]) -> Optional["Model"]:
-        if d is None:
-            return None
-        return cls(
-            id=d["id"],
-            action=d["action"],
-            mode=d["mode"],
-            object_class=ClassRef.from_json(d["object_class"]),
-            name=d["name"],
-            parameters=d.get("parameters"),
-            uri=d.get("uri"),
-            raw=d,
-        )
+    _nested = {"object_class": _class, "training": Training.from_json}
 
 
 @dataclass(frozen=True)
-class Candidate:
+class Candidate(_Typed):
+    """A cluster member with a model, and its pair posterior.
+
+    ``mean`` and ``interval`` are exact (the Beta posterior's mean and 95%
+    interval). In a selection ``p_success`` is the value sampled for this
+    selection; in other views it equals ``mean``.
+    """
+
     object_class: ClassRef
     relation: str
     similarity: float
     successes: int
     failures: int
-    p_success: float
     mean: float
-    interval: List[float]
-    prior: Optional[float]
-    posterior: Optional[float]
-    chosen: bool
+    interval: Tuple[float, float]
+    model_id: Optional[int] = None
+    alpha: Optional[float] = None
+    beta: Optional[float] = None
+    p_success: Optional[float] = None
+    prior: Optional[float] = None
+    posterior: Optional[float] = None
+    chosen: bool = False
+    excluded: bool = False
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
 
-    @classmethod
-    def from_json(cls, d: Dict[str, Any]) -> "Candidate":
-        return cls(
-            object_class=ClassRef.from_json(d["object_class"]),
-            relation=d["relation"],
-            similarity=d["similarity"],
-            successes=d["successes"],
-            failures=d["failures"],
-            p_success=d["p_success"],
-            mean=d["mean"],
-            interval=list(d["interval"]),
-            prior=d.get("prior"),
-            posterior=d.get("posterior"),
-            chosen=bool(d.get("chosen", False)),
-            raw=d,
-        )
+    _nested = {"object_class": _class, "interval": _interval}
 
 
 @dataclass(frozen=True)
-class Selection:
+class Selection(_Typed):
     """The answer to ``Client.select``.
 
     ``decision`` is ``own_model`` (the object has its own model),
     ``generalised`` (a related class's model, chosen by the recursive
-    posterior) or ``none`` (nothing fits: ``model`` is None and a new model
-    should be learned).
+    posterior) or ``none`` (nothing fits: ``model`` is None).
+
+    ``new_model_needed`` is the paper's specification heuristic, and it can
+    be true together with a model: the model is still the best to execute,
+    and a model for this class should also be learned. So a robot executes
+    ``model`` when it is not None, and learns a new model when
+    ``new_model_needed`` (``next_step`` says which of the three applies).
     """
 
     selection_id: int
@@ -100,59 +161,286 @@ class Selection:
     t: int
     candidates: List[Candidate]
     new_model_needed: bool
+    new_model_reason: Optional[str] = None
+    robot_id: Optional[str] = None
+    seed: Optional[int] = None
+    created_at: Optional[str] = None
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
 
-    @classmethod
-    def from_json(cls, d: Dict[str, Any]) -> "Selection":
-        return cls(
-            selection_id=d["selection_id"],
-            action=d["action"],
-            mode=d["mode"],
-            object_class=ClassRef.from_json(d["object_class"]),
-            decision=d["decision"],
-            model=Model.from_json(d.get("model")),
-            t=d["t"],
-            candidates=[Candidate.from_json(c) for c in d.get("candidates", [])],
-            new_model_needed=bool(d["new_model_needed"]),
-            raw=d,
-        )
+    _nested = {"object_class": _class, "model": Model.from_json, "candidates": _list(Candidate.from_json)}
+
+    @property
+    def next_step(self) -> str:
+        """``execute``, ``execute_and_learn`` or ``learn``."""
+        if self.model is None:
+            return "learn"
+        return "execute_and_learn" if self.new_model_needed else "execute"
 
 
 @dataclass(frozen=True)
-class PairStats:
+class PairStats(_Typed):
+    """The (object, model class) pair's Beta posterior after the outcome."""
+
     object_class: ClassRef
     model_class: ClassRef
     successes: int
     failures: int
     alpha: float
     beta: float
-    p_success: float
+    mean: float
+    interval: Tuple[float, float]
+    p_success: Optional[float] = None
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
 
-    @classmethod
-    def from_json(cls, d: Dict[str, Any]) -> "PairStats":
-        return cls(
-            object_class=ClassRef.from_json(d["object_class"]),
-            model_class=ClassRef.from_json(d["model_class"]),
-            successes=d["successes"],
-            failures=d["failures"],
-            alpha=d["alpha"],
-            beta=d["beta"],
-            p_success=d["p_success"],
-        )
+    _nested = {"object_class": _class, "model_class": _class, "interval": _interval}
 
 
 @dataclass(frozen=True)
-class Outcome:
+class Outcome(_Typed):
+    """The answer to ``report`` and ``report_direct``."""
+
     outcome_id: int
     selection_id: Optional[int]
     pair: PairStats
+    action: Optional[str] = None
+    mode: Optional[str] = None
+    success: Optional[bool] = None
+    robot_id: Optional[str] = None
+    model_id: Optional[int] = None
+    created_at: Optional[str] = None
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
 
-    @classmethod
-    def from_json(cls, d: Dict[str, Any]) -> "Outcome":
-        return cls(
-            outcome_id=d["outcome_id"],
-            selection_id=d.get("selection_id"),
-            pair=PairStats.from_json(d["pair"]),
-            raw=d,
-        )
+    _nested = {"pair": PairStats.from_json}
+
+
+@dataclass(frozen=True)
+class OutcomeRecord(_Typed):
+    """One stored outcome, as ``outcomes()`` lists them."""
+
+    outcome_id: int
+    selection_id: Optional[int]
+    action: str
+    mode: str
+    object_class: ClassRef
+    model_class: ClassRef
+    success: bool
+    model_id: Optional[int] = None
+    robot_id: Optional[str] = None
+    details: Any = None
+    created_at: Optional[str] = None
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"object_class": _class, "model_class": _class}
+
+
+@dataclass(frozen=True)
+class SelectionSummary(_Typed):
+    """One stored selection, as ``pending_selections()`` lists them."""
+
+    selection_id: int
+    action: str
+    mode: str
+    object_class: ClassRef
+    decision: str
+    t: int
+    pending: bool
+    robot_id: Optional[str] = None
+    model_id: Optional[int] = None
+    model_class: Optional[ClassRef] = None
+    outcome_id: Optional[int] = None
+    created_at: Optional[str] = None
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"object_class": _class, "model_class": _class}
+
+
+@dataclass(frozen=True)
+class OntologyVersion(_Typed):
+    id: int
+    format: str
+    classes: int
+    subclass_edges: int
+    max_depth: int
+    multi_parent_classes: int
+    sha256: str
+    active: bool
+    warnings: List[Any] = field(default_factory=list)
+    created_at: Optional[str] = None
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ClassInfo(_Typed):
+    iri: str
+    name: str
+    depth: int
+    label: Optional[str] = None
+    parents: List[ClassRef] = field(default_factory=list)
+    children: List[ClassRef] = field(default_factory=list)
+    ancestors: List[ClassRef] = field(default_factory=list)
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"parents": _classes, "children": _classes, "ancestors": _classes}
+
+
+@dataclass(frozen=True)
+class SimilarityResult(_Typed):
+    """Wu-Palmer similarity with the depths it was computed from."""
+
+    a: ClassRef
+    b: ClassRef
+    similarity: float
+    lcs: ClassRef
+    depth_a: int
+    depth_b: int
+    depth_lcs: int
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"a": _class, "b": _class, "lcs": _class}
+
+
+@dataclass(frozen=True)
+class Cluster(_Typed):
+    """The object cluster C_o: related classes with a model for the action."""
+
+    object_class: ClassRef
+    action: str
+    mode: str
+    candidates: List[Candidate]
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"object_class": _class, "candidates": _list(Candidate.from_json)}
+
+
+@dataclass(frozen=True)
+class ActionSettings(_Typed):
+    """An action's hyperparameters (``stored`` is False for the defaults)."""
+
+    action: str
+    alpha0: float
+    beta0: float
+    tau: float
+    samples: int
+    posterior: str
+    stored: bool = False
+    updated_at: Optional[str] = None
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ObjectSuitability(_Typed):
+    object_class: ClassRef
+    t: int
+    generalises: bool
+    new_model_needed: bool
+    candidates: List[Candidate]
+    own_model: Optional[Any] = None
+    best: Optional[ClassRef] = None
+    new_model_reason: Optional[str] = None
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"object_class": _class, "best": _class, "candidates": _list(Candidate.from_json)}
+
+
+@dataclass(frozen=True)
+class Suitability(_Typed):
+    action: str
+    mode: str
+    tau: float
+    objects: List[ObjectSuitability]
+    #: IRIs with experience that the active ontology does not contain.
+    unresolved: List[str] = field(default_factory=list)
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"objects": _list(ObjectSuitability.from_json)}
+
+
+@dataclass(frozen=True)
+class SiblingStats(_Typed):
+    object_class: ClassRef
+    successes: int
+    failures: int
+    alpha: float
+    beta: float
+    mean: float
+    interval: Tuple[float, float]
+    meets: bool
+    p_success: Optional[float] = None
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"object_class": _class, "interval": _interval}
+
+
+@dataclass(frozen=True)
+class Generalisation(_Typed):
+    """The paper's generalisation heuristic for one model."""
+
+    action: str
+    mode: str
+    model_class: ClassRef
+    tau: float
+    general: bool
+    siblings: List[SiblingStats]
+    model_id: Optional[int] = None
+    parents: List[ClassRef] = field(default_factory=list)
+    reason: Optional[str] = None
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"model_class": _class, "parents": _classes, "siblings": _list(SiblingStats.from_json)}
+
+
+@dataclass(frozen=True)
+class SpecificationCandidate(_Typed):
+    object_class: ClassRef
+    relation: str
+    similarity: float
+    successes: int
+    failures: int
+    mean: float
+    interval: Tuple[float, float]
+    p_failure: float
+    unsuitable: bool
+    model_id: Optional[int] = None
+    alpha: Optional[float] = None
+    beta: Optional[float] = None
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"object_class": _class, "interval": _interval}
+
+
+@dataclass(frozen=True)
+class Specification(_Typed):
+    """The paper's specification heuristic: whether a new model is needed."""
+
+    action: str
+    mode: str
+    object_class: ClassRef
+    tau: float
+    new_model_needed: bool
+    candidates: List[SpecificationCandidate]
+    own_model: Optional[Any] = None
+    reason: Optional[str] = None
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"object_class": _class, "candidates": _list(SpecificationCandidate.from_json)}
+
+
+@dataclass(frozen=True)
+class Promotion(_Typed):
+    promoted_from: int
+    models: List[Model]
+    generalisation: Generalisation
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"models": _list(Model.from_json), "generalisation": Generalisation.from_json}
+
+
+@dataclass(frozen=True)
+class RobotStats(_Typed):
+    robot_id: str
+    selections: int
+    outcomes: int
+    successes: int
+    failures: int
+    last_seen: Optional[str] = None
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)

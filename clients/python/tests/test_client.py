@@ -134,7 +134,7 @@ def test_5xx_is_retried_with_backoff_then_raised():
     threading.Thread(target=srv.serve_forever, daemon=True).start()
     try:
         base = f"http://127.0.0.1:{srv.server_address[1]}"
-        assert Client(base, retries=3, backoff=0.01).active_ontology() == {"id": 1}
+        assert Client(base, retries=3, backoff=0.01).active_ontology().id == 1
         assert _Flaky.calls == 3
         _Flaky.failures_left, _Flaky.calls = 5, 0
         with pytest.raises(ProblemError) as e:
@@ -171,3 +171,74 @@ def test_example_grasp_loop_runs(server, client):
     assert run.returncode == 0, run.stderr
     assert "decision generalised" in run.stdout
     assert "404" in run.stdout  # the unknown class is reported, not a crash
+
+
+def test_every_call_returns_a_typed_result(client):
+    from suitgraph_client import (ActionSettings, ClassInfo, ClassRef, Cluster, Generalisation, Model,
+                                  OntologyVersion, OutcomeRecord, RobotStats, SelectionSummary,
+                                  SimilarityResult, Specification, Suitability)
+
+    # From an empty database, as the README starts: a selection has nothing to reuse.
+    first = client.select("grasp", "Baseball", robot_id="hsr-1")
+    assert first.model is None and first.next_step == "learn"
+    m = client.register_model("grasp", "TennisBall", name="grasp-tennis-ball", uri="file:///m.gp",
+                              training={"executions": 25, "successes": 17})
+    assert isinstance(m, Model) and m.object_class.name == "TennisBall"
+    assert m.training.executions == 25 and m.training.successes == 17 and m.active
+    assert m["id"] == m.id  # the 0.x dict reading still works
+
+    sel = client.select("grasp", "Baseball", robot_id="hsr-1", seed=3)
+    assert sel.decision == "generalised" and sel.next_step == "execute"
+    assert sel.robot_id == "hsr-1" and sel.seed == 3
+    c = sel.candidates[0]
+    assert c.model_id == m.id and c.alpha == 2.0 and len(c.interval) == 2
+    out = client.report(sel, False)
+    # The pair posterior after one failure: Beta(2, 3), mean 0.4.
+    assert out.pair.mean == pytest.approx(0.4)
+    lo, hi = out.pair.interval
+    assert 0 < lo < out.pair.mean < hi < 1
+    assert out.success is False and out.robot_id == "hsr-1" and out.model_id == m.id
+    # Below tau after a failure: still the best model, and a new one is needed.
+    again = client.select("grasp", "Baseball", robot_id="hsr-1")
+    assert again.model is not None and again.new_model_needed
+    assert again.next_step == "execute_and_learn"
+
+    assert isinstance(client.active_ontology(), OntologyVersion)
+    versions = client.ontologies()
+    assert len(versions) == 1 and versions[0].active and versions[0].classes > 100
+    info = client.get_class("tennis ball")
+    assert isinstance(info, ClassInfo) and info.name == "TennisBall"
+    assert info.parents and info.ancestors[-1].name == "Thing" and info.label == "tennis ball"
+    names = [cls.name for cls in client.classes(search="tennis")]
+    assert "TennisBall" in names and all(isinstance(x, ClassRef) for x in client.classes(search="ball"))
+    sim = client.similarity("Baseball", "TennisBall")
+    assert isinstance(sim, SimilarityResult) and sim.depth_lcs < sim.depth_a
+    cl = client.cluster("Baseball", "grasp")
+    assert isinstance(cl, Cluster) and cl.candidates[0].object_class.name == "TennisBall"
+    assert cl.candidates[0].failures == 1
+    assert isinstance(client.get_action("grasp"), ActionSettings)
+    st = client.set_action("stow", tau=0.7)
+    assert st.tau == 0.7 and st.stored
+    listed = list(client.models())
+    assert [x.id for x in listed] == [m.id] and isinstance(listed[0], Model)
+    assert client.get_model(m.id).name == "grasp-tennis-ball"
+    s = client.suitability("grasp")
+    assert isinstance(s, Suitability) and s.tau == 0.6
+    row = next(o for o in s.objects if o.object_class.name == "Baseball")
+    assert row.new_model_needed and row.candidates[0].mean == pytest.approx(0.4)
+    spec = client.specification("grasp", "Baseball")
+    assert isinstance(spec, Specification) and spec.new_model_needed
+    assert spec.candidates[0].p_failure == pytest.approx(0.6) and spec.candidates[0].unsuitable
+    gen = client.generalisation("grasp", "TennisBall")
+    assert isinstance(gen, Generalisation) and gen.general is False and gen.siblings
+    pending = list(client.pending_selections(robot_id="hsr-1"))
+    assert [p.selection_id for p in pending] == [again.selection_id]
+    assert isinstance(pending[0], SelectionSummary) and pending[0].pending
+    records = list(client.outcomes())
+    assert len(records) == 1 and isinstance(records[0], OutcomeRecord)
+    assert records[0].model_class.name == "TennisBall" and records[0].success is False
+    robots = client.robots()
+    assert [(r.robot_id, r.selections, r.outcomes) for r in robots] == [("hsr-1", 3, 1)]
+    assert isinstance(robots[0], RobotStats)
+    retired = client.retire_model(m.id)
+    assert isinstance(retired, Model) and not retired.active and retired.retired_at
