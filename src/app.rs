@@ -14,7 +14,8 @@ use crate::api::{self, AppState, BodyLimits, auth::Auth};
 use crate::catalog::{ActiveOntology, Catalog, Knowledge};
 use crate::config::ServeConfig;
 use crate::ontology::{self, Format};
-use crate::store::{self, Store, StoreError};
+use crate::service::Service;
+use crate::store::{self, SqliteStore, StoreError, WriterConfig};
 
 /// The project's own household ontology, used when none is stored or given.
 pub const BUNDLED_ONTOLOGY: &[u8] = include_bytes!("../ontologies/household.owl");
@@ -75,7 +76,7 @@ fn tokens(config: &ServeConfig) -> Result<Auth, AppError> {
 /// Loads the stored active ontology, or installs the configured (or bundled)
 /// one when the database has none yet.
 async fn active_ontology(
-    store: &Store,
+    store: &SqliteStore,
     config: &ServeConfig,
     limits: &ontology::Limits,
 ) -> Result<ActiveOntology, AppError> {
@@ -132,7 +133,12 @@ pub async fn build(config: ServeConfig) -> Result<App, AppError> {
     if !auth.is_enabled() && !config.listen.ip().is_loopback() {
         return Err(AppError::PublicWithoutTokens(config.listen));
     }
-    let store = Store::connect(&config.database).await?;
+    let writes = WriterConfig {
+        batch_max: config.write_batch_max as usize,
+        batch_wait: std::time::Duration::from_micros(config.write_batch_wait_us),
+        queue: config.write_queue as usize,
+    };
+    let store = SqliteStore::connect(&config.database, writes).await?;
     let ontology_limits = ontology::Limits {
         max_bytes: config.max_ontology,
         ..ontology::Limits::default()
@@ -154,9 +160,11 @@ pub async fn build(config: ServeConfig) -> Result<App, AppError> {
             addr: config.listen,
             source,
         })?;
+    let knowledge = Arc::new(Knowledge::new(catalog));
     let state = Arc::new(AppState {
+        service: Service::new(Arc::new(store.clone()), Arc::clone(&knowledge)),
         store,
-        knowledge: Knowledge::new(catalog),
+        knowledge,
         auth,
         metrics: api::metrics::Metrics::default(),
         limits: BodyLimits {

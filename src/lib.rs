@@ -3,7 +3,9 @@
 //! "Ontology-Assisted Generalisation of Robot Action Execution Knowledge".
 //!
 //! Dependencies flow one way: the pure core ([`ontology`], [`suitability`])
-//! ← [`store`] (SQLite) ← [`api`] (HTTP) ← [`app`] and the binary.
+//! ← [`store`] (backend-neutral interface; SQLite engine) ← [`service`]
+//! (use cases and their transactions) ← [`api`] (HTTP) ← [`app`] and the
+//! binary.
 
 /// HTTP resources, one module each; problem+json errors; auth and metrics.
 pub mod api;
@@ -15,9 +17,11 @@ pub mod catalog;
 pub mod config;
 /// OWL class taxonomies: parsing, depth, LCS, Wu-Palmer similarity, object clusters.
 pub mod ontology;
+/// The use cases: selection, outcome reports, catalog changes.
+pub mod service;
 /// The fleet simulator: the paper's experiment replayed over HTTP.
 pub mod simulate;
-/// SQLite persistence; the only module with SQL.
+/// Persistence: the storage interface and its SQLite engine, the only SQL.
 pub mod store;
 /// Beta posteriors, the recursive suitability update, model selection and the two heuristics.
 pub mod suitability;

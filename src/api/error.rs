@@ -8,6 +8,7 @@ use serde_json::{Map, Value};
 use utoipa::ToSchema;
 
 use crate::ontology::{LookupError, OntologyError};
+use crate::service::ServiceError;
 use crate::store::StoreError;
 use crate::suitability::SuitabilityError;
 
@@ -50,6 +51,8 @@ pub enum ApiError {
     Unprocessable(String, Map<String, Value>),
     /// 503: not ready (for example no ontology loaded).
     Unavailable(String),
+    /// 503 with `Retry-After`: too many writes are waiting.
+    Overloaded(String),
     /// 500: a bug or an infrastructure failure. The cause is logged; the
     /// client sees a generic message.
     Internal(String),
@@ -79,7 +82,7 @@ impl ApiError {
             ApiError::PayloadTooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::Unprocessable(..) => StatusCode::UNPROCESSABLE_ENTITY,
-            ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::Unavailable(_) | ApiError::Overloaded(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -96,6 +99,7 @@ impl ApiError {
             ApiError::UnsupportedMediaType(_) => "unsupported-media-type",
             ApiError::Unprocessable(..) => "unprocessable",
             ApiError::Unavailable(_) => "unavailable",
+            ApiError::Overloaded(_) => "overloaded",
             ApiError::Internal(_) => "internal",
         }
     }
@@ -119,7 +123,8 @@ impl ApiError {
             | ApiError::Conflict(d)
             | ApiError::PayloadTooLarge(d)
             | ApiError::UnsupportedMediaType(d)
-            | ApiError::Unavailable(d) => (d.clone(), Map::new()),
+            | ApiError::Unavailable(d)
+            | ApiError::Overloaded(d) => (d.clone(), Map::new()),
         };
         Problem {
             kind: format!("https://suitgraph.dev/problems/{}", self.slug()),
@@ -151,6 +156,12 @@ impl IntoResponse for ApiError {
             header::CONTENT_TYPE,
             HeaderValue::from_static("application/problem+json"),
         );
+        if let ApiError::Overloaded(_) = &self {
+            // The writer drains a full queue in a few batches.
+            response
+                .headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
+        }
         if status == StatusCode::UNAUTHORIZED {
             response
                 .headers_mut()
@@ -164,7 +175,26 @@ impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> Self {
         match e {
             StoreError::Conflict(m) => ApiError::Conflict(m),
+            StoreError::Busy(m) => ApiError::Overloaded(m),
+            StoreError::Unavailable(m) => ApiError::Unavailable(m),
+            StoreError::Rejected(r) => ServiceError::from(StoreError::Rejected(r)).into(),
             other => ApiError::Internal(other.to_string()),
+        }
+    }
+}
+
+impl From<ServiceError> for ApiError {
+    fn from(e: ServiceError) -> Self {
+        match e {
+            ServiceError::Malformed(m) => ApiError::BadRequest(m),
+            ServiceError::Invalid(m) => ApiError::unprocessable(m),
+            ServiceError::Lookup(e) => e.into(),
+            ServiceError::NotFound(m) => ApiError::not_found(m),
+            ServiceError::Conflict(m) => ApiError::Conflict(m),
+            ServiceError::Suitability(e) => e.into(),
+            ServiceError::Busy(m) => ApiError::Overloaded(m),
+            ServiceError::Store(e) => e.into(),
+            ServiceError::Internal(m) => ApiError::Internal(m),
         }
     }
 }

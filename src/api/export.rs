@@ -12,7 +12,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::{ApiError, ApiQuery, Name, SharedState};
-use crate::store::{self, ExportFilter, ExportRow, Store, StoreError};
+use crate::store::{self, ExportFilter, ExportRow, SqliteStore, StoreError};
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new().routes(routes!(export))
@@ -135,7 +135,7 @@ fn jsonl_row(out: &mut String, r: &ExportRow) -> Result<(), StoreError> {
 
 /// Where the stream is: the last id sent, and whether anything is left.
 struct Cursor {
-    store: Store,
+    store: SqliteStore,
     filter: ExportFilter,
     format: ExportFormat,
     after_id: i64,

@@ -1,6 +1,7 @@
 //! The HTTP API (axum). Each resource module exposes its own `router()`;
 //! handlers are thin: parse the request into domain values, call the
-//! catalog and the store, shape the response. All errors are
+//! service (or, for the reads not moved there yet, the catalog and the
+//! store), shape the response. All errors are
 //! [`ApiError`], answered as `application/problem+json`.
 
 /// Bearer tokens with roles (read, robot, admin).
@@ -47,7 +48,8 @@ pub use extract::{ApiJson, ApiPath, ApiQuery, ClassDto, Name};
 
 use crate::catalog::Knowledge;
 use crate::ontology::Limits as OntologyLimits;
-use crate::store::Store;
+use crate::service::Service;
+use crate::store::SqliteStore;
 use auth::SecurityAddon;
 
 /// Request size limits.
@@ -71,8 +73,11 @@ impl Default for BodyLimits {
 /// Shared state of every handler.
 #[derive(Debug)]
 pub struct AppState {
-    pub store: Store,
-    pub knowledge: Knowledge,
+    /// The use cases; selections and outcomes go only through it.
+    pub service: Service,
+    /// The SQLite engine, for the handlers not yet moved to the service.
+    pub store: SqliteStore,
+    pub knowledge: Arc<Knowledge>,
     pub auth: auth::Auth,
     pub metrics: metrics::Metrics,
     pub limits: BodyLimits,

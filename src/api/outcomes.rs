@@ -3,19 +3,21 @@ use axum::http::{HeaderMap, StatusCode};
 use axum::response::Response;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
-use sha2::{Digest, Sha256};
 use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::classes::resolve;
 use super::dto::PairStats;
 use super::extract::{Page, decode_id_cursor, page_limit};
 use super::models::{filter_class, page};
-use super::selections::{raw_json, to_json_text};
+use super::selections::raw_json;
 use super::{ApiError, ApiJson, ApiQuery, ClassDto, Name, SharedState};
+use crate::catalog::Catalog;
 use crate::ontology::Taxonomy;
-use crate::store::{self, NewOutcome, OutcomeFilter, OutcomeRecord, StoreError};
+use crate::service::ServiceError;
+use crate::service::idempotency::IdempotencyKey;
+use crate::service::report::{OutcomeTarget, Recorded, ReportAnswer, ReportRequest};
+use crate::store::{self, OutcomeFilter, OutcomeRecord};
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new().routes(routes!(list_outcomes, create_outcome))
@@ -23,7 +25,6 @@ pub fn router() -> OpenApiRouter<SharedState> {
 
 /// The header that makes a retried report count once.
 const IDEMPOTENCY_KEY: &str = "idempotency-key";
-const MAX_KEY_LEN: usize = 255;
 
 /// An execution outcome: either for a selection (`selection_id`), or for a
 /// pair given directly (`action`, `object_class`, `model_class`).
@@ -108,73 +109,36 @@ impl OutcomeDto {
     }
 }
 
-/// The validated `Idempotency-Key` header, if sent.
-fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
+/// The checked `Idempotency-Key` header, if sent.
+fn idempotency_key(headers: &HeaderMap) -> Result<Option<IdempotencyKey>, ApiError> {
     let Some(value) = headers.get(IDEMPOTENCY_KEY) else {
         return Ok(None);
     };
-    let key = value
-        .to_str()
-        .map_err(|_| ApiError::bad_request("'Idempotency-Key' must be visible ASCII"))?;
-    if key.is_empty() || key.len() > MAX_KEY_LEN {
-        return Err(ApiError::bad_request(format!(
-            "'Idempotency-Key' must be 1 to {MAX_KEY_LEN} characters long"
-        )));
-    }
-    Ok(Some(key.to_string()))
+    Ok(Some(IdempotencyKey::parse(value.to_str().ok())?))
 }
 
-/// JSON with object keys sorted at every level, so that requests that
-/// differ only in key order or whitespace hash the same.
-fn canonical(value: &Value, out: &mut String) {
-    match value {
-        Value::Object(map) => {
-            let mut entries: Vec<(&String, &Value)> = map.iter().collect();
-            entries.sort_unstable_by(|a, b| a.0.cmp(b.0));
-            out.push('{');
-            for (i, (k, v)) in entries.into_iter().enumerate() {
-                if i > 0 {
-                    out.push(',');
-                }
-                out.push_str(&Value::String(k.clone()).to_string());
-                out.push(':');
-                canonical(v, out);
-            }
-            out.push('}');
-        }
-        Value::Array(items) => {
-            out.push('[');
-            for (i, v) in items.iter().enumerate() {
-                if i > 0 {
-                    out.push(',');
-                }
-                canonical(v, out);
-            }
-            out.push(']');
-        }
-        scalar => out.push_str(&scalar.to_string()),
-    }
-}
-
-/// SHA-256 of the canonical request: absent optional fields and explicit
-/// nulls are the same request.
-fn request_hash(body: &CreateOutcome) -> Result<String, ApiError> {
-    let value = serde_json::to_value(body)
-        .map_err(|e| ApiError::Internal(format!("serialising the request: {e}")))?;
-    let mut text = String::new();
-    canonical(&value, &mut text);
-    Ok(hex::encode(Sha256::digest(text.as_bytes())))
-}
-
-/// The pair an outcome is about, however it was named.
-struct Pair {
-    selection_id: Option<i64>,
-    action: String,
-    mode: String,
-    object_class: String,
-    model_class: String,
-    model_id: Option<i64>,
-    robot_id: Option<String>,
+/// The response document of a stored outcome.
+fn render_outcome(catalog: &Catalog, r: &Recorded<'_>) -> Result<String, ServiceError> {
+    let t = catalog.taxonomy();
+    let row = r.row;
+    let stats = PairStats::new(&catalog.hyper(&row.action), r.counts);
+    let created = OutcomeCreated {
+        outcome_id: r.outcome_id,
+        selection_id: row.selection_id,
+        success: row.success,
+        model_id: row.model_id,
+        pair: PairDto {
+            object_class: ClassDto::from_iri(t, &row.object_class),
+            model_class: ClassDto::from_iri(t, &row.model_class),
+            p_success: stats.mean,
+            stats,
+        },
+        action: row.action.clone(),
+        mode: row.mode.clone(),
+        robot_id: row.robot_id.clone(),
+        created_at: r.created_at.to_string(),
+    };
+    serde_json::to_string(&created).map_err(|e| ServiceError::Internal(format!("serialising: {e}")))
 }
 
 /// Reports the outcome of executing a model on an object.
@@ -225,125 +189,38 @@ async fn create_outcome(
              and 'model_class'"
         )));
     }
-    let hash = request_hash(&body)?;
-
-    // The writer serialises reports, so counts cannot lose an update and a
-    // key or a selection cannot be used twice by racing requests.
-    let mut tx = state.store.begin_write().await?;
-    if let Some(key) = &key
-        && let Some(previous) = store::get_idempotency_key(&mut tx, key).await?
-    {
-        if previous.request_hash == hash {
-            return Ok(raw_json(StatusCode::OK, previous.response));
-        }
-        return Err(ApiError::unprocessable(format!(
-            "Idempotency-Key '{key}' was already used with a different request body"
-        )));
-    }
-    let catalog = state.knowledge.snapshot();
-    let t = catalog.taxonomy();
-    let pair = match body.selection_id {
-        Some(id) => {
-            let s = store::get_selection(&mut tx, id)
-                .await?
-                .ok_or_else(|| ApiError::not_found(format!("no selection with id {id}")))?;
-            let Some(model_class) = s.model_class.filter(|_| s.model_id.is_some()) else {
-                return Err(ApiError::Conflict(format!(
-                    "selection {id} found no model (decision '{}'); there is no execution to report",
-                    s.decision
-                )));
-            };
-            if let Some(outcome) = s.outcome_id {
-                return Err(ApiError::Conflict(format!(
-                    "selection {id} already has an outcome ({outcome}); a selection accepts one"
-                )));
-            }
-            Pair {
-                selection_id: Some(id),
-                action: s.action,
-                mode: s.mode,
-                object_class: s.object_class,
-                model_class,
-                model_id: s.model_id,
-                robot_id: robot_id.map(|r| r.as_str().to_string()).or(s.robot_id),
-            }
-        }
-        None => {
-            let action = Name::parse("action", body.action.as_deref().unwrap_or_default())?;
-            let mode = Name::mode(body.mode.as_deref())?;
-            let object = resolve(
-                &catalog,
-                "object_class",
-                body.object_class.as_deref().unwrap_or_default(),
-            )?;
-            let model = resolve(
-                &catalog,
-                "model_class",
-                body.model_class.as_deref().unwrap_or_default(),
-            )?;
-            let model_id = catalog
-                .group(action.as_str(), mode.as_str())
-                .model(model)
-                .map(|m| m.id);
-            Pair {
-                selection_id: None,
-                action: action.as_str().to_string(),
-                mode: mode.as_str().to_string(),
-                object_class: t.iri(object).to_string(),
-                model_class: t.iri(model).to_string(),
-                model_id,
-                robot_id: robot_id.map(|r| r.as_str().to_string()),
-            }
-        }
-    };
-    let record = store::insert_outcome(
-        &mut tx,
-        &NewOutcome {
-            selection_id: pair.selection_id,
-            action: &pair.action,
-            mode: &pair.mode,
-            object_class: &pair.object_class,
-            model_class: &pair.model_class,
-            model_id: pair.model_id,
-            success: body.success,
-            robot_id: pair.robot_id.as_deref(),
-            details: &body.details,
+    let target = match body.selection_id {
+        Some(id) => OutcomeTarget::Selection(id),
+        None => OutcomeTarget::Pair {
+            action: Name::parse("action", body.action.as_deref().unwrap_or_default())?
+                .as_str()
+                .to_string(),
+            mode: Name::mode(body.mode.as_deref())?.as_str().to_string(),
+            object_class: body.object_class.clone().unwrap_or_default(),
+            model_class: body.model_class.clone().unwrap_or_default(),
         },
-    )
-    .await?;
-    let counts = store::increment_pair(
-        &mut tx,
-        &pair.action,
-        &pair.mode,
-        &pair.object_class,
-        &pair.model_class,
-        body.success,
-    )
-    .await?;
-    let stats = PairStats::new(&catalog.hyper(&pair.action), counts);
-    let created = OutcomeCreated {
-        outcome_id: record.id,
-        selection_id: record.selection_id,
-        success: record.success,
-        model_id: record.model_id,
-        pair: PairDto {
-            object_class: ClassDto::from_iri(t, &pair.object_class),
-            model_class: ClassDto::from_iri(t, &pair.model_class),
-            p_success: stats.mean,
-            stats,
-        },
-        action: pair.action,
-        mode: pair.mode,
-        robot_id: pair.robot_id,
-        created_at: record.created_at,
     };
-    let text = to_json_text(&created)?;
-    if let Some(key) = &key {
-        store::put_idempotency_key(&mut tx, key, &hash, record.id, &text).await?;
+    // The request as sent is what a retry must repeat.
+    let canonical = match &key {
+        Some(_) => serde_json::to_value(&body)
+            .map_err(|e| ApiError::Internal(format!("serialising the request: {e}")))?,
+        None => Value::Null,
+    };
+    let success = body.success;
+    let request = ReportRequest {
+        target,
+        success,
+        robot_id: robot_id.map(|r| r.as_str().to_string()),
+        details: body.details,
+    };
+    let key = key.map(|k| (k, &canonical));
+    match state.service.report(request, key, render_outcome).await? {
+        ReportAnswer::Created(text) => {
+            state.metrics.observe_outcome(success);
+            Ok(raw_json(StatusCode::CREATED, text))
+        }
+        ReportAnswer::Replayed(text) => Ok(raw_json(StatusCode::OK, text)),
     }
-    tx.commit().await.map_err(StoreError::from)?;
-    state.metrics.observe_outcome(body.success);
-    Ok(raw_json(StatusCode::CREATED, text))
 }
 
 /// `since` as a stored timestamp (UTC, milliseconds), so that the text
@@ -442,24 +319,6 @@ async fn list_outcomes(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn canon(v: &Value) -> String {
-        let mut s = String::new();
-        canonical(v, &mut s);
-        s
-    }
-
-    #[test]
-    fn canonical_json_ignores_key_order_and_keeps_values() {
-        let a = serde_json::json!({"b": [1, {"y": null, "x": "é\"q"}], "a": 1.5});
-        let b = serde_json::json!({"a": 1.5, "b": [1, {"x": "é\"q", "y": null}]});
-        assert_eq!(canon(&a), canon(&b));
-        assert_eq!(canon(&a), r#"{"a":1.5,"b":[1,{"x":"é\"q","y":null}]}"#);
-        assert_ne!(
-            canon(&serde_json::json!([1, 2])),
-            canon(&serde_json::json!([2, 1]))
-        );
-    }
 
     #[test]
     fn since_is_normalised_to_the_stored_format() {

@@ -1,27 +1,20 @@
-use std::cell::RefCell;
-use std::collections::HashMap;
-
 use axum::extract::State;
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::classes::resolve;
 use super::dto::PairStats;
 use super::extract::{Page, decode_id_cursor, page_limit};
 use super::models::{ModelDto, filter_class, page};
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
-use crate::catalog::ModelGroup;
-use crate::ontology::{ClassId, ClusterMember, Taxonomy};
-use crate::store::{self, NewSelection, SelectionFilter, SelectionRecord, StoreError};
-use crate::suitability::{
-    self, BetaParams, Candidate, Counts, Hyperparameters, SpecificationReason, SuitabilityState,
-};
+use crate::ontology::Taxonomy;
+use crate::service::ServiceError;
+pub use crate::service::select::Decision;
+use crate::service::select::{SelectRequest, Selected};
+use crate::store::{self, SelectionFilter, SelectionRecord};
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
@@ -38,32 +31,6 @@ pub(super) fn raw_json(status: StatusCode, text: String) -> Response {
         HeaderValue::from_static("application/json"),
     );
     response
-}
-
-pub(super) fn to_json_text<T: Serialize>(value: &T) -> Result<String, ApiError> {
-    serde_json::to_string(value).map_err(|e| ApiError::Internal(format!("serialising: {e}")))
-}
-
-/// How a selection was answered (paper Algorithm 1).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum Decision {
-    /// The object class has its own model, returned directly.
-    OwnModel,
-    /// The argmax of the recursive posterior over C_o.
-    Generalised,
-    /// No candidate: C_o is empty or every candidate was excluded.
-    None,
-}
-
-impl Decision {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Decision::OwnModel => "own_model",
-            Decision::Generalised => "generalised",
-            Decision::None => "none",
-        }
-    }
 }
 
 /// A model selection request.
@@ -84,10 +51,6 @@ pub struct CreateSelection {
     #[serde(default)]
     pub exclude: Vec<String>,
 }
-
-/// Upper bound on `exclude`, so a request cannot make the server resolve
-/// an arbitrary number of names while it holds the writer.
-const MAX_EXCLUDE: usize = 1000;
 
 /// One member õ of C_o as this selection scored it.
 #[derive(Debug, Clone, Serialize, ToSchema)]
@@ -136,126 +99,40 @@ pub struct SelectionDto {
     pub created_at: String,
 }
 
-thread_local! {
-    /// C_o is rebuilt for every selection; reusing the buffer keeps the hot
-    /// path from allocating it each time.
-    static CLUSTER: RefCell<Vec<ClusterMember>> = const { RefCell::new(Vec::new()) };
-}
-
-/// The in-memory inputs of one selection.
-struct Inputs<'a> {
-    taxonomy: &'a Taxonomy,
-    group: &'a ModelGroup,
-    hyper: Hyperparameters,
-    object: ClassId,
-    excluded: &'a [ClassId],
-    seed: u64,
-}
-
-/// The decision for an object without a usable own model, and the state to
-/// store when it updated P_t.
-struct Answer {
-    decision: Decision,
-    model: Option<ModelDto>,
-    model_class: Option<String>,
-    t: u64,
-    candidates: Vec<SelectionCandidate>,
-    reason: Option<SpecificationReason>,
-    next: Option<SuitabilityState>,
-}
-
-/// Algorithm 1 after `getModel(o)` found nothing. Runs with no I/O: the
-/// caller has read P_t and the pair counts inside its write transaction.
-fn generalise(
-    inputs: &Inputs<'_>,
-    state: &SuitabilityState,
-    counts: &HashMap<String, Counts>,
-) -> Result<Answer, ApiError> {
-    let t = inputs.taxonomy;
-    CLUSTER.with_borrow_mut(|members| {
-        t.cluster_into(inputs.object, &inputs.group.classes, members);
-        // C_o only holds classes with a model, so every member is kept; the
-        // model id and counts ride along in a parallel vector because
-        // `select` takes the candidates as a plain slice.
-        let mut cands: Vec<Candidate<'_>> = Vec::with_capacity(members.len());
-        let mut extra: Vec<(&ClusterMember, i64, Counts)> = Vec::with_capacity(members.len());
-        for m in members.iter() {
-            let Some(model) = inputs.group.model(m.class) else {
-                continue;
-            };
-            let key = t.iri(m.class);
-            let c = counts.get(key).copied().unwrap_or_default();
-            cands.push(Candidate {
-                key,
-                similarity: m.similarity,
-                beta: inputs.hyper.posterior(c),
-                eligible: inputs.excluded.binary_search(&m.class).is_err(),
-            });
-            extra.push((m, model.id, c));
-        }
-        let dto = |i: usize, p_success: f64, prior: f64, posterior: f64, chosen: bool| {
-            let (cand, (m, model_id, c)) = (&cands[i], &extra[i]);
-            SelectionCandidate {
-                object_class: ClassDto::new(t, m.class),
-                relation: m.relation.as_str().to_string(),
-                similarity: m.similarity,
-                model_id: *model_id,
-                stats: PairStats::from_beta(*c, cand.beta),
-                p_success,
-                prior,
-                posterior,
-                chosen,
-                excluded: !cand.eligible,
-            }
-        };
-
-        if !cands.iter().any(|c| c.eligible) {
-            // Nothing to choose from: P_t stays as it is, and o needs a model
-            // of its own (an excluded cluster is as good as an empty one here).
-            let keys: Vec<&str> = cands.iter().map(|c| c.key).collect();
-            let candidates = state
-                .carried_over(&keys)
-                .into_iter()
-                .enumerate()
-                .map(|(i, p)| dto(i, cands[i].beta.mean(), p, p, false))
-                .collect();
-            return Ok(Answer {
-                decision: Decision::None,
-                model: None,
-                model_class: None,
-                t: state.t,
-                candidates,
-                reason: Some(SpecificationReason::EmptyCluster),
-                next: None,
-            });
-        }
-
-        let mut rng = ChaCha8Rng::seed_from_u64(inputs.seed);
-        let selection = suitability::select(state, &cands, &inputs.hyper, &mut rng)?;
-        let betas: Vec<BetaParams> = cands.iter().map(|c| c.beta).collect();
-        let spec = suitability::specification(&betas, inputs.hyper.tau());
-        let chosen = selection.chosen;
-        let model = inputs
-            .group
-            .model(extra[chosen].0.class)
-            .map(|m| ModelDto::new(t, m))
-            .ok_or_else(|| ApiError::Internal("chosen candidate has no model".into()))?;
-        let candidates = selection
-            .scored
-            .iter()
-            .enumerate()
-            .map(|(i, s)| dto(i, s.p_success, s.prior, s.posterior, i == chosen))
-            .collect();
-        Ok(Answer {
-            decision: Decision::Generalised,
-            model: Some(model),
-            model_class: Some(cands[chosen].key.to_string()),
-            t: selection.next.t,
-            candidates,
-            reason: spec.reason,
-            next: Some(selection.next),
+/// The stored response document of a selection.
+fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceError> {
+    let candidates = s
+        .candidates
+        .iter()
+        .map(|c| SelectionCandidate {
+            object_class: ClassDto::new(t, c.class),
+            relation: c.relation.as_str().to_string(),
+            similarity: c.similarity,
+            model_id: c.model_id,
+            stats: PairStats::from_beta(c.counts, c.beta),
+            p_success: c.p_success,
+            prior: c.prior,
+            posterior: c.posterior,
+            chosen: c.chosen,
+            excluded: c.excluded,
         })
-    })
+        .collect();
+    let dto = SelectionDto {
+        selection_id: s.id,
+        action: s.action.to_string(),
+        mode: s.mode.to_string(),
+        object_class: ClassDto::new(t, s.object),
+        robot_id: s.robot_id.map(str::to_string),
+        decision: s.decision,
+        model: s.model.map(|m| ModelDto::new(t, m)),
+        t: s.t,
+        candidates,
+        new_model_needed: s.reason.is_some(),
+        new_model_reason: s.reason.map(|r| r.as_str().to_string()),
+        seed: s.seed,
+        created_at: s.created_at.to_string(),
+    };
+    serde_json::to_string(&dto).map_err(|e| ServiceError::Internal(format!("serialising: {e}")))
 }
 
 /// Selects an execution model for an object class (paper Algorithm 1).
@@ -286,100 +163,20 @@ async fn create_selection(
     let action = Name::parse("action", &body.action)?;
     let mode = Name::mode(body.mode.as_deref())?;
     let robot_id = Name::optional("robot_id", body.robot_id.as_deref())?;
-    if body.exclude.len() > MAX_EXCLUDE {
-        return Err(ApiError::unprocessable(format!(
-            "'exclude' lists more than {MAX_EXCLUDE} classes"
-        )));
-    }
     // An unseeded selection still gets a seed, from OS entropy, and reports
     // it, so that any answer can be replayed.
     let seed = body.seed.unwrap_or_else(rand::random::<u64>);
-
-    // Everything from here on sees one consistent state: the writer is
-    // exclusive, so no other selection or outcome can interleave between
-    // reading P_t and storing P_{t+1}.
-    let mut tx = state.store.begin_write().await?;
-    let catalog = state.knowledge.snapshot();
-    let t = catalog.taxonomy();
-    let object = resolve(&catalog, "object_class", &body.object_class)?;
-    let mut excluded = body
-        .exclude
-        .iter()
-        .map(|r| resolve(&catalog, "exclude", r))
-        .collect::<Result<Vec<ClassId>, ApiError>>()?;
-    excluded.sort_unstable();
-    excluded.dedup();
-    let (action, mode) = (action.as_str(), mode.as_str());
-    let object_iri = t.iri(object);
-    let group = catalog.group(action, mode);
-    let id = store::next_selection_id(&mut tx).await?;
-    let p_t = store::get_state(&mut tx, action, mode, object_iri).await?;
-
-    let own = group
-        .model(object)
-        .filter(|_| excluded.binary_search(&object).is_err());
-    let outcome = match own {
-        Some(model) => Answer {
-            decision: Decision::OwnModel,
-            model: Some(ModelDto::new(t, model)),
-            model_class: Some(object_iri.to_string()),
-            t: p_t.t,
-            candidates: Vec::new(),
-            reason: None,
-            next: None,
-        },
-        None => {
-            let counts = store::counts_for_object(&mut tx, action, mode, object_iri).await?;
-            let inputs = Inputs {
-                taxonomy: t,
-                group,
-                hyper: catalog.hyper(action),
-                object,
-                excluded: &excluded,
-                seed,
-            };
-            generalise(&inputs, &p_t, &counts)?
-        }
-    };
-    if let Some(next) = &outcome.next {
-        store::put_state(&mut tx, action, mode, object_iri, next).await?;
-    }
-    let dto = SelectionDto {
-        selection_id: id,
-        action: action.to_string(),
-        mode: mode.to_string(),
-        object_class: ClassDto::new(t, object),
-        robot_id: robot_id.as_ref().map(|r| r.as_str().to_string()),
-        decision: outcome.decision,
-        model: outcome.model,
-        t: outcome.t,
-        candidates: outcome.candidates,
-        new_model_needed: outcome.reason.is_some(),
-        new_model_reason: outcome.reason.map(|r| r.as_str().to_string()),
+    let request = SelectRequest {
+        action: action.as_str().to_string(),
+        mode: mode.as_str().to_string(),
+        object_class: body.object_class,
+        robot_id: robot_id.map(|r| r.as_str().to_string()),
         seed,
-        created_at: store::now(),
+        exclude: body.exclude,
     };
-    let text = to_json_text(&dto)?;
-    store::insert_selection(
-        &mut tx,
-        &NewSelection {
-            id,
-            action,
-            mode,
-            object_class: object_iri,
-            robot_id: robot_id.as_ref().map(Name::as_str),
-            decision: outcome.decision.as_str(),
-            model_id: dto.model.as_ref().map(|m| m.id),
-            model_class: outcome.model_class.as_deref(),
-            t: i64::try_from(outcome.t).unwrap_or(i64::MAX),
-            response: &text,
-            created_at: &dto.created_at,
-        },
-    )
-    .await?;
-    tx.commit().await.map_err(StoreError::from)?;
-    state.metrics.observe_selection(outcome.decision.as_str());
-    Ok(raw_json(StatusCode::CREATED, text))
+    let answer = state.service.select(request, render_selection).await?;
+    state.metrics.observe_selection(answer.decision);
+    Ok(raw_json(StatusCode::CREATED, answer.response))
 }
 
 /// One selection in a list.
@@ -498,9 +295,11 @@ async fn get_selection(
     State(state): State<SharedState>,
     ApiPath(id): ApiPath<i64>,
 ) -> Result<Response, ApiError> {
-    let mut conn = state.store.read().await?;
-    let record = store::get_selection(&mut conn, id)
+    let response = state
+        .service
+        .store()
+        .selection_response(id)
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no selection with id {id}")))?;
-    Ok(raw_json(StatusCode::OK, record.response))
+    Ok(raw_json(StatusCode::OK, response))
 }

@@ -1,58 +1,56 @@
-//! SQLite persistence: the only module that speaks SQL.
+//! Persistence behind a backend-neutral interface.
 //!
-//! Two pools share one database file in WAL mode: a reader pool for queries
-//! and a single-connection writer pool. Every write goes through
-//! [`Store::begin_write`], so in-process writers are serialised (no 'database
-//! is locked', no lost update) while readers never wait for them. Commits are
-//! `synchronous = FULL`: an answered write survives a crash or kill -9.
+//! [`Store`] speaks in use cases ("store this selection with the P_{t+1} it
+//! computed", "record this outcome and bump its pair's counts") and in
+//! domain types only, so that a second engine is one more implementation
+//! and no caller changes. The computation that must see a consistent state
+//! (Algorithm 1 on P_t and the pair counts, the response that contains the
+//! id the database gives) is handed in as a plan the engine runs inside its
+//! transaction: [`SelectionPlan`], [`OutcomePlan`].
+//!
+//! `sqlite` is the only engine today and the only module that speaks SQL.
 
-mod actions;
-mod models;
-mod ontologies;
-mod outcomes;
-mod reports;
-mod selections;
-mod state;
+pub mod sqlite;
 
-use std::path::Path;
-use std::str::FromStr;
-use std::time::Duration;
+use std::collections::HashMap;
+use std::fmt;
 
-use sqlx::sqlite::{
-    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
-};
-use sqlx::{Sqlite, Transaction};
+use futures_util::future::BoxFuture;
 use thiserror::Error;
 
-pub use actions::*;
-pub use models::*;
-pub use ontologies::*;
-pub use outcomes::*;
-pub use reports::*;
-pub use selections::*;
-pub use state::*;
+use crate::suitability::{Counts, SuitabilityState};
 
-/// A write transaction on the single writer connection.
-pub type WriteTx = Transaction<'static, Sqlite>;
+pub use sqlite::*;
 
 /// A storage failure, classified so the API can answer 409 for constraint
-/// conflicts and 500 (logged, not shown) for everything else.
+/// conflicts, 503 for back-pressure and 500 (logged, not shown) for the rest.
 #[derive(Debug, Error)]
 pub enum StoreError {
     /// A UNIQUE constraint rejected the write (something already exists).
     #[error("conflict: {0}")]
     Conflict(String),
     /// A CHECK, NOT NULL or foreign-key constraint rejected the write: a
-    /// domain rule the API should have enforced first.
+    /// domain rule the caller should have enforced first.
     #[error("constraint violated: {0}")]
     Constraint(String),
     /// Stored data that does not decode into a domain value.
     #[error("corrupt stored data: {0}")]
     Corrupt(String),
+    /// The engine failed to run a statement.
     #[error("database error: {0}")]
-    Database(sqlx::Error),
+    Database(String),
+    /// Too many writes are waiting; the caller should retry later.
+    #[error("too many writes are waiting: {0}")]
+    Busy(String),
+    /// The store is shut down or its writer is gone.
+    #[error("the store is unavailable: {0}")]
+    Unavailable(String),
+    /// A plan refused to go on (the request is invalid against the current
+    /// state); nothing of it was stored.
+    #[error("{0}")]
+    Rejected(Rejection),
     #[error("migration failed: {0}")]
-    Migrate(#[from] sqlx::migrate::MigrateError),
+    Migrate(String),
     #[error("cannot create the database folder {path}: {source}")]
     Folder {
         path: String,
@@ -60,31 +58,19 @@ pub enum StoreError {
     },
 }
 
-impl From<sqlx::Error> for StoreError {
-    fn from(e: sqlx::Error) -> Self {
-        use sqlx::error::ErrorKind;
-        if let sqlx::Error::Database(db) = &e {
-            match db.kind() {
-                ErrorKind::UniqueViolation => {
-                    return StoreError::Conflict(db.message().to_string());
-                }
-                ErrorKind::CheckViolation
-                | ErrorKind::NotNullViolation
-                | ErrorKind::ForeignKeyViolation => {
-                    return StoreError::Constraint(db.message().to_string());
-                }
-                _ => {}
-            }
-        }
-        StoreError::Database(e)
+/// Why a plan stopped, in the caller's own error type.
+pub struct Rejection(pub Box<dyn std::error::Error + Send + Sync>);
+
+impl fmt::Debug for Rejection {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Rejection({})", self.0)
     }
 }
 
-/// Handle to the database; cheap to clone.
-#[derive(Debug, Clone)]
-pub struct Store {
-    read: SqlitePool,
-    write: SqlitePool,
+impl fmt::Display for Rejection {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.0.fmt(f)
+    }
 }
 
 /// The current time as RFC 3339 UTC with milliseconds, the format of every
@@ -93,71 +79,170 @@ pub fn now() -> String {
     chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Millis, true)
 }
 
-impl Store {
-    /// Opens (creating if needed) the database at `location`, a file path or
-    /// an `sqlite:` URL, and applies pending migrations.
-    #[tracing::instrument(skip_all, fields(location))]
-    pub async fn connect(location: &str) -> Result<Store, StoreError> {
-        let options = if location.starts_with("sqlite:") {
-            SqliteConnectOptions::from_str(location)?
-        } else {
-            if let Some(dir) = Path::new(location).parent()
-                && !dir.as_os_str().is_empty()
-            {
-                std::fs::create_dir_all(dir).map_err(|source| StoreError::Folder {
-                    path: dir.display().to_string(),
-                    source,
-                })?;
-            }
-            SqliteConnectOptions::new().filename(location)
-        };
-        let options = options
-            .create_if_missing(true)
-            .journal_mode(SqliteJournalMode::Wal)
-            .synchronous(SqliteSynchronous::Full)
-            .foreign_keys(true)
-            .busy_timeout(Duration::from_secs(10));
-        let write = SqlitePoolOptions::new()
-            .max_connections(1)
-            .acquire_timeout(Duration::from_secs(30))
-            .connect_with(options.clone())
-            .await?;
-        sqlx::migrate!("./migrations").run(&write).await?;
-        let read = SqlitePoolOptions::new()
-            .max_connections(8)
-            .acquire_timeout(Duration::from_secs(30))
-            .connect_with(options.read_only(true))
-            .await?;
-        Ok(Store { read, write })
-    }
+/// The (action, mode, object class) whose P_t and pair counts a selection
+/// reads and an outcome updates. Classes are IRIs.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct ObjectKey {
+    pub action: String,
+    pub mode: String,
+    pub object_class: String,
+}
 
-    /// Starts a write transaction; only one is open at a time in this process.
-    pub async fn begin_write(&self) -> Result<WriteTx, StoreError> {
-        Ok(self.write.begin().await?)
-    }
+/// What a plan resolved a selection request to.
+#[derive(Debug, Clone)]
+pub struct SelectionTarget {
+    pub key: ObjectKey,
+    /// The plan needs the pair counts of the object (not for an own model).
+    pub needs_counts: bool,
+}
 
-    /// A connection for reads.
-    pub async fn read(&self) -> Result<sqlx::pool::PoolConnection<Sqlite>, StoreError> {
-        Ok(self.read.acquire().await?)
-    }
+/// One selection to append to the audit log.
+#[derive(Debug, Clone)]
+pub struct SelectionRow {
+    /// `own_model`, `generalised` or `none`.
+    pub decision: &'static str,
+    pub robot_id: Option<String>,
+    pub model_id: Option<i64>,
+    pub model_class: Option<String>,
+    pub t: u64,
+    /// The response document, JSON text; it contains the selection's id.
+    pub response: String,
+    pub created_at: String,
+}
 
-    /// Whether the database answers a trivial query.
-    pub async fn ping(&self) -> bool {
-        sqlx::query_scalar::<_, i64>("SELECT 1")
-            .fetch_one(&self.read)
-            .await
-            .is_ok()
-    }
+/// A plan's decision: the row to store and, when P_t was updated, P_{t+1}.
+#[derive(Debug, Clone)]
+pub struct SelectionDecided {
+    pub row: SelectionRow,
+    pub next: Option<SuitabilityState>,
+}
 
-    /// Closes both pools, waiting for in-flight queries; the WAL is
-    /// checkpointed when the last connection closes.
-    pub async fn close(&self) {
-        self.read.close().await;
-        self.write.close().await;
+/// A selection computed inside the store's transaction.
+///
+/// The engine calls [`SelectionPlan::target`] once it is serialised with
+/// every other write of that object, reads P_t (and the counts if asked),
+/// picks the id and calls [`SelectionPlan::decide`]; then it stores the row
+/// and P_{t+1} atomically. An error from either call stores nothing.
+pub trait SelectionPlan: Send {
+    fn target(&mut self) -> Result<SelectionTarget, Rejection>;
+    fn decide(
+        self: Box<Self>,
+        id: i64,
+        state: &SuitabilityState,
+        counts: &HashMap<String, Counts>,
+    ) -> Result<SelectionDecided, Rejection>;
+}
+
+/// The part of a stored selection an outcome report needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SelectionRef {
+    pub id: i64,
+    pub action: String,
+    pub mode: String,
+    pub object_class: String,
+    pub robot_id: Option<String>,
+    pub decision: String,
+    pub model_id: Option<i64>,
+    pub model_class: Option<String>,
+    /// The outcome already reported for it, if any.
+    pub outcome_id: Option<i64>,
+}
+
+/// One outcome to append, as a plan resolved it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutcomeRow {
+    pub selection_id: Option<i64>,
+    pub action: String,
+    pub mode: String,
+    pub object_class: String,
+    pub model_class: String,
+    pub model_id: Option<i64>,
+    pub success: bool,
+    pub robot_id: Option<String>,
+    pub details: serde_json::Value,
+}
+
+/// An outcome report computed inside the store's transaction.
+///
+/// The engine looks up the selection named by [`OutcomePlan::selection_id`]
+/// (if any) and hands it to [`OutcomePlan::resolve`]; then it appends the
+/// outcome, adds it to its pair's counts and calls [`OutcomePlan::render`]
+/// with the new id and counts. An error stores nothing.
+pub trait OutcomePlan: Send {
+    fn selection_id(&self) -> Option<i64>;
+    fn resolve(&mut self, selection: Option<&SelectionRef>) -> Result<OutcomeRow, Rejection>;
+    /// The response document to answer and remember for the key.
+    fn render(
+        self: Box<Self>,
+        outcome_id: i64,
+        created_at: &str,
+        row: &OutcomeRow,
+        counts: Counts,
+    ) -> Result<String, Rejection>;
+}
+
+/// An `Idempotency-Key` with the hash of the request that used it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct IdempotencyClaim {
+    pub key: String,
+    /// SHA-256 (hex) of the canonical request body.
+    pub request_hash: String,
+}
+
+/// An outcome report for the store.
+pub struct OutcomeOp {
+    pub claim: Option<IdempotencyClaim>,
+    pub plan: Box<dyn OutcomePlan>,
+}
+
+impl fmt::Debug for OutcomeOp {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("OutcomeOp")
+            .field("claim", &self.claim)
+            .finish_non_exhaustive()
     }
 }
 
-/// Decodes a JSON text column, naming the column when it is corrupt.
-fn json_column<T: serde::de::DeserializeOwned>(column: &str, text: &str) -> Result<T, StoreError> {
-    serde_json::from_str(text).map_err(|e| StoreError::Corrupt(format!("{column}: {e}")))
+/// What became of an outcome report.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Reported {
+    /// Stored; the response document.
+    Recorded(String),
+    /// The key was used before (nothing stored now): what it was used with.
+    KeyUsed(IdempotencyRecord),
+}
+
+/// Counters of the engine's write path, for `/metrics`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct WriteStats {
+    /// (upper bound, batches of at most that many operations), cumulative.
+    pub batch_sizes: Vec<(u64, u64)>,
+    pub batches: u64,
+    pub operations: u64,
+}
+
+/// The storage interface of the use cases.
+///
+/// A trait object (`Arc<dyn Store>`) rather than an enum over engines: the
+/// engines share no code, a test can wrap one, and the boxed future per call
+/// is noise next to a transaction. The futures are boxed by hand
+/// ([`BoxFuture`]) so that no macro crate is needed.
+pub trait Store: Send + Sync + fmt::Debug {
+    /// Runs a selection plan and stores its decision atomically; the
+    /// response text the plan rendered.
+    fn select(
+        &self,
+        plan: Box<dyn SelectionPlan>,
+    ) -> BoxFuture<'_, Result<SelectionRow, StoreError>>;
+
+    /// Records an outcome, unless its idempotency key was used before.
+    fn report(&self, op: OutcomeOp) -> BoxFuture<'_, Result<Reported, StoreError>>;
+
+    /// A stored selection's response document.
+    fn selection_response(&self, id: i64) -> BoxFuture<'_, Result<Option<String>, StoreError>>;
+
+    /// Whether the database answers.
+    fn ping(&self) -> BoxFuture<'_, bool>;
+
+    fn write_stats(&self) -> WriteStats;
 }

@@ -1,0 +1,104 @@
+//! The application layer: every write use case and its transaction.
+//!
+//! Handlers in `src/api` parse a request into the types here, call one
+//! function and map its answer to a DTO. This layer knows the catalog and
+//! the [`Store`] interface, never HTTP and never an engine: the store runs
+//! the plans built here inside its own transaction (see [`crate::store`]).
+
+/// Catalog changes: one function for lock, write, rebuild, commit, swap.
+pub mod catalog;
+/// `Idempotency-Key` handling of outcome reports.
+pub mod idempotency;
+/// Reporting an outcome.
+pub mod report;
+/// Selecting a model (paper Algorithm 1).
+pub mod select;
+
+use std::sync::Arc;
+
+use thiserror::Error;
+
+use crate::catalog::{Catalog, Knowledge};
+use crate::ontology::{ClassId, LookupError};
+use crate::store::{Rejection, Store, StoreError};
+use crate::suitability::SuitabilityError;
+
+/// Why a use case failed.
+#[derive(Debug, Error)]
+pub enum ServiceError {
+    /// The request is malformed (for example a bad idempotency key).
+    #[error("{0}")]
+    Malformed(String),
+    /// A field is well-formed but invalid.
+    #[error("{0}")]
+    Invalid(String),
+    /// A class reference names no class, or more than one.
+    #[error(transparent)]
+    Lookup(#[from] LookupError),
+    #[error("{0}")]
+    NotFound(String),
+    /// The request conflicts with what is stored.
+    #[error("{0}")]
+    Conflict(String),
+    #[error(transparent)]
+    Suitability(#[from] SuitabilityError),
+    /// Too many writes are waiting: retry later.
+    #[error("{0}")]
+    Busy(String),
+    #[error(transparent)]
+    Store(StoreError),
+    /// A bug: something the code guarantees did not hold.
+    #[error("{0}")]
+    Internal(String),
+}
+
+impl From<StoreError> for ServiceError {
+    fn from(e: StoreError) -> Self {
+        match e {
+            StoreError::Rejected(Rejection(inner)) => match inner.downcast::<ServiceError>() {
+                Ok(e) => *e,
+                Err(other) => ServiceError::Internal(other.to_string()),
+            },
+            StoreError::Busy(m) => ServiceError::Busy(m),
+            other => ServiceError::Store(other),
+        }
+    }
+}
+
+impl From<ServiceError> for Rejection {
+    fn from(e: ServiceError) -> Self {
+        Rejection(Box::new(e))
+    }
+}
+
+/// The use cases, over a store and the in-memory catalog.
+#[derive(Debug, Clone)]
+pub struct Service {
+    store: Arc<dyn Store>,
+    knowledge: Arc<Knowledge>,
+}
+
+impl Service {
+    pub fn new(store: Arc<dyn Store>, knowledge: Arc<Knowledge>) -> Self {
+        Service { store, knowledge }
+    }
+
+    pub fn store(&self) -> &Arc<dyn Store> {
+        &self.store
+    }
+
+    pub fn knowledge(&self) -> &Arc<Knowledge> {
+        &self.knowledge
+    }
+}
+
+/// Resolves a class reference (IRI or unique local name) in the catalog's
+/// taxonomy; `field` names the request field in the error.
+pub fn resolve(catalog: &Catalog, field: &str, reference: &str) -> Result<ClassId, ServiceError> {
+    if reference.is_empty() {
+        return Err(ServiceError::Invalid(format!(
+            "'{field}' must name a class"
+        )));
+    }
+    Ok(catalog.taxonomy().lookup(reference)?)
+}

@@ -1,0 +1,182 @@
+//! Reporting the outcome of an execution: store it and add it to its pair's
+//! counts (and so its Beta posterior), atomically, once per selection and
+//! once per idempotency key.
+
+use std::sync::Arc;
+
+use serde_json::Value;
+
+use super::idempotency::{self, IdempotencyKey};
+use super::{Service, ServiceError, resolve};
+use crate::catalog::{Catalog, Knowledge};
+use crate::store::{OutcomeOp, OutcomePlan, OutcomeRow, Rejection, Reported, SelectionRef};
+use crate::suitability::Counts;
+
+/// What an outcome is about.
+#[derive(Debug, Clone)]
+pub enum OutcomeTarget {
+    /// The execution a selection answered.
+    Selection(i64),
+    /// A pair named directly (IRIs or unique local names); action and mode
+    /// already checked.
+    Pair {
+        action: String,
+        mode: String,
+        object_class: String,
+        model_class: String,
+    },
+}
+
+#[derive(Debug, Clone)]
+pub struct ReportRequest {
+    pub target: OutcomeTarget,
+    pub success: bool,
+    pub robot_id: Option<String>,
+    pub details: Value,
+}
+
+/// A stored outcome, as the response is rendered from it.
+#[derive(Debug)]
+pub struct Recorded<'a> {
+    pub outcome_id: i64,
+    pub created_at: &'a str,
+    pub row: &'a OutcomeRow,
+    /// The pair's counts with this outcome.
+    pub counts: Counts,
+}
+
+/// Renders the response document of a stored outcome.
+pub type RenderOutcome = fn(&Catalog, &Recorded<'_>) -> Result<String, ServiceError>;
+
+/// The answer to a report.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReportAnswer {
+    /// Stored now: the response document.
+    Created(String),
+    /// A retry with a used key: the first response, nothing stored.
+    Replayed(String),
+}
+
+impl Service {
+    /// Records an outcome. With a key, `canonical` is the request as the
+    /// client sent it, hashed to tell a retry from a different request.
+    pub async fn report(
+        &self,
+        request: ReportRequest,
+        key: Option<(IdempotencyKey, &Value)>,
+        render: RenderOutcome,
+    ) -> Result<ReportAnswer, ServiceError> {
+        let claim = key.map(|(k, canonical)| k.claim(canonical));
+        let plan = Plan {
+            knowledge: Arc::clone(&self.knowledge),
+            request,
+            render,
+            catalog: None,
+        };
+        let op = OutcomeOp {
+            claim: claim.clone(),
+            plan: Box::new(plan),
+        };
+        match self.store.report(op).await? {
+            Reported::Recorded(text) => Ok(ReportAnswer::Created(text)),
+            Reported::KeyUsed(used) => match &claim {
+                Some(claim) => idempotency::replay(claim, used).map(ReportAnswer::Replayed),
+                None => Err(ServiceError::Internal(
+                    "the store found a key for a report without one".into(),
+                )),
+            },
+        }
+    }
+}
+
+struct Plan {
+    knowledge: Arc<Knowledge>,
+    request: ReportRequest,
+    render: RenderOutcome,
+    catalog: Option<Arc<Catalog>>,
+}
+
+impl OutcomePlan for Plan {
+    fn selection_id(&self) -> Option<i64> {
+        match self.request.target {
+            OutcomeTarget::Selection(id) => Some(id),
+            OutcomeTarget::Pair { .. } => None,
+        }
+    }
+
+    fn resolve(&mut self, selection: Option<&SelectionRef>) -> Result<OutcomeRow, Rejection> {
+        let catalog = self.knowledge.snapshot();
+        let r = &self.request;
+        let row = match &r.target {
+            OutcomeTarget::Selection(id) => {
+                let s = selection
+                    .ok_or_else(|| ServiceError::NotFound(format!("no selection with id {id}")))?;
+                let Some(model_class) = s.model_class.as_ref().filter(|_| s.model_id.is_some())
+                else {
+                    return Err(ServiceError::Conflict(format!(
+                        "selection {id} found no model (decision '{}'); there is no execution to report",
+                        s.decision
+                    ))
+                    .into());
+                };
+                if let Some(outcome) = s.outcome_id {
+                    return Err(ServiceError::Conflict(format!(
+                        "selection {id} already has an outcome ({outcome}); a selection accepts one"
+                    ))
+                    .into());
+                }
+                OutcomeRow {
+                    selection_id: Some(*id),
+                    action: s.action.clone(),
+                    mode: s.mode.clone(),
+                    object_class: s.object_class.clone(),
+                    model_class: model_class.clone(),
+                    model_id: s.model_id,
+                    success: r.success,
+                    robot_id: r.robot_id.clone().or_else(|| s.robot_id.clone()),
+                    details: r.details.clone(),
+                }
+            }
+            OutcomeTarget::Pair {
+                action,
+                mode,
+                object_class,
+                model_class,
+            } => {
+                let t = catalog.taxonomy();
+                let object = resolve(&catalog, "object_class", object_class)?;
+                let model = resolve(&catalog, "model_class", model_class)?;
+                OutcomeRow {
+                    selection_id: None,
+                    action: action.clone(),
+                    mode: mode.clone(),
+                    object_class: t.iri(object).to_string(),
+                    model_class: t.iri(model).to_string(),
+                    model_id: catalog.group(action, mode).model(model).map(|m| m.id),
+                    success: r.success,
+                    robot_id: r.robot_id.clone(),
+                    details: r.details.clone(),
+                }
+            }
+        };
+        self.catalog = Some(catalog);
+        Ok(row)
+    }
+
+    fn render(
+        self: Box<Self>,
+        outcome_id: i64,
+        created_at: &str,
+        row: &OutcomeRow,
+        counts: Counts,
+    ) -> Result<String, Rejection> {
+        let catalog = self.catalog.unwrap_or_else(|| self.knowledge.snapshot());
+        let recorded = Recorded {
+            outcome_id,
+            created_at,
+            row,
+            counts,
+        };
+        Ok((self.render)(&catalog, &recorded)?)
+    }
+}

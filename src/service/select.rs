@@ -1,0 +1,383 @@
+//! Selecting an execution model for an object class (paper Algorithm 1).
+//!
+//! The request is resolved and Algorithm 1 computed inside the store's
+//! transaction ([`SelectionPlan`]), on the catalog current at that moment
+//! and the object's P_t as the store serialises it, so a selection never
+//! runs on a catalog older than the last committed change and two
+//! selections of one object always see each other's P_t.
+
+use std::cell::RefCell;
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::{Service, ServiceError, resolve};
+use crate::catalog::{Catalog, Knowledge, ModelGroup};
+use crate::ontology::{ClassId, ClusterMember, Relation, Taxonomy};
+use crate::store::{
+    ModelRecord, ObjectKey, Rejection, SelectionDecided, SelectionPlan, SelectionRow,
+    SelectionTarget, now,
+};
+use crate::suitability::{
+    self, BetaParams, Candidate, Counts, Hyperparameters, SpecificationReason, SuitabilityState,
+};
+
+/// Upper bound on `exclude`, so a request cannot make the writer resolve an
+/// arbitrary number of names.
+pub const MAX_EXCLUDE: usize = 1000;
+
+/// How a selection was answered (paper Algorithm 1).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Decision {
+    /// The object class has its own model, returned directly.
+    OwnModel,
+    /// The argmax of the recursive posterior over C_o.
+    Generalised,
+    /// No candidate: C_o is empty or every candidate was excluded.
+    None,
+}
+
+impl Decision {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Decision::OwnModel => "own_model",
+            Decision::Generalised => "generalised",
+            Decision::None => "none",
+        }
+    }
+}
+
+/// A selection request; names are already checked (action, mode, robot).
+#[derive(Debug, Clone)]
+pub struct SelectRequest {
+    pub action: String,
+    pub mode: String,
+    /// IRI or unique local name.
+    pub object_class: String,
+    pub robot_id: Option<String>,
+    pub seed: u64,
+    /// Model classes not to use this time (IRIs or unique local names).
+    pub exclude: Vec<String>,
+}
+
+/// One member õ of C_o as a selection scored it.
+#[derive(Debug, Clone)]
+pub struct ScoredCandidate {
+    pub class: ClassId,
+    pub relation: Relation,
+    /// s(o, õ).
+    pub similarity: f64,
+    pub model_id: i64,
+    pub counts: Counts,
+    pub beta: BetaParams,
+    /// The |B|-draw estimate of P(S=1 | õ, o) (the exact mean for an
+    /// excluded candidate, which is not updated).
+    pub p_success: f64,
+    pub prior: f64,
+    pub posterior: f64,
+    pub chosen: bool,
+    pub excluded: bool,
+}
+
+/// An answered selection, as the response is rendered from it.
+#[derive(Debug)]
+pub struct Selected<'a> {
+    pub id: i64,
+    pub action: &'a str,
+    pub mode: &'a str,
+    pub object: ClassId,
+    pub robot_id: Option<&'a str>,
+    pub decision: Decision,
+    pub model: Option<&'a ModelRecord>,
+    /// Updates applied to the object's P_t, this one included.
+    pub t: u64,
+    /// C_o with each member's scores; empty for `own_model`.
+    pub candidates: Vec<ScoredCandidate>,
+    pub reason: Option<SpecificationReason>,
+    pub seed: u64,
+    pub created_at: &'a str,
+}
+
+/// Renders the stored response document of a selection.
+pub type RenderSelection = fn(&Taxonomy, &Selected<'_>) -> Result<String, ServiceError>;
+
+/// A stored selection: its response document and decision.
+#[derive(Debug, Clone)]
+pub struct SelectionAnswer {
+    pub response: String,
+    pub decision: &'static str,
+}
+
+impl Service {
+    /// Selects a model, stores the answer with P_{t+1}, and returns it.
+    pub async fn select(
+        &self,
+        request: SelectRequest,
+        render: RenderSelection,
+    ) -> Result<SelectionAnswer, ServiceError> {
+        if request.exclude.len() > MAX_EXCLUDE {
+            return Err(ServiceError::Invalid(format!(
+                "'exclude' lists more than {MAX_EXCLUDE} classes"
+            )));
+        }
+        let plan = Plan {
+            knowledge: Arc::clone(&self.knowledge),
+            request,
+            render,
+            resolved: None,
+        };
+        let row = self.store.select(Box::new(plan)).await?;
+        Ok(SelectionAnswer {
+            response: row.response,
+            decision: row.decision,
+        })
+    }
+}
+
+struct Resolved {
+    catalog: Arc<Catalog>,
+    object: ClassId,
+    excluded: Vec<ClassId>,
+}
+
+struct Plan {
+    knowledge: Arc<Knowledge>,
+    request: SelectRequest,
+    render: RenderSelection,
+    resolved: Option<Resolved>,
+}
+
+impl SelectionPlan for Plan {
+    fn target(&mut self) -> Result<SelectionTarget, Rejection> {
+        // Taken now, inside the store's serialisation, not when the request
+        // arrived: a catalog change committed before this point is visible.
+        let catalog = self.knowledge.snapshot();
+        let r = &self.request;
+        let object = resolve(&catalog, "object_class", &r.object_class)?;
+        let mut excluded = r
+            .exclude
+            .iter()
+            .map(|e| resolve(&catalog, "exclude", e))
+            .collect::<Result<Vec<ClassId>, ServiceError>>()?;
+        excluded.sort_unstable();
+        excluded.dedup();
+        let own = own_model(&catalog, r, object, &excluded).is_some();
+        let key = ObjectKey {
+            action: r.action.clone(),
+            mode: r.mode.clone(),
+            object_class: catalog.taxonomy().iri(object).to_string(),
+        };
+        self.resolved = Some(Resolved {
+            catalog,
+            object,
+            excluded,
+        });
+        Ok(SelectionTarget {
+            key,
+            needs_counts: !own,
+        })
+    }
+
+    fn decide(
+        self: Box<Self>,
+        id: i64,
+        state: &SuitabilityState,
+        counts: &HashMap<String, Counts>,
+    ) -> Result<SelectionDecided, Rejection> {
+        let Some(resolved) = &self.resolved else {
+            return Err(
+                ServiceError::Internal("selection decided before its target".into()).into(),
+            );
+        };
+        let r = &self.request;
+        let catalog = &resolved.catalog;
+        let t = catalog.taxonomy();
+        let answer = match own_model(catalog, r, resolved.object, &resolved.excluded) {
+            Some(model) => Answer {
+                decision: Decision::OwnModel,
+                model: Some(model),
+                t: state.t,
+                candidates: Vec::new(),
+                reason: None,
+                next: None,
+            },
+            None => {
+                let inputs = Inputs {
+                    taxonomy: t,
+                    group: catalog.group(&r.action, &r.mode),
+                    hyper: catalog.hyper(&r.action),
+                    object: resolved.object,
+                    excluded: &resolved.excluded,
+                    seed: r.seed,
+                };
+                generalise(&inputs, state, counts)?
+            }
+        };
+        let created_at = now();
+        let selected = Selected {
+            id,
+            action: &r.action,
+            mode: &r.mode,
+            object: resolved.object,
+            robot_id: r.robot_id.as_deref(),
+            decision: answer.decision,
+            model: answer.model.map(AsRef::as_ref),
+            t: answer.t,
+            candidates: answer.candidates,
+            reason: answer.reason,
+            seed: r.seed,
+            created_at: &created_at,
+        };
+        let response = (self.render)(t, &selected)?;
+        let row = SelectionRow {
+            decision: answer.decision.as_str(),
+            robot_id: r.robot_id.clone(),
+            model_id: answer.model.map(|m| m.id),
+            model_class: answer.model.map(|m| m.object_class.clone()),
+            t: answer.t,
+            response,
+            created_at,
+        };
+        Ok(SelectionDecided {
+            row,
+            next: answer.next,
+        })
+    }
+}
+
+/// The object's own active model, unless the request excludes it.
+fn own_model<'c>(
+    catalog: &'c Catalog,
+    r: &SelectRequest,
+    object: ClassId,
+    excluded: &[ClassId],
+) -> Option<&'c Arc<ModelRecord>> {
+    catalog
+        .group(&r.action, &r.mode)
+        .model(object)
+        .filter(|_| excluded.binary_search(&object).is_err())
+}
+
+thread_local! {
+    /// C_o is rebuilt for every selection; reusing the buffer keeps the hot
+    /// path from allocating it each time.
+    static CLUSTER: RefCell<Vec<ClusterMember>> = const { RefCell::new(Vec::new()) };
+}
+
+/// The in-memory inputs of one selection.
+struct Inputs<'a> {
+    taxonomy: &'a Taxonomy,
+    group: &'a ModelGroup,
+    hyper: Hyperparameters,
+    object: ClassId,
+    excluded: &'a [ClassId],
+    seed: u64,
+}
+
+/// The decision, and the state to store when it updated P_t.
+struct Answer<'c> {
+    decision: Decision,
+    model: Option<&'c Arc<ModelRecord>>,
+    t: u64,
+    candidates: Vec<ScoredCandidate>,
+    reason: Option<SpecificationReason>,
+    next: Option<SuitabilityState>,
+}
+
+/// Algorithm 1 after `getModel(o)` found nothing. Runs with no I/O on the
+/// P_t and pair counts the store read in its transaction.
+fn generalise<'c>(
+    inputs: &Inputs<'c>,
+    state: &SuitabilityState,
+    counts: &HashMap<String, Counts>,
+) -> Result<Answer<'c>, ServiceError> {
+    let t = inputs.taxonomy;
+    CLUSTER.with_borrow_mut(|members| {
+        t.cluster_into(inputs.object, &inputs.group.classes, members);
+        // C_o only holds classes with a model, so every member is kept; the
+        // model and counts ride along in a parallel vector because `select`
+        // takes the candidates as a plain slice.
+        let mut cands: Vec<Candidate<'_>> = Vec::with_capacity(members.len());
+        let mut extra: Vec<(&ClusterMember, &'c Arc<ModelRecord>, Counts)> =
+            Vec::with_capacity(members.len());
+        for m in members.iter() {
+            let Some(model) = inputs.group.model(m.class) else {
+                continue;
+            };
+            let key = t.iri(m.class);
+            let c = counts.get(key).copied().unwrap_or_default();
+            cands.push(Candidate {
+                key,
+                similarity: m.similarity,
+                beta: inputs.hyper.posterior(c),
+                eligible: inputs.excluded.binary_search(&m.class).is_err(),
+            });
+            extra.push((m, model, c));
+        }
+        let scored = |i: usize, p_success: f64, prior: f64, posterior: f64, chosen: bool| {
+            let (cand, (m, model, c)) = (&cands[i], &extra[i]);
+            ScoredCandidate {
+                class: m.class,
+                relation: m.relation,
+                similarity: m.similarity,
+                model_id: model.id,
+                counts: *c,
+                beta: cand.beta,
+                p_success,
+                prior,
+                posterior,
+                chosen,
+                excluded: !cand.eligible,
+            }
+        };
+
+        if !cands.iter().any(|c| c.eligible) {
+            // Nothing to choose from: P_t stays as it is, and o needs a model
+            // of its own (an excluded cluster is as good as an empty one here).
+            let keys: Vec<&str> = cands.iter().map(|c| c.key).collect();
+            let candidates = state
+                .carried_over(&keys)
+                .into_iter()
+                .enumerate()
+                .map(|(i, p)| scored(i, cands[i].beta.mean(), p, p, false))
+                .collect();
+            return Ok(Answer {
+                decision: Decision::None,
+                model: None,
+                t: state.t,
+                candidates,
+                reason: Some(SpecificationReason::EmptyCluster),
+                next: None,
+            });
+        }
+
+        let mut rng = ChaCha8Rng::seed_from_u64(inputs.seed);
+        let selection = suitability::select(state, &cands, &inputs.hyper, &mut rng)?;
+        let betas: Vec<BetaParams> = cands.iter().map(|c| c.beta).collect();
+        let spec = suitability::specification(&betas, inputs.hyper.tau());
+        let chosen = selection.chosen;
+        let model = extra
+            .get(chosen)
+            .map(|e| e.1)
+            .ok_or_else(|| ServiceError::Internal("chosen candidate has no model".into()))?;
+        let candidates = selection
+            .scored
+            .iter()
+            .enumerate()
+            .map(|(i, s)| scored(i, s.p_success, s.prior, s.posterior, i == chosen))
+            .collect();
+        Ok(Answer {
+            decision: Decision::Generalised,
+            model: Some(model),
+            t: selection.next.t,
+            candidates,
+            reason: spec.reason,
+            next: Some(selection.next),
+        })
+    })
+}

@@ -1,0 +1,197 @@
+//! The SQLite engine: the only module that speaks SQL.
+//!
+//! Two pools share one database file in WAL mode: a reader pool for queries
+//! and a single-connection writer pool. Selections and outcomes go through
+//! the group-commit writer (`writer`), catalog changes through
+//! [`SqliteStore::begin_write`] on the same connection, so in-process writers
+//! are serialised (no 'database is locked', no lost update) while readers
+//! never wait for them. Commits are `synchronous = FULL`: an answered write
+//! survives a crash or kill -9.
+
+mod actions;
+mod models;
+mod ontologies;
+mod outcomes;
+mod reports;
+mod selections;
+mod state;
+mod writer;
+
+use std::path::Path;
+use std::str::FromStr;
+use std::time::Duration;
+
+use futures_util::future::BoxFuture;
+use sqlx::pool::PoolConnection;
+use sqlx::sqlite::{
+    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
+};
+use sqlx::{Sqlite, Transaction};
+
+pub use writer::WriterConfig;
+
+pub use actions::*;
+pub use models::*;
+pub use ontologies::*;
+pub use outcomes::*;
+pub use reports::*;
+pub use selections::*;
+pub use state::*;
+
+use super::StoreError;
+pub use super::now;
+
+/// A write transaction on the single writer connection.
+pub type WriteTx = Transaction<'static, Sqlite>;
+
+impl From<sqlx::Error> for StoreError {
+    fn from(e: sqlx::Error) -> Self {
+        use sqlx::error::ErrorKind;
+        if let sqlx::Error::Database(db) = &e {
+            match db.kind() {
+                ErrorKind::UniqueViolation => {
+                    return StoreError::Conflict(db.message().to_string());
+                }
+                ErrorKind::CheckViolation
+                | ErrorKind::NotNullViolation
+                | ErrorKind::ForeignKeyViolation => {
+                    return StoreError::Constraint(db.message().to_string());
+                }
+                _ => {}
+            }
+        }
+        StoreError::Database(e.to_string())
+    }
+}
+
+impl From<sqlx::migrate::MigrateError> for StoreError {
+    fn from(e: sqlx::migrate::MigrateError) -> Self {
+        StoreError::Migrate(e.to_string())
+    }
+}
+
+/// Handle to the database; cheap to clone.
+#[derive(Debug, Clone)]
+pub struct SqliteStore {
+    read: SqlitePool,
+    write: SqlitePool,
+    writer: writer::Handle,
+}
+
+impl SqliteStore {
+    /// Opens (creating if needed) the database at `location`, a file path or
+    /// an `sqlite:` URL, applies pending migrations and starts the writer.
+    #[tracing::instrument(skip_all, fields(location))]
+    pub async fn connect(location: &str, writes: WriterConfig) -> Result<SqliteStore, StoreError> {
+        let options = if location.starts_with("sqlite:") {
+            SqliteConnectOptions::from_str(location)?
+        } else {
+            if let Some(dir) = Path::new(location).parent()
+                && !dir.as_os_str().is_empty()
+            {
+                std::fs::create_dir_all(dir).map_err(|source| StoreError::Folder {
+                    path: dir.display().to_string(),
+                    source,
+                })?;
+            }
+            SqliteConnectOptions::new().filename(location)
+        };
+        let options = options
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Full)
+            .foreign_keys(true)
+            .busy_timeout(Duration::from_secs(10));
+        // The writer takes this connection for every batch; testing it
+        // before each would be one more round trip per batch.
+        let write = SqlitePoolOptions::new()
+            .max_connections(1)
+            .test_before_acquire(false)
+            .acquire_timeout(Duration::from_secs(30))
+            .connect_with(options.clone())
+            .await?;
+        sqlx::migrate!("./migrations/sqlite").run(&write).await?;
+        let read = SqlitePoolOptions::new()
+            .max_connections(8)
+            .acquire_timeout(Duration::from_secs(30))
+            .connect_with(options.read_only(true))
+            .await?;
+        let writer = writer::Handle::spawn(write.clone(), writes);
+        Ok(SqliteStore {
+            read,
+            write,
+            writer,
+        })
+    }
+
+    /// Starts a write transaction; only one is open at a time in this
+    /// process, and none while the writer commits a batch.
+    pub async fn begin_write(&self) -> Result<WriteTx, StoreError> {
+        Ok(self.write.begin().await?)
+    }
+
+    /// The write connection, held by a catalog change from its write until
+    /// its catalog swap so that no batch runs in between.
+    pub async fn write_connection(&self) -> Result<PoolConnection<Sqlite>, StoreError> {
+        Ok(self.write.acquire().await?)
+    }
+
+    /// A connection for reads.
+    pub async fn read(&self) -> Result<PoolConnection<Sqlite>, StoreError> {
+        Ok(self.read.acquire().await?)
+    }
+
+    /// Whether the database answers a trivial query.
+    pub async fn ping(&self) -> bool {
+        sqlx::query_scalar::<_, i64>("SELECT 1")
+            .fetch_one(&self.read)
+            .await
+            .is_ok()
+    }
+
+    /// Closes both pools, waiting for in-flight queries; the WAL is
+    /// checkpointed when the last connection closes.
+    pub async fn close(&self) {
+        self.read.close().await;
+        self.write.close().await;
+    }
+}
+
+impl super::Store for SqliteStore {
+    fn select(
+        &self,
+        plan: Box<dyn super::SelectionPlan>,
+    ) -> BoxFuture<'_, Result<super::SelectionRow, StoreError>> {
+        Box::pin(
+            self.writer
+                .submit(move |reply| writer::Op::Select { plan, reply }),
+        )
+    }
+
+    fn report(&self, op: super::OutcomeOp) -> BoxFuture<'_, Result<super::Reported, StoreError>> {
+        Box::pin(
+            self.writer
+                .submit(move |reply| writer::Op::Report { op, reply }),
+        )
+    }
+
+    fn selection_response(&self, id: i64) -> BoxFuture<'_, Result<Option<String>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read.acquire().await?;
+            Ok(get_selection(&mut conn, id).await?.map(|r| r.response))
+        })
+    }
+
+    fn ping(&self) -> BoxFuture<'_, bool> {
+        Box::pin(SqliteStore::ping(self))
+    }
+
+    fn write_stats(&self) -> super::WriteStats {
+        self.writer.stats.snapshot()
+    }
+}
+
+/// Decodes a JSON text column, naming the column when it is corrupt.
+fn json_column<T: serde::de::DeserializeOwned>(column: &str, text: &str) -> Result<T, StoreError> {
+    serde_json::from_str(text).map_err(|e| StoreError::Corrupt(format!("{column}: {e}")))
+}

@@ -1,0 +1,757 @@
+//! Group commit: one task owns the write connection and commits queued
+//! selections and outcomes in batches, one transaction and one fsync per
+//! batch.
+//!
+//! Inside a batch the operations run in arrival order against state the
+//! writer keeps in memory (P_t and pair counts per object, loaded on a miss;
+//! the next ids), so two selections of one object see each other's P_t and
+//! an operation that fails is refused before it writes anything: it does
+//! not undo the others. The rows of the whole batch are then written with
+//! one multi-row statement per table, and each request is answered once
+//! the commit is durable. The memory is only a cache of committed rows plus
+//! this batch: a failed commit drops it and the next batch reloads.
+//!
+//! The writer takes the connection from the one-connection write pool for
+//! each batch, so catalog changes (which hold that connection from their
+//! write until their catalog swap) and batches exclude each other, and a
+//! plan that takes its catalog snapshot inside the batch sees every
+//! committed change.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+use sqlx::{QueryBuilder, Sqlite, SqliteConnection, SqlitePool};
+use tokio::sync::{mpsc, oneshot};
+
+use super::super::{
+    IdempotencyClaim, ObjectKey, OutcomeOp, OutcomeRow, Reported, SelectionPlan, SelectionRef,
+    SelectionRow, StoreError, WriteStats, now,
+};
+use super::{IdempotencyRecord, get_state};
+use crate::suitability::{Counts, SuitabilityState};
+
+/// Batch settings.
+#[derive(Debug, Clone, Copy)]
+pub struct WriterConfig {
+    /// Most operations per batch (1: no batching).
+    pub batch_max: usize,
+    /// Longest wait for more operations once one is queued.
+    pub batch_wait: Duration,
+    /// Operations that may wait; past this a write is refused as busy.
+    pub queue: usize,
+}
+
+impl Default for WriterConfig {
+    fn default() -> Self {
+        WriterConfig {
+            batch_max: 256,
+            batch_wait: Duration::ZERO,
+            queue: 4096,
+        }
+    }
+}
+
+/// Upper bounds of the batch-size histogram.
+const BATCH_BUCKETS: [u64; 10] = [1, 2, 4, 8, 16, 32, 64, 128, 256, 1024];
+
+/// Objects whose P_t and counts stay cached; past this the cache is dropped
+/// after a commit, so memory stays bounded by the settings, not the data.
+const MAX_CACHED_OBJECTS: usize = 100_000;
+
+/// Rows per multi-row INSERT, under SQLite's 32766 bound variables.
+const ROWS_PER_STATEMENT: usize = 500;
+
+#[derive(Debug, Default)]
+pub(super) struct Stats {
+    buckets: [AtomicU64; BATCH_BUCKETS.len() + 1],
+    batches: AtomicU64,
+    operations: AtomicU64,
+}
+
+impl Stats {
+    fn observe(&self, size: usize) {
+        let size = size as u64;
+        let i = BATCH_BUCKETS
+            .iter()
+            .position(|b| size <= *b)
+            .unwrap_or(BATCH_BUCKETS.len());
+        self.buckets[i].fetch_add(1, Ordering::Relaxed);
+        self.batches.fetch_add(1, Ordering::Relaxed);
+        self.operations.fetch_add(size, Ordering::Relaxed);
+    }
+
+    pub(super) fn snapshot(&self) -> WriteStats {
+        let mut cumulative = 0;
+        let batch_sizes = BATCH_BUCKETS
+            .iter()
+            .enumerate()
+            .map(|(i, le)| {
+                cumulative += self.buckets[i].load(Ordering::Relaxed);
+                (*le, cumulative)
+            })
+            .collect();
+        WriteStats {
+            batch_sizes,
+            batches: self.batches.load(Ordering::Relaxed),
+            operations: self.operations.load(Ordering::Relaxed),
+        }
+    }
+}
+
+pub(super) enum Op {
+    Select {
+        plan: Box<dyn SelectionPlan>,
+        reply: oneshot::Sender<Result<SelectionRow, StoreError>>,
+    },
+    Report {
+        op: OutcomeOp,
+        reply: oneshot::Sender<Result<Reported, StoreError>>,
+    },
+}
+
+/// The sending side; cheap to clone.
+#[derive(Debug, Clone)]
+pub(super) struct Handle {
+    tx: mpsc::Sender<Op>,
+    pub(super) stats: Arc<Stats>,
+}
+
+impl Handle {
+    pub(super) fn spawn(pool: SqlitePool, config: WriterConfig) -> Handle {
+        let (tx, rx) = mpsc::channel(config.queue.max(1));
+        let stats = Arc::new(Stats::default());
+        let writer = Writer {
+            pool,
+            config,
+            stats: Arc::clone(&stats),
+            cache: Cache::default(),
+        };
+        tokio::spawn(writer.run(rx));
+        Handle { tx, stats }
+    }
+
+    pub(super) async fn submit<T>(
+        &self,
+        make: impl FnOnce(oneshot::Sender<Result<T, StoreError>>) -> Op,
+    ) -> Result<T, StoreError> {
+        let (reply, answer) = oneshot::channel();
+        self.tx.try_send(make(reply)).map_err(|e| match e {
+            mpsc::error::TrySendError::Full(_) => {
+                StoreError::Busy("the write queue is full".into())
+            }
+            mpsc::error::TrySendError::Closed(_) => {
+                StoreError::Unavailable("the writer has stopped".into())
+            }
+        })?;
+        answer
+            .await
+            .map_err(|_| StoreError::Unavailable("the writer stopped before answering".into()))?
+    }
+}
+
+/// P_t and pair counts of one object, as committed plus this batch.
+#[derive(Debug, Default)]
+struct ObjectState {
+    state: SuitabilityState,
+    counts: HashMap<String, Counts>,
+}
+
+/// Committed state the writer remembers between batches.
+#[derive(Debug, Default)]
+struct Cache {
+    objects: HashMap<ObjectKey, ObjectState>,
+    /// The ids the next selection and outcome get (rowids of tables only
+    /// this writer appends to), read from the database once.
+    next_ids: Option<(i64, i64)>,
+}
+
+struct Writer {
+    pool: SqlitePool,
+    config: WriterConfig,
+    stats: Arc<Stats>,
+    cache: Cache,
+}
+
+/// An answer held back until the batch is durable; indexes point into
+/// [`Rows`].
+enum Pending {
+    Select(oneshot::Sender<Result<SelectionRow, StoreError>>, usize),
+    Recorded(oneshot::Sender<Result<Reported, StoreError>>, usize),
+    KeyUsed(
+        oneshot::Sender<Result<Reported, StoreError>>,
+        IdempotencyRecord,
+    ),
+}
+
+/// A stored outcome of this batch: id, created_at, row, response.
+type NewOutcome = (i64, String, OutcomeRow, String);
+
+/// The rows of one batch, written after every operation ran.
+#[derive(Default)]
+struct Rows {
+    selections: Vec<(i64, ObjectKey, SelectionRow)>,
+    dirty_states: Vec<ObjectKey>,
+    outcomes: Vec<NewOutcome>,
+    /// (key, model class) -> (successes, failures) added by this batch.
+    count_deltas: HashMap<(ObjectKey, String), (i64, i64)>,
+    /// Claimed keys with the index of their outcome.
+    keys: Vec<(IdempotencyClaim, usize)>,
+}
+
+impl Rows {
+    /// Answers every held-back request once the batch is durable.
+    fn answer(self, pending: Vec<Pending>) {
+        let mut selections: Vec<Option<SelectionRow>> = self
+            .selections
+            .into_iter()
+            .map(|(_, _, row)| Some(row))
+            .collect();
+        let mut outcomes: Vec<Option<String>> = self
+            .outcomes
+            .into_iter()
+            .map(|(_, _, _, response)| Some(response))
+            .collect();
+        for p in pending {
+            match p {
+                Pending::Select(reply, i) => {
+                    let answer = selections
+                        .get_mut(i)
+                        .and_then(Option::take)
+                        .ok_or_else(lost);
+                    let _ = reply.send(answer);
+                }
+                Pending::Recorded(reply, i) => {
+                    let answer = outcomes
+                        .get_mut(i)
+                        .and_then(Option::take)
+                        .map(Reported::Recorded)
+                        .ok_or_else(lost);
+                    let _ = reply.send(answer);
+                }
+                Pending::KeyUsed(reply, record) => {
+                    let _ = reply.send(Ok(Reported::KeyUsed(record)));
+                }
+            }
+        }
+    }
+}
+
+fn lost() -> StoreError {
+    StoreError::Database("the writer lost an answer of its batch".into())
+}
+
+impl Writer {
+    async fn run(mut self, mut rx: mpsc::Receiver<Op>) {
+        let max = self.config.batch_max.max(1);
+        let mut batch = Vec::with_capacity(max);
+        while let Some(first) = rx.recv().await {
+            batch.push(first);
+            while batch.len() < max {
+                match rx.try_recv() {
+                    Ok(op) => batch.push(op),
+                    Err(_) => break,
+                }
+            }
+            if !self.config.batch_wait.is_zero() && batch.len() < max {
+                let deadline = tokio::time::Instant::now() + self.config.batch_wait;
+                while batch.len() < max {
+                    match tokio::time::timeout_at(deadline, rx.recv()).await {
+                        Ok(Some(op)) => batch.push(op),
+                        _ => break,
+                    }
+                }
+            }
+            self.stats.observe(batch.len());
+            self.run_batch(&mut batch).await;
+            batch.clear();
+        }
+    }
+
+    async fn run_batch(&mut self, batch: &mut Vec<Op>) {
+        let mut conn = match self.pool.acquire().await {
+            Ok(c) => c,
+            Err(e) => return fail_all(batch.drain(..), &StoreError::from(e)),
+        };
+        let mut tx = match sqlx::Connection::begin(&mut *conn).await {
+            Ok(tx) => tx,
+            Err(e) => return fail_all(batch.drain(..), &StoreError::from(e)),
+        };
+        let mut rows = Rows::default();
+        let mut pending = Vec::with_capacity(batch.len());
+        let result = match self.apply(&mut tx, batch, &mut rows, &mut pending).await {
+            Ok(()) => tx.commit().await.map_err(StoreError::from),
+            Err(e) => Err(e),
+        };
+        match result {
+            Ok(()) => {
+                rows.answer(pending);
+                if self.cache.objects.len() > MAX_CACHED_OBJECTS {
+                    self.cache.objects.clear();
+                }
+            }
+            Err(e) => {
+                // The transaction rolled back when dropped; forget what the
+                // batch changed in memory, the next batch reloads.
+                self.cache = Cache::default();
+                fail_pending(pending, &e);
+            }
+        }
+    }
+
+    /// Runs every operation of the batch in order and writes the rows.
+    /// Operations refused on their own are answered at once; the others
+    /// come back to be answered after the commit.
+    async fn apply(
+        &mut self,
+        conn: &mut SqliteConnection,
+        batch: &mut Vec<Op>,
+        rows: &mut Rows,
+        pending: &mut Vec<Pending>,
+    ) -> Result<(), StoreError> {
+        let (mut next_selection, mut next_outcome) = match self.cache.next_ids {
+            Some(ids) => ids,
+            None => next_ids(conn).await?,
+        };
+
+        // Everything the reports of this batch look up, in two queries.
+        let wanted: Vec<i64> = batch
+            .iter()
+            .filter_map(|op| match op {
+                Op::Report { op, .. } => op.plan.selection_id(),
+                Op::Select { .. } => None,
+            })
+            .collect();
+        let mut selections = selection_refs(conn, &wanted).await?;
+        let claimed: Vec<&str> = batch
+            .iter()
+            .filter_map(|op| match op {
+                Op::Report { op, .. } => op.claim.as_ref().map(|c| c.key.as_str()),
+                Op::Select { .. } => None,
+            })
+            .collect();
+        let mut keys = idempotency_records(conn, &claimed).await?;
+
+        for op in batch.drain(..) {
+            match op {
+                Op::Select { mut plan, reply } => {
+                    let target = match plan.target() {
+                        Ok(t) => t,
+                        Err(r) => {
+                            let _ = reply.send(Err(StoreError::Rejected(r)));
+                            continue;
+                        }
+                    };
+                    let object = match self.object(conn, &target.key).await {
+                        Ok(o) => o,
+                        Err(e) => {
+                            let _ = reply.send(Err(e));
+                            continue;
+                        }
+                    };
+                    let empty = HashMap::new();
+                    let counts = if target.needs_counts {
+                        &object.counts
+                    } else {
+                        &empty
+                    };
+                    match plan.decide(next_selection, &object.state, counts) {
+                        Ok(decided) => {
+                            if let Some(next) = decided.next {
+                                object.state = next;
+                                rows.dirty_states.push(target.key.clone());
+                            }
+                            let row = decided.row;
+                            let id = next_selection;
+                            next_selection += 1;
+                            if row.model_id.is_some() {
+                                selections.insert(
+                                    id,
+                                    SelectionRef {
+                                        id,
+                                        action: target.key.action.clone(),
+                                        mode: target.key.mode.clone(),
+                                        object_class: target.key.object_class.clone(),
+                                        robot_id: row.robot_id.clone(),
+                                        decision: row.decision.to_string(),
+                                        model_id: row.model_id,
+                                        model_class: row.model_class.clone(),
+                                        outcome_id: None,
+                                    },
+                                );
+                            }
+                            pending.push(Pending::Select(reply, rows.selections.len()));
+                            rows.selections.push((id, target.key, row));
+                        }
+                        Err(r) => {
+                            let _ = reply.send(Err(StoreError::Rejected(r)));
+                        }
+                    }
+                }
+                Op::Report { op, reply } => {
+                    let OutcomeOp { claim, mut plan } = op;
+                    if let Some(c) = &claim
+                        && let Some(previous) = keys.get(&c.key)
+                    {
+                        pending.push(Pending::KeyUsed(reply, previous.clone()));
+                        continue;
+                    }
+                    let selection = plan.selection_id().and_then(|id| selections.get(&id));
+                    let row = match plan.resolve(selection) {
+                        Ok(row) => row,
+                        Err(r) => {
+                            let _ = reply.send(Err(StoreError::Rejected(r)));
+                            continue;
+                        }
+                    };
+                    let key = ObjectKey {
+                        action: row.action.clone(),
+                        mode: row.mode.clone(),
+                        object_class: row.object_class.clone(),
+                    };
+                    let object = match self.object(conn, &key).await {
+                        Ok(o) => o,
+                        Err(e) => {
+                            let _ = reply.send(Err(e));
+                            continue;
+                        }
+                    };
+                    let counts = object
+                        .counts
+                        .get(&row.model_class)
+                        .copied()
+                        .unwrap_or_default();
+                    let counts = if row.success {
+                        Counts::new(counts.successes + 1, counts.failures)
+                    } else {
+                        Counts::new(counts.successes, counts.failures + 1)
+                    };
+                    let id = next_outcome;
+                    let created_at = now();
+                    let response = match plan.render(id, &created_at, &row, counts) {
+                        Ok(text) => text,
+                        Err(r) => {
+                            let _ = reply.send(Err(StoreError::Rejected(r)));
+                            continue;
+                        }
+                    };
+                    // Committed to the batch from here on.
+                    next_outcome += 1;
+                    object.counts.insert(row.model_class.clone(), counts);
+                    let delta = rows
+                        .count_deltas
+                        .entry((key, row.model_class.clone()))
+                        .or_default();
+                    if row.success {
+                        delta.0 += 1;
+                    } else {
+                        delta.1 += 1;
+                    }
+                    if let Some(s) = row.selection_id.and_then(|id| selections.get_mut(&id)) {
+                        s.outcome_id = Some(id);
+                    }
+                    if let Some(c) = claim {
+                        keys.insert(
+                            c.key.clone(),
+                            IdempotencyRecord {
+                                key: c.key.clone(),
+                                request_hash: c.request_hash.clone(),
+                                outcome_id: id,
+                                response: response.clone(),
+                                created_at: created_at.clone(),
+                            },
+                        );
+                        rows.keys.push((c, rows.outcomes.len()));
+                    }
+                    pending.push(Pending::Recorded(reply, rows.outcomes.len()));
+                    rows.outcomes.push((id, created_at, row, response));
+                }
+            }
+        }
+        self.cache.next_ids = Some((next_selection, next_outcome));
+        self.write(conn, rows).await
+    }
+
+    /// The object's cached state, loaded from the database on a miss.
+    async fn object(
+        &mut self,
+        conn: &mut SqliteConnection,
+        key: &ObjectKey,
+    ) -> Result<&mut ObjectState, StoreError> {
+        if !self.cache.objects.contains_key(key) {
+            let state = get_state(conn, &key.action, &key.mode, &key.object_class).await?;
+            let counts =
+                super::counts_for_object(conn, &key.action, &key.mode, &key.object_class).await?;
+            self.cache
+                .objects
+                .insert(key.clone(), ObjectState { state, counts });
+        }
+        self.cache
+            .objects
+            .get_mut(key)
+            .ok_or_else(|| StoreError::Database("the writer cache lost an entry".into()))
+    }
+
+    async fn write(&self, conn: &mut SqliteConnection, rows: &Rows) -> Result<(), StoreError> {
+        for chunk in rows.selections.chunks(ROWS_PER_STATEMENT) {
+            let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
+                "INSERT INTO selections (id, action, mode, object_class, robot_id, decision, \
+                 model_id, model_class, t, response, created_at) ",
+            );
+            q.push_values(chunk, |mut b, (id, key, row)| {
+                b.push_bind(*id)
+                    .push_bind(key.action.as_str())
+                    .push_bind(key.mode.as_str())
+                    .push_bind(key.object_class.as_str())
+                    .push_bind(row.robot_id.as_deref())
+                    .push_bind(row.decision)
+                    .push_bind(row.model_id)
+                    .push_bind(row.model_class.as_deref())
+                    .push_bind(i64::try_from(row.t).unwrap_or(i64::MAX))
+                    .push_bind(row.response.as_str())
+                    .push_bind(row.created_at.as_str());
+            });
+            q.build().execute(&mut *conn).await?;
+        }
+
+        let mut states: Vec<(&ObjectKey, String, i64)> = Vec::new();
+        let mut seen = std::collections::HashSet::new();
+        for key in &rows.dirty_states {
+            if !seen.insert(key) {
+                continue;
+            }
+            let Some(object) = self.cache.objects.get(key) else {
+                return Err(StoreError::Database(
+                    "the writer cache lost an entry".into(),
+                ));
+            };
+            let log_p = serde_json::to_string(&object.state.log_p)
+                .map_err(|e| StoreError::Corrupt(format!("log_p: {e}")))?;
+            states.push((
+                key,
+                log_p,
+                i64::try_from(object.state.t).unwrap_or(i64::MAX),
+            ));
+        }
+        let stamp = now();
+        for chunk in states.chunks(ROWS_PER_STATEMENT) {
+            let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
+                "INSERT INTO suitability_state (action, mode, object_class, t, log_p, updated_at) ",
+            );
+            q.push_values(chunk, |mut b, (key, log_p, t)| {
+                b.push_bind(key.action.as_str())
+                    .push_bind(key.mode.as_str())
+                    .push_bind(key.object_class.as_str())
+                    .push_bind(*t)
+                    .push_bind(log_p.as_str())
+                    .push_bind(stamp.as_str());
+            });
+            q.push(
+                " ON CONFLICT (action, mode, object_class) DO UPDATE SET t = excluded.t, \
+                 log_p = excluded.log_p, updated_at = excluded.updated_at",
+            );
+            q.build().execute(&mut *conn).await?;
+        }
+
+        let mut details = Vec::with_capacity(rows.outcomes.len());
+        for (_, _, row, _) in &rows.outcomes {
+            details.push(
+                serde_json::to_string(&row.details)
+                    .map_err(|e| StoreError::Corrupt(format!("details: {e}")))?,
+            );
+        }
+        let outcomes: Vec<_> = rows.outcomes.iter().zip(&details).collect();
+        for chunk in outcomes.chunks(ROWS_PER_STATEMENT) {
+            let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
+                "INSERT INTO outcomes (id, selection_id, action, mode, object_class, model_class, \
+                 model_id, success, robot_id, details, created_at) ",
+            );
+            q.push_values(chunk, |mut b, ((id, created_at, row, _), details)| {
+                b.push_bind(*id)
+                    .push_bind(row.selection_id)
+                    .push_bind(row.action.as_str())
+                    .push_bind(row.mode.as_str())
+                    .push_bind(row.object_class.as_str())
+                    .push_bind(row.model_class.as_str())
+                    .push_bind(row.model_id)
+                    .push_bind(i64::from(row.success))
+                    .push_bind(row.robot_id.as_deref())
+                    .push_bind(details.as_str())
+                    .push_bind(created_at.as_str());
+            });
+            q.build().execute(&mut *conn).await?;
+        }
+
+        // Increments, not absolute values: the statement stays right even
+        // if the cache were ever behind the table.
+        let deltas: Vec<_> = rows.count_deltas.iter().collect();
+        for chunk in deltas.chunks(ROWS_PER_STATEMENT) {
+            let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
+                "INSERT INTO pair_counts (action, mode, object_class, model_class, successes, \
+                 failures) ",
+            );
+            q.push_values(chunk, |mut b, ((key, model), (s, f))| {
+                b.push_bind(key.action.as_str())
+                    .push_bind(key.mode.as_str())
+                    .push_bind(key.object_class.as_str())
+                    .push_bind(model.as_str())
+                    .push_bind(*s)
+                    .push_bind(*f);
+            });
+            q.push(
+                " ON CONFLICT (action, mode, object_class, model_class) DO UPDATE SET \
+                 successes = successes + excluded.successes, \
+                 failures = failures + excluded.failures",
+            );
+            q.build().execute(&mut *conn).await?;
+        }
+
+        for chunk in rows.keys.chunks(ROWS_PER_STATEMENT) {
+            let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
+                "INSERT INTO idempotency_keys (key, request_hash, outcome_id, response, \
+                 created_at) ",
+            );
+            let mut missing = false;
+            q.push_values(chunk, |mut b, (claim, at)| {
+                let (id, response) = match rows.outcomes.get(*at) {
+                    Some((id, _, _, response)) => (*id, response.as_str()),
+                    None => {
+                        missing = true;
+                        (0, "")
+                    }
+                };
+                b.push_bind(claim.key.as_str())
+                    .push_bind(claim.request_hash.as_str())
+                    .push_bind(id)
+                    .push_bind(response)
+                    .push_bind(stamp.as_str());
+            });
+            if missing {
+                return Err(lost());
+            }
+            q.build().execute(&mut *conn).await?;
+        }
+        Ok(())
+    }
+}
+
+fn fail_all(ops: impl Iterator<Item = Op>, e: &StoreError) {
+    for op in ops {
+        match op {
+            Op::Select { reply, .. } => {
+                let _ = reply.send(Err(copy_error(e)));
+            }
+            Op::Report { reply, .. } => {
+                let _ = reply.send(Err(copy_error(e)));
+            }
+        }
+    }
+}
+
+fn fail_pending(pending: Vec<Pending>, e: &StoreError) {
+    tracing::error!(error = %e, operations = pending.len(), "a write batch failed");
+    for p in pending {
+        match p {
+            Pending::Select(reply, _) => {
+                let _ = reply.send(Err(copy_error(e)));
+            }
+            Pending::Recorded(reply, _) | Pending::KeyUsed(reply, _) => {
+                let _ = reply.send(Err(copy_error(e)));
+            }
+        }
+    }
+}
+
+/// The same failure for every operation of a failed batch.
+fn copy_error(e: &StoreError) -> StoreError {
+    match e {
+        StoreError::Conflict(m) => StoreError::Conflict(m.clone()),
+        StoreError::Constraint(m) => StoreError::Constraint(m.clone()),
+        StoreError::Corrupt(m) => StoreError::Corrupt(m.clone()),
+        StoreError::Busy(m) => StoreError::Busy(m.clone()),
+        StoreError::Unavailable(m) => StoreError::Unavailable(m.clone()),
+        other => StoreError::Database(other.to_string()),
+    }
+}
+
+async fn next_ids(conn: &mut SqliteConnection) -> Result<(i64, i64), StoreError> {
+    let (s, o): (i64, i64) = sqlx::query_as(
+        "SELECT (SELECT COALESCE(MAX(id), 0) + 1 FROM selections), \
+         (SELECT COALESCE(MAX(id), 0) + 1 FROM outcomes)",
+    )
+    .fetch_one(&mut *conn)
+    .await?;
+    Ok((s, o))
+}
+
+async fn selection_refs(
+    conn: &mut SqliteConnection,
+    ids: &[i64],
+) -> Result<HashMap<i64, SelectionRef>, StoreError> {
+    let mut found = HashMap::with_capacity(ids.len());
+    for chunk in ids.chunks(ROWS_PER_STATEMENT) {
+        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
+            "SELECT s.id, s.action, s.mode, s.object_class, s.robot_id, s.decision, s.model_id, \
+             s.model_class, o.id FROM selections s LEFT JOIN outcomes o ON o.selection_id = s.id \
+             WHERE s.id IN (",
+        );
+        let mut list = q.separated(", ");
+        for id in chunk {
+            list.push_bind(*id);
+        }
+        q.push(")");
+        #[allow(clippy::type_complexity)]
+        let rows: Vec<(
+            i64,
+            String,
+            String,
+            String,
+            Option<String>,
+            String,
+            Option<i64>,
+            Option<String>,
+            Option<i64>,
+        )> = q.build_query_as().fetch_all(&mut *conn).await?;
+        for (id, action, mode, object_class, robot_id, decision, model_id, model_class, o) in rows {
+            found.insert(
+                id,
+                SelectionRef {
+                    id,
+                    action,
+                    mode,
+                    object_class,
+                    robot_id,
+                    decision,
+                    model_id,
+                    model_class,
+                    outcome_id: o,
+                },
+            );
+        }
+    }
+    Ok(found)
+}
+
+async fn idempotency_records(
+    conn: &mut SqliteConnection,
+    keys: &[&str],
+) -> Result<HashMap<String, IdempotencyRecord>, StoreError> {
+    let mut found = HashMap::new();
+    for chunk in keys.chunks(ROWS_PER_STATEMENT) {
+        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
+            "SELECT key, request_hash, outcome_id, response, created_at FROM idempotency_keys \
+             WHERE key IN (",
+        );
+        let mut list = q.separated(", ");
+        for k in chunk {
+            list.push_bind(*k);
+        }
+        q.push(")");
+        let rows: Vec<IdempotencyRecord> = q.build_query_as().fetch_all(&mut *conn).await?;
+        for r in rows {
+            found.insert(r.key.clone(), r);
+        }
+    }
+    Ok(found)
+}
