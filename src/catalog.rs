@@ -118,12 +118,9 @@ impl Catalog {
 
 /// The swappable current [`Catalog`].
 ///
-/// A change to what the catalog holds (ontology, models, actions) runs as:
-/// [`Knowledge::lock_changes`], begin the write transaction, take the
-/// snapshot, write, build the next catalog, commit, [`Knowledge::replace`],
-/// drop the guard. Holding the guard across commit and swap means the next
-/// change always starts from the catalog the database now describes, and
-/// swaps happen in commit order.
+/// A change to what the catalog holds (ontology, models, actions) runs
+/// through [`crate::service::catalog::change`] and nowhere else: lock,
+/// write, build the next catalog, commit, [`Knowledge::replace`], unlock.
 #[derive(Debug)]
 pub struct Knowledge {
     current: RwLock<Arc<Catalog>>,

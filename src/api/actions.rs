@@ -4,9 +4,10 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::models::{rebuild_catalog, writer_catalog};
+use super::models::rebuild_catalog;
 use super::{ApiError, ApiJson, ApiPath, Name, SharedState};
-use crate::store::{self, ActionRecord, StoreError};
+use crate::service::catalog;
+use crate::store::{self, ActionRecord};
 use crate::suitability::{Hyperparameters, PosteriorForm};
 
 pub fn router() -> OpenApiRouter<SharedState> {
@@ -148,13 +149,16 @@ async fn put_action(
 ) -> Result<ApiJson<ActionDto>, ApiError> {
     let action = Name::parse("action", &action)?;
     let hyper = body.hyperparameters()?;
-    let _changing = state.knowledge.lock_changes().await;
-    let mut tx = state.store.begin_write().await?;
-    let current = writer_catalog(&state);
-    let record = store::put_action(&mut tx, action.as_str(), &hyper).await?;
-    let next = rebuild_catalog(&current, &mut tx).await?;
-    tx.commit().await.map_err(StoreError::from)?;
-    state.knowledge.replace(next);
+    let record = catalog::change(
+        &state.store,
+        &state.knowledge,
+        async |tx, current| -> Result<_, ApiError> {
+            let record = store::put_action(tx, action.as_str(), &hyper).await?;
+            let next = rebuild_catalog(&current, tx).await?;
+            Ok((record, next))
+        },
+    )
+    .await?;
     tracing::info!(action = %record.action, "action hyperparameters stored");
     Ok(ApiJson(ActionDto::from(&record)))
 }

@@ -19,6 +19,7 @@ use super::models::ModelDto;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::{Catalog, ModelGroup};
 use crate::ontology::{ClassId, ClusterMember};
+use crate::service::catalog;
 use crate::store::{self, ModelFilter, NewModel, StoreError};
 use crate::suitability::{
     BetaParams, Counts, GeneralisationReason, Hyperparameters, generalisation, specification,
@@ -407,11 +408,12 @@ async fn promote(
     State(state): State<SharedState>,
     ApiPath(id): ApiPath<i64>,
 ) -> Result<(StatusCode, ApiJson<PromotionDto>), PromoteError> {
-    let _changing = state.knowledge.lock_changes().await;
-    let mut tx = state.store.begin_write().await?;
-    let catalog = super::models::writer_catalog(&state);
+    let (created, check, catalog) = catalog::change(
+        &state.store,
+        &state.knowledge,
+        async |tx, catalog| -> Result<_, PromoteError> {
     let t = catalog.taxonomy();
-    let source = match store::get_model(&mut tx, id).await? {
+    let source = match store::get_model(tx, id).await? {
         Some(m) if m.retired_at.is_none() => m,
         Some(_) => return Err(ApiError::not_found(format!("model {id} is retired")).into()),
         None => return Err(ApiError::not_found(format!("no model with id {id}")).into()),
@@ -441,7 +443,7 @@ async fn promote(
         });
     }
     let counts = store::counts_for_model_class(
-        &mut tx,
+        tx,
         action.as_str(),
         mode.as_str(),
         &source.object_class,
@@ -475,7 +477,7 @@ async fn promote(
     }
     for &p in &parents {
         let existing = store::list_models(
-            &mut tx,
+            tx,
             &ModelFilter {
                 action: Some(action.as_str()),
                 mode: Some(mode.as_str()),
@@ -503,7 +505,7 @@ async fn promote(
     for &p in &parents {
         let name = format!("{} (promoted to {})", source.name, t.name(p));
         let (model, _) = store::insert_model(
-            &mut tx,
+            tx,
             &NewModel {
                 action: action.as_str(),
                 mode: mode.as_str(),
@@ -520,11 +522,14 @@ async fn promote(
         .await?;
         created.push(model);
     }
-    let models = store::active_models(&mut tx).await?;
-    let actions = store::list_actions(&mut tx).await?;
+    let models = store::active_models(tx).await?;
+    let actions = store::list_actions(tx).await?;
     let next = Catalog::new(Arc::clone(&catalog.ontology), models, actions);
-    tx.commit().await.map_err(StoreError::from)?;
-    state.knowledge.replace(next);
+    Ok(((created, check, catalog), next))
+        },
+    )
+    .await?;
+    let t = catalog.taxonomy();
     tracing::info!(
         from = id,
         to = ?created.iter().map(|m| m.id).collect::<Vec<_>>(),

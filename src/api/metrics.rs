@@ -12,6 +12,7 @@ use axum::middleware::Next;
 use axum::response::Response;
 
 use super::SharedState;
+use crate::store::WriteStats;
 
 /// Upper bounds (seconds) of the latency histogram buckets.
 const BUCKETS: [f64; 12] = [
@@ -72,8 +73,8 @@ impl Metrics {
         self.with(|m| *m.outcomes.entry(success).or_default() += 1);
     }
 
-    /// The Prometheus text exposition.
-    pub fn render(&self) -> String {
+    /// The Prometheus text exposition, with the store's write-path counters.
+    pub fn render(&self, writes: &WriteStats) -> String {
         self.with(|m| {
             let mut out = String::new();
             out.push_str("# HELP suitgraph_http_requests_total HTTP requests by method, route and status.\n");
@@ -113,6 +114,14 @@ impl Metrics {
             for (success, n) in &m.outcomes {
                 let _ = writeln!(out, "suitgraph_outcomes_total{{success=\"{success}\"}} {n}");
             }
+            out.push_str("# HELP suitgraph_write_batch_size Write operations committed per transaction.\n");
+            out.push_str("# TYPE suitgraph_write_batch_size histogram\n");
+            for (le, n) in &writes.batch_sizes {
+                let _ = writeln!(out, "suitgraph_write_batch_size_bucket{{le=\"{le}\"}} {n}");
+            }
+            let _ = writeln!(out, "suitgraph_write_batch_size_bucket{{le=\"+Inf\"}} {}", writes.batches);
+            let _ = writeln!(out, "suitgraph_write_batch_size_sum {}", writes.operations);
+            let _ = writeln!(out, "suitgraph_write_batch_size_count {}", writes.batches);
             out
         })
     }
@@ -151,7 +160,12 @@ mod tests {
         m.observe_request("GET", "/v1/classes/{class}", 404, 0.0001);
         m.observe_selection("generalised");
         m.observe_outcome(true);
-        let text = m.render();
+        let writes = WriteStats {
+            batch_sizes: vec![(1, 2), (2, 2), (4, 3)],
+            batches: 3,
+            operations: 7,
+        };
+        let text = m.render(&writes);
         assert!(text.contains(
             "suitgraph_http_requests_total{method=\"GET\",route=\"/v1/classes/{class}\",status=\"404\"} 1"
         ));
@@ -163,5 +177,7 @@ mod tests {
         ));
         assert!(text.contains("suitgraph_selections_total{decision=\"generalised\"} 1"));
         assert!(text.contains("suitgraph_outcomes_total{success=\"true\"} 1"));
+        assert!(text.contains("suitgraph_write_batch_size_bucket{le=\"4\"} 3"));
+        assert!(text.contains("suitgraph_write_batch_size_sum 7"));
     }
 }

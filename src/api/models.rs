@@ -13,19 +13,13 @@ use super::extract::{Page, decode_id_cursor, encode_cursor, page_limit};
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
 use crate::ontology::{LookupError, Taxonomy};
-use crate::store::{self, ModelFilter, ModelRecord, NewModel, StoreError};
+use crate::service::catalog;
+use crate::store::{self, ModelFilter, ModelRecord, NewModel};
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
         .routes(routes!(list_models, create_model))
         .routes(routes!(get_model, delete_model))
-}
-
-/// The catalog a catalog-changing write starts from. The caller holds
-/// [`crate::catalog::Knowledge::lock_changes`], so this is the catalog the
-/// database describes.
-pub(super) fn writer_catalog(state: &SharedState) -> Arc<Catalog> {
-    state.knowledge.snapshot()
 }
 
 /// A catalog on `current`'s ontology with the models and actions as the
@@ -199,15 +193,16 @@ async fn create_model(
     let successes = i64::try_from(successes)
         .map_err(|_| ApiError::unprocessable("'training.successes' is too large"))?;
 
-    let _changing = state.knowledge.lock_changes().await;
-    let mut tx = state.store.begin_write().await?;
-    let catalog = writer_catalog(&state);
+    let (record, retired, catalog) = catalog::change(
+        &state.store,
+        &state.knowledge,
+        async |tx, catalog| -> Result<_, ApiError> {
     let t = catalog.taxonomy();
     let class = resolve(&catalog, "object_class", &body.object_class)?;
     let iri = t.iri(class);
     if !body.replace {
         let current = store::list_models(
-            &mut tx,
+            tx,
             &ModelFilter {
                 action: Some(action.as_str()),
                 mode: Some(mode.as_str()),
@@ -230,7 +225,7 @@ async fn create_model(
         }
     }
     let (record, retired) = store::insert_model(
-        &mut tx,
+        tx,
         &NewModel {
             action: action.as_str(),
             mode: mode.as_str(),
@@ -245,9 +240,12 @@ async fn create_model(
         body.replace,
     )
     .await?;
-    let next = rebuild_catalog(&catalog, &mut tx).await?;
-    tx.commit().await.map_err(StoreError::from)?;
-    state.knowledge.replace(next);
+    let next = rebuild_catalog(&catalog, tx).await?;
+    Ok(((record, retired, catalog), next))
+        },
+    )
+    .await?;
+    let t = catalog.taxonomy();
     tracing::info!(id = record.id, retired, object_class = %record.object_class, "model registered");
     Ok((
         StatusCode::CREATED,
@@ -383,16 +381,18 @@ async fn delete_model(
     State(state): State<SharedState>,
     ApiPath(id): ApiPath<i64>,
 ) -> Result<ApiJson<ModelDto>, ApiError> {
-    let _changing = state.knowledge.lock_changes().await;
-    let mut tx = state.store.begin_write().await?;
-    let catalog = writer_catalog(&state);
-    let model = store::retire_model(&mut tx, id)
-        .await?
-        .ok_or_else(|| ApiError::not_found(format!("no model with id {id}")))?;
-    let next = rebuild_catalog(&catalog, &mut tx).await?;
-    tx.commit().await.map_err(StoreError::from)?;
-    let dto = ModelDto::new(next.taxonomy(), &model);
-    state.knowledge.replace(next);
+    let dto = catalog::change(
+        &state.store,
+        &state.knowledge,
+        async |tx, catalog| -> Result<_, ApiError> {
+            let model = store::retire_model(tx, id)
+                .await?
+                .ok_or_else(|| ApiError::not_found(format!("no model with id {id}")))?;
+            let next = rebuild_catalog(&catalog, tx).await?;
+            Ok((ModelDto::new(next.taxonomy(), &model), next))
+        },
+    )
+    .await?;
     tracing::info!(id, "model retired");
     Ok(ApiJson(dto))
 }

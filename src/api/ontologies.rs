@@ -12,6 +12,7 @@ use utoipa_axum::routes;
 use super::{ApiError, ApiJson, SharedState};
 use crate::catalog::{ActiveOntology, Catalog};
 use crate::ontology::{self, Format};
+use crate::service::catalog;
 use crate::store::{self, NewOntology, OntologyRecord};
 
 pub fn router(upload_limit: usize) -> OpenApiRouter<SharedState> {
@@ -114,9 +115,11 @@ pub async fn install(
         .map_err(|e| ApiError::Internal(format!("ontology parser task failed: {e}")))??;
     let taxonomy = loaded.taxonomy;
 
-    let _changing = state.knowledge.lock_changes().await;
-    let mut tx = state.store.begin_write().await?;
-    let models = store::active_models(&mut tx).await?;
+    let record = catalog::change(
+        &state.store,
+        &state.knowledge,
+        async |tx, _current| -> Result<_, ApiError> {
+    let models = store::active_models(tx).await?;
     let mut warnings = loaded.warnings;
     for m in &models {
         let known = taxonomy
@@ -129,8 +132,8 @@ pub async fn install(
             ));
         }
     }
-    let record = store_active(&mut tx, bytes, format, &taxonomy, &warnings).await?;
-    let actions = store::list_actions(&mut tx).await?;
+    let record = store_active(tx, bytes, format, &taxonomy, &warnings).await?;
+    let actions = store::list_actions(tx).await?;
     let catalog = Catalog::new(
         Arc::new(ActiveOntology {
             record: record.clone(),
@@ -139,8 +142,10 @@ pub async fn install(
         models,
         actions,
     );
-    tx.commit().await.map_err(store::StoreError::from)?;
-    state.knowledge.replace(catalog);
+    Ok((record, catalog))
+        },
+    )
+    .await?;
     tracing::info!(
         id = record.id,
         classes = record.classes,

@@ -69,6 +69,6 @@ async fn metrics(State(state): State<SharedState>) -> impl IntoResponse {
     (
         StatusCode::OK,
         [(header::CONTENT_TYPE, "text/plain; version=0.0.4")],
-        state.metrics.render(),
+        state.metrics.render(&state.service.store().write_stats()),
     )
 }

@@ -28,7 +28,7 @@ where
 {
     let _changing = knowledge.lock_changes().await;
     let mut conn = store.write_connection().await?;
-    let mut tx = sqlx::Connection::begin(&mut *conn)
+    let mut tx = sqlx::Connection::begin_with(&mut *conn, "BEGIN IMMEDIATE")
         .await
         .map_err(StoreError::from)?;
     let current = knowledge.snapshot();

@@ -17,3 +17,4 @@ mod ops;
 mod outcomes;
 mod paper;
 mod selections;
+mod writes;

@@ -274,7 +274,7 @@ impl Writer {
             Ok(c) => c,
             Err(e) => return fail_all(batch.drain(..), &StoreError::from(e)),
         };
-        let mut tx = match sqlx::Connection::begin(&mut *conn).await {
+        let mut tx = match sqlx::Connection::begin_with(&mut *conn, "BEGIN IMMEDIATE").await {
             Ok(tx) => tx,
             Err(e) => return fail_all(batch.drain(..), &StoreError::from(e)),
         };

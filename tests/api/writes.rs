@@ -1,0 +1,249 @@
+//! The group-commit write path: batching, failure isolation inside a batch,
+//! idempotency inside a batch, and back-pressure.
+//!
+//! The writer is stalled the way production can stall it: another
+//! connection holds the database's write lock. Everything queued meanwhile
+//! lands in the next batch, which the batch-size metrics confirm.
+
+use std::time::Duration;
+
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+use sqlx::{Connection, SqliteConnection};
+
+use crate::helpers::{TestApp, db_path, json, spawn, spawn_with};
+use crate::models::add_model;
+use crate::selections::select;
+
+/// Long enough for spawned requests to reach the writer's queue.
+const SETTLE: Duration = Duration::from_millis(300);
+
+/// Holds the SQLite write lock from outside the app.
+struct Stall(SqliteConnection);
+
+impl Stall {
+    async fn hold(app: &TestApp) -> Stall {
+        let mut conn = SqliteConnection::connect(&format!("sqlite:{}", db_path(&app.dir)))
+            .await
+            .expect("second connection");
+        sqlx::query("BEGIN IMMEDIATE")
+            .execute(&mut conn)
+            .await
+            .expect("write lock");
+        Stall(conn)
+    }
+
+    async fn release(mut self) {
+        sqlx::query("ROLLBACK")
+            .execute(&mut self.0)
+            .await
+            .expect("release");
+        self.0.close().await.expect("close");
+    }
+}
+
+/// One request from its own client: status, Retry-After, body text.
+async fn send(
+    base: String,
+    path: &'static str,
+    key: Option<&'static str>,
+    body: Value,
+) -> (StatusCode, Option<String>, String) {
+    let mut rb = reqwest::Client::new()
+        .post(format!("{base}{path}"))
+        .json(&body);
+    if let Some(k) = key {
+        rb = rb.header("Idempotency-Key", k);
+    }
+    let r = rb.send().await.unwrap();
+    let retry = r
+        .headers()
+        .get("retry-after")
+        .map(|v| v.to_str().unwrap().to_string());
+    (r.status(), retry, r.text().await.unwrap())
+}
+
+fn spawn_send(
+    app: &TestApp,
+    path: &'static str,
+    key: Option<&'static str>,
+    body: Value,
+) -> tokio::task::JoinHandle<(StatusCode, Option<String>, String)> {
+    tokio::spawn(send(app.base.clone(), path, key, body))
+}
+
+/// (batches, operations) committed so far, from /metrics.
+async fn batches(app: &TestApp) -> (u64, u64) {
+    let text = app.get("/metrics").await.text().await.unwrap();
+    let value = |name: &str| {
+        text.lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.trim().parse::<u64>().ok())
+            .unwrap_or_else(|| panic!("{name} missing from /metrics:\n{text}"))
+    };
+    (
+        value("suitgraph_write_batch_size_count "),
+        value("suitgraph_write_batch_size_sum "),
+    )
+}
+
+fn pair_counts(selection: &Value) -> (u64, u64) {
+    let c = &selection["candidates"][0];
+    (
+        c["successes"].as_u64().unwrap(),
+        c["failures"].as_u64().unwrap(),
+    )
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn one_batch_keeps_order_isolates_failures_and_counts_retries_once() {
+    let app = spawn().await;
+    add_model(&app, "grasp", "Apple").await;
+    let sel = |object: &str| json!({"action": "grasp", "object_class": object, "seed": 1});
+    let a = select(&app, sel("Orange")).await["selection_id"].clone();
+    let b = select(&app, sel("Orange")).await["selection_id"].clone();
+    let c = select(&app, sel("Orange")).await["selection_id"].clone();
+    let d = select(&app, sel("Orange")).await["selection_id"].clone();
+    let t_before = select(&app, sel("Orange")).await["t"].as_u64().unwrap();
+    let (batches_before, ops_before) = batches(&app).await;
+
+    let stall = Stall::hold(&app).await;
+    // The plug: the writer takes it and waits for the lock; the rest queue.
+    let plug = spawn_send(&app, "/v1/selections", None, sel("Banana"));
+    tokio::time::sleep(SETTLE).await;
+    let report = |id: &Value, success: bool| json!({"selection_id": id, "success": success});
+    let queued = vec![
+        spawn_send(&app, "/v1/outcomes", None, report(&a, true)),
+        spawn_send(&app, "/v1/outcomes", None, report(&a, false)),
+        spawn_send(&app, "/v1/outcomes", None, report(&b, true)),
+        spawn_send(&app, "/v1/outcomes", Some("same"), report(&c, true)),
+        spawn_send(&app, "/v1/outcomes", Some("same"), report(&c, true)),
+        spawn_send(&app, "/v1/outcomes", Some("other"), report(&d, false)),
+        spawn_send(&app, "/v1/outcomes", Some("other"), report(&d, true)),
+        spawn_send(&app, "/v1/selections", None, sel("Orange")),
+        spawn_send(&app, "/v1/selections", None, sel("Orange")),
+    ];
+    tokio::time::sleep(SETTLE).await;
+    stall.release().await;
+
+    assert_eq!(plug.await.unwrap().0, StatusCode::CREATED);
+    let mut results = Vec::new();
+    for t in queued {
+        results.push(t.await.unwrap());
+    }
+    let status = |i: usize| results[i].0;
+    // Everything queued behind the plug was committed as one batch.
+    let (batches_after, ops_after) = batches(&app).await;
+    assert_eq!(batches_after - batches_before, 2, "{results:?}");
+    assert_eq!(ops_after - ops_before, 1 + results.len() as u64);
+
+    // A second outcome for a selection is refused; the first one, and every
+    // other operation of the batch, is committed.
+    let mut a_statuses = [status(0), status(1)];
+    a_statuses.sort();
+    assert_eq!(a_statuses, [StatusCode::CREATED, StatusCode::CONFLICT]);
+    assert_eq!(status(2), StatusCode::CREATED);
+    // Two identical reports with one key: one stored, the other answered
+    // with the first response.
+    let mut same = [(status(3), &results[3].2), (status(4), &results[4].2)];
+    same.sort_by_key(|s| s.0);
+    assert_eq!(
+        (same[0].0, same[1].0),
+        (StatusCode::OK, StatusCode::CREATED)
+    );
+    assert_eq!(same[0].1, same[1].1, "the retry answers the first response");
+    // The same key with another body is refused even within the batch.
+    let mut other = [status(5), status(6)];
+    other.sort();
+    assert_eq!(
+        other,
+        [StatusCode::CREATED, StatusCode::UNPROCESSABLE_ENTITY]
+    );
+    // Two selections of one object in one batch see each other's P_t.
+    let mut ts: Vec<u64> = results[7..]
+        .iter()
+        .map(|(s, _, text)| {
+            assert_eq!(*s, StatusCode::CREATED, "{text}");
+            serde_json::from_str::<Value>(text).unwrap()["t"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    ts.sort();
+    assert_eq!(ts, [t_before + 1, t_before + 2]);
+
+    // Exactly four outcomes were stored: a, b, c once, d once.
+    let page = json(app.get("/v1/outcomes?limit=1000").await, StatusCode::OK).await;
+    assert_eq!(page["items"].as_array().unwrap().len(), 4);
+    let now = select(&app, sel("Orange")).await;
+    let (s, f) = pair_counts(&now);
+    assert_eq!(s + f, 4);
+    assert_eq!(now["t"].as_u64(), Some(t_before + 3));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_full_write_queue_answers_503_with_retry_after() {
+    let app = spawn_with(|c| c.write_queue = 2).await;
+    add_model(&app, "grasp", "Apple").await;
+    let sel = json!({"action": "grasp", "object_class": "Orange"});
+
+    let stall = Stall::hold(&app).await;
+    let plug = spawn_send(&app, "/v1/selections", None, sel.clone());
+    tokio::time::sleep(SETTLE).await;
+    let queued: Vec<_> = (0..2)
+        .map(|_| spawn_send(&app, "/v1/selections", None, sel.clone()))
+        .collect();
+    tokio::time::sleep(SETTLE).await;
+    let (status, retry, text) = send(app.base.clone(), "/v1/selections", None, sel.clone()).await;
+    assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE, "{text}");
+    assert_eq!(retry.as_deref(), Some("1"));
+    let problem: Value = serde_json::from_str(&text).unwrap();
+    assert!(
+        problem["detail"].as_str().unwrap().contains("write queue"),
+        "{problem}"
+    );
+    // Reports are refused the same way, and nothing is stored for them.
+    let (status, _, _) = send(
+        app.base.clone(),
+        "/v1/outcomes",
+        None,
+        json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true}),
+    )
+    .await;
+    assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE);
+    stall.release().await;
+
+    assert_eq!(plug.await.unwrap().0, StatusCode::CREATED);
+    for t in queued {
+        assert_eq!(t.await.unwrap().0, StatusCode::CREATED);
+    }
+    // The queue drained: writes are accepted again.
+    let s = select(&app, sel).await;
+    assert_eq!(s["t"].as_u64(), Some(4));
+    assert_eq!(pair_counts(&s), (0, 0));
+    let page = json(app.get("/v1/outcomes").await, StatusCode::OK).await;
+    assert!(page["items"].as_array().unwrap().is_empty());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn without_batching_every_write_is_its_own_transaction() {
+    let app = spawn_with(|c| c.write_batch_max = 1).await;
+    add_model(&app, "grasp", "Apple").await;
+    let (before, _) = batches(&app).await;
+    let tasks: Vec<_> = (0..8)
+        .map(|_| {
+            spawn_send(
+                &app,
+                "/v1/selections",
+                None,
+                json!({"action": "grasp", "object_class": "Orange"}),
+            )
+        })
+        .collect();
+    for t in tasks {
+        assert_eq!(t.await.unwrap().0, StatusCode::CREATED);
+    }
+    let (after, ops) = batches(&app).await;
+    assert_eq!(after - before, 8);
+    assert_eq!(ops, after, "one operation per batch");
+}
