@@ -1,0 +1,420 @@
+//! The contract of the storage interface ([`suitgraph::store::Store`]),
+//! driven directly with hand-written plans, so that every engine is held to
+//! the same behaviour: each case is a function over `&dyn Store`, and
+//! `engine!` runs all of them on one engine. A new engine adds one
+//! constructor and one `engine!` line.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use suitgraph::store::{
+    IdempotencyClaim, ObjectKey, OutcomeOp, OutcomePlan, OutcomeRow, Rejection, Reported,
+    SelectionDecided, SelectionPlan, SelectionRef, SelectionRow, SelectionTarget, SqliteStore,
+    Store, StoreError, WriterConfig,
+};
+use suitgraph::suitability::{Counts, SuitabilityState};
+
+/// An engine under test, with whatever must live as long as it.
+struct Engine {
+    store: Arc<dyn Store>,
+    _dir: tempfile::TempDir,
+}
+
+async fn sqlite() -> Engine {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("conformance.db").display().to_string();
+    let store = SqliteStore::connect(&path, WriterConfig::default())
+        .await
+        .unwrap();
+    Engine {
+        store: Arc::new(store),
+        _dir: dir,
+    }
+}
+
+fn key(object: &str) -> ObjectKey {
+    ObjectKey {
+        action: "grasp".into(),
+        mode: "default".into(),
+        object_class: format!("urn:test#{object}"),
+    }
+}
+
+/// What a selection plan was given.
+#[derive(Debug, Clone, Default)]
+struct Seen {
+    id: i64,
+    state: SuitabilityState,
+    counts: HashMap<String, Counts>,
+}
+
+/// A selection plan that advances P_t by one and records what it saw.
+struct Select {
+    key: ObjectKey,
+    refuse: bool,
+    seen: Arc<Mutex<Option<Seen>>>,
+}
+
+impl Select {
+    fn new(object: &str) -> (Box<Select>, Arc<Mutex<Option<Seen>>>) {
+        let seen = Arc::new(Mutex::new(None));
+        let plan = Select {
+            key: key(object),
+            refuse: false,
+            seen: Arc::clone(&seen),
+        };
+        (Box::new(plan), seen)
+    }
+}
+
+impl SelectionPlan for Select {
+    fn target(&mut self) -> Result<SelectionTarget, Rejection> {
+        Ok(SelectionTarget {
+            key: self.key.clone(),
+            needs_counts: true,
+        })
+    }
+
+    fn decide(
+        self: Box<Self>,
+        id: i64,
+        state: &SuitabilityState,
+        counts: &HashMap<String, Counts>,
+    ) -> Result<SelectionDecided, Rejection> {
+        *self.seen.lock().unwrap() = Some(Seen {
+            id,
+            state: state.clone(),
+            counts: counts.clone(),
+        });
+        if self.refuse {
+            return Err(Rejection(Box::new(std::io::Error::other("refused"))));
+        }
+        let next = SuitabilityState {
+            t: state.t + 1,
+            log_p: vec![("urn:test#Model".into(), 0.0)],
+        };
+        Ok(SelectionDecided {
+            row: SelectionRow {
+                decision: "none",
+                robot_id: Some("robot-1".into()),
+                model_id: None,
+                model_class: Some("urn:test#Model".into()),
+                t: next.t,
+                response: format!("{{\"selection_id\":{id},\"t\":{}}}", next.t),
+                created_at: suitgraph::store::now(),
+            },
+            next: Some(next),
+        })
+    }
+}
+
+/// What an outcome plan was given.
+#[derive(Debug, Clone, Default)]
+struct Given {
+    selection: Option<SelectionRef>,
+    resolved: bool,
+    counts: Option<Counts>,
+}
+
+/// An outcome plan for (object, urn:test#Model), optionally for a selection.
+struct Report {
+    object: String,
+    selection_id: Option<i64>,
+    success: bool,
+    /// Refuse a selection that already has an outcome (as the service does).
+    check: bool,
+    given: Arc<Mutex<Given>>,
+}
+
+fn report(
+    object: &str,
+    selection_id: Option<i64>,
+    success: bool,
+) -> (Box<Report>, Arc<Mutex<Given>>) {
+    let given = Arc::new(Mutex::new(Given::default()));
+    let plan = Report {
+        object: object.into(),
+        selection_id,
+        success,
+        check: true,
+        given: Arc::clone(&given),
+    };
+    (Box::new(plan), given)
+}
+
+impl OutcomePlan for Report {
+    fn selection_id(&self) -> Option<i64> {
+        self.selection_id
+    }
+
+    fn resolve(&mut self, selection: Option<&SelectionRef>) -> Result<OutcomeRow, Rejection> {
+        let mut g = self.given.lock().unwrap();
+        g.selection = selection.cloned();
+        g.resolved = true;
+        if self.selection_id.is_some() && selection.is_none() {
+            return Err(Rejection(Box::new(std::io::Error::other("no selection"))));
+        }
+        if self.check && selection.is_some_and(|s| s.outcome_id.is_some()) {
+            return Err(Rejection(Box::new(std::io::Error::other("reported"))));
+        }
+        let k = key(&self.object);
+        Ok(OutcomeRow {
+            selection_id: self.selection_id,
+            action: k.action,
+            mode: k.mode,
+            object_class: k.object_class,
+            model_class: "urn:test#Model".into(),
+            model_id: None,
+            success: self.success,
+            robot_id: None,
+            details: serde_json::json!({"note": "conformance"}),
+        })
+    }
+
+    fn render(
+        self: Box<Self>,
+        outcome_id: i64,
+        _created_at: &str,
+        _row: &OutcomeRow,
+        counts: Counts,
+    ) -> Result<String, Rejection> {
+        self.given.lock().unwrap().counts = Some(counts);
+        Ok(format!(
+            "{{\"outcome_id\":{outcome_id},\"successes\":{},\"failures\":{}}}",
+            counts.successes, counts.failures
+        ))
+    }
+}
+
+fn claim(k: &str, hash: &str) -> Option<IdempotencyClaim> {
+    Some(IdempotencyClaim {
+        key: k.into(),
+        request_hash: hash.into(),
+    })
+}
+
+async fn select(store: &dyn Store, object: &str) -> (SelectionRow, Seen) {
+    let (plan, seen) = Select::new(object);
+    let row = store.select(plan).await.unwrap();
+    let seen = seen.lock().unwrap().clone().unwrap();
+    (row, seen)
+}
+
+mod cases {
+    use super::*;
+
+    pub async fn a_selection_stores_its_row_and_p_t(store: &dyn Store) {
+        let (row, seen) = select(store, "Cup").await;
+        assert_eq!(seen.state.t, 0, "no state yet");
+        assert!(seen.counts.is_empty());
+        assert_eq!(row.t, 1);
+        assert_eq!(
+            store.selection_response(seen.id).await.unwrap(),
+            Some(row.response.clone()),
+            "the response is stored as rendered, id included"
+        );
+        let (_, again) = select(store, "Cup").await;
+        assert_eq!(again.state.t, 1, "the next selection sees P_t+1");
+        assert_eq!(again.state.log_p, vec![("urn:test#Model".to_string(), 0.0)]);
+        assert!(again.id > seen.id, "ids increase");
+        let (_, other) = select(store, "Plate").await;
+        assert_eq!(other.state.t, 0, "P_t is per object");
+        assert_eq!(
+            store.selection_response(other.id + 1000).await.unwrap(),
+            None
+        );
+    }
+
+    pub async fn a_refused_selection_stores_nothing(store: &dyn Store) {
+        let (mut plan, seen) = Select::new("Cup");
+        plan.refuse = true;
+        let err = store.select(plan).await.unwrap_err();
+        assert!(matches!(err, StoreError::Rejected(_)), "{err:?}");
+        let refused_id = seen.lock().unwrap().clone().unwrap().id;
+        assert_eq!(store.selection_response(refused_id).await.unwrap(), None);
+        let (_, next) = select(store, "Cup").await;
+        assert_eq!(next.state.t, 0, "P_t did not move");
+    }
+
+    pub async fn outcomes_add_to_their_pair_counts(store: &dyn Store) {
+        for (success, expected) in [(true, (1, 0)), (false, (1, 1)), (true, (2, 1))] {
+            let (plan, given) = report("Cup", None, success);
+            let op = OutcomeOp { claim: None, plan };
+            let Reported::Recorded(text) = store.report(op).await.unwrap() else {
+                panic!("recorded");
+            };
+            let counts = given.lock().unwrap().counts.unwrap();
+            assert_eq!((counts.successes, counts.failures), expected);
+            assert!(text.contains(&format!("\"successes\":{}", expected.0)));
+        }
+        let (_, seen) = select(store, "Cup").await;
+        let c = seen.counts["urn:test#Model"];
+        assert_eq!(
+            (c.successes, c.failures),
+            (2, 1),
+            "selections read the counts"
+        );
+    }
+
+    pub async fn an_outcome_sees_its_selection_and_the_selection_its_outcome(store: &dyn Store) {
+        let (_, seen) = select(store, "Cup").await;
+        let (plan, given) = report("Cup", Some(seen.id), true);
+        store.report(OutcomeOp { claim: None, plan }).await.unwrap();
+        let s = given.lock().unwrap().selection.clone().unwrap();
+        assert_eq!(s.id, seen.id);
+        assert_eq!(s.object_class, "urn:test#Cup");
+        assert_eq!(s.robot_id.as_deref(), Some("robot-1"));
+        assert_eq!(s.model_class.as_deref(), Some("urn:test#Model"));
+        assert_eq!(s.outcome_id, None);
+
+        let (plan, given) = report("Cup", Some(seen.id), true);
+        let err = store.report(OutcomeOp { claim: None, plan }).await;
+        assert!(matches!(err, Err(StoreError::Rejected(_))), "{err:?}");
+        let again = given.lock().unwrap().selection.clone().unwrap();
+        assert!(again.outcome_id.is_some(), "the first outcome is visible");
+        // Should a plan not check, the store itself refuses a second outcome.
+        let (mut plan, _) = report("Cup", Some(seen.id), true);
+        plan.check = false;
+        let err = store.report(OutcomeOp { claim: None, plan }).await;
+        assert!(matches!(err, Err(StoreError::Conflict(_))), "{err:?}");
+
+        let (plan, given) = report("Cup", Some(seen.id + 1000), true);
+        let err = store.report(OutcomeOp { claim: None, plan }).await;
+        assert!(matches!(err, Err(StoreError::Rejected(_))));
+        assert!(given.lock().unwrap().selection.is_none());
+    }
+
+    pub async fn a_used_key_returns_its_record_and_stores_nothing(store: &dyn Store) {
+        let (plan, _) = report("Cup", None, true);
+        let first = store
+            .report(OutcomeOp {
+                claim: claim("k1", "h1"),
+                plan,
+            })
+            .await
+            .unwrap();
+        let Reported::Recorded(text) = first else {
+            panic!("recorded");
+        };
+        let (plan, given) = report("Cup", None, true);
+        let again = store
+            .report(OutcomeOp {
+                claim: claim("k1", "other"),
+                plan,
+            })
+            .await
+            .unwrap();
+        let Reported::KeyUsed(used) = again else {
+            panic!("the key was used");
+        };
+        assert_eq!(
+            (used.key.as_str(), used.request_hash.as_str()),
+            ("k1", "h1")
+        );
+        assert_eq!(used.response, text);
+        assert!(
+            !given.lock().unwrap().resolved,
+            "nothing resolved, nothing stored"
+        );
+        let (_, seen) = select(store, "Cup").await;
+        assert_eq!(seen.counts["urn:test#Model"].successes, 1);
+    }
+
+    pub async fn concurrent_writes_are_serialised(store: Arc<dyn Store>) {
+        let selects: Vec<_> = (0..32)
+            .map(|_| {
+                let store = Arc::clone(&store);
+                tokio::spawn(async move { select(&*store, "Cup").await })
+            })
+            .collect();
+        let reports: Vec<_> = (0..32)
+            .map(|i| {
+                let store = Arc::clone(&store);
+                tokio::spawn(async move {
+                    let (plan, _) = report("Cup", None, i % 2 == 0);
+                    store
+                        .report(OutcomeOp {
+                            claim: claim("same", "h"),
+                            plan,
+                        })
+                        .await
+                        .unwrap()
+                })
+            })
+            .collect();
+        let mut seen_t = Vec::new();
+        let mut ids = Vec::new();
+        for t in selects {
+            let (row, seen) = t.await.unwrap();
+            seen_t.push(seen.state.t);
+            ids.push(seen.id);
+            assert_eq!(row.t, seen.state.t + 1);
+        }
+        seen_t.sort_unstable();
+        assert_eq!(
+            seen_t,
+            (0..32).collect::<Vec<u64>>(),
+            "no lost update of P_t"
+        );
+        ids.sort_unstable();
+        ids.dedup();
+        assert_eq!(ids.len(), 32, "distinct ids");
+        let mut recorded = 0;
+        for t in reports {
+            if let Reported::Recorded(_) = t.await.unwrap() {
+                recorded += 1;
+            }
+        }
+        assert_eq!(recorded, 1, "one key, one outcome");
+        let (_, seen) = select(&*store, "Cup").await;
+        let c = seen.counts["urn:test#Model"];
+        assert_eq!(c.successes + c.failures, 1);
+    }
+}
+
+macro_rules! engine {
+    ($engine:ident) => {
+        mod $engine {
+            use super::*;
+
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn a_selection_stores_its_row_and_p_t() {
+                let e = super::$engine().await;
+                cases::a_selection_stores_its_row_and_p_t(&*e.store).await;
+            }
+
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn a_refused_selection_stores_nothing() {
+                let e = super::$engine().await;
+                cases::a_refused_selection_stores_nothing(&*e.store).await;
+            }
+
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn outcomes_add_to_their_pair_counts() {
+                let e = super::$engine().await;
+                cases::outcomes_add_to_their_pair_counts(&*e.store).await;
+            }
+
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn an_outcome_sees_its_selection_and_the_selection_its_outcome() {
+                let e = super::$engine().await;
+                cases::an_outcome_sees_its_selection_and_the_selection_its_outcome(&*e.store).await;
+            }
+
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn a_used_key_returns_its_record_and_stores_nothing() {
+                let e = super::$engine().await;
+                cases::a_used_key_returns_its_record_and_stores_nothing(&*e.store).await;
+            }
+
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn concurrent_writes_are_serialised() {
+                let e = super::$engine().await;
+                cases::concurrent_writes_are_serialised(Arc::clone(&e.store)).await;
+            }
+        }
+    };
+}
+
+engine!(sqlite);
