@@ -16,5 +16,6 @@ mod ontologies;
 mod ops;
 mod outcomes;
 mod paper;
+mod protocol;
 mod selections;
 mod writes;
