@@ -1,7 +1,7 @@
 use reqwest::StatusCode;
 use serde_json::json;
 
-use crate::helpers::{TestApp, json, problem, spawn};
+use crate::helpers::{TestApp, json, problem, register, spawn};
 
 async fn put_raw(app: &TestApp, path: &str, body: &'static str) -> reqwest::Response {
     app.client
@@ -230,7 +230,7 @@ async fn invalid_hyperparameters_are_rejected_and_nothing_changes() {
 #[tokio::test]
 async fn extreme_priors_are_refused_with_the_accepted_range() {
     let app = spawn().await;
-    crate::heuristics::register(&app, "grasp", "Apple").await;
+    register(&app, "grasp", "Apple").await;
     let stored = json(
         app.put_json("/v1/actions/grasp", &json!({"alpha0": 2.5}))
             .await,

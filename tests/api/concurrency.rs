@@ -3,9 +3,7 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{json, spawn};
-use crate::models::add_model;
-use crate::selections::select;
+use crate::helpers::{add_model, json, select, spawn};
 
 /// POSTs `body` to `path` from its own client; returns status and body text.
 async fn post(base: String, path: &'static str, body: Value) -> (StatusCode, String) {

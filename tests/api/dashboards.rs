@@ -3,8 +3,8 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{HH, TestApp, json, problem, spawn};
-use crate::heuristics::{SMALL, register, report, upload_turtle};
+use crate::helpers::{HH, TestApp, json, problem, register, report_many, spawn};
+use crate::heuristics::{SMALL, upload_turtle};
 
 async fn select(app: &TestApp, object: &str, robot: &str, seed: u64) -> Value {
     let body = json!({"action": "grasp", "object_class": object, "robot_id": robot, "seed": seed});
@@ -79,7 +79,7 @@ async fn suitability_shows_exact_means_and_the_stored_prior() {
         outcome(&app, &last, seed % 2 == 0, "robot-a").await;
     }
     // Outcomes of Apple's own model put Apple on the dashboard too.
-    report(&app, "grasp", "Apple", "Apple", 3, 1).await;
+    report_many(&app, "grasp", "Apple", "Apple", 3, 1).await;
 
     let s = json(
         app.get("/v1/suitability?action=grasp").await,
@@ -180,23 +180,23 @@ async fn best_is_the_highest_mean_at_or_above_tau() {
     register(&app, "grasp", "SugarBox").await;
     register(&app, "grasp", "ChipsCan").await;
     let path = "/v1/suitability?action=grasp&object_class=Pitcher";
-    report(&app, "grasp", "Pitcher", "SugarBox", 7, 3).await;
+    report_many(&app, "grasp", "Pitcher", "SugarBox", 7, 3).await;
     let s = json(app.get(path).await, StatusCode::OK).await;
     let p = &s["objects"][0];
     assert_eq!(p["generalises"], true);
     assert_eq!(p["best"]["name"], "SugarBox");
-    report(&app, "grasp", "Pitcher", "ChipsCan", 9, 1).await;
+    report_many(&app, "grasp", "Pitcher", "ChipsCan", 9, 1).await;
     let s = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(s["objects"][0]["best"]["name"], "ChipsCan");
     // Both fail from now on: first ChipsCan drops below tau, then both.
-    report(&app, "grasp", "Pitcher", "ChipsCan", 0, 6).await;
+    report_many(&app, "grasp", "Pitcher", "ChipsCan", 0, 6).await;
     let s = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(s["objects"][0]["best"]["name"], "SugarBox");
     // 7 of 11 is exactly tau (9/15 = 0.6) and still counts; 7 of 12 does not.
-    report(&app, "grasp", "Pitcher", "SugarBox", 0, 1).await;
+    report_many(&app, "grasp", "Pitcher", "SugarBox", 0, 1).await;
     let s = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(s["objects"][0]["best"]["name"], "SugarBox");
-    report(&app, "grasp", "Pitcher", "SugarBox", 0, 1).await;
+    report_many(&app, "grasp", "Pitcher", "SugarBox", 0, 1).await;
     let s = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(s["objects"][0]["best"], Value::Null);
     assert_eq!(s["objects"][0]["generalises"], false);
@@ -233,7 +233,7 @@ async fn read_endpoints_never_change_state() {
             outcome(&app, &s, seed == 0, "robot-a").await;
         }
     }
-    report(&app, "grasp", "CrackerBox", "SugarBox", 2, 1).await;
+    report_many(&app, "grasp", "CrackerBox", "SugarBox", 2, 1).await;
 
     let before = dump(&app).await;
     for _ in 0..3 {
@@ -263,7 +263,7 @@ async fn read_endpoints_never_change_state() {
 async fn experience_for_classes_outside_the_ontology_is_listed_as_unresolved() {
     let app = spawn().await;
     register(&app, "grasp", "Apple").await;
-    report(&app, "grasp", "Banana", "Apple", 1, 0).await;
+    report_many(&app, "grasp", "Banana", "Apple", 1, 0).await;
     upload_turtle(&app, SMALL).await;
     let s = json(
         app.get("/v1/suitability?action=grasp").await,
@@ -288,7 +288,7 @@ async fn robots_are_counted_from_the_audit_log() {
     outcome(&app, &a1, true, "robot-a").await;
     // A robot may report for another's selection (robots share work).
     outcome(&app, &a2, false, "robot-b").await;
-    report(&app, "grasp", "Orange", "Apple", 2, 1).await; // robot-0, robot-1, robot-0
+    report_many(&app, "grasp", "Orange", "Apple", 2, 1).await; // robot-0, robot-1, robot-0
     let anonymous = json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true});
     json(
         app.post_json("/v1/outcomes", &anonymous).await,

@@ -3,8 +3,7 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{HH, TestApp, json, problem, spawn};
-use crate::heuristics::{register, report};
+use crate::helpers::{HH, TestApp, json, problem, register, report_many, spawn};
 
 /// Splits one CSV record into fields (RFC 4180 quoting), enough for the test.
 fn parse_csv(text: &str) -> Vec<Vec<String>> {
@@ -57,8 +56,8 @@ async fn seed(app: &TestApp) -> Value {
         StatusCode::CREATED,
     )
     .await;
-    report(app, "grasp", "Orange", "Apple", 2, 1).await;
-    report(app, "stow", "Orange", "Apple", 1, 0).await;
+    report_many(app, "grasp", "Orange", "Apple", 2, 1).await;
+    report_many(app, "stow", "Orange", "Apple", 1, 0).await;
     sel
 }
 

@@ -3,7 +3,7 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{TestApp, json, problem, spawn};
+use crate::helpers::{TestApp, json, problem, register, report_many, spawn};
 
 /// A small taxonomy: Apple, Pear and Plum under Fruit; Lonely alone under
 /// Solo; Fruit, Solo and Tool under Object, which sits right under owl:Thing.
@@ -37,54 +37,6 @@ pub async fn upload_turtle(app: &TestApp, ttl: &str) {
         StatusCode::CREATED,
     )
     .await;
-}
-
-/// Registers a model for `class`; returns its id.
-pub async fn register(app: &TestApp, action: &str, class: &str) -> i64 {
-    let body = json!({
-        "action": action,
-        "object_class": class,
-        "name": format!("{class}-{action}"),
-        "parameters": {"k": 1},
-        "uri": format!("https://models.example/{class}/{action}"),
-        "training": {"executions": 25, "successes": 9},
-    });
-    let m = json(
-        app.post_json("/v1/models", &body).await,
-        StatusCode::CREATED,
-    )
-    .await;
-    m["id"].as_i64().expect("model id")
-}
-
-/// Reports `successes` successes and `failures` failures of the model of
-/// `model` used on `object`, directly (without selections).
-pub async fn report(
-    app: &TestApp,
-    action: &str,
-    object: &str,
-    model: &str,
-    successes: u32,
-    failures: u32,
-) {
-    let outcomes = (0..successes)
-        .map(|_| true)
-        .chain((0..failures).map(|_| false));
-    for (i, success) in outcomes.enumerate() {
-        let body = json!({
-            "action": action,
-            "object_class": object,
-            "model_class": model,
-            "success": success,
-            "robot_id": format!("robot-{}", i % 2),
-            "details": {"trial": i},
-        });
-        json(
-            app.post_json("/v1/outcomes", &body).await,
-            StatusCode::CREATED,
-        )
-        .await;
-    }
 }
 
 fn names(list: &Value) -> Vec<String> {
@@ -123,7 +75,7 @@ async fn generalisation_holds_once_every_sibling_meets_tau() {
     }
 
     // 7 of 10 is the fewest that meets tau = 0.6 with alpha0 = beta0 = 3.
-    report(&app, "grasp", "Pear", "Apple", 7, 3).await;
+    report_many(&app, "grasp", "Pear", "Apple", 7, 3).await;
     let g = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(g["general"], false, "Plum is still untried");
     assert_eq!(g["reason"], "siblings_below_tau");
@@ -139,10 +91,10 @@ async fn generalisation_holds_once_every_sibling_meets_tau() {
     assert_eq!(g["siblings"][0]["alpha"], 9.0);
     assert_eq!(g["siblings"][0]["beta"], 5.0);
 
-    report(&app, "grasp", "Plum", "Apple", 6, 4).await;
+    report_many(&app, "grasp", "Plum", "Apple", 6, 4).await;
     let g = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(g["general"], false, "6 of 10 is below tau");
-    report(&app, "grasp", "Plum", "Apple", 2, 0).await;
+    report_many(&app, "grasp", "Plum", "Apple", 2, 0).await;
     let g = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(g["general"], true, "{g}");
     assert_eq!(g["reason"], "all_siblings_meet_tau");
@@ -254,13 +206,13 @@ async fn specification_reasons() {
     assert_eq!(s["candidates"][0]["p_failure"], 0.5);
 
     // Fruit's model fails: one candidate unsuitable, the other untried.
-    report(&app, "grasp", "Pear", "Fruit", 1, 9).await;
+    report_many(&app, "grasp", "Pear", "Fruit", 1, 9).await;
     let s = json(app.get(&spec("Pear")).await, StatusCode::OK).await;
     assert_eq!(s["new_model_needed"], false);
     assert_eq!(s["candidates"][0]["unsuitable"], true);
     assert_eq!(s["candidates"][1]["unsuitable"], false);
 
-    report(&app, "grasp", "Pear", "Apple", 2, 8).await;
+    report_many(&app, "grasp", "Pear", "Apple", 2, 8).await;
     let s = json(app.get(&spec("Pear")).await, StatusCode::OK).await;
     assert_eq!(s["new_model_needed"], true);
     assert_eq!(s["reason"], "all_unsuitable");
@@ -297,8 +249,8 @@ async fn promotion_registers_the_model_for_the_parent_once() {
     assert_eq!(p["reason"], "siblings_below_tau");
     let before = json(app.get("/v1/models?action=grasp").await, StatusCode::OK).await;
 
-    report(&app, "grasp", "Pear", "Apple", 8, 2).await;
-    report(&app, "grasp", "Plum", "Apple", 9, 1).await;
+    report_many(&app, "grasp", "Pear", "Apple", 8, 2).await;
+    report_many(&app, "grasp", "Plum", "Apple", 9, 1).await;
     let done = json(
         app.post_json(&promote, &json!(null)).await,
         StatusCode::CREATED,
@@ -425,8 +377,8 @@ async fn a_class_with_two_parents_is_promoted_to_both() {
         ["Doll", "Football"],
         "children of either parent"
     );
-    report(&app, "grasp", "Doll", "ToyBall", 7, 0).await;
-    report(&app, "grasp", "Football", "ToyBall", 7, 0).await;
+    report_many(&app, "grasp", "Doll", "ToyBall", 7, 0).await;
+    report_many(&app, "grasp", "Football", "ToyBall", 7, 0).await;
     let done = json(
         app.post_json(&format!("/v1/models/{id}/promote"), &json!(null))
             .await,

@@ -1,19 +1,9 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{HH, TestApp, enc, json, problem, spawn};
+use crate::helpers::{HH, add_model, enc, json, problem, spawn};
 
 /// Registers a model for `class` (action `action`, default mode); returns its id.
-pub async fn add_model(app: &TestApp, action: &str, class: &str) -> i64 {
-    let body = json!({"action": action, "object_class": class, "name": format!("{class} model")});
-    let m = json(
-        app.post_json("/v1/models", &body).await,
-        StatusCode::CREATED,
-    )
-    .await;
-    m["id"].as_i64().unwrap()
-}
-
 fn names(page: &Value) -> Vec<String> {
     page["items"]
         .as_array()

@@ -1,17 +1,7 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{HH, TestApp, json, problem, spawn};
-use crate::models::add_model;
-use crate::selections::select;
-
-pub async fn report(app: &TestApp, body: Value) -> Value {
-    json(
-        app.post_json("/v1/outcomes", &body).await,
-        StatusCode::CREATED,
-    )
-    .await
-}
+use crate::helpers::{HH, TestApp, add_model, json, problem, report, select, spawn};
 
 async fn post_with_key(app: &TestApp, key: &str, body: &str) -> reqwest::Response {
     app.client

@@ -5,8 +5,7 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{TestApp, json, shared_ontology, spawn};
-use crate::heuristics::register;
+use crate::helpers::{TestApp, json, register, shared_ontology, spawn};
 
 /// Models learned in the experiments (Table I), for both actions.
 const TRAINING: [&str; 5] = ["Apple", "ChipsCan", "SugarBox", "Mug", "TennisBall"];

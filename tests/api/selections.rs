@@ -1,17 +1,7 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{HH, TestApp, json, problem, spawn};
-use crate::models::add_model;
-
-/// POSTs a selection and returns its body.
-pub async fn select(app: &TestApp, body: Value) -> Value {
-    json(
-        app.post_json("/v1/selections", &body).await,
-        StatusCode::CREATED,
-    )
-    .await
-}
+use crate::helpers::{HH, TestApp, add_model, json, problem, select, spawn};
 
 fn candidate<'a>(s: &'a Value, name: &str) -> &'a Value {
     s["candidates"]

@@ -11,9 +11,7 @@ use reqwest::StatusCode;
 use serde_json::{Value, json};
 use sqlx::{Connection, SqliteConnection};
 
-use crate::helpers::{TestApp, db_path, json, spawn, spawn_with};
-use crate::models::add_model;
-use crate::selections::select;
+use crate::helpers::{TestApp, add_model, db_path, json, select, spawn, spawn_with};
 
 /// Long enough for spawned requests to reach the writer's queue.
 const SETTLE: Duration = Duration::from_millis(300);
