@@ -245,3 +245,44 @@ async fn without_batching_every_write_is_its_own_transaction() {
     assert_eq!(after - before, 8);
     assert_eq!(ops, after, "one operation per batch");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_commit_by_another_connection_is_seen_by_the_next_selection() {
+    let app = spawn().await;
+    add_model(&app, "grasp", "Apple").await;
+    let sel = json!({"action": "grasp", "object_class": "Orange"});
+    let first = select(&app, sel.clone()).await;
+    assert_eq!(pair_counts(&first), (0, 0));
+    // Another process adds counts and a selection behind the writer's back.
+    let mut other = SqliteConnection::connect(&format!("sqlite:{}", db_path(&app.dir)))
+        .await
+        .unwrap();
+    sqlx::query(
+        "INSERT INTO pair_counts (action, mode, object_class, model_class, successes, failures) \
+         VALUES ('grasp', 'default', ?1, ?2, 5, 2)",
+    )
+    .bind(format!("{}Orange", crate::helpers::HH))
+    .bind(format!("{}Apple", crate::helpers::HH))
+    .execute(&mut other)
+    .await
+    .unwrap();
+    let next_id = first["selection_id"].as_i64().unwrap() + 1;
+    sqlx::query(
+        "INSERT INTO selections (id, action, mode, object_class, decision, t, response, created_at) \
+         VALUES (?1, 'grasp', 'default', 'urn:x', 'none', 0, '{}', '2026-01-01T00:00:00.000Z')",
+    )
+    .bind(next_id)
+    .execute(&mut other)
+    .await
+    .unwrap();
+    other.close().await.unwrap();
+
+    let second = select(&app, sel).await;
+    assert_eq!(pair_counts(&second), (5, 2), "the cache was reloaded");
+    assert_eq!(second["t"].as_u64(), Some(2));
+    assert_eq!(
+        second["selection_id"].as_i64(),
+        Some(next_id + 1),
+        "ids continue after the other connection's"
+    );
+}

@@ -9,7 +9,9 @@
 //! not undo the others. The rows of the whole batch are then written with
 //! one multi-row statement per table, and each request is answered once
 //! the commit is durable. The memory is only a cache of committed rows plus
-//! this batch: a failed commit drops it and the next batch reloads.
+//! this batch: a failed commit drops it and the next batch reloads, and so
+//! does a commit by another connection (seen in `data_version`, read with
+//! the next ids in the one query that starts each batch).
 //!
 //! The writer takes the connection from the one-connection write pool for
 //! each batch, so catalog changes (which hold that connection from their
@@ -162,9 +164,10 @@ struct ObjectState {
 #[derive(Debug, Default)]
 struct Cache {
     objects: HashMap<ObjectKey, ObjectState>,
-    /// The ids the next selection and outcome get (rowids of tables only
-    /// this writer appends to), read from the database once.
-    next_ids: Option<(i64, i64)>,
+    /// SQLite's `data_version` when the cache was last known to be current:
+    /// it changes only when another connection (another process) commits,
+    /// and then the cache is dropped.
+    data_version: Option<i64>,
 }
 
 struct Writer {
@@ -310,10 +313,13 @@ impl Writer {
         rows: &mut Rows,
         pending: &mut Vec<Pending>,
     ) -> Result<(), StoreError> {
-        let (mut next_selection, mut next_outcome) = match self.cache.next_ids {
-            Some(ids) => ids,
-            None => next_ids(conn).await?,
-        };
+        // One query per batch; the write lock is held, so nothing else
+        // commits until this batch does.
+        let (version, mut next_selection, mut next_outcome) = batch_start(conn).await?;
+        if self.cache.data_version != Some(version) {
+            self.cache.objects.clear();
+            self.cache.data_version = Some(version);
+        }
 
         // Everything the reports of this batch look up, in two queries.
         let wanted: Vec<i64> = batch
@@ -365,7 +371,9 @@ impl Writer {
                             let row = decided.row;
                             let id = next_selection;
                             next_selection += 1;
-                            if row.model_id.is_some() {
+                            // Only a report naming this id (not yet answered
+                            // to anyone) can look it up within the batch.
+                            if wanted.contains(&id) {
                                 selections.insert(
                                     id,
                                     SelectionRef {
@@ -469,7 +477,6 @@ impl Writer {
                 }
             }
         }
-        self.cache.next_ids = Some((next_selection, next_outcome));
         self.write(conn, rows).await
     }
 
@@ -675,14 +682,17 @@ fn copy_error(e: &StoreError) -> StoreError {
     }
 }
 
-async fn next_ids(conn: &mut SqliteConnection) -> Result<(i64, i64), StoreError> {
-    let (s, o): (i64, i64) = sqlx::query_as(
-        "SELECT (SELECT COALESCE(MAX(id), 0) + 1 FROM selections), \
+/// `data_version` and the ids the next selection and outcome get. The ids
+/// are allocated here rather than by INSERT because the stored response
+/// contains its own id; MAX on a rowid is a b-tree edge, not a scan.
+async fn batch_start(conn: &mut SqliteConnection) -> Result<(i64, i64, i64), StoreError> {
+    Ok(sqlx::query_as(
+        "SELECT (SELECT data_version FROM pragma_data_version), \
+         (SELECT COALESCE(MAX(id), 0) + 1 FROM selections), \
          (SELECT COALESCE(MAX(id), 0) + 1 FROM outcomes)",
     )
     .fetch_one(&mut *conn)
-    .await?;
-    Ok((s, o))
+    .await?)
 }
 
 async fn selection_refs(
