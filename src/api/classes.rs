@@ -4,7 +4,7 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::dto::PairStats;
+use super::dto::{PairStats, RelationDto};
 use super::extract::{Page, decode_cursor, encode_cursor, page_limit};
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
@@ -205,7 +205,7 @@ pub struct ClusterQuery {
 pub struct ClusterCandidate {
     pub object_class: ClassDto,
     /// `ancestor`, `sibling` or `child` (the first that applies).
-    pub relation: String,
+    pub relation: RelationDto,
     /// s(o, candidate).
     pub similarity: f64,
     pub model_id: i64,
@@ -256,7 +256,7 @@ async fn cluster(
         .filter_map(|m| {
             group.model(m.class).map(|model| ClusterCandidate {
                 object_class: ClassDto::new(t, m.class),
-                relation: m.relation.as_str().to_string(),
+                relation: m.relation.into(),
                 similarity: m.similarity,
                 model_id: model.id,
                 stats: PairStats::new(

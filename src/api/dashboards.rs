@@ -10,7 +10,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::classes::resolve;
-use super::dto::PairStats;
+use super::dto::{NewModelReason, PairStats, RelationDto};
 use super::heuristics::{assess_cluster, specify};
 use super::{ApiError, ApiJson, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
@@ -40,7 +40,7 @@ pub struct SuitabilityQuery {
 pub struct SuitabilityCandidate {
     pub object_class: ClassDto,
     /// `ancestor`, `sibling` or `child`.
-    pub relation: String,
+    pub relation: RelationDto,
     /// s(o, õ).
     pub similarity: f64,
     pub model_id: i64,
@@ -69,7 +69,7 @@ pub struct ObjectSuitability {
     /// The specification heuristic (false when o has its own model).
     pub new_model_needed: bool,
     /// `empty_cluster`, `all_unsuitable`, `own_model` or null.
-    pub new_model_reason: Option<String>,
+    pub new_model_reason: Option<NewModelReason>,
     pub candidates: Vec<SuitabilityCandidate>,
 }
 
@@ -121,13 +121,13 @@ fn object_suitability(
         best: best.map(|i| ClassDto::new(t, assessed[i].member.class)),
         generalises: best.is_some(),
         new_model_needed,
-        new_model_reason: reason.map(str::to_string),
+        new_model_reason: reason,
         candidates: assessed
             .iter()
             .zip(priors)
             .map(|(a, prior)| SuitabilityCandidate {
                 object_class: ClassDto::new(t, a.member.class),
-                relation: a.member.relation.as_str().to_string(),
+                relation: a.member.relation.into(),
                 similarity: a.member.similarity,
                 model_id: a.model_id,
                 stats: PairStats::from_beta(a.counts, a.beta),

@@ -38,3 +38,106 @@ impl PairStats {
         }
     }
 }
+
+/// How a cluster member is related to the object class.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+#[schema(as = Relation)]
+pub enum RelationDto {
+    Ancestor,
+    Sibling,
+    Child,
+}
+
+impl From<crate::ontology::Relation> for RelationDto {
+    fn from(r: crate::ontology::Relation) -> Self {
+        use crate::ontology::Relation;
+        match r {
+            Relation::Ancestor => RelationDto::Ancestor,
+            Relation::Sibling => RelationDto::Sibling,
+            Relation::Child => RelationDto::Child,
+        }
+    }
+}
+
+/// Why the specification heuristic says o needs (or does not need) a model
+/// of its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum NewModelReason {
+    /// C_o is empty (or every member was excluded).
+    EmptyCluster,
+    /// Every candidate has p_failure >= tau.
+    AllUnsuitable,
+    /// o has its own model, so none is needed (heuristics and dashboards only).
+    OwnModel,
+}
+
+impl From<crate::suitability::SpecificationReason> for NewModelReason {
+    fn from(r: crate::suitability::SpecificationReason) -> Self {
+        use crate::suitability::SpecificationReason;
+        match r {
+            SpecificationReason::EmptyCluster => NewModelReason::EmptyCluster,
+            SpecificationReason::AllUnsuitable => NewModelReason::AllUnsuitable,
+        }
+    }
+}
+
+/// The verdict of the generalisation heuristic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+#[schema(as = GeneralisationReason)]
+pub enum GeneralisationReasonDto {
+    AllSiblingsMeetTau,
+    NoSiblings,
+    SiblingsBelowTau,
+}
+
+impl From<crate::suitability::GeneralisationReason> for GeneralisationReasonDto {
+    fn from(r: crate::suitability::GeneralisationReason) -> Self {
+        use crate::suitability::GeneralisationReason;
+        match r {
+            GeneralisationReason::AllSiblingsMeetTau => GeneralisationReasonDto::AllSiblingsMeetTau,
+            GeneralisationReason::NoSiblings => GeneralisationReasonDto::NoSiblings,
+            GeneralisationReason::SiblingsBelowTau => GeneralisationReasonDto::SiblingsBelowTau,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn text<T: Serialize>(v: &T) -> String {
+        serde_json::to_string(v).unwrap_or_default()
+    }
+
+    #[test]
+    fn dto_enums_serialise_as_the_domain_strings() {
+        use crate::ontology::Relation;
+        use crate::suitability::{GeneralisationReason, SpecificationReason};
+        for r in [Relation::Ancestor, Relation::Sibling, Relation::Child] {
+            assert_eq!(text(&RelationDto::from(r)), format!("\"{}\"", r.as_str()));
+        }
+        for r in [
+            SpecificationReason::EmptyCluster,
+            SpecificationReason::AllUnsuitable,
+        ] {
+            assert_eq!(
+                text(&NewModelReason::from(r)),
+                format!("\"{}\"", r.as_str())
+            );
+        }
+        assert_eq!(text(&NewModelReason::OwnModel), "\"own_model\"");
+        for r in [
+            GeneralisationReason::AllSiblingsMeetTau,
+            GeneralisationReason::NoSiblings,
+            GeneralisationReason::SiblingsBelowTau,
+        ] {
+            assert_eq!(
+                text(&GeneralisationReasonDto::from(r)),
+                format!("\"{}\"", r.as_str())
+            );
+        }
+    }
+}

@@ -14,7 +14,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::classes::resolve;
-use super::dto::PairStats;
+use super::dto::{GeneralisationReasonDto, NewModelReason, PairStats, RelationDto};
 use super::models::ModelDto;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::{Catalog, ModelGroup};
@@ -31,10 +31,6 @@ pub fn router() -> OpenApiRouter<SharedState> {
         .routes(routes!(specification_check))
         .routes(routes!(promote))
 }
-
-/// The specification reason reported for an object that has its own model:
-/// Algorithm 1 uses that model directly, so no new one is needed.
-pub const OWN_MODEL: &str = "own_model";
 
 /// One member of C_o with its model and the counts of that model on o.
 #[derive(Debug, Clone, Copy)]
@@ -75,13 +71,13 @@ pub(super) fn specify(
     own_model: bool,
     candidates: &[Assessed],
     tau: f64,
-) -> (bool, Option<&'static str>) {
+) -> (bool, Option<NewModelReason>) {
     if own_model {
-        return (false, Some(OWN_MODEL));
+        return (false, Some(NewModelReason::OwnModel));
     }
     let betas: Vec<BetaParams> = candidates.iter().map(|a| a.beta).collect();
     let s = specification(&betas, tau);
-    (s.new_model_needed, s.reason.map(|r| r.as_str()))
+    (s.new_model_needed, s.reason.map(NewModelReason::from))
 }
 
 #[derive(Debug, Deserialize, IntoParams)]
@@ -118,8 +114,7 @@ pub struct GeneralisationDto {
     pub tau: f64,
     /// Every sibling meets tau (and there is at least one).
     pub general: bool,
-    /// `all_siblings_meet_tau`, `siblings_below_tau` or `no_siblings`.
-    pub reason: String,
+    pub reason: GeneralisationReasonDto,
     /// Every sibling of o in the taxonomy, tried or not, by IRI.
     pub siblings: Vec<SiblingDto>,
 }
@@ -156,7 +151,7 @@ fn assess_generalisation(
         parents: t.parents(o).iter().map(|&p| ClassDto::new(t, p)).collect(),
         tau,
         general: g.general,
-        reason: g.reason.as_str().to_string(),
+        reason: g.reason.into(),
         siblings: per_sibling
             .iter()
             .zip(&g.meets)
@@ -238,7 +233,7 @@ pub struct SpecificationQuery {
 pub struct SpecificationCandidate {
     pub object_class: ClassDto,
     /// `ancestor`, `sibling` or `child`.
-    pub relation: String,
+    pub relation: RelationDto,
     pub similarity: f64,
     pub model_id: i64,
     #[serde(flatten)]
@@ -262,7 +257,7 @@ pub struct SpecificationDto {
     /// `empty_cluster` (C_o is empty), `all_unsuitable` (every candidate has
     /// p_failure >= tau), `own_model` (o has its own model, so none is
     /// needed) or null (some candidate may still work).
-    pub reason: Option<String>,
+    pub reason: Option<NewModelReason>,
     /// The members of C_o, as in `/v1/clusters`.
     pub candidates: Vec<SpecificationCandidate>,
 }
@@ -312,12 +307,12 @@ async fn specification_check(
         own_model: own,
         tau,
         new_model_needed,
-        reason: reason.map(str::to_string),
+        reason,
         candidates: assessed
             .iter()
             .map(|a| SpecificationCandidate {
                 object_class: ClassDto::new(t, a.member.class),
-                relation: a.member.relation.as_str().to_string(),
+                relation: a.member.relation.into(),
                 similarity: a.member.similarity,
                 model_id: a.model_id,
                 stats: PairStats::from_beta(a.counts, a.beta),

@@ -6,7 +6,7 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::dto::PairStats;
+use super::dto::{NewModelReason, PairStats, RelationDto};
 use super::extract::{Page, decode_id_cursor, page_limit};
 use super::models::{ModelDto, filter_class, page};
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
@@ -56,8 +56,7 @@ pub struct CreateSelection {
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct SelectionCandidate {
     pub object_class: ClassDto,
-    /// `ancestor`, `sibling` or `child`.
-    pub relation: String,
+    pub relation: RelationDto,
     /// s(o, õ).
     pub similarity: f64,
     pub model_id: i64,
@@ -93,7 +92,7 @@ pub struct SelectionDto {
     /// The specification heuristic: a new model should be learned for o.
     pub new_model_needed: bool,
     /// `empty_cluster`, `all_unsuitable` or null.
-    pub new_model_reason: Option<String>,
+    pub new_model_reason: Option<NewModelReason>,
     /// The seed of this selection's draws; pass it again to reproduce them.
     pub seed: u64,
     pub created_at: String,
@@ -106,7 +105,7 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
         .iter()
         .map(|c| SelectionCandidate {
             object_class: ClassDto::new(t, c.class),
-            relation: c.relation.as_str().to_string(),
+            relation: c.relation.into(),
             similarity: c.similarity,
             model_id: c.model_id,
             stats: PairStats::from_beta(c.counts, c.beta),
@@ -128,7 +127,7 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
         t: s.t,
         candidates,
         new_model_needed: s.reason.is_some(),
-        new_model_reason: s.reason.map(|r| r.as_str().to_string()),
+        new_model_reason: s.reason.map(NewModelReason::from),
         seed: s.seed,
         created_at: s.created_at.to_string(),
     };
