@@ -418,3 +418,39 @@ macro_rules! engine {
 }
 
 engine!(sqlite);
+
+/// A plan that panics in `decide`.
+struct Panics;
+
+impl SelectionPlan for Panics {
+    fn target(&mut self) -> Result<SelectionTarget, Rejection> {
+        Ok(SelectionTarget {
+            key: key("Cup"),
+            needs_counts: false,
+        })
+    }
+
+    fn decide(
+        self: Box<Self>,
+        _id: i64,
+        _state: &SuitabilityState,
+        _counts: &HashMap<String, Counts>,
+    ) -> Result<SelectionDecided, Rejection> {
+        panic!("a bug in a plan");
+    }
+}
+
+/// SQLite runs plans on its writer task: a panicking plan must fail its own
+/// operation only, not every later write.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sqlite_writer_survives_a_panicking_plan() {
+    let e = sqlite().await;
+    let err = e.store.select(Box::new(Panics)).await.unwrap_err();
+    assert!(matches!(err, StoreError::Database(_)), "{err:?}");
+    let (row, seen) = select(&*e.store, "Cup").await;
+    assert_eq!(
+        (seen.state.t, row.t),
+        (0, 1),
+        "nothing of the panicked plan was stored"
+    );
+}

@@ -28,8 +28,8 @@ use sqlx::{QueryBuilder, Sqlite, SqliteConnection, SqlitePool};
 use tokio::sync::{mpsc, oneshot};
 
 use super::super::{
-    IdempotencyClaim, ObjectKey, OutcomeOp, OutcomeRow, Reported, SelectionPlan, SelectionRef,
-    SelectionRow, StoreError, WriteStats, now,
+    IdempotencyClaim, ObjectKey, OutcomeOp, OutcomeRow, Rejection, Reported, SelectionPlan,
+    SelectionRef, SelectionRow, StoreError, WriteStats, now,
 };
 use super::{IdempotencyRecord, get_state};
 use crate::suitability::{Counts, SuitabilityState};
@@ -342,10 +342,10 @@ impl Writer {
         for op in batch.drain(..) {
             match op {
                 Op::Select { mut plan, reply } => {
-                    let target = match plan.target() {
+                    let target = match guarded(|| plan.target()) {
                         Ok(t) => t,
-                        Err(r) => {
-                            let _ = reply.send(Err(StoreError::Rejected(r)));
+                        Err(e) => {
+                            let _ = reply.send(Err(e));
                             continue;
                         }
                     };
@@ -362,7 +362,7 @@ impl Writer {
                     } else {
                         &empty
                     };
-                    match plan.decide(next_selection, &object.state, counts) {
+                    match guarded(|| plan.decide(next_selection, &object.state, counts)) {
                         Ok(decided) => {
                             if let Some(next) = decided.next {
                                 object.state = next;
@@ -392,8 +392,8 @@ impl Writer {
                             pending.push(Pending::Select(reply, rows.selections.len()));
                             rows.selections.push((id, target.key, row));
                         }
-                        Err(r) => {
-                            let _ = reply.send(Err(StoreError::Rejected(r)));
+                        Err(e) => {
+                            let _ = reply.send(Err(e));
                         }
                     }
                 }
@@ -406,10 +406,10 @@ impl Writer {
                         continue;
                     }
                     let selection = plan.selection_id().and_then(|id| selections.get(&id));
-                    let row = match plan.resolve(selection) {
+                    let row = match guarded(|| plan.resolve(selection)) {
                         Ok(row) => row,
-                        Err(r) => {
-                            let _ = reply.send(Err(StoreError::Rejected(r)));
+                        Err(e) => {
+                            let _ = reply.send(Err(e));
                             continue;
                         }
                     };
@@ -437,10 +437,10 @@ impl Writer {
                     };
                     let id = next_outcome;
                     let created_at = now();
-                    let response = match plan.render(id, &created_at, &row, counts) {
+                    let response = match guarded(|| plan.render(id, &created_at, &row, counts)) {
                         Ok(text) => text,
-                        Err(r) => {
-                            let _ = reply.send(Err(StoreError::Rejected(r)));
+                        Err(e) => {
+                            let _ = reply.send(Err(e));
                             continue;
                         }
                     };
@@ -640,6 +640,25 @@ impl Writer {
             q.build().execute(&mut *conn).await?;
         }
         Ok(())
+    }
+}
+
+/// Runs plan code so that a bug in it (a panic) fails its own operation,
+/// not the writer task and with it every later write of the process.
+fn guarded<T>(f: impl FnOnce() -> Result<T, Rejection>) -> Result<T, StoreError> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(result) => result.map_err(StoreError::Rejected),
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            tracing::error!(panic = %what, "a write operation panicked; it was refused");
+            Err(StoreError::Database(format!(
+                "the operation panicked: {what}"
+            )))
+        }
     }
 }
 
