@@ -286,3 +286,34 @@ async fn a_commit_by_another_connection_is_seen_by_the_next_selection() {
         "ids continue after the other connection's"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_selection_queued_behind_a_catalog_change_sees_the_change() {
+    let app = spawn().await;
+    add_model(&app, "grasp", "Apple").await;
+    let stall = Stall::hold(&app).await;
+    // The change takes the write connection and waits for the lock; the
+    // selection queues behind it.
+    let change = spawn_send(
+        &app,
+        "/v1/models",
+        None,
+        json!({"action": "grasp", "object_class": "Orange", "name": "orange"}),
+    );
+    tokio::time::sleep(SETTLE).await;
+    let selection = spawn_send(
+        &app,
+        "/v1/selections",
+        None,
+        json!({"action": "grasp", "object_class": "Orange"}),
+    );
+    tokio::time::sleep(SETTLE).await;
+    stall.release().await;
+    let (status, _, text) = change.await.unwrap();
+    assert_eq!(status, StatusCode::CREATED, "{text}");
+    let (status, _, text) = selection.await.unwrap();
+    assert_eq!(status, StatusCode::CREATED, "{text}");
+    let s: Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(s["decision"], "own_model", "{s}");
+    assert_eq!(s["model"]["name"], "orange");
+}
