@@ -164,6 +164,8 @@ fn render_outcome(catalog: &Catalog, r: &Recorded<'_>) -> Result<String, Service
         (status = 404, description = "Unknown selection or class", body = super::Problem),
         (status = 409, description = "The selection already has an outcome, or has no model", body = super::Problem),
         (status = 422, description = "Invalid field, or the key was used with another body", body = super::Problem),
+        (status = 503, description = "Too many writes are waiting; retry after `Retry-After` seconds (with the same key)", body = super::Problem,
+            headers(("Retry-After" = u32, description = "Seconds to wait before retrying"))),
     )
 )]
 #[tracing::instrument(skip_all)]

@@ -158,6 +158,8 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
         (status = 400, description = "Malformed JSON", body = super::Problem),
         (status = 404, description = "Unknown class", body = super::Problem),
         (status = 422, description = "Invalid field or ambiguous class name", body = super::Problem),
+        (status = 503, description = "Too many writes are waiting; retry after `Retry-After` seconds", body = super::Problem,
+            headers(("Retry-After" = u32, description = "Seconds to wait before retrying"))),
     )
 )]
 #[tracing::instrument(skip_all)]
