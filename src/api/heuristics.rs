@@ -13,11 +13,12 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::classes::resolve;
-use super::dto::PairStats;
+use super::dto::{GeneralisationReasonDto, NewModelReason, PairStats, RelationDto};
 use super::models::ModelDto;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::{Catalog, ModelGroup};
 use crate::ontology::{ClassId, ClusterMember};
+use crate::service::catalog;
 use crate::store::{self, ModelFilter, NewModel, StoreError};
 use crate::suitability::{
     BetaParams, Counts, GeneralisationReason, Hyperparameters, generalisation, specification,
@@ -29,10 +30,6 @@ pub fn router() -> OpenApiRouter<SharedState> {
         .routes(routes!(specification_check))
         .routes(routes!(promote))
 }
-
-/// The specification reason reported for an object that has its own model:
-/// Algorithm 1 uses that model directly, so no new one is needed.
-pub const OWN_MODEL: &str = "own_model";
 
 /// One member of C_o with its model and the counts of that model on o.
 #[derive(Debug, Clone, Copy)]
@@ -73,13 +70,13 @@ pub(super) fn specify(
     own_model: bool,
     candidates: &[Assessed],
     tau: f64,
-) -> (bool, Option<&'static str>) {
+) -> (bool, Option<NewModelReason>) {
     if own_model {
-        return (false, Some(OWN_MODEL));
+        return (false, Some(NewModelReason::OwnModel));
     }
     let betas: Vec<BetaParams> = candidates.iter().map(|a| a.beta).collect();
     let s = specification(&betas, tau);
-    (s.new_model_needed, s.reason.map(|r| r.as_str()))
+    (s.new_model_needed, s.reason.map(NewModelReason::from))
 }
 
 #[derive(Debug, Deserialize, IntoParams)]
@@ -119,8 +116,7 @@ pub struct GeneralisationDto {
     pub tau: f64,
     /// Every sibling meets tau (and there is at least one).
     pub general: bool,
-    /// `all_siblings_meet_tau`, `siblings_below_tau` or `no_siblings`.
-    pub reason: String,
+    pub reason: GeneralisationReasonDto,
     /// Every sibling of o in the taxonomy, tried or not, by IRI.
     pub siblings: Vec<SiblingDto>,
 }
@@ -157,7 +153,7 @@ fn assess_generalisation(
         parents: t.parents(o).iter().map(|&p| ClassDto::new(t, p)).collect(),
         tau,
         general: g.general,
-        reason: g.reason.as_str().to_string(),
+        reason: g.reason.into(),
         siblings: per_sibling
             .iter()
             .zip(&g.meets)
@@ -242,7 +238,7 @@ pub struct SpecificationQuery {
 pub struct SpecificationCandidate {
     pub object_class: ClassDto,
     /// `ancestor`, `sibling` or `child`.
-    pub relation: String,
+    pub relation: RelationDto,
     pub similarity: f64,
     pub model_id: i64,
     #[serde(flatten)]
@@ -266,7 +262,7 @@ pub struct SpecificationDto {
     /// `empty_cluster` (C_o is empty), `all_unsuitable` (every candidate has
     /// p_failure >= tau), `own_model` (o has its own model, so none is
     /// needed) or null (some candidate may still work).
-    pub reason: Option<String>,
+    pub reason: Option<NewModelReason>,
     /// The members of C_o, as in `/v1/clusters`.
     pub candidates: Vec<SpecificationCandidate>,
 }
@@ -316,12 +312,12 @@ async fn specification_check(
         own_model: own,
         tau,
         new_model_needed,
-        reason: reason.map(str::to_string),
+        reason,
         candidates: assessed
             .iter()
             .map(|a| SpecificationCandidate {
                 object_class: ClassDto::new(t, a.member.class),
-                relation: a.member.relation.as_str().to_string(),
+                relation: a.member.relation.into(),
                 similarity: a.member.similarity,
                 model_id: a.model_id,
                 stats: PairStats::from_beta(a.counts, a.beta),
@@ -412,11 +408,12 @@ async fn promote(
     State(state): State<SharedState>,
     ApiPath(id): ApiPath<i64>,
 ) -> Result<(StatusCode, ApiJson<PromotionDto>), PromoteError> {
-    let _changing = state.knowledge.lock_changes().await;
-    let mut tx = state.store.begin_write().await?;
-    let catalog = super::models::writer_catalog(&state);
+    let (created, check, catalog) = catalog::change(
+        &state.store,
+        &state.knowledge,
+        async |tx, catalog| -> Result<_, PromoteError> {
     let t = catalog.taxonomy();
-    let source = match store::get_model(&mut tx, id).await? {
+    let source = match store::get_model(tx, id).await? {
         Some(m) if m.retired_at.is_none() => m,
         Some(_) => return Err(ApiError::not_found(format!("model {id} is retired")).into()),
         None => return Err(ApiError::not_found(format!("no model with id {id}")).into()),
@@ -446,7 +443,7 @@ async fn promote(
         });
     }
     let counts = store::counts_for_model_class(
-        &mut tx,
+        tx,
         action.as_str(),
         mode.as_str(),
         &source.object_class,
@@ -480,7 +477,7 @@ async fn promote(
     }
     for &p in &parents {
         let existing = store::list_models(
-            &mut tx,
+            tx,
             &ModelFilter {
                 action: Some(action.as_str()),
                 mode: Some(mode.as_str()),
@@ -508,7 +505,7 @@ async fn promote(
     for &p in &parents {
         let name = format!("{} (promoted to {})", source.name, t.name(p));
         let (model, _) = store::insert_model(
-            &mut tx,
+            tx,
             &NewModel {
                 action: action.as_str(),
                 mode: mode.as_str(),
@@ -526,8 +523,11 @@ async fn promote(
         created.push(model);
     }
     let next = catalog.with_models(created.iter().cloned());
-    tx.commit().await.map_err(StoreError::from)?;
-    state.knowledge.replace(next);
+    Ok(((created, check, catalog), next))
+        },
+    )
+    .await?;
+    let t = catalog.taxonomy();
     tracing::info!(
         from = id,
         to = ?created.iter().map(|m| m.id).collect::<Vec<_>>(),
