@@ -20,7 +20,7 @@ use rand::Rng;
 use rand_distr::Distribution;
 use serde::{Deserialize, Serialize};
 
-use super::recursive::{argmax_random_tie, ln_floor};
+use super::recursive::argmax_random_tie;
 use super::{Candidate, Hyperparameters, Selection, SuitabilityError, SuitabilityState, select};
 
 /// How a selection chooses among the members of C_o.
@@ -224,9 +224,9 @@ pub struct ThompsonSelection {
 /// Eq. 1 does). Exact ties are broken uniformly at random with `rng`, as
 /// in [`select`]. P_t is neither read nor changed.
 ///
-/// The argmax compares ln θ + w · ln s, floored like Eq. 1's logarithms, so
-/// a θ or s^w that underflows to 0 still ranks by the other factor; `w` is
-/// clamped into the accepted range, so the result is finite for any input.
+/// The argmax compares ln θ + w · ln s, so a product θ · s^w that underflows
+/// to 0 still ranks by its logarithm; `w` is clamped into the accepted
+/// range, so the result is finite for any input.
 pub fn thompson<R: Rng + ?Sized>(
     candidates: &[Candidate<'_>],
     similarity_weight: f64,
@@ -258,13 +258,16 @@ pub fn thompson<R: Rng + ?Sized>(
     }
     // The keys are recomputed from the draws rather than kept in a second
     // vector: the selection path allocates only what it returns.
+    // Exact logarithms, not Eq. 1's floored ones: a floor would lift a zero
+    // θ or s above a small but positive rival. ln 0 = -inf ranks last, and
+    // candidates that are all -inf tie, as their scores (all 0) do.
     let key = |c: &Candidate<'_>, theta: f64| {
         let weighted = if w == 0.0 {
             0.0
         } else {
-            w * ln_floor(similarity(c))
+            w * similarity(c).ln()
         };
-        ln_floor(theta) + weighted
+        theta.ln() + weighted
     };
     let chosen = argmax_random_tie(
         candidates

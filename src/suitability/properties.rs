@@ -185,8 +185,8 @@ proptest! {
         }
         let best = s.scored.iter().filter_map(|x| x.score).fold(f64::NEG_INFINITY, f64::max);
         let chosen = s.scored[s.chosen].score.unwrap_or(f64::NAN);
-        // The argmax compares floored logarithms, so it may pick among
-        // scores that underflow alike; above the floor it is the largest.
+        // The argmax compares logarithms, so among products that underflow
+        // to 0 it may pick any; above that it is the largest.
         prop_assert!(chosen == best || best < 1e-300, "{chosen} < {best}");
     }
 }
