@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqliteSynchronous};
 use sqlx::{ConnectOptions, Connection};
 
-use super::StoreError;
+use super::super::StoreError;
 
 /// Commits counted over a measured time.
 #[derive(Debug, Clone, Copy, PartialEq)]
