@@ -116,7 +116,11 @@ pub fn required_role(method: &Method, path: &str) -> Option<Role> {
     if method == Method::GET || method == Method::HEAD {
         return Some(Role::Read);
     }
-    if method == Method::POST && (path == "/v1/selections" || path == "/v1/outcomes") {
+    // A robot told by the specification heuristic to learn a model may
+    // register it; the handler keeps replacing a model for admins.
+    if method == Method::POST
+        && (path == "/v1/selections" || path == "/v1/outcomes" || path == "/v1/models")
+    {
         return Some(Role::Robot);
     }
     Some(Role::Admin)
@@ -156,7 +160,11 @@ pub async fn require_role(State(state): State<SharedState>, req: Request, next: 
             role.as_str()
         ))
         .into_response(),
-        Some(_) => next.run(req).await,
+        Some(role) => {
+            let mut req = req;
+            req.extensions_mut().insert(role);
+            next.run(req).await
+        }
     }
 }
 
@@ -233,6 +241,10 @@ mod tests {
         );
         assert_eq!(
             required_role(&Method::POST, "/v1/models"),
+            Some(Role::Robot)
+        );
+        assert_eq!(
+            required_role(&Method::POST, "/v1/models/1/promote"),
             Some(Role::Admin)
         );
         assert_eq!(

@@ -165,6 +165,7 @@ const MAX_URI_LEN: usize = 2048;
         (status = 201, description = "Registered", body = CreatedModel),
         (status = 400, description = "Malformed JSON", body = super::Problem),
         (status = 404, description = "Unknown class", body = super::Problem),
+        (status = 403, description = "`replace` needs the admin role (a robot token may register a model for a class that has none)", body = super::Problem),
         (status = 409, description = "The class already has an active model", body = super::Problem),
         (status = 422, description = "Invalid field or ambiguous class name", body = super::Problem),
     )
@@ -172,8 +173,19 @@ const MAX_URI_LEN: usize = 2048;
 #[tracing::instrument(skip_all)]
 async fn create_model(
     State(state): State<SharedState>,
+    role: Option<axum::Extension<super::auth::Role>>,
     ApiJson(body): ApiJson<CreateModel>,
 ) -> Result<(StatusCode, ApiJson<CreatedModel>), ApiError> {
+    // Without tokens there is no extension and everything is allowed.
+    if body.replace
+        && let Some(axum::Extension(role)) = role
+        && role < super::auth::Role::Admin
+    {
+        return Err(ApiError::Forbidden(format!(
+            "\"replace\": true retires the class's model, which needs the 'admin' role; the token has '{}'",
+            role.as_str()
+        )));
+    }
     let action = Name::parse("action", &body.action)?;
     let mode = Name::mode(body.mode.as_deref())?;
     let name = Name::parse("name", &body.name)?;

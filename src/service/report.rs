@@ -119,6 +119,17 @@ impl OutcomePlan for Plan {
                     ))
                     .into());
                 };
+                // A report names the robot that executed, and that is the
+                // robot the selection was made for; another id is a mix-up
+                // (wrong selection id or a shared token), not a hand-over.
+                if let (Some(reported), Some(selected)) = (&r.robot_id, &s.robot_id)
+                    && reported != selected
+                {
+                    return Err(ServiceError::Conflict(format!(
+                        "selection {id} was made for robot '{selected}', not '{reported}'; report it as '{selected}' or without robot_id"
+                    ))
+                    .into());
+                }
                 if let Some(outcome) = s.outcome_id {
                     return Err(ServiceError::Conflict(format!(
                         "selection {id} already has an outcome ({outcome}); a selection accepts one"

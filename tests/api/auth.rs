@@ -93,16 +93,35 @@ async fn each_role_may_do_what_it_should_and_no_more() {
     problem(
         app.post_json("/v1/models", &model).await,
         StatusCode::FORBIDDEN,
-        "'admin' role",
+        "'robot' role",
     )
     .await;
 
-    // robot: selections and outcomes, but not models, actions or ontologies.
+    // robot: selections, outcomes and a model for a class that has none;
+    // not replacing, retiring or promoting models, nor actions or ontologies.
     as_role(&mut app, Some("b"));
+    let replacing = json!({"action": "grasp", "object_class": "Apple", "name": "v2", "replace": true});
     problem(
-        app.post_json("/v1/models", &model).await,
+        app.post_json("/v1/models", &replacing).await,
         StatusCode::FORBIDDEN,
         "'admin' role",
+    )
+    .await;
+    let learned = json(
+        app.post_json("/v1/models", &model).await,
+        StatusCode::CREATED,
+    )
+    .await;
+    problem(
+        app.post_json("/v1/models", &model).await,
+        StatusCode::CONFLICT,
+        "already active",
+    )
+    .await;
+    problem(
+        app.delete(&format!("/v1/models/{}", learned["id"])).await,
+        StatusCode::FORBIDDEN,
+        "admin",
     )
     .await;
     problem(
@@ -132,10 +151,11 @@ async fn each_role_may_do_what_it_should_and_no_more() {
     // admin: everything.
     as_role(&mut app, Some("a"));
     let m = json(
-        app.post_json("/v1/models", &model).await,
+        app.post_json("/v1/models", &replacing).await,
         StatusCode::CREATED,
     )
     .await;
+    assert_eq!(m["retired_model_id"], learned["id"]);
 
     as_role(&mut app, Some("b"));
     let s = json(
@@ -210,7 +230,7 @@ async fn a_token_file_works() {
         )
         .await,
         StatusCode::FORBIDDEN,
-        "admin",
+        "'robot' role",
     )
     .await;
     as_role(&mut app, Some("from-file-a"));

@@ -574,3 +574,46 @@ async fn outcomes_and_state_survive_a_restart() {
     )
     .await;
 }
+
+#[tokio::test]
+async fn an_outcome_for_another_robots_selection_is_refused() {
+    let app = spawn().await;
+    app.post_json(
+        "/v1/models",
+        &json!({"action": "grasp", "object_class": "Apple", "name": "apple"}),
+    )
+    .await;
+    let s = json(
+        app.post_json(
+            "/v1/selections",
+            &json!({"action": "grasp", "object_class": "Orange", "robot_id": "hsr-1", "seed": 1}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    let id = s["selection_id"].clone();
+    problem(
+        app.post_json(
+            "/v1/outcomes",
+            &json!({"selection_id": id, "success": true, "robot_id": "hsr-9"}),
+        )
+        .await,
+        StatusCode::CONFLICT,
+        "made for robot 'hsr-1', not 'hsr-9'",
+    )
+    .await;
+    let robots = json(app.get("/v1/robots").await, StatusCode::OK).await;
+    assert!(!robots.to_string().contains("hsr-9"), "{robots}");
+    // The same robot, or no robot_id at all, is recorded as the selection's.
+    let o = json(
+        app.post_json(
+            "/v1/outcomes",
+            &json!({"selection_id": id, "success": true, "robot_id": "hsr-1"}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    assert_eq!(o["robot_id"], "hsr-1");
+}
