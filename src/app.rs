@@ -95,6 +95,16 @@ async fn active_ontology(
                 source,
             })?;
         tx.commit().await.map_err(StoreError::from)?;
+        if let Some(path) = &config.ontology {
+            // Replacing the ontology re-keys what the fleet has learned, so it
+            // is an explicit upload, never a side effect of a restart flag.
+            tracing::warn!(
+                ontology = %path.display(),
+                active_version = record.id,
+                "--ontology is ignored: the database already has an active ontology; \
+                 upload the file with POST /v1/ontologies to replace it"
+            );
+        }
         return Ok(ActiveOntology {
             record,
             taxonomy: loaded.taxonomy,

@@ -47,7 +47,8 @@ pub struct ServeConfig {
     /// SQLite database: a file path or an `sqlite:` URL. Created if missing.
     #[arg(long, env = "SUITGRAPH_DATABASE", default_value = "data/suitgraph.db")]
     pub database: String,
-    /// Ontology (RDF/XML or Turtle) loaded when the database has none yet.
+    /// Ontology (RDF/XML or Turtle) loaded when the database has none yet;
+    /// ignored, with a warning, when it has one.
     /// Defaults to the bundled household ontology.
     #[arg(long, env = "SUITGRAPH_ONTOLOGY")]
     pub ontology: Option<PathBuf>,

@@ -100,7 +100,8 @@ async fn each_role_may_do_what_it_should_and_no_more() {
     // robot: selections, outcomes and a model for a class that has none;
     // not replacing, retiring or promoting models, nor actions or ontologies.
     as_role(&mut app, Some("b"));
-    let replacing = json!({"action": "grasp", "object_class": "Apple", "name": "v2", "replace": true});
+    let replacing =
+        json!({"action": "grasp", "object_class": "Apple", "name": "v2", "replace": true});
     problem(
         app.post_json("/v1/models", &replacing).await,
         StatusCode::FORBIDDEN,

@@ -286,8 +286,24 @@ async fn robots_are_counted_from_the_audit_log() {
     let a2 = select(&app, "Banana", "robot-a", 2).await;
     let c1 = select(&app, "Banana", "robot-c", 3).await;
     outcome(&app, &a1, true, "robot-a").await;
-    // A robot may report for another's selection (robots share work).
-    outcome(&app, &a2, false, "robot-b").await;
+    // An outcome for another robot's selection is refused; robot-b then
+    // reports one of its own, for a pair named directly.
+    problem(
+        app.post_json(
+            "/v1/outcomes",
+            &json!({"selection_id": a2["selection_id"], "success": false, "robot_id": "robot-b"}),
+        )
+        .await,
+        StatusCode::CONFLICT,
+        "made for robot 'robot-a'",
+    )
+    .await;
+    let direct = json!({"action": "grasp", "object_class": "Banana", "model_class": "Apple", "success": false, "robot_id": "robot-b"});
+    json(
+        app.post_json("/v1/outcomes", &direct).await,
+        StatusCode::CREATED,
+    )
+    .await;
     report_many(&app, "grasp", "Orange", "Apple", 2, 1).await; // robot-0, robot-1, robot-0
     let anonymous = json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true});
     json(

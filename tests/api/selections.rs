@@ -320,9 +320,9 @@ async fn invalid_selections_are_rejected_without_a_state_change() {
     };
     let cases = [
         (
-            with("object_class", json!("Crackerbox")),
+            with("object_class", json!("Crakerbox")),
             StatusCode::NOT_FOUND,
-            "unknown class 'Crackerbox'",
+            "unknown class 'Crakerbox'",
         ),
         (
             with("object_class", json!("")),
