@@ -37,8 +37,13 @@ impl ModelGroup {
         self.by_class.get(&class)
     }
 
-    fn is_empty(&self) -> bool {
+    pub fn is_empty(&self) -> bool {
         self.by_class.is_empty() && self.unresolved.is_empty()
+    }
+
+    /// Active models, those outside the active taxonomy included.
+    pub fn len(&self) -> usize {
+        self.by_class.len() + self.unresolved.len()
     }
 
     fn insert(&mut self, taxonomy: &Taxonomy, model: Arc<ModelRecord>) {
@@ -226,6 +231,11 @@ impl Catalog {
 
     pub fn action(&self, action: &str) -> Option<&ActionRecord> {
         self.actions.get(action)
+    }
+
+    /// Actions with stored hyperparameters, in no particular order.
+    pub fn actions(&self) -> impl Iterator<Item = &ActionRecord> {
+        self.actions.values()
     }
 }
 

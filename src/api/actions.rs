@@ -32,6 +32,8 @@ pub struct ActionDto {
     /// False when nothing is stored and these are the defaults.
     pub stored: bool,
     pub updated_at: Option<String>,
+    /// Active models registered for the action, over every mode.
+    pub models: usize,
 }
 
 impl ActionDto {
@@ -45,6 +47,7 @@ impl ActionDto {
             posterior: hyper.posterior_form().as_str().to_string(),
             stored: updated_at.is_some(),
             updated_at: updated_at.map(str::to_string),
+            models: 0,
         }
     }
 }
@@ -96,7 +99,18 @@ impl PutAction {
     }
 }
 
-/// Actions with stored hyperparameters, by name.
+/// Active models of `action`, over every mode.
+fn model_count(catalog: &crate::catalog::Catalog, action: &str) -> usize {
+    catalog
+        .groups()
+        .filter(|(a, _, _)| *a == action)
+        .map(|(_, _, g)| g.len())
+        .sum()
+}
+
+/// Actions in use, by name: those with stored hyperparameters and those with
+/// a registered model (the defaults, `stored: false`), each with its count of
+/// active models.
 #[utoipa::path(
     get,
     path = "/v1/actions",
@@ -107,9 +121,19 @@ impl PutAction {
 async fn list_actions(
     State(state): State<SharedState>,
 ) -> Result<ApiJson<Vec<ActionDto>>, ApiError> {
-    let mut conn = state.store.read().await?;
-    let list = store::list_actions(&mut conn).await?;
-    Ok(ApiJson(list.iter().map(ActionDto::from).collect()))
+    // The catalog holds exactly the stored actions and active models.
+    let catalog = state.knowledge.snapshot();
+    let mut by_name: std::collections::BTreeMap<&str, ActionDto> = catalog
+        .actions()
+        .map(|a| (a.action.as_str(), ActionDto::from(a)))
+        .collect();
+    for (action, _, group) in catalog.groups() {
+        by_name
+            .entry(action)
+            .or_insert_with(|| ActionDto::new(action, &Hyperparameters::default(), None))
+            .models += group.len();
+    }
+    Ok(ApiJson(by_name.into_values().collect()))
 }
 
 /// An action's hyperparameters: the stored ones, or the defaults (`stored: false`).
@@ -128,10 +152,12 @@ async fn get_action(
     let action = Name::parse("action", &action)?;
     // The catalog holds exactly what selections use.
     let catalog = state.knowledge.snapshot();
-    Ok(ApiJson(match catalog.action(action.as_str()) {
+    let mut dto = match catalog.action(action.as_str()) {
         Some(record) => ActionDto::from(record),
         None => ActionDto::new(action.as_str(), &Hyperparameters::default(), None),
-    }))
+    };
+    dto.models = model_count(&catalog, action.as_str());
+    Ok(ApiJson(dto))
 }
 
 /// Stores an action's hyperparameters; later selections and read endpoints use them.
@@ -166,5 +192,7 @@ async fn put_action(
     )
     .await?;
     tracing::info!(action = %record.action, "action hyperparameters stored");
-    Ok(ApiJson(ActionDto::from(&record)))
+    let mut dto = ActionDto::from(&record);
+    dto.models = model_count(&state.knowledge.snapshot(), &record.action);
+    Ok(ApiJson(dto))
 }

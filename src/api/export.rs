@@ -134,7 +134,13 @@ enum Cell<'a> {
 
 fn csv_row(out: &mut String, r: &ExportRow) {
     let opt_i = |v: Option<i64>| Cell::Number(v.map(|x| x.to_string()).unwrap_or_default());
-    let details = r.details.to_string();
+    // A missing `details` is an empty cell, like every other absent value,
+    // not the text `null` a spreadsheet would show.
+    let details = if r.details.is_null() {
+        String::new()
+    } else {
+        r.details.to_string()
+    };
     let cells: [Cell<'_>; 13] = [
         Cell::Number(r.outcome_id.to_string()),
         Cell::Text(&r.created_at),
@@ -313,6 +319,16 @@ mod tests {
             "7,2026-01-01T00:00:00.000Z,\"r,1\",grasp,default,http://x#A,http://x#B,3,true,,,,\
              \"{\"\"note\"\":\"\"say \\\"\"hi\\\"\"\\nbye\"\"}\"\r\n"
         );
+    }
+
+    #[test]
+    fn csv_leaves_missing_details_empty() {
+        let mut r = row();
+        r.details = serde_json::Value::Null;
+        let mut out = String::new();
+        csv_row(&mut out, &r);
+        assert!(out.ends_with(",3,true,,,,\r\n"), "{out:?}");
+        assert!(!out.contains("null"), "{out:?}");
     }
 
     #[test]

@@ -285,3 +285,33 @@ async fn extreme_priors_are_refused_with_the_accepted_range() {
     )
     .await;
 }
+
+#[tokio::test]
+async fn actions_in_use_are_listed_with_their_model_counts() {
+    let app = spawn().await;
+    register(&app, "grasp", "Apple").await;
+    register(&app, "grasp", "Mug").await;
+    json(
+        app.put_json("/v1/actions/stow", &json!({"tau": 0.7})).await,
+        StatusCode::OK,
+    )
+    .await;
+    let list = json(app.get("/v1/actions").await, StatusCode::OK).await;
+    let rows: Vec<(&str, bool, u64)> = list
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| {
+            (
+                a["action"].as_str().unwrap(),
+                a["stored"].as_bool().unwrap(),
+                a["models"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    // grasp is in use through its models, with the default hyperparameters.
+    assert_eq!(rows, [("grasp", false, 2), ("stow", true, 0)], "{list}");
+    assert_eq!(list[0]["tau"], 0.6);
+    let one = json(app.get("/v1/actions/grasp").await, StatusCode::OK).await;
+    assert_eq!(one["models"], 2);
+}

@@ -226,6 +226,10 @@ class Client:
             self._request("PUT", "/v1/actions/" + quote(action, safe=""), json=hyperparameters).json()
         )
 
+    def actions(self) -> List[ActionSettings]:
+        """Every action in use: stored hyperparameters or a registered model."""
+        return [ActionSettings.from_json(a) for a in _items(self._get("/v1/actions"))]
+
     def get_action(self, action: str) -> ActionSettings:
         return ActionSettings.from_json(self._get("/v1/actions/" + quote(action, safe="")))
 

@@ -324,6 +324,8 @@ class ActionSettings(_Typed):
     posterior: str
     stored: bool = False
     updated_at: Optional[str] = None
+    #: Active models registered for the action, over every mode.
+    models: Optional[int] = None
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
 
 

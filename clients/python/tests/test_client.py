@@ -219,6 +219,8 @@ def test_every_call_returns_a_typed_result(client):
     assert isinstance(client.get_action("grasp"), ActionSettings)
     st = client.set_action("stow", tau=0.7)
     assert st.tau == 0.7 and st.stored
+    in_use = client.actions()
+    assert [(a.action, a.stored, a.models) for a in in_use] == [("grasp", False, 1), ("stow", True, 0)]
     listed = list(client.models())
     assert [x.id for x in listed] == [m.id] and isinstance(listed[0], Model)
     assert client.get_model(m.id).name == "grasp-tennis-ball"
