@@ -176,7 +176,8 @@ pub struct SimulateArgs {
     /// retired with `DELETE /v1/models/{id}` (listed by `GET /v1/models?mode=...`).
     #[arg(long, conflicts_with = "embedded")]
     pub allow_writes: bool,
-    /// Bearer token for the service (needs the admin role: it registers models).
+    /// Bearer token for the service: the robot role suffices (models are
+    /// registered only for classes that have none); uploading --ontology needs admin.
     #[arg(long, env = "SUITGRAPH_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
     /// Ontology to run on (RDF/XML or Turtle). With --embedded it is loaded
