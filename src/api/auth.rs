@@ -113,6 +113,9 @@ pub fn required_role(method: &Method, path: &str) -> Option<Role> {
     if path == "/healthz" || path == "/readyz" {
         return None;
     }
+    if (method == Method::GET || method == Method::HEAD) && super::web::is_public(path) {
+        return None;
+    }
     if method == Method::GET || method == Method::HEAD {
         return Some(Role::Read);
     }
@@ -124,7 +127,7 @@ pub fn required_role(method: &Method, path: &str) -> Option<Role> {
 
 /// The secret of an `Authorization: Bearer <secret>` value. The scheme name
 /// is case-insensitive (RFC 9110 section 11.1), the secret is not.
-fn bearer_secret(value: &str) -> Option<&str> {
+pub(super) fn bearer_secret(value: &str) -> Option<&str> {
     let (scheme, secret) = value.trim_start().split_once(' ')?;
     scheme
         .eq_ignore_ascii_case("bearer")
@@ -223,6 +226,11 @@ mod tests {
     fn roles_per_route() {
         assert_eq!(required_role(&Method::GET, "/healthz"), None);
         assert_eq!(required_role(&Method::GET, "/v1/models"), Some(Role::Read));
+        // The dashboard page holds no data; its /v1 calls carry the token.
+        assert_eq!(required_role(&Method::GET, "/"), None);
+        assert_eq!(required_role(&Method::GET, "/ui/app.js"), None);
+        assert_eq!(required_role(&Method::POST, "/"), Some(Role::Admin));
+        assert_eq!(required_role(&Method::GET, "/ui/other"), Some(Role::Read));
         assert_eq!(
             required_role(&Method::POST, "/v1/selections"),
             Some(Role::Robot)

@@ -24,6 +24,8 @@ mod dashboards;
 mod export;
 /// `GET /v1/heuristics/*`, `POST /v1/models/{id}/promote`.
 mod heuristics;
+/// `GET /v1/outcomes/histogram`: outcomes per time bucket.
+mod histogram;
 /// `/v1/models`: execution models.
 mod models;
 /// `/v1/ontologies`: upload and list ontology versions.
@@ -34,6 +36,12 @@ mod ops;
 mod outcomes;
 /// `/v1/selections`: model selection (paper Algorithm 1).
 mod selections;
+/// `GET /v1/session`: what the presented token may do.
+mod session;
+/// `GET /v1/taxonomy`: the class hierarchy as one document.
+mod taxonomy;
+/// `/`: the dashboard page and its assets.
+pub mod web;
 
 use std::any::Any;
 use std::sync::Arc;
@@ -108,6 +116,9 @@ pub fn api_router(limits: &BodyLimits) -> OpenApiRouter<SharedState> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .merge(ontologies::router(limits.ontology))
         .merge(classes::router())
+        .merge(taxonomy::router())
+        .merge(histogram::router())
+        .merge(session::router())
         .merge(actions::router())
         .merge(models::router())
         .merge(selections::router())
@@ -135,6 +146,7 @@ pub fn router(state: SharedState) -> Router {
                 async move { axum::Json(spec.as_ref().clone()) }
             }),
         )
+        .merge(web::router())
         .fallback(|| async { ApiError::not_found("no such route") })
         .method_not_allowed_fallback(|| async { ApiError::MethodNotAllowed })
         .layer(axum::middleware::from_fn_with_state(

@@ -7,6 +7,7 @@
 //! `synchronous = FULL`: an answered write survives a crash or kill -9.
 
 mod actions;
+mod histogram;
 mod models;
 mod ontologies;
 mod outcomes;
@@ -26,6 +27,7 @@ use sqlx::{Sqlite, Transaction};
 use thiserror::Error;
 
 pub use actions::*;
+pub use histogram::{Bucket, BucketCounts, outcome_histogram};
 pub use models::*;
 pub use ontologies::*;
 pub use outcomes::*;

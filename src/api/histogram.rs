@@ -1,0 +1,117 @@
+//! `GET /v1/outcomes/histogram`: outcome counts per time bucket.
+
+use axum::extract::State;
+use serde::{Deserialize, Serialize};
+use utoipa::{IntoParams, ToSchema};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::{ApiError, ApiJson, ApiQuery, Name, SharedState};
+use crate::store::{self, Bucket};
+
+pub fn router() -> OpenApiRouter<SharedState> {
+    OpenApiRouter::new().routes(routes!(histogram))
+}
+
+/// Most buckets one answer holds (a day of minutes is 1440).
+const MAX_BUCKETS: i64 = 2000;
+
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct HistogramQuery {
+    /// `minute`, `hour` (default) or `day`, in UTC.
+    pub bucket: Option<String>,
+    /// Only outcomes of this action (default: every action).
+    pub action: Option<String>,
+    /// Only outcomes of this mode (default: every mode).
+    pub mode: Option<String>,
+    /// The latest buckets to return, 1 to 2000 (default 200).
+    pub limit: Option<i64>,
+}
+
+/// Outcomes reported in one bucket.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct BucketDto {
+    /// Start of the bucket as a UTC timestamp prefix: `2026-12-14T17:51`
+    /// (minute), `2026-12-14T17` (hour) or `2026-12-14` (day).
+    pub bucket: String,
+    pub successes: i64,
+    pub failures: i64,
+}
+
+#[derive(Debug, Serialize, ToSchema)]
+pub struct HistogramDto {
+    pub bucket: String,
+    pub action: Option<String>,
+    pub mode: Option<String>,
+    /// Buckets with at least one outcome, oldest first.
+    pub buckets: Vec<BucketDto>,
+}
+
+/// Outcome counts per time bucket, for success-rate plots.
+#[utoipa::path(
+    get,
+    path = "/v1/outcomes/histogram",
+    tag = "dashboards",
+    params(HistogramQuery),
+    responses(
+        (status = 200, body = HistogramDto),
+        (status = 400, body = super::Problem),
+        (status = 422, body = super::Problem),
+    )
+)]
+#[tracing::instrument(skip(state))]
+async fn histogram(
+    State(state): State<SharedState>,
+    ApiQuery(q): ApiQuery<HistogramQuery>,
+) -> Result<ApiJson<HistogramDto>, ApiError> {
+    let bucket = match q.bucket.as_deref().unwrap_or("hour") {
+        "minute" => Bucket::Minute,
+        "hour" => Bucket::Hour,
+        "day" => Bucket::Day,
+        other => {
+            return Err(ApiError::unprocessable(format!(
+                "'bucket' must be minute, hour or day, got '{}'",
+                other.chars().take(40).collect::<String>()
+            )));
+        }
+    };
+    let limit = q.limit.unwrap_or(200);
+    if !(1..=MAX_BUCKETS).contains(&limit) {
+        return Err(ApiError::unprocessable(format!(
+            "'limit' must be 1 to {MAX_BUCKETS}, got {limit}"
+        )));
+    }
+    let action = q
+        .action
+        .as_deref()
+        .map(|a| Name::parse("action", a))
+        .transpose()?;
+    let mode = q
+        .mode
+        .as_deref()
+        .map(|m| Name::parse("mode", m))
+        .transpose()?;
+    let mut conn = state.store.read().await?;
+    let rows = store::outcome_histogram(
+        &mut conn,
+        bucket,
+        action.as_ref().map(Name::as_str),
+        mode.as_ref().map(Name::as_str),
+        limit,
+    )
+    .await?;
+    Ok(ApiJson(HistogramDto {
+        bucket: q.bucket.unwrap_or_else(|| "hour".into()),
+        action: action.map(|a| a.as_str().to_string()),
+        mode: mode.map(|m| m.as_str().to_string()),
+        buckets: rows
+            .into_iter()
+            .map(|r| BucketDto {
+                bucket: r.bucket,
+                successes: r.successes,
+                failures: r.failures,
+            })
+            .collect(),
+    }))
+}
