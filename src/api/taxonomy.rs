@@ -138,8 +138,8 @@ async fn taxonomy(
             continue;
         }
         for &child in t.children(c) {
-            if !index.contains_key(&child) {
-                index.insert(child, order.len());
+            if let std::collections::hash_map::Entry::Vacant(e) = index.entry(child) {
+                e.insert(order.len());
                 order.push((child, level + 1));
             }
         }
