@@ -5,6 +5,10 @@
 //! chromedriver is missing, except under CI=true, where that is a failure.
 //! Screenshots go to target/dashboard-screenshots/.
 
+// clippy's allow-expect-in-tests covers #[test] functions only, not the
+// helpers they call.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::{Duration, Instant};
