@@ -84,6 +84,8 @@ function go(view, arg) {
 
 async function render() {
   const route = parseRoute();
+  // A new view starts at the top; a live redraw of the same one keeps its place.
+  if (!S.route || S.route.view !== route.view || S.route.arg !== route.arg) window.scrollTo(0, 0);
   S.route = route;
   document.querySelectorAll('header nav a').forEach((a) => a.classList.toggle('active', a.dataset.view === route.view));
   const views = { overview: renderOverview, ontology: renderOntology, object: renderObject, model: renderModel };
