@@ -19,3 +19,4 @@ mod outcomes;
 mod paper;
 mod protocol;
 mod selections;
+mod web;

@@ -1,0 +1,396 @@
+//! The dashboard's page and the /v1 additions it reads: the taxonomy as one
+//! document, outcome histograms and the session's role.
+
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+
+use crate::helpers::{HH, TestApp, json, problem, spawn, spawn_with};
+
+async fn model(app: &TestApp, class: &str) -> i64 {
+    let m = json(
+        app.post_json(
+            "/v1/models",
+            &json!({"action": "grasp", "object_class": class, "name": format!("grasp-{class}")}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    m["id"].as_i64().unwrap()
+}
+
+/// Selects a model for `object` and reports `success`.
+async fn experience(app: &TestApp, object: &str, success: bool) {
+    let s = json(
+        app.post_json(
+            "/v1/selections",
+            &json!({"action": "grasp", "object_class": object, "robot_id": "r1", "seed": 1}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    json(
+        app.post_json(
+            "/v1/outcomes",
+            &json!({"selection_id": s["selection_id"], "success": success}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+}
+
+fn node<'a>(tree: &'a Value, name: &str) -> &'a Value {
+    tree["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|n| n["name"] == name)
+        .unwrap_or_else(|| panic!("{name} is not in the tree"))
+}
+
+fn child_names(tree: &Value, name: &str) -> Vec<String> {
+    let nodes = tree["nodes"].as_array().unwrap();
+    let mut names: Vec<String> = node(tree, name)["children"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| {
+            nodes[i.as_u64().unwrap() as usize]["name"]
+                .as_str()
+                .unwrap()
+                .to_string()
+        })
+        .collect();
+    names.sort();
+    names
+}
+
+#[tokio::test]
+async fn the_page_and_its_assets_are_served_with_their_types() {
+    let app = spawn().await;
+    for (path, ct, needle) in [
+        ("/", "text/html; charset=utf-8", "/ui/app.js"),
+        (
+            "/ui/app.js",
+            "text/javascript; charset=utf-8",
+            "/v1/taxonomy",
+        ),
+        ("/ui/app.css", "text/css; charset=utf-8", "treeitem"),
+    ] {
+        let r = app.get(path).await;
+        assert_eq!(r.status(), StatusCode::OK, "{path}");
+        assert_eq!(r.headers()["content-type"], ct, "{path}");
+        assert_eq!(r.headers()["cache-control"], "no-cache", "{path}");
+        assert!(r.text().await.unwrap().contains(needle), "{path}");
+    }
+    let r = reqwest::Client::builder()
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .unwrap()
+        .get(app.url("/ui"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::PERMANENT_REDIRECT);
+    assert_eq!(r.headers()["location"], "/");
+    // Only the page's own files are public; an unknown one is a 404 problem.
+    problem(
+        app.get("/ui/secrets.json").await,
+        StatusCode::NOT_FOUND,
+        "no such route",
+    )
+    .await;
+}
+
+#[tokio::test]
+async fn with_tokens_the_page_is_public_and_the_api_is_not() {
+    let mut app = spawn_with(|c| c.tokens = Some("read:r,admin:a".into())).await;
+    assert_eq!(app.get("/").await.status(), StatusCode::OK);
+    assert_eq!(app.get("/ui/app.js").await.status(), StatusCode::OK);
+    problem(
+        app.get("/v1/taxonomy").await,
+        StatusCode::UNAUTHORIZED,
+        "Bearer",
+    )
+    .await;
+    problem(
+        app.get("/v1/session").await,
+        StatusCode::UNAUTHORIZED,
+        "Bearer",
+    )
+    .await;
+    app.token = Some("r".into());
+    let s = json(app.get("/v1/session").await, StatusCode::OK).await;
+    assert_eq!(s, json!({"tokens_required": true, "role": "read"}));
+    app.token = Some("a".into());
+    let s = json(app.get("/v1/session").await, StatusCode::OK).await;
+    assert_eq!(s["role"], "admin");
+}
+
+#[tokio::test]
+async fn without_tokens_the_session_may_do_everything() {
+    let app = spawn().await;
+    let s = json(app.get("/v1/session").await, StatusCode::OK).await;
+    assert_eq!(s, json!({"tokens_required": false, "role": "admin"}));
+}
+
+#[tokio::test]
+async fn the_taxonomy_is_one_document_with_a_root_and_a_depth() {
+    let app = spawn().await;
+    let all = json(app.get("/v1/taxonomy").await, StatusCode::OK).await;
+    let classes = all["nodes"].as_array().unwrap();
+    assert_eq!(all["root"], 0);
+    assert_eq!(classes[0]["name"], "Thing");
+    assert!(
+        classes
+            .iter()
+            .all(|n| n["status"].is_null() && n["truncated"] == false)
+    );
+    // Every class once.
+    let mut iris: Vec<&str> = classes.iter().map(|n| n["iri"].as_str().unwrap()).collect();
+    let count = iris.len();
+    iris.sort_unstable();
+    iris.dedup();
+    assert_eq!(iris.len(), count);
+    assert_eq!(child_names(&all, "Fruit").len(), 9);
+    assert!(child_names(&all, "Fruit").contains(&"Orange".to_string()));
+
+    let fruit = json(app.get("/v1/taxonomy?root=Fruit").await, StatusCode::OK).await;
+    assert_eq!(fruit["nodes"][0]["name"], "Fruit");
+    assert_eq!(fruit["nodes"].as_array().unwrap().len(), 10);
+
+    let top = json(app.get("/v1/taxonomy?depth=1").await, StatusCode::OK).await;
+    let top_nodes = top["nodes"].as_array().unwrap();
+    assert_eq!(
+        top_nodes.len(),
+        1 + top_nodes[0]["children"].as_array().unwrap().len()
+    );
+    assert!(top_nodes[1..].iter().any(|n| n["truncated"] == true));
+    let only_root = json(app.get("/v1/taxonomy?depth=0").await, StatusCode::OK).await;
+    assert_eq!(only_root["nodes"].as_array().unwrap().len(), 1);
+    assert_eq!(only_root["nodes"][0]["truncated"], true);
+
+    let by_iri = format!("/v1/taxonomy?root={}", urlencode(&format!("{HH}Fruit")));
+    assert_eq!(json(app.get(&by_iri).await, StatusCode::OK).await, fruit);
+}
+
+fn urlencode(s: &str) -> String {
+    s.bytes()
+        .map(|b| match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'_' | b'.' => (b as char).to_string(),
+            _ => format!("%{b:02X}"),
+        })
+        .collect()
+}
+
+#[tokio::test]
+async fn a_class_with_two_parents_is_a_child_of_both() {
+    let app = spawn().await;
+    let ttl = r#"@prefix owl: <http://www.w3.org/2002/07/owl#> .
+@prefix rdfs: <http://www.w3.org/2000/01/rdf-schema#> .
+@prefix : <http://example.org/two#> .
+:Tool a owl:Class .
+:Toy a owl:Class .
+:Hammer a owl:Class ; rdfs:subClassOf :Tool .
+:ToyHammer a owl:Class ; rdfs:subClassOf :Toy, :Hammer .
+"#;
+    json(
+        app.post_raw("/v1/ontologies", "text/turtle", ttl.as_bytes().to_vec())
+            .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    let tree = json(app.get("/v1/taxonomy").await, StatusCode::OK).await;
+    assert_eq!(child_names(&tree, "Toy"), ["ToyHammer"]);
+    assert_eq!(child_names(&tree, "Hammer"), ["ToyHammer"]);
+    let listed = tree["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|n| n["name"] == "ToyHammer")
+        .count();
+    assert_eq!(listed, 1);
+}
+
+#[tokio::test]
+async fn each_class_carries_its_standing_for_an_action() {
+    let app = spawn().await;
+    let apple = model(&app, "Apple").await;
+    model(&app, "SugarBox").await;
+    // The fewest successes that generalise with the paper's values: 7 in 10.
+    for i in 0..10 {
+        experience(&app, "Orange", i < 7).await;
+    }
+    for _ in 0..3 {
+        experience(&app, "Banana", false).await;
+    }
+    let tree = json(app.get("/v1/taxonomy?action=grasp").await, StatusCode::OK).await;
+    assert_eq!(
+        (&tree["action"], &tree["mode"], &tree["tau"]),
+        (&json!("grasp"), &json!("default"), &json!(0.6))
+    );
+    assert_eq!(
+        node(&tree, "Apple")["status"],
+        json!({"kind": "own_model", "model_id": apple, "best": null, "mean": null})
+    );
+    let orange = &node(&tree, "Orange")["status"];
+    assert_eq!(
+        (&orange["kind"], &orange["best"], &orange["model_id"]),
+        (&json!("generalised"), &json!("Apple"), &json!(apple))
+    );
+    // Beta(3 + 7 - 1, 3 + 3 - 1) = Beta(9, 5).
+    assert!(
+        (orange["mean"].as_f64().unwrap() - 9.0 / 14.0).abs() < 1e-12,
+        "{orange}"
+    );
+    assert_eq!(node(&tree, "Banana")["status"]["kind"], "new_model_needed");
+    assert_eq!(node(&tree, "Peach")["status"]["kind"], "no_experience");
+    // WineGlass has no class with a model near it.
+    assert_eq!(
+        node(&tree, "WineGlass")["status"]["kind"],
+        "new_model_needed"
+    );
+    // Another mode has no models at all.
+    let other = json(
+        app.get("/v1/taxonomy?action=grasp&mode=top").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(node(&other, "Apple")["status"]["kind"], "new_model_needed");
+}
+
+#[tokio::test]
+async fn bad_taxonomy_queries_are_problems() {
+    let app = spawn().await;
+    problem(
+        app.get("/v1/taxonomy?depth=1001").await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "'depth' must be 0 to 1000",
+    )
+    .await;
+    problem(
+        app.get("/v1/taxonomy?depth=-1").await,
+        StatusCode::BAD_REQUEST,
+        "depth",
+    )
+    .await;
+    problem(
+        app.get("/v1/taxonomy?root=Unicorn").await,
+        StatusCode::NOT_FOUND,
+        "Unicorn",
+    )
+    .await;
+    problem(
+        app.get("/v1/taxonomy?mode=top").await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "'mode' needs 'action'",
+    )
+    .await;
+    problem(
+        app.get("/v1/taxonomy?action=").await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "action",
+    )
+    .await;
+}
+
+#[tokio::test]
+async fn outcomes_are_counted_per_time_bucket() {
+    let app = spawn().await;
+    let empty = json(app.get("/v1/outcomes/histogram").await, StatusCode::OK).await;
+    assert_eq!(
+        empty,
+        json!({"bucket": "hour", "action": null, "mode": null, "buckets": []})
+    );
+    model(&app, "Apple").await;
+    for i in 0..5 {
+        experience(&app, "Orange", i != 2).await;
+    }
+    for bucket in ["minute", "hour", "day"] {
+        let h = json(
+            app.get(&format!(
+                "/v1/outcomes/histogram?bucket={bucket}&action=grasp"
+            ))
+            .await,
+            StatusCode::OK,
+        )
+        .await;
+        let buckets = h["buckets"].as_array().unwrap();
+        let (s, f) = buckets.iter().fold((0, 0), |(s, f), b| {
+            (
+                s + b["successes"].as_i64().unwrap(),
+                f + b["failures"].as_i64().unwrap(),
+            )
+        });
+        assert_eq!((s, f), (4, 1), "{h}");
+        let width = match bucket {
+            "minute" => 16,
+            "hour" => 13,
+            _ => 10,
+        };
+        assert!(
+            buckets
+                .iter()
+                .all(|b| b["bucket"].as_str().unwrap().len() == width),
+            "{h}"
+        );
+        // Oldest first.
+        let keys: Vec<&str> = buckets
+            .iter()
+            .map(|b| b["bucket"].as_str().unwrap())
+            .collect();
+        let mut sorted = keys.clone();
+        sorted.sort_unstable();
+        assert_eq!(keys, sorted);
+    }
+    let other = json(
+        app.get("/v1/outcomes/histogram?action=push").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(other["buckets"], json!([]));
+    let other_mode = json(
+        app.get("/v1/outcomes/histogram?action=grasp&mode=top")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(other_mode["buckets"], json!([]));
+    let latest = json(
+        app.get("/v1/outcomes/histogram?bucket=day&limit=1").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(latest["buckets"].as_array().unwrap().len(), 1);
+}
+
+#[tokio::test]
+async fn bad_histogram_queries_are_problems() {
+    let app = spawn().await;
+    problem(
+        app.get("/v1/outcomes/histogram?bucket=week").await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "minute, hour or day",
+    )
+    .await;
+    problem(
+        app.get("/v1/outcomes/histogram?limit=0").await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "'limit' must be 1 to 2000",
+    )
+    .await;
+    problem(
+        app.get("/v1/outcomes/histogram?limit=x").await,
+        StatusCode::BAD_REQUEST,
+        "limit",
+    )
+    .await;
+    problem(
+        app.get("/v1/outcomes/histogram?action=").await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "action",
+    )
+    .await;
+}
