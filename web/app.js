@@ -423,16 +423,20 @@ async function drain(path, last, idOf) {
   return { items, last: items.length ? idOf(items[items.length - 1]) : last };
 }
 
-async function latestId(path, key) {
-  // The lists are ordered by id; the newest id is where the pages end.
-  const r = await drain(path, 0, (x) => x[key]);
-  let { last } = r;
-  for (let guard = 0; guard < 50 && r.items.length >= 10000; guard++) {
-    const more = await drain(path, last, (x) => x[key]);
-    if (!more.items.length) break;
-    last = more.last;
+async function latestId(path) {
+  // The list is ordered by id and has no 'newest first', so the last id is
+  // found by galloping then bisecting with one-item pages: about 2·log2(n)
+  // tiny requests instead of reading every page.
+  const exists = async (after) => (await api(`${path}?${qs({ limit: 1, cursor: cursorAfter(after) })}`)).items.length > 0;
+  let hi = 1;
+  while (hi < 2 ** 52 && await exists(hi)) hi *= 2;
+  let lo = 0;
+  // Invariant: something comes after lo (or lo = 0), nothing after hi.
+  while (hi - lo > 1) {
+    const mid = Math.floor((lo + hi) / 2);
+    if (await exists(mid)) lo = mid; else hi = mid;
   }
-  return last;
+  return (await exists(lo)) ? hi : lo;
 }
 
 async function poll() {
@@ -494,7 +498,7 @@ async function start() {
     sel.innerHTML = S.actions.map((a) => `<option>${esc(a)}</option>`).join('');
     if (S.actions.length) setAction(S.actions.includes(S.action) ? S.action : S.actions[0]);
     await render();
-    S.lastSelection = await latestId('/v1/selections', 'selection_id');
+    S.lastSelection = await latestId('/v1/selections');
     setTimeout(poll, POLL_MS);
   } catch (e) {
     if (!(e instanceof AuthNeeded)) $('#view').innerHTML = `<section class="wide"><p class="error">${esc(e.message)}</p></section>`;
