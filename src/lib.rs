@@ -23,5 +23,5 @@ pub mod simulate;
 pub mod store;
 /// Beta posteriors, the recursive suitability update, model selection and the two heuristics.
 pub mod suitability;
-/// Tools that drive a service over HTTP: the load generator.
+/// Tools outside the service: `suitgraph load` and `suitgraph evaluate`.
 pub mod tools;

@@ -30,6 +30,34 @@ pub enum OntologyError {
     /// More classes than the configured limit.
     #[error("the document declares at least {count} classes, more than the limit of {limit}")]
     TooManyClasses { count: usize, limit: usize },
+    /// The ancestor lists would need more entries than the configured
+    /// budget (`Limits::max_ancestor_entries`); refused before allocating them.
+    #[error(
+        "the class hierarchy needs more than {limit} ancestor entries, the limit set by \
+         --max-ancestor-entries (SUITGRAPH_MAX_ANCESTOR_ENTRIES): {stored} were already stored \
+         for {classes_done} of {classes} classes when {class} needed more. Every class keeps \
+         all its ancestors, so the total grows with classes x depth (a long rdfs:subClassOf \
+         chain of N classes needs N(N+1)/2)"
+    )]
+    TooManyAncestorEntries {
+        limit: usize,
+        stored: usize,
+        classes_done: usize,
+        classes: usize,
+        class: String,
+    },
+    /// Memory for the ancestor lists could not be allocated (the budget is
+    /// set higher than the process can hold).
+    #[error(
+        "could not allocate {bytes} bytes for the ancestor lists ({entries} entries stored so far, \
+         at {class}): lower --max-ancestor-entries (SUITGRAPH_MAX_ANCESTOR_ENTRIES) so such an \
+         ontology is refused up front"
+    )]
+    OutOfMemory {
+        bytes: usize,
+        entries: usize,
+        class: String,
+    },
     /// The format (media type or file extension) is not one we read.
     #[error(
         "unsupported ontology format '{0}': use RDF/XML (application/rdf+xml, .owl, .rdf) or Turtle (text/turtle, .ttl)"
@@ -64,5 +92,17 @@ fn suggest(suggestions: &[String]) -> String {
         String::new()
     } else {
         format!(" (did you mean {}?)", suggestions.join(", "))
+    }
+}
+
+/// Characters of a reference an error message repeats; the rest is cut.
+pub const MAX_ECHOED_CHARS: usize = 200;
+
+/// `text` for an error message: at most [`MAX_ECHOED_CHARS`] characters,
+/// with an ellipsis when cut, so a huge reference is not echoed back whole.
+pub fn excerpt(text: &str) -> String {
+    match text.char_indices().nth(MAX_ECHOED_CHARS) {
+        Some((cut, _)) => format!("{}…", &text[..cut]),
+        None => text.to_string(),
     }
 }
