@@ -341,6 +341,8 @@ async fn every_view_renders_and_updates_live() {
     let why = b.text("#why").await;
     assert!(why.contains("Orange") || why.contains("Apple"), "{why}");
     assert!(b.text("#object-view").await.contains("grasp"));
+    b.wait_text("#every-action", &["grasp", "generalised: Apple"])
+        .await;
     let curves = b
         .js("return document.querySelectorAll('svg[aria-label^=Beta] path').length;")
         .await;

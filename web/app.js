@@ -354,13 +354,15 @@ async function renderObject(route) {
   }
   if (!S.action) { $('#view').innerHTML = '<section class="wide"><p>No action is configured or in use yet.</p></section>'; return; }
   const filter = { action: S.action, mode: S.mode, object_class: name, limit: 100 };
-  const [detail, suit, sels, outs] = await Promise.all([
+  const [detail, suit, sels, outs, every] = await Promise.all([
     api(`/v1/classes/${encodeURIComponent(name)}`),
     api(`/v1/suitability?${qs({ action: S.action, mode: S.mode, object_class: name })}`),
     api(`/v1/selections?${qs(filter)}`),
     api(`/v1/outcomes?${qs(filter)}`),
+    api(`/v1/suitability/actions?${qs({ object_class: name })}`),
   ]);
   const o = suit.objects[0];
+  const standing = (x) => x.own_model !== null ? 'own model' : x.best ? `generalised: ${x.best.name}` : x.new_model_needed ? 'needs a new model' : 'no o* yet';
   const cands = [...o.candidates].sort((x, y) => y.p_success - x.p_success);
   $('#view').innerHTML = `
   <section class="wide" id="object-view"><h2>${esc(detail.name)} <span class="muted">for ${esc(S.action)} / ${esc(S.mode)}, t = ${o.t}</span></h2>
@@ -370,6 +372,9 @@ async function renderObject(route) {
     ${cands.map((c) => `<tr${o.best && o.best.iri === c.object_class.iri ? ' class="best"' : ''}><td>${classLink(c.object_class)}${o.best && o.best.iri === c.object_class.iri ? ' <span class="badge st-generalised">o*</span>' : ''}</td><td>${esc(c.relation)}</td><td class="num">${fmt(c.similarity)}</td><td class="num">${c.successes}</td><td class="num">${c.failures}</td><td class="num">${fmt(c.mean)}</td><td class="num">[${fmt(c.interval[0])}, ${fmt(c.interval[1])}]</td><td class="num">${fmt(c.prior)}</td><td><a href="#/model/${c.model_id}">${c.model_id}</a></td></tr>`).join('') || '<tr><td colspan="9" class="muted">C_o is empty: no class near this one has a model.</td></tr>'}
     </tbody></table></div></section>
   ${cands.length ? `<section class="wide"><h2>Beta posterior of each candidate on ${esc(detail.name)}</h2>${densityPlot(cands.map((c) => ({ name: c.object_class.name, alpha: c.alpha, beta: c.beta })), suit.tau)}</section>` : ''}
+  <section class="wide"><h2>${esc(detail.name)} for every action</h2><table id="every-action"><thead><tr><th>action</th><th>mode</th><th class="num">τ</th><th class="num">candidates</th><th>standing</th></tr></thead><tbody>
+    ${every.map((x) => `<tr><td>${esc(x.action)}</td><td>${esc(x.mode)}</td><td class="num">${x.tau}</td><td class="num">${x.candidates.length}</td><td>${esc(standing(x))}</td></tr>`).join('') || '<tr><td colspan="5" class="muted">no action has models</td></tr>'}
+    </tbody></table></section>
   <section><h2>Selections (${sels.items.length}${sels.next_cursor ? '+' : ''})</h2><div class="scroll"><table><thead><tr><th>id</th><th>t</th><th>decision</th><th>model</th><th>robot</th><th>pending</th></tr></thead><tbody>
     ${sels.items.map((s) => `<tr><td>${s.selection_id}</td><td>${s.t}</td><td>${esc(s.decision)}</td><td>${classLink(s.model_class)}</td><td>${esc(s.robot_id || '–')}</td><td>${s.pending ? 'yes' : ''}</td></tr>`).join('') || '<tr><td colspan="6" class="muted">none</td></tr>'}
     </tbody></table></div></section>

@@ -89,7 +89,7 @@ pub struct SuitabilityDto {
     pub unresolved: Vec<String>,
 }
 
-fn object_suitability(
+pub(super) fn object_suitability(
     catalog: &Catalog,
     action: &str,
     mode: &str,

@@ -40,6 +40,8 @@ mod outcomes;
 mod selections;
 /// `GET /v1/session`: what the presented token may do.
 mod session;
+/// `GET /v1/suitability/actions`: one object for every action at once.
+mod suitability_all;
 /// `GET /v1/taxonomy`: the class hierarchy as one document.
 mod taxonomy;
 /// `/`: the dashboard page and its assets.
@@ -129,6 +131,7 @@ pub fn api_router(limits: &BodyLimits) -> OpenApiRouter<SharedState> {
         .merge(taxonomy::router())
         .merge(histogram::router())
         .merge(session::router())
+        .merge(suitability_all::router())
         .merge(actions::router())
         .merge(models::router())
         .merge(selections::router())

@@ -394,3 +394,66 @@ async fn bad_histogram_queries_are_problems() {
     )
     .await;
 }
+
+#[tokio::test]
+async fn suitability_for_every_action_at_once() {
+    let app = spawn().await;
+    model(&app, "Apple").await;
+    for (action, class) in [("push", "Apple"), ("push", "Orange")] {
+        json(
+            app.post_json(
+                "/v1/models",
+                &json!({"action": action, "object_class": class, "name": format!("{action}-{class}")}),
+            )
+            .await,
+            StatusCode::CREATED,
+        )
+        .await;
+    }
+    for i in 0..4 {
+        experience(&app, "Orange", i < 3).await;
+    }
+    let all = json(
+        app.get("/v1/suitability/actions?object_class=Orange").await,
+        StatusCode::OK,
+    )
+    .await;
+    let all = all.as_array().unwrap();
+    let keys: Vec<(&str, &str)> = all
+        .iter()
+        .map(|e| (e["action"].as_str().unwrap(), e["mode"].as_str().unwrap()))
+        .collect();
+    assert_eq!(keys, [("grasp", "default"), ("push", "default")]);
+    // Each entry is what /v1/suitability answers for its action.
+    for e in all {
+        let one = json(
+            app.get(&format!(
+                "/v1/suitability?action={}&object_class=Orange",
+                e["action"].as_str().unwrap()
+            ))
+            .await,
+            StatusCode::OK,
+        )
+        .await;
+        let mut expected = one["objects"][0].clone();
+        for k in ["action", "mode", "tau"] {
+            expected[k] = one[k].clone();
+        }
+        assert_eq!(e, &expected);
+    }
+    assert_eq!(all[0]["candidates"][0]["successes"], 3);
+    assert!(all[1]["own_model"].is_i64());
+    problem(
+        app.get("/v1/suitability/actions?object_class=Unicorn")
+            .await,
+        StatusCode::NOT_FOUND,
+        "Unicorn",
+    )
+    .await;
+    problem(
+        app.get("/v1/suitability/actions").await,
+        StatusCode::BAD_REQUEST,
+        "object_class",
+    )
+    .await;
+}
