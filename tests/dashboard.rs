@@ -424,8 +424,24 @@ async fn a_server_with_tokens_asks_for_one() {
         .await;
     assert_eq!(stored, "r-secret");
     // A read token sees no promote button.
-    b.goto(&format!("{}/#/model", server.base)).await;
-    b.wait_text("#view", &["Models"]).await;
+    let m: Value = http
+        .post(format!("{}/v1/models", server.base))
+        .bearer_auth("a-secret")
+        .json(&json!({"action": "grasp", "object_class": "Apple", "name": "grasp-apple"}))
+        .send()
+        .await
+        .expect("model")
+        .json()
+        .await
+        .expect("model json");
+    b.goto(&format!("{}/#/model/{}", server.base, m["id"]))
+        .await;
+    let view = b.wait_text("#model-view", &["grasp-apple"]).await;
+    assert!(view.contains("Promotion needs an admin token"), "{view}");
+    assert_eq!(
+        b.js("return document.querySelector('#promote');").await,
+        Value::Null
+    );
     // The failed sign-in answered 401, which the browser logs as a failed
     // resource load; anything else would be a page error.
     let errors: Vec<String> = b
