@@ -20,3 +20,4 @@ mod paper;
 mod protocol;
 mod selections;
 mod web;
+mod writes;
