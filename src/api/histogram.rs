@@ -20,13 +20,26 @@ const MAX_BUCKETS: i64 = 2000;
 #[into_params(parameter_in = Query)]
 pub struct HistogramQuery {
     /// `minute`, `hour` (default) or `day`, in UTC.
-    pub bucket: Option<String>,
+    pub bucket: Option<BucketParam>,
     /// Only outcomes of this action (default: every action).
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub action: Option<String>,
     /// Only outcomes of this mode (default: every mode).
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub mode: Option<String>,
     /// The latest buckets to return, 1 to 2000 (default 200).
+    #[param(minimum = 1, maximum = 2000)]
     pub limit: Option<i64>,
+}
+
+/// A bucket width, in UTC.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum BucketParam {
+    Minute,
+    #[default]
+    Hour,
+    Day,
 }
 
 /// Outcomes reported in one bucket.
@@ -65,16 +78,11 @@ async fn histogram(
     State(state): State<SharedState>,
     ApiQuery(q): ApiQuery<HistogramQuery>,
 ) -> Result<ApiJson<HistogramDto>, ApiError> {
-    let bucket = match q.bucket.as_deref().unwrap_or("hour") {
-        "minute" => Bucket::Minute,
-        "hour" => Bucket::Hour,
-        "day" => Bucket::Day,
-        other => {
-            return Err(ApiError::unprocessable(format!(
-                "'bucket' must be minute, hour or day, got '{}'",
-                other.chars().take(40).collect::<String>()
-            )));
-        }
+    let param = q.bucket.unwrap_or_default();
+    let (bucket, bucket_name) = match param {
+        BucketParam::Minute => (Bucket::Minute, "minute"),
+        BucketParam::Hour => (Bucket::Hour, "hour"),
+        BucketParam::Day => (Bucket::Day, "day"),
     };
     let limit = q.limit.unwrap_or(200);
     if !(1..=MAX_BUCKETS).contains(&limit) {
@@ -102,7 +110,7 @@ async fn histogram(
     )
     .await?;
     Ok(ApiJson(HistogramDto {
-        bucket: q.bucket.unwrap_or_else(|| "hour".into()),
+        bucket: bucket_name.to_string(),
         action: action.map(|a| a.as_str().to_string()),
         mode: mode.map(|m| m.as_str().to_string()),
         buckets: rows

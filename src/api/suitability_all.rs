@@ -20,6 +20,7 @@ pub fn router() -> OpenApiRouter<SharedState> {
 #[into_params(parameter_in = Query)]
 pub struct EveryActionQuery {
     /// The object class (IRI or unique local name).
+    #[param(value_type = super::contract::ClassRefSchema)]
     pub object_class: String,
 }
 

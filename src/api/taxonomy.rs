@@ -29,12 +29,16 @@ const MAX_DEPTH: u32 = 1000;
 #[into_params(parameter_in = Query)]
 pub struct TaxonomyQuery {
     /// The class to start from (IRI or unique local name; default owl:Thing).
+    #[param(value_type = Option<super::contract::ClassRefSchema>)]
     pub root: Option<String>,
     /// Levels below the root to include, 0 to 1000 (default: all).
+    #[param(minimum = 0, maximum = 1000)]
     pub depth: Option<u32>,
     /// With an action, each class carries its `status` for it.
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub action: Option<String>,
-    /// Qualitative mode (default `default`); only with `action`.
+    /// Qualitative mode (default `default`); only with `action` (422 without).
+    #[param(value_type = Option<super::contract::NameSchema>)]
     pub mode: Option<String>,
 }
 

@@ -371,8 +371,8 @@ async fn bad_histogram_queries_are_problems() {
     let app = spawn().await;
     problem(
         app.get("/v1/outcomes/histogram?bucket=week").await,
-        StatusCode::UNPROCESSABLE_ENTITY,
-        "minute, hour or day",
+        StatusCode::BAD_REQUEST,
+        "expected one of `minute`, `hour`, `day`",
     )
     .await;
     problem(
