@@ -20,6 +20,7 @@ const MAX_BUCKETS: i64 = 2000;
 #[into_params(parameter_in = Query)]
 pub struct HistogramQuery {
     /// `minute`, `hour` (default) or `day`, in UTC.
+    #[param(inline)]
     pub bucket: Option<BucketParam>,
     /// Only outcomes of this action (default: every action).
     #[param(value_type = Option<super::contract::NameSchema>)]
