@@ -493,6 +493,7 @@ async function start() {
   try {
     const session = await api('/v1/session');
     S.role = session.role;
+    $('#live').classList.remove('off');
     $('#login').hidden = true;
     $('#view').hidden = false;
     $('#logout').hidden = !session.tokens_required;
