@@ -47,6 +47,14 @@ pub enum AppError {
     },
     #[error("database: {0}")]
     Store(#[from] StoreError),
+    /// The PostgreSQL store exists (selections, outcomes, idempotency keys),
+    /// but the catalog and the read endpoints still use SQLite-only
+    /// queries: refusing is better than serving half an API.
+    #[error(
+        "database: {0} is a PostgreSQL URL; the PostgreSQL engine does not serve the HTTP API \
+         in this build yet (use a file path or an sqlite: URL)"
+    )]
+    PostgresNotServed(String),
     #[error("cannot listen on {addr}: {source}")]
     Bind {
         addr: SocketAddr,
@@ -133,6 +141,20 @@ async fn active_ontology(
     })
 }
 
+/// A database URL without its password, for messages and logs.
+fn redact(url: &str) -> String {
+    match (url.find("://"), url.rfind('@')) {
+        (Some(start), Some(at)) if at > start => {
+            let userinfo = &url[start + 3..at];
+            match userinfo.split_once(':') {
+                Some((user, _)) => format!("{}{user}:***{}", &url[..start + 3], &url[at..]),
+                None => url.to_string(),
+            }
+        }
+        _ => url.to_string(),
+    }
+}
+
 /// Opens the database, prepares the catalog and binds the listener.
 pub async fn build(config: ServeConfig) -> Result<App, AppError> {
     let auth = tokens(&config)?;
@@ -144,7 +166,11 @@ pub async fn build(config: ServeConfig) -> Result<App, AppError> {
         batch_wait: std::time::Duration::from_micros(config.write_batch_wait_us),
         queue: config.write_queue as usize,
     };
-    let store = SqliteStore::connect(&config.database, writes).await?;
+    let location = match store::Engine::parse(&config.database)? {
+        store::Engine::Sqlite(location) => location,
+        store::Engine::Postgres(url) => return Err(AppError::PostgresNotServed(redact(&url))),
+    };
+    let store = SqliteStore::connect(&location, writes).await?;
     let ontology_limits = ontology::Limits {
         max_bytes: config.max_ontology,
         ..ontology::Limits::default()
@@ -248,5 +274,40 @@ pub async fn shutdown_signal() {
     tokio::select! {
         () = ctrl_c => tracing::info!("SIGINT received, shutting down"),
         () = term => tracing::info!("SIGTERM received, shutting down"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use super::*;
+
+    async fn start_error(database: &str) -> AppError {
+        let mut config = ServeConfig::for_database(database);
+        config.listen = SocketAddr::from(([127, 0, 0, 1], 0));
+        match build(config).await {
+            Ok(_) => panic!("{database}: started"),
+            Err(e) => e,
+        }
+    }
+
+    #[tokio::test]
+    async fn an_unknown_scheme_is_a_start_up_error_not_a_folder() {
+        let e = start_error("mysql://root@127.0.0.1/suitgraph").await;
+        assert!(
+            matches!(e, AppError::Store(StoreError::UnsupportedEngine(ref s)) if s == "mysql"),
+            "{e:?}"
+        );
+        assert!(e.to_string().contains("'mysql://'"), "{e}");
+        assert!(!Path::new("mysql:").exists(), "no folder");
+    }
+
+    #[tokio::test]
+    async fn a_postgres_url_is_not_taken_for_a_path() {
+        let e = start_error("postgres://postgres:secret@127.0.0.1/x").await;
+        assert!(matches!(e, AppError::PostgresNotServed(_)), "{e:?}");
+        assert!(!e.to_string().contains("secret"), "password redacted: {e}");
+        assert!(!Path::new("postgres:").exists(), "no folder");
     }
 }

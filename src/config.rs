@@ -37,7 +37,8 @@ pub struct ServeConfig {
     /// Address to listen on (host:port). Without tokens only loopback is allowed.
     #[arg(long, env = "SUITGRAPH_LISTEN", default_value = "127.0.0.1:8080")]
     pub listen: SocketAddr,
-    /// SQLite database: a file path or an `sqlite:` URL. Created if missing.
+    /// Database: a file path or an `sqlite:` URL (SQLite, created if missing), or a
+    /// `postgres://` URL (PostgreSQL; the HTTP API does not run on it yet).
     #[arg(long, env = "SUITGRAPH_DATABASE", default_value = "data/suitgraph.db")]
     pub database: String,
     /// Ontology (RDF/XML or Turtle) loaded when the database has none yet.

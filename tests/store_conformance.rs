@@ -9,27 +9,142 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 use suitgraph::store::{
-    IdempotencyClaim, ObjectKey, OutcomeOp, OutcomePlan, OutcomeRow, Rejection, Reported,
-    SelectionDecided, SelectionPlan, SelectionRef, SelectionRow, SelectionTarget, SqliteStore,
-    Store, StoreError, WriterConfig,
+    IdempotencyClaim, ObjectKey, OutcomeOp, OutcomePlan, OutcomeRow, PgConfig, PgStore, Rejection,
+    Reported, SelectionDecided, SelectionPlan, SelectionRef, SelectionRow, SelectionTarget,
+    SqliteStore, Store, StoreError, WriterConfig,
 };
 use suitgraph::suitability::{Counts, SuitabilityState};
 
 /// An engine under test, with whatever must live as long as it.
 struct Engine {
     store: Arc<dyn Store>,
-    _dir: tempfile::TempDir,
+    _dir: Option<tempfile::TempDir>,
+    _db: Option<pg::TestDb>,
 }
 
-async fn sqlite() -> Engine {
+async fn sqlite() -> Option<Engine> {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("conformance.db").display().to_string();
     let store = SqliteStore::connect(&path, WriterConfig::default())
         .await
         .unwrap();
-    Engine {
+    Some(Engine {
         store: Arc::new(store),
-        _dir: dir,
+        _dir: Some(dir),
+        _db: None,
+    })
+}
+
+/// PostgreSQL on a fresh database of the server `SUITGRAPH_TEST_POSTGRES`
+/// names; `None` (skipped) without one, a failure under `CI=true`.
+async fn postgres() -> Option<Engine> {
+    let db = pg::TestDb::create().await?;
+    let store = PgStore::connect(&db.url, PgConfig::default())
+        .await
+        .unwrap();
+    Some(Engine {
+        store: Arc::new(store),
+        _dir: None,
+        _db: Some(db),
+    })
+}
+
+/// Throwaway databases on the test server.
+mod pg {
+    use sqlx::Connection;
+
+    /// A database created for one test and dropped when it ends.
+    pub struct TestDb {
+        pub url: String,
+        server: String,
+        name: String,
+    }
+
+    /// The test server's URL, or `None` with a message when it is not set.
+    pub fn server() -> Option<String> {
+        match std::env::var("SUITGRAPH_TEST_POSTGRES") {
+            Ok(url) if !url.is_empty() => Some(url),
+            _ => {
+                assert!(
+                    std::env::var("CI").as_deref() != Ok("true"),
+                    "CI=true but SUITGRAPH_TEST_POSTGRES is not set: the PostgreSQL suite must run"
+                );
+                eprintln!(
+                    "skipped: set SUITGRAPH_TEST_POSTGRES=postgres://... to run the PostgreSQL cases"
+                );
+                None
+            }
+        }
+    }
+
+    /// Replaces the database name (the path) of a server URL.
+    fn with_database(server: &str, name: &str) -> String {
+        let (base, query) = match server.split_once('?') {
+            Some((b, q)) => (b, Some(q)),
+            None => (server, None),
+        };
+        let authority_end = base
+            .find("://")
+            .map(|i| i + 3)
+            .and_then(|start| base[start..].find('/').map(|j| start + j))
+            .unwrap_or(base.len());
+        let mut url = format!("{}/{name}", &base[..authority_end]);
+        if let Some(q) = query {
+            url.push('?');
+            url.push_str(q);
+        }
+        url
+    }
+
+    impl TestDb {
+        pub fn name(&self) -> &str {
+            &self.name
+        }
+
+        pub async fn create() -> Option<TestDb> {
+            let server = server()?;
+            let name = format!("suitgraph_test_{:016x}", rand::random::<u64>());
+            let mut conn = sqlx::PgConnection::connect(&server)
+                .await
+                .unwrap_or_else(|e| panic!("the PostgreSQL test server does not answer: {e}"));
+            sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
+                .execute(&mut conn)
+                .await
+                .unwrap();
+            Some(TestDb {
+                url: with_database(&server, &name),
+                server,
+                name,
+            })
+        }
+    }
+
+    impl Drop for TestDb {
+        fn drop(&mut self) {
+            // Drop runs inside the test's runtime, which cannot be blocked
+            // on: the DROP gets a thread and a runtime of its own.
+            let server = self.server.clone();
+            let name = self.name.clone();
+            let dropped = std::thread::spawn(move || {
+                let rt = tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                    .ok()?;
+                rt.block_on(async {
+                    let mut conn = sqlx::PgConnection::connect(&server).await.ok()?;
+                    sqlx::query(sqlx::AssertSqlSafe(format!(
+                        "DROP DATABASE IF EXISTS {name} WITH (FORCE)"
+                    )))
+                    .execute(&mut conn)
+                    .await
+                    .ok()
+                })
+            })
+            .join();
+            if !matches!(dropped, Ok(Some(_))) {
+                eprintln!("could not drop the test database {}", self.name);
+            }
+        }
     }
 }
 
@@ -380,37 +495,49 @@ macro_rules! engine {
 
             #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
             async fn a_selection_stores_its_row_and_p_t() {
-                let e = super::$engine().await;
+                let Some(e) = super::$engine().await else {
+                    return;
+                };
                 cases::a_selection_stores_its_row_and_p_t(&*e.store).await;
             }
 
             #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
             async fn a_refused_selection_stores_nothing() {
-                let e = super::$engine().await;
+                let Some(e) = super::$engine().await else {
+                    return;
+                };
                 cases::a_refused_selection_stores_nothing(&*e.store).await;
             }
 
             #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
             async fn outcomes_add_to_their_pair_counts() {
-                let e = super::$engine().await;
+                let Some(e) = super::$engine().await else {
+                    return;
+                };
                 cases::outcomes_add_to_their_pair_counts(&*e.store).await;
             }
 
             #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
             async fn an_outcome_sees_its_selection_and_the_selection_its_outcome() {
-                let e = super::$engine().await;
+                let Some(e) = super::$engine().await else {
+                    return;
+                };
                 cases::an_outcome_sees_its_selection_and_the_selection_its_outcome(&*e.store).await;
             }
 
             #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
             async fn a_used_key_returns_its_record_and_stores_nothing() {
-                let e = super::$engine().await;
+                let Some(e) = super::$engine().await else {
+                    return;
+                };
                 cases::a_used_key_returns_its_record_and_stores_nothing(&*e.store).await;
             }
 
             #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
             async fn concurrent_writes_are_serialised() {
-                let e = super::$engine().await;
+                let Some(e) = super::$engine().await else {
+                    return;
+                };
                 cases::concurrent_writes_are_serialised(Arc::clone(&e.store)).await;
             }
         }
@@ -418,6 +545,175 @@ macro_rules! engine {
 }
 
 engine!(sqlite);
+engine!(postgres);
+
+/// Two replicas on one database: selections of one object serialise on its
+/// P_t row and one idempotency key records one outcome, whichever replica
+/// each request reaches.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgres_replicas_share_p_t_counts_and_keys() {
+    let Some(db) = pg::TestDb::create().await else {
+        return;
+    };
+    let a: Arc<dyn Store> = Arc::new(
+        PgStore::connect(&db.url, PgConfig::default())
+            .await
+            .unwrap(),
+    );
+    let b: Arc<dyn Store> = Arc::new(
+        PgStore::connect(&db.url, PgConfig::default())
+            .await
+            .unwrap(),
+    );
+    let tasks: Vec<_> = (0..40)
+        .map(|i| {
+            let store = Arc::clone(if i % 2 == 0 { &a } else { &b });
+            tokio::spawn(async move {
+                let (_, seen) = select(&*store, "Cup").await;
+                let (plan, _) = report("Cup", None, i % 3 == 0);
+                let keyed = store
+                    .report(OutcomeOp {
+                        claim: claim("shared", "h"),
+                        plan,
+                    })
+                    .await
+                    .unwrap();
+                let (plan, _) = report("Plate", None, true);
+                store.report(OutcomeOp { claim: None, plan }).await.unwrap();
+                (seen.state.t, keyed)
+            })
+        })
+        .collect();
+    let mut seen_t = Vec::new();
+    let mut responses = Vec::new();
+    let mut recorded = 0;
+    for t in tasks {
+        let (t, keyed) = t.await.unwrap();
+        seen_t.push(t);
+        match keyed {
+            Reported::Recorded(text) => {
+                recorded += 1;
+                responses.push(text);
+            }
+            Reported::KeyUsed(first) => responses.push(first.response),
+        }
+    }
+    seen_t.sort_unstable();
+    assert_eq!(
+        seen_t,
+        (0..40).collect::<Vec<u64>>(),
+        "t advanced by one per selection"
+    );
+    assert_eq!(recorded, 1, "one key, one outcome across replicas");
+    responses.dedup();
+    assert_eq!(responses.len(), 1, "every retry got the first response");
+    let (_, cup) = select(&*a, "Cup").await;
+    let c = cup.counts["urn:test#Model"];
+    assert_eq!(c.successes + c.failures, 1);
+    let (_, plate) = select(&*b, "Plate").await;
+    assert_eq!(
+        plate.counts["urn:test#Model"].successes, 40,
+        "no lost increment"
+    );
+}
+
+/// Replicas starting together on an empty database: the migrator's lock
+/// lets one apply the schema and the others find it applied.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgres_concurrent_starts_apply_migrations_once() {
+    let Some(db) = pg::TestDb::create().await else {
+        return;
+    };
+    let starts: Vec<_> = (0..4)
+        .map(|_| {
+            let url = db.url.clone();
+            tokio::spawn(async move { PgStore::connect(&url, PgConfig::default()).await })
+        })
+        .collect();
+    let mut stores = Vec::new();
+    for s in starts {
+        stores.push(s.await.unwrap().expect("every replica starts"));
+    }
+    let (_, seen) = select(&stores[3], "Cup").await;
+    assert_eq!(seen.state.t, 0);
+    let mut conn = <sqlx::PgConnection as sqlx::Connection>::connect(&db.url)
+        .await
+        .unwrap();
+    let applied: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM _sqlx_migrations")
+        .fetch_one(&mut conn)
+        .await
+        .unwrap();
+    let files = std::fs::read_dir("migrations/postgres").unwrap().count();
+    assert_eq!(applied as usize, files, "each migration applied once");
+}
+
+/// The PostgreSQL engine runs plans in the request's task: a panicking
+/// plan fails its request and leaves nothing behind.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgres_survives_a_panicking_plan() {
+    let Some(e) = postgres().await else { return };
+    let err = e.store.select(Box::new(Panics)).await.unwrap_err();
+    assert!(matches!(err, StoreError::Database(_)), "{err:?}");
+    let (row, seen) = select(&*e.store, "Cup").await;
+    assert_eq!((seen.state.t, row.t), (0, 1));
+}
+
+/// While the server cannot be reached, writes fail fast as unavailable
+/// (503 at the API) instead of hanging.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgres_unreachable_server_fails_fast_as_unavailable() {
+    let Some(db) = pg::TestDb::create().await else {
+        return;
+    };
+    let store = PgStore::connect(
+        &db.url,
+        PgConfig {
+            max_connections: 2,
+            acquire_timeout: std::time::Duration::from_millis(500),
+        },
+    )
+    .await
+    .unwrap();
+    let (_, _) = select(&store, "Cup").await;
+    // Take the database away under the pool: every connection is killed
+    // and new ones are refused until it exists again.
+    let mut admin = <sqlx::PgConnection as sqlx::Connection>::connect(&pg::server().unwrap())
+        .await
+        .unwrap();
+    sqlx::query(sqlx::AssertSqlSafe(format!(
+        "ALTER DATABASE {} WITH ALLOW_CONNECTIONS false",
+        db.name()
+    )))
+    .execute(&mut admin)
+    .await
+    .unwrap();
+    sqlx::query(sqlx::AssertSqlSafe(format!(
+        "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = '{}'",
+        db.name()
+    )))
+    .execute(&mut admin)
+    .await
+    .unwrap();
+    let started = std::time::Instant::now();
+    let (plan, _) = Select::new("Cup");
+    let err = store.select(plan).await.unwrap_err();
+    assert!(matches!(err, StoreError::Unavailable(_)), "{err:?}");
+    assert!(!Store::ping(&store).await, "not ready while it is gone");
+    assert!(
+        started.elapsed() < std::time::Duration::from_secs(20),
+        "bounded by the acquire timeout and the attempts, not hanging"
+    );
+    sqlx::query(sqlx::AssertSqlSafe(format!(
+        "ALTER DATABASE {} WITH ALLOW_CONNECTIONS true",
+        db.name()
+    )))
+    .execute(&mut admin)
+    .await
+    .unwrap();
+    let (row, seen) = select(&store, "Cup").await;
+    assert_eq!((seen.state.t, row.t), (1, 2), "recovered without a restart");
+    assert!(Store::ping(&store).await);
+}
 
 /// A plan that panics in `decide`.
 struct Panics;
@@ -444,7 +740,7 @@ impl SelectionPlan for Panics {
 /// operation only, not every later write.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sqlite_writer_survives_a_panicking_plan() {
-    let e = sqlite().await;
+    let e = sqlite().await.unwrap();
     let err = e.store.select(Box::new(Panics)).await.unwrap_err();
     assert!(matches!(err, StoreError::Database(_)), "{err:?}");
     let (row, seen) = select(&*e.store, "Cup").await;

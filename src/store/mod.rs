@@ -8,8 +8,10 @@
 //! id the database gives) is handed in as a plan the engine runs inside its
 //! transaction: [`SelectionPlan`], [`OutcomePlan`].
 //!
-//! `sqlite` is the only engine today and the only module that speaks SQL.
+//! The engines (`sqlite`, `postgres`) are the only modules that speak SQL;
+//! [`Engine::parse`] picks one from the `--database` value.
 
+pub mod postgres;
 pub mod sqlite;
 
 use std::collections::HashMap;
@@ -20,6 +22,7 @@ use thiserror::Error;
 
 use crate::suitability::{Counts, SuitabilityState};
 
+pub use postgres::{PgConfig, PgStore};
 pub use sqlite::*;
 
 /// A storage failure, classified so the API can answer 409 for constraint
@@ -49,6 +52,12 @@ pub enum StoreError {
     /// state); nothing of it was stored.
     #[error("{0}")]
     Rejected(Rejection),
+    /// The `--database` URL names an engine suitgraph does not have.
+    #[error(
+        "unsupported database scheme '{0}://': use a file path or an sqlite: URL (SQLite), \
+         or a postgres:// URL (PostgreSQL)"
+    )]
+    UnsupportedEngine(String),
     #[error("migration failed: {0}")]
     Migrate(String),
     #[error("cannot create the database folder {path}: {source}")]
@@ -56,6 +65,39 @@ pub enum StoreError {
         path: String,
         source: std::io::Error,
     },
+}
+
+/// The engine a `--database` value names.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Engine {
+    /// A file path or an `sqlite:` URL: the embedded engine.
+    Sqlite(String),
+    /// A `postgres://` or `postgresql://` URL: a server shared by replicas.
+    Postgres(String),
+}
+
+impl Engine {
+    /// Picks the engine from the value's scheme. A value without a scheme is
+    /// a path; a scheme other than SQLite's or PostgreSQL's is refused, so
+    /// that `mysql://…` is not taken for a folder named `mysql:`.
+    pub fn parse(database: &str) -> Result<Engine, StoreError> {
+        let lower = database.to_ascii_lowercase();
+        if lower.starts_with("postgres://") || lower.starts_with("postgresql://") {
+            return Ok(Engine::Postgres(database.to_string()));
+        }
+        if lower.starts_with("sqlite:") {
+            return Ok(Engine::Sqlite(database.to_string()));
+        }
+        if let Some((scheme, _)) = database.split_once("://")
+            && !scheme.is_empty()
+            && scheme
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '+' | '-' | '.'))
+        {
+            return Err(StoreError::UnsupportedEngine(scheme.to_string()));
+        }
+        Ok(Engine::Sqlite(database.to_string()))
+    }
 }
 
 /// Why a plan stopped, in the caller's own error type.
@@ -245,4 +287,47 @@ pub trait Store: Send + Sync + fmt::Debug {
     fn ping(&self) -> BoxFuture<'_, bool>;
 
     fn write_stats(&self) -> WriteStats;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_scheme_picks_the_engine() {
+        for (value, engine) in [
+            ("suitgraph.db", Engine::Sqlite("suitgraph.db".into())),
+            ("/var/lib/x/s.db", Engine::Sqlite("/var/lib/x/s.db".into())),
+            ("sqlite://s.db", Engine::Sqlite("sqlite://s.db".into())),
+            ("sqlite::memory:", Engine::Sqlite("sqlite::memory:".into())),
+            (
+                "postgres://postgres@127.0.0.1/x",
+                Engine::Postgres("postgres://postgres@127.0.0.1/x".into()),
+            ),
+            (
+                "PostgreSQL://h/x",
+                Engine::Postgres("PostgreSQL://h/x".into()),
+            ),
+            // A folder whose name contains "://" after a slash is a path.
+            ("data/a://b.db", Engine::Sqlite("data/a://b.db".into())),
+        ] {
+            assert_eq!(Engine::parse(value).ok(), Some(engine), "{value}");
+        }
+    }
+
+    #[test]
+    fn other_schemes_are_refused_by_name() {
+        for (value, scheme) in [
+            ("mysql://root@localhost/x", "mysql"),
+            ("http://example.org/db", "http"),
+            ("redis+tls://h", "redis+tls"),
+        ] {
+            match Engine::parse(value) {
+                Err(e @ StoreError::UnsupportedEngine(_)) => {
+                    assert!(e.to_string().contains(&format!("'{scheme}://'")), "{e}");
+                }
+                other => panic!("{value}: {other:?}"),
+            }
+        }
+    }
 }

@@ -1,0 +1,546 @@
+//! The PostgreSQL engine: any number of replicas on one database.
+//!
+//! No state is kept in the process between requests; every guarantee comes
+//! from the database, with constructs that PostgreSQL-compatible
+//! distributed engines also support:
+//! - a selection locks its object's P_t row (`SELECT ... FOR UPDATE`, the
+//!   row created first by `INSERT ... ON CONFLICT DO NOTHING`), so t
+//!   advances by exactly one per selection whichever replica answers, and
+//!   selections of other objects do not wait;
+//! - pair counts are incremented in SQL (`ON CONFLICT DO UPDATE SET
+//!   successes = pair_counts.successes + excluded.successes`);
+//! - an `Idempotency-Key` is a primary key, so the second replica to store
+//!   it fails, rolls back and answers the first response;
+//! - the selection an outcome names is locked before its outcome is looked
+//!   up, so two reports for it cannot both see "no outcome yet".
+//!
+//! Every transaction takes its locks in one order (selection, P_t or pair
+//! counts, key), so replicas cannot deadlock one another; a deadlock or
+//! serialization failure the server reports anyway, and a dropped
+//! connection, is retried a bounded number of times while the plan has not
+//! run yet (a plan is consumed by running it).
+
+use std::collections::HashMap;
+use std::time::Duration;
+
+use futures_util::future::BoxFuture;
+use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
+use sqlx::{PgConnection, Postgres, Transaction};
+
+use super::{
+    IdempotencyRecord, ObjectKey, OutcomeOp, Rejection, Reported, SelectionPlan, SelectionRef,
+    SelectionRow, Store, StoreError, WriteStats, now,
+};
+use crate::suitability::{Counts, SuitabilityState};
+
+/// Attempts of a transaction that failed for a transient reason.
+const ATTEMPTS: u32 = 3;
+
+/// Connection settings.
+#[derive(Debug, Clone, Copy)]
+pub struct PgConfig {
+    pub max_connections: u32,
+    /// How long a request waits for a connection: short, so that while the
+    /// server is down requests answer 503 at once instead of piling up.
+    pub acquire_timeout: Duration,
+}
+
+impl Default for PgConfig {
+    fn default() -> Self {
+        PgConfig {
+            max_connections: 16,
+            acquire_timeout: Duration::from_secs(2),
+        }
+    }
+}
+
+/// Handle to the shared database; cheap to clone.
+#[derive(Debug, Clone)]
+pub struct PgStore {
+    pool: PgPool,
+}
+
+impl PgStore {
+    /// Connects to `url` (`postgres://` or `postgresql://`) and applies
+    /// pending migrations. sqlx's migrator holds a database-wide lock while
+    /// it runs, so replicas starting together apply each migration once.
+    #[tracing::instrument(skip_all)]
+    pub async fn connect(url: &str, config: PgConfig) -> Result<PgStore, StoreError> {
+        let options: PgConnectOptions = url.parse()?;
+        let pool = PgPoolOptions::new()
+            .max_connections(config.max_connections.max(1))
+            .acquire_timeout(config.acquire_timeout)
+            .connect_with(options)
+            .await
+            .map_err(classify)?;
+        sqlx::migrate!("./migrations/postgres").run(&pool).await?;
+        Ok(PgStore { pool })
+    }
+
+    /// The catalog version: bumped by every catalog change, so a replica
+    /// whose catalog was built at another version must reload it.
+    pub async fn catalog_version(&self) -> Result<i64, StoreError> {
+        sqlx::query_scalar("SELECT version FROM catalog_version")
+            .fetch_one(&self.pool)
+            .await
+            .map_err(classify)
+    }
+
+    /// Bumps the catalog version inside a catalog change's transaction;
+    /// returns the new version.
+    pub async fn bump_catalog_version(conn: &mut PgConnection) -> Result<i64, StoreError> {
+        sqlx::query_scalar("UPDATE catalog_version SET version = version + 1 RETURNING version")
+            .fetch_one(&mut *conn)
+            .await
+            .map_err(classify)
+    }
+
+    /// Closes the pool, waiting for in-flight queries.
+    pub async fn close(&self) {
+        self.pool.close().await;
+    }
+
+    /// Starts a transaction. Failing to get a connection or to begin means
+    /// the database cannot be used now (down, restarting, refusing
+    /// connections to this database): unavailable, whatever the cause.
+    async fn begin(&self) -> Result<Transaction<'static, Postgres>, StoreError> {
+        self.pool.begin().await.map_err(|e| match classify(e) {
+            StoreError::Database(m) | StoreError::Constraint(m) | StoreError::Conflict(m) => {
+                StoreError::Unavailable(m)
+            }
+            other => other,
+        })
+    }
+
+    async fn select_once(
+        &self,
+        key: &ObjectKey,
+        needs_counts: bool,
+        plan: &mut Option<Box<dyn SelectionPlan>>,
+    ) -> Result<SelectionRow, Attempt> {
+        let mut tx = self.begin().await.map_err(Attempt::Before)?;
+        let (state, counts, id) = lock_object(&mut tx, key, needs_counts)
+            .await
+            .map_err(Attempt::Before)?;
+        let Some(plan) = plan.take() else {
+            return Err(Attempt::After(StoreError::Database(
+                "the selection plan ran already".into(),
+            )));
+        };
+        let decided = guarded(move || plan.decide(id, &state, &counts)).map_err(Attempt::After)?;
+        let row = decided.row;
+        insert_selection(&mut tx, id, key, &row)
+            .await
+            .map_err(Attempt::After)?;
+        if let Some(next) = &decided.next {
+            put_state(&mut tx, key, next)
+                .await
+                .map_err(Attempt::After)?;
+        }
+        tx.commit().await.map_err(|e| Attempt::After(classify(e)))?;
+        Ok(row)
+    }
+
+    async fn report_once(
+        &self,
+        op: &mut Option<OutcomeOp>,
+        selection_id: Option<i64>,
+    ) -> Result<Reported, Attempt> {
+        let mut tx = self.begin().await.map_err(Attempt::Before)?;
+        let claim = op.as_ref().and_then(|o| o.claim.clone());
+        if let Some(c) = &claim
+            && let Some(previous) = idempotency_record(&mut tx, &c.key)
+                .await
+                .map_err(Attempt::Before)?
+        {
+            return Ok(Reported::KeyUsed(previous));
+        }
+        let selection = match selection_id {
+            Some(id) => selection_ref(&mut tx, id).await.map_err(Attempt::Before)?,
+            None => None,
+        };
+        let Some(OutcomeOp { mut plan, .. }) = op.take() else {
+            return Err(Attempt::After(StoreError::Database(
+                "the outcome plan ran already".into(),
+            )));
+        };
+        let row = guarded(|| plan.resolve(selection.as_ref())).map_err(Attempt::After)?;
+        let created_at = now();
+        let details = serde_json::to_string(&row.details)
+            .map_err(|e| Attempt::After(StoreError::Corrupt(format!("details: {e}"))))?;
+        let outcome_id: i64 = sqlx::query_scalar(
+            "INSERT INTO outcomes (selection_id, action, mode, object_class, model_class, \
+             model_id, success, robot_id, details, created_at) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10) RETURNING id",
+        )
+        .bind(row.selection_id)
+        .bind(&row.action)
+        .bind(&row.mode)
+        .bind(&row.object_class)
+        .bind(&row.model_class)
+        .bind(row.model_id)
+        .bind(row.success)
+        .bind(&row.robot_id)
+        .bind(details)
+        .bind(&created_at)
+        .fetch_one(&mut *tx)
+        .await
+        .map_err(|e| Attempt::After(classify(e)))?;
+        let (s, f) = if row.success { (1i64, 0i64) } else { (0, 1) };
+        let (successes, failures): (i64, i64) = sqlx::query_as(
+            "INSERT INTO pair_counts (action, mode, object_class, model_class, successes, \
+             failures) VALUES ($1, $2, $3, $4, $5, $6) \
+             ON CONFLICT (action, mode, object_class, model_class) DO UPDATE SET \
+             successes = pair_counts.successes + excluded.successes, \
+             failures = pair_counts.failures + excluded.failures \
+             RETURNING successes, failures",
+        )
+        .bind(&row.action)
+        .bind(&row.mode)
+        .bind(&row.object_class)
+        .bind(&row.model_class)
+        .bind(s)
+        .bind(f)
+        .fetch_one(&mut *tx)
+        .await
+        .map_err(|e| Attempt::After(classify(e)))?;
+        let counts = Counts::new(successes.max(0) as u64, failures.max(0) as u64);
+        let response = guarded(move || plan.render(outcome_id, &created_at, &row, counts))
+            .map_err(Attempt::After)?;
+        if let Some(c) = &claim {
+            let stored = sqlx::query(
+                "INSERT INTO idempotency_keys (key, request_hash, outcome_id, response, \
+                 created_at) VALUES ($1, $2, $3, $4, $5) ON CONFLICT (key) DO NOTHING",
+            )
+            .bind(&c.key)
+            .bind(&c.request_hash)
+            .bind(outcome_id)
+            .bind(&response)
+            .bind(now())
+            .execute(&mut *tx)
+            .await
+            .map_err(|e| Attempt::After(classify(e)))?;
+            if stored.rows_affected() == 0 {
+                // Another replica stored the key (and its outcome) first:
+                // undo this outcome and answer with the first one.
+                tx.rollback()
+                    .await
+                    .map_err(|e| Attempt::After(classify(e)))?;
+                let mut conn = self
+                    .pool
+                    .acquire()
+                    .await
+                    .map_err(|e| Attempt::After(classify(e)))?;
+                return match idempotency_record(&mut conn, &c.key)
+                    .await
+                    .map_err(Attempt::After)?
+                {
+                    Some(first) => Ok(Reported::KeyUsed(first)),
+                    None => Err(Attempt::After(StoreError::Database(
+                        "an idempotency key vanished after a conflict".into(),
+                    ))),
+                };
+            }
+        }
+        tx.commit().await.map_err(|e| Attempt::After(classify(e)))?;
+        Ok(Reported::Recorded(response))
+    }
+}
+
+/// How one attempt of a transaction failed: before its plan ran (it may
+/// be tried again) or after (the plan is spent).
+enum Attempt {
+    Before(StoreError),
+    After(StoreError),
+}
+
+/// Whether a failure is worth another attempt of the same transaction.
+fn transient(e: &StoreError) -> bool {
+    matches!(e, StoreError::Unavailable(_) | StoreError::Busy(_))
+}
+
+/// Sorts sqlx errors: transient ones (the server or network is gone, the
+/// pool has no connection in time, a serialization failure or deadlock)
+/// become [`StoreError::Unavailable`] or [`StoreError::Busy`], which the API
+/// answers with 503; constraint errors as in SQLite.
+pub(crate) fn classify(e: sqlx::Error) -> StoreError {
+    match &e {
+        sqlx::Error::Io(_)
+        | sqlx::Error::Tls(_)
+        | sqlx::Error::Protocol(_)
+        | sqlx::Error::PoolTimedOut
+        | sqlx::Error::PoolClosed
+        | sqlx::Error::WorkerCrashed => StoreError::Unavailable(format!("the database: {e}")),
+        sqlx::Error::Database(db) => match db.code().as_deref() {
+            // serialization_failure, deadlock_detected
+            Some("40001") | Some("40P01") => StoreError::Busy(db.message().to_string()),
+            // admin_shutdown, crash_shutdown, cannot_connect_now
+            Some("57P01") | Some("57P02") | Some("57P03") => {
+                StoreError::Unavailable(db.message().to_string())
+            }
+            _ => StoreError::from(e),
+        },
+        _ => StoreError::from(e),
+    }
+}
+
+impl Store for PgStore {
+    fn select(
+        &self,
+        mut plan: Box<dyn SelectionPlan>,
+    ) -> BoxFuture<'_, Result<SelectionRow, StoreError>> {
+        Box::pin(async move {
+            let target = guarded(|| plan.target())?;
+            let mut plan = Some(plan);
+            let mut attempt = 1;
+            loop {
+                match self
+                    .select_once(&target.key, target.needs_counts, &mut plan)
+                    .await
+                {
+                    Ok(row) => return Ok(row),
+                    Err(Attempt::Before(e)) if transient(&e) && attempt < ATTEMPTS => {
+                        tracing::warn!(error = %e, attempt, "selection retried");
+                        attempt += 1;
+                    }
+                    Err(Attempt::Before(e) | Attempt::After(e)) => return Err(e),
+                }
+            }
+        })
+    }
+
+    fn report(&self, op: OutcomeOp) -> BoxFuture<'_, Result<Reported, StoreError>> {
+        Box::pin(async move {
+            let selection_id = op.plan.selection_id();
+            let mut op = Some(op);
+            let mut attempt = 1;
+            loop {
+                match self.report_once(&mut op, selection_id).await {
+                    Ok(r) => return Ok(r),
+                    Err(Attempt::Before(e)) if transient(&e) && attempt < ATTEMPTS => {
+                        tracing::warn!(error = %e, attempt, "outcome report retried");
+                        attempt += 1;
+                    }
+                    Err(Attempt::Before(e) | Attempt::After(e)) => return Err(e),
+                }
+            }
+        })
+    }
+
+    fn selection_response(&self, id: i64) -> BoxFuture<'_, Result<Option<String>, StoreError>> {
+        Box::pin(async move {
+            sqlx::query_scalar("SELECT response FROM selections WHERE id = $1")
+                .bind(id)
+                .fetch_optional(&self.pool)
+                .await
+                .map_err(classify)
+        })
+    }
+
+    fn ping(&self) -> BoxFuture<'_, bool> {
+        Box::pin(async move {
+            sqlx::query_scalar::<_, i32>("SELECT 1")
+                .fetch_one(&self.pool)
+                .await
+                .is_ok()
+        })
+    }
+
+    fn write_stats(&self) -> WriteStats {
+        // No group commit here: every write is its own transaction.
+        WriteStats::default()
+    }
+}
+
+/// Locks the object's P_t row (creating it at t = 0 if missing) and reads
+/// it, the counts if wanted, and the id of the selection.
+async fn lock_object(
+    conn: &mut PgConnection,
+    key: &ObjectKey,
+    needs_counts: bool,
+) -> Result<(SuitabilityState, HashMap<String, Counts>, i64), StoreError> {
+    // The row must exist for FOR UPDATE to lock anything; two replicas
+    // creating it at once both succeed (DO NOTHING), then queue on the lock.
+    sqlx::query(
+        "INSERT INTO suitability_state (action, mode, object_class, t, log_p, updated_at) \
+         VALUES ($1, $2, $3, 0, '[]', $4) ON CONFLICT (action, mode, object_class) DO NOTHING",
+    )
+    .bind(&key.action)
+    .bind(&key.mode)
+    .bind(&key.object_class)
+    .bind(now())
+    .execute(&mut *conn)
+    .await
+    .map_err(classify)?;
+    let (t, log_p, id): (i64, String, i64) = sqlx::query_as(
+        "SELECT t, log_p, nextval('selections_id_seq') FROM suitability_state \
+         WHERE action = $1 AND mode = $2 AND object_class = $3 FOR UPDATE",
+    )
+    .bind(&key.action)
+    .bind(&key.mode)
+    .bind(&key.object_class)
+    .fetch_one(&mut *conn)
+    .await
+    .map_err(classify)?;
+    let state = SuitabilityState {
+        t: t.max(0) as u64,
+        log_p: serde_json::from_str(&log_p)
+            .map_err(|e| StoreError::Corrupt(format!("suitability_state.log_p: {e}")))?,
+    };
+    let mut counts = HashMap::new();
+    if needs_counts {
+        let rows: Vec<(String, i64, i64)> = sqlx::query_as(
+            "SELECT model_class, successes, failures FROM pair_counts \
+             WHERE action = $1 AND mode = $2 AND object_class = $3",
+        )
+        .bind(&key.action)
+        .bind(&key.mode)
+        .bind(&key.object_class)
+        .fetch_all(&mut *conn)
+        .await
+        .map_err(classify)?;
+        counts = rows
+            .into_iter()
+            .map(|(m, s, f)| (m, Counts::new(s.max(0) as u64, f.max(0) as u64)))
+            .collect();
+    }
+    Ok((state, counts, id))
+}
+
+async fn insert_selection(
+    conn: &mut PgConnection,
+    id: i64,
+    key: &ObjectKey,
+    row: &SelectionRow,
+) -> Result<(), StoreError> {
+    sqlx::query(
+        "INSERT INTO selections (id, action, mode, object_class, robot_id, decision, model_id, \
+         model_class, t, response, created_at) \
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)",
+    )
+    .bind(id)
+    .bind(&key.action)
+    .bind(&key.mode)
+    .bind(&key.object_class)
+    .bind(&row.robot_id)
+    .bind(row.decision)
+    .bind(row.model_id)
+    .bind(&row.model_class)
+    .bind(i64::try_from(row.t).unwrap_or(i64::MAX))
+    .bind(&row.response)
+    .bind(&row.created_at)
+    .execute(&mut *conn)
+    .await
+    .map_err(classify)?;
+    Ok(())
+}
+
+async fn put_state(
+    conn: &mut PgConnection,
+    key: &ObjectKey,
+    state: &SuitabilityState,
+) -> Result<(), StoreError> {
+    let log_p = serde_json::to_string(&state.log_p)
+        .map_err(|e| StoreError::Corrupt(format!("log_p: {e}")))?;
+    sqlx::query(
+        "UPDATE suitability_state SET t = $4, log_p = $5, updated_at = $6 \
+         WHERE action = $1 AND mode = $2 AND object_class = $3",
+    )
+    .bind(&key.action)
+    .bind(&key.mode)
+    .bind(&key.object_class)
+    .bind(i64::try_from(state.t).unwrap_or(i64::MAX))
+    .bind(log_p)
+    .bind(now())
+    .execute(&mut *conn)
+    .await
+    .map_err(classify)?;
+    Ok(())
+}
+
+/// The selection an outcome names, locked so that a second report for it
+/// waits for the first and then sees its outcome.
+async fn selection_ref(
+    conn: &mut PgConnection,
+    id: i64,
+) -> Result<Option<SelectionRef>, StoreError> {
+    let locked: Option<i64> =
+        sqlx::query_scalar("SELECT id FROM selections WHERE id = $1 FOR UPDATE")
+            .bind(id)
+            .fetch_optional(&mut *conn)
+            .await
+            .map_err(classify)?;
+    if locked.is_none() {
+        return Ok(None);
+    }
+    // A new statement, so in READ COMMITTED it sees an outcome committed
+    // while this transaction waited for the lock.
+    #[allow(clippy::type_complexity)]
+    let row: Option<(
+        i64,
+        String,
+        String,
+        String,
+        Option<String>,
+        String,
+        Option<i64>,
+        Option<String>,
+        Option<i64>,
+    )> = sqlx::query_as(
+        "SELECT s.id, s.action, s.mode, s.object_class, s.robot_id, s.decision, s.model_id, \
+         s.model_class, o.id FROM selections s LEFT JOIN outcomes o ON o.selection_id = s.id \
+         WHERE s.id = $1",
+    )
+    .bind(id)
+    .fetch_optional(&mut *conn)
+    .await
+    .map_err(classify)?;
+    Ok(row.map(
+        |(id, action, mode, object_class, robot_id, decision, model_id, model_class, o)| {
+            SelectionRef {
+                id,
+                action,
+                mode,
+                object_class,
+                robot_id,
+                decision,
+                model_id,
+                model_class,
+                outcome_id: o,
+            }
+        },
+    ))
+}
+
+async fn idempotency_record(
+    conn: &mut PgConnection,
+    key: &str,
+) -> Result<Option<IdempotencyRecord>, StoreError> {
+    sqlx::query_as::<_, IdempotencyRecord>(
+        "SELECT key, request_hash, outcome_id, response, created_at FROM idempotency_keys \
+         WHERE key = $1",
+    )
+    .bind(key)
+    .fetch_optional(&mut *conn)
+    .await
+    .map_err(classify)
+}
+
+/// Runs plan code so that a bug in it (a panic) fails its own request with
+/// an error, like the SQLite writer does.
+fn guarded<T>(f: impl FnOnce() -> Result<T, Rejection>) -> Result<T, StoreError> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(result) => result.map_err(StoreError::Rejected),
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            tracing::error!(panic = %what, "a write operation panicked; it was refused");
+            Err(StoreError::Database(format!(
+                "the operation panicked: {what}"
+            )))
+        }
+    }
+}
