@@ -68,13 +68,14 @@ pub struct PutAction {
     /// posterior at least 1.01 (it subtracts 1).
     #[schema(default = 3.0, minimum = 0.01, maximum = 1000000.0)]
     pub beta0: Option<f64>,
-    #[schema(default = 0.6)]
+    #[schema(default = 0.6, minimum = 0.0, maximum = 1.0)]
     pub tau: Option<f64>,
     /// |B|, between 1 and 100000.
     #[schema(default = 100, minimum = 1, maximum = 100000)]
+    #[serde(default, deserialize_with = "super::extract::whole::option_u64")]
     pub samples: Option<u64>,
     /// `paper` or `conjugate`.
-    #[schema(default = "paper")]
+    #[schema(default = "paper", value_type = Option<super::contract::PosteriorSchema>)]
     pub posterior: Option<String>,
 }
 
@@ -116,7 +117,7 @@ async fn list_actions(
     get,
     path = "/v1/actions/{action}",
     tag = "actions",
-    params(("action" = String, Path, description = "Action name")),
+    params(("action" = super::contract::NameSchema, Path, description = "Action name")),
     responses((status = 200, body = ActionDto), (status = 422, body = super::Problem))
 )]
 #[tracing::instrument(skip(state))]
@@ -138,7 +139,7 @@ async fn get_action(
     put,
     path = "/v1/actions/{action}",
     tag = "actions",
-    params(("action" = String, Path, description = "Action name")),
+    params(("action" = super::contract::NameSchema, Path, description = "Action name")),
     request_body = PutAction,
     responses(
         (status = 200, description = "Stored", body = ActionDto),

@@ -6,6 +6,8 @@
 
 /// Bearer tokens with roles (read, robot, admin).
 pub mod auth;
+/// The shared error responses of the OpenAPI document.
+pub mod contract;
 /// Response pieces shared by several resources (pair statistics).
 pub mod dto;
 /// The problem+json error type.
@@ -46,7 +48,7 @@ use axum::http::header;
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use tower_http::catch_panic::CatchPanicLayer;
-use utoipa::OpenApi;
+use utoipa::{Modify, OpenApi};
 use utoipa_axum::router::OpenApiRouter;
 
 pub use error::{ApiError, Problem};
@@ -104,13 +106,21 @@ pub type SharedState = Arc<AppState>;
         license(name = "MIT OR Apache-2.0")
     ),
     modifiers(&SecurityAddon),
-    components(schemas(Problem))
+    components(schemas(
+        Problem,
+        export::ExportFormat,
+        contract::NameSchema,
+        contract::ClassRefSchema,
+        contract::CursorSchema,
+        contract::IdCursorSchema,
+        contract::PosteriorSchema
+    ))
 )]
 struct ApiDoc;
 
 /// Every documented route, with its OpenAPI description.
 pub fn api_router(limits: &BodyLimits) -> OpenApiRouter<SharedState> {
-    OpenApiRouter::with_openapi(ApiDoc::openapi())
+    let mut router = OpenApiRouter::with_openapi(ApiDoc::openapi())
         .merge(ontologies::router(limits.ontology))
         .merge(classes::router())
         .merge(actions::router())
@@ -120,7 +130,11 @@ pub fn api_router(limits: &BodyLimits) -> OpenApiRouter<SharedState> {
         .merge(dashboards::router())
         .merge(heuristics::router())
         .merge(export::router())
-        .merge(ops::router())
+        .merge(ops::router());
+    // After the merge, so it sees every operation.
+    contract::ErrorResponses.modify(router.get_openapi_mut());
+    contract::BodyRules.modify(router.get_openapi_mut());
+    router
 }
 
 /// The OpenAPI document the router serves at `/openapi.json`.
@@ -130,7 +144,11 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
 
 /// The complete application router.
 pub fn router(state: SharedState) -> Router {
-    let (routes, spec) = api_router(&state.limits).split_for_parts();
+    let (routes, mut spec) = api_router(&state.limits).split_for_parts();
+    // Without tokens nothing is secured, and the served contract says so.
+    if !state.auth.is_enabled() {
+        contract::without_auth(&mut spec);
+    }
     let spec = Arc::new(spec);
     let routes = routes
         .route(
