@@ -133,9 +133,10 @@ CREATE TABLE idempotency_keys (
     created_at   TEXT   NOT NULL
 );
 
--- Bumped in the transaction of every catalog change (models, actions,
+-- To be bumped in the transaction of every catalog change (models, actions,
 -- ontologies), so that a replica sees with one indexed read whether its
--- in-memory catalog is stale.
+-- in-memory catalog is stale. Created with the schema so that the catalog
+-- port (not done yet: see README, Running a fleet) needs no migration.
 CREATE TABLE catalog_version (
     id      BOOLEAN PRIMARY KEY DEFAULT TRUE CHECK (id),
     version BIGINT  NOT NULL

@@ -77,24 +77,6 @@ impl PgStore {
         Ok(PgStore { pool })
     }
 
-    /// The catalog version: bumped by every catalog change, so a replica
-    /// whose catalog was built at another version must reload it.
-    pub async fn catalog_version(&self) -> Result<i64, StoreError> {
-        sqlx::query_scalar("SELECT version FROM catalog_version")
-            .fetch_one(&self.pool)
-            .await
-            .map_err(classify)
-    }
-
-    /// Bumps the catalog version inside a catalog change's transaction;
-    /// returns the new version.
-    pub async fn bump_catalog_version(conn: &mut PgConnection) -> Result<i64, StoreError> {
-        sqlx::query_scalar("UPDATE catalog_version SET version = version + 1 RETURNING version")
-            .fetch_one(&mut *conn)
-            .await
-            .map_err(classify)
-    }
-
     /// Closes the pool, waiting for in-flight queries.
     pub async fn close(&self) {
         self.pool.close().await;
