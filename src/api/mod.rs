@@ -27,6 +27,8 @@ mod dashboards;
 mod export;
 /// `GET /v1/heuristics/*`, `POST /v1/models/{id}/promote`.
 mod heuristics;
+/// `GET /v1/outcomes/histogram`: outcomes per time bucket.
+mod histogram;
 /// `/v1/models`: execution models.
 mod models;
 /// `/v1/ontologies`: upload and list ontology versions.
@@ -37,6 +39,14 @@ mod ops;
 mod outcomes;
 /// `/v1/selections`: model selection (paper Algorithm 1).
 mod selections;
+/// `GET /v1/session`: what the presented token may do.
+mod session;
+/// `GET /v1/suitability/actions`: one object for every action at once.
+mod suitability_all;
+/// `GET /v1/taxonomy`: the class hierarchy as one document.
+mod taxonomy;
+/// `/`: the dashboard page and its assets.
+pub mod web;
 
 use std::any::Any;
 use std::sync::Arc;
@@ -123,6 +133,10 @@ pub fn api_router(limits: &BodyLimits) -> OpenApiRouter<SharedState> {
     let mut router = OpenApiRouter::with_openapi(ApiDoc::openapi())
         .merge(ontologies::router(limits.ontology))
         .merge(classes::router())
+        .merge(taxonomy::router())
+        .merge(histogram::router())
+        .merge(session::router())
+        .merge(suitability_all::router())
         .merge(actions::router())
         .merge(models::router())
         .merge(selections::router())
@@ -158,6 +172,7 @@ pub fn router(state: SharedState) -> Router {
                 async move { axum::Json(spec.as_ref().clone()) }
             }),
         )
+        .merge(web::router())
         .fallback(|| async { ApiError::not_found("no such route") })
         .method_not_allowed_fallback(|| async { ApiError::MethodNotAllowed })
         .layer(axum::middleware::from_fn_with_state(

@@ -19,4 +19,5 @@ mod outcomes;
 mod paper;
 mod protocol;
 mod selections;
+mod web;
 mod writes;

@@ -9,6 +9,7 @@
 //! survives a crash or kill -9.
 
 mod actions;
+mod histogram;
 mod models;
 mod ontologies;
 mod outcomes;
@@ -32,6 +33,7 @@ use sqlx::{Sqlite, Transaction};
 pub use writer::WriterConfig;
 
 pub use actions::*;
+pub use histogram::{Bucket, BucketCounts, outcome_histogram};
 pub use models::*;
 pub use ontologies::*;
 pub use outcomes::*;
