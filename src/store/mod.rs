@@ -289,6 +289,26 @@ pub trait Store: Send + Sync + fmt::Debug {
     fn write_stats(&self) -> WriteStats;
 }
 
+/// Runs an engine's plan code so that a bug in it (a panic) fails its own
+/// operation with an error, not the writer task or the connection, and with
+/// them every later write of the process. Shared by every engine.
+pub(crate) fn guarded<T>(f: impl FnOnce() -> Result<T, Rejection>) -> Result<T, StoreError> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(result) => result.map_err(StoreError::Rejected),
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            tracing::error!(panic = %what, "a write operation panicked; it was refused");
+            Err(StoreError::Database(format!(
+                "the operation panicked: {what}"
+            )))
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -28,8 +28,8 @@ use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
 use sqlx::{PgConnection, Postgres, Transaction};
 
 use super::{
-    IdempotencyRecord, ObjectKey, OutcomeOp, Rejection, Reported, SelectionPlan, SelectionRef,
-    SelectionRow, Store, StoreError, WriteStats, now,
+    IdempotencyRecord, ObjectKey, OutcomeOp, Reported, SelectionPlan, SelectionRef, SelectionRow,
+    Store, StoreError, WriteStats, guarded, now,
 };
 use crate::suitability::{Counts, SuitabilityState};
 
@@ -506,23 +506,4 @@ async fn idempotency_record(
     .fetch_optional(&mut *conn)
     .await
     .map_err(classify)
-}
-
-/// Runs plan code so that a bug in it (a panic) fails its own request with
-/// an error, like the SQLite writer does.
-fn guarded<T>(f: impl FnOnce() -> Result<T, Rejection>) -> Result<T, StoreError> {
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
-        Ok(result) => result.map_err(StoreError::Rejected),
-        Err(panic) => {
-            let what = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_default();
-            tracing::error!(panic = %what, "a write operation panicked; it was refused");
-            Err(StoreError::Database(format!(
-                "the operation panicked: {what}"
-            )))
-        }
-    }
 }

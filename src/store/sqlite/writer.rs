@@ -28,8 +28,8 @@ use sqlx::{QueryBuilder, Sqlite, SqliteConnection, SqlitePool};
 use tokio::sync::{mpsc, oneshot};
 
 use super::super::{
-    IdempotencyClaim, ObjectKey, OutcomeOp, OutcomeRow, Rejection, Reported, SelectionPlan,
-    SelectionRef, SelectionRow, StoreError, WriteStats, now,
+    IdempotencyClaim, ObjectKey, OutcomeOp, OutcomeRow, Reported, SelectionPlan, SelectionRef,
+    SelectionRow, StoreError, WriteStats, guarded, now,
 };
 use super::{IdempotencyRecord, get_state};
 use crate::suitability::{Counts, SuitabilityState};
@@ -640,25 +640,6 @@ impl Writer {
             q.build().execute(&mut *conn).await?;
         }
         Ok(())
-    }
-}
-
-/// Runs plan code so that a bug in it (a panic) fails its own operation,
-/// not the writer task and with it every later write of the process.
-fn guarded<T>(f: impl FnOnce() -> Result<T, Rejection>) -> Result<T, StoreError> {
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
-        Ok(result) => result.map_err(StoreError::Rejected),
-        Err(panic) => {
-            let what = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_default();
-            tracing::error!(panic = %what, "a write operation panicked; it was refused");
-            Err(StoreError::Database(format!(
-                "the operation panicked: {what}"
-            )))
-        }
     }
 }
 
