@@ -9,7 +9,6 @@ use super::extract::{Page, decode_cursor, encode_cursor, page_limit};
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
 use crate::ontology::ClassId;
-use crate::store;
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
@@ -247,33 +246,28 @@ async fn cluster(
 ) -> Result<ApiJson<ClusterDto>, ApiError> {
     let action = Name::parse("action", &q.action)?;
     let mode = Name::mode(q.mode.as_deref())?;
-    let catalog = state.knowledge.snapshot();
-    let t = catalog.taxonomy();
-    let o = resolve(&catalog, "class", &class)?;
-    let group = catalog.group(action.as_str(), mode.as_str());
-    let hyper = catalog.hyper(action.as_str());
-    let counts = {
-        let mut conn = state.store.read().await?;
-        store::counts_for_object(&mut conn, action.as_str(), mode.as_str(), t.iri(o)).await?
-    };
-    let candidates = t
-        .cluster(o, &group.classes)
-        .into_iter()
-        .filter_map(|m| {
-            group.model(m.class).map(|model| ClusterCandidate {
-                object_class: ClassDto::new(t, m.class),
-                relation: m.relation.into(),
-                similarity: m.similarity,
-                model_id: model.id,
-                stats: PairStats::new(
-                    &hyper,
-                    counts.get(t.iri(m.class)).copied().unwrap_or_default(),
-                ),
-            })
+    let view = state
+        .service
+        .cluster(
+            &class,
+            action.as_str().to_string(),
+            mode.as_str().to_string(),
+        )
+        .await?;
+    let t = view.catalog.taxonomy();
+    let candidates = view
+        .candidates
+        .iter()
+        .map(|a| ClusterCandidate {
+            object_class: ClassDto::new(t, a.member.class),
+            relation: a.member.relation.into(),
+            similarity: a.member.similarity,
+            model_id: a.model_id,
+            stats: PairStats::from_beta(a.counts, a.beta),
         })
         .collect();
     Ok(ApiJson(ClusterDto {
-        object_class: ClassDto::new(t, o),
+        object_class: ClassDto::new(t, view.object),
         action: action.as_str().to_string(),
         mode: mode.as_str().to_string(),
         candidates,

@@ -1,22 +1,17 @@
 //! Read-only views for dashboards. They compute exact posterior means and
 //! never sample or write, so looking never changes what a robot gets next.
 
-use std::collections::{BTreeSet, HashMap};
-
 use axum::extract::State;
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::classes::resolve;
 use super::dto::{NewModelReason, PairStats, RelationDto};
-use super::heuristics::{assess_cluster, specify};
 use super::{ApiError, ApiJson, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
-use crate::ontology::ClassId;
-use crate::store::{self, RobotActivity};
-use crate::suitability::{BetaParams, Counts, SuitabilityState, best_generalising};
+use crate::service::views::Standing;
+use crate::store::RobotActivity;
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
@@ -89,55 +84,37 @@ pub struct SuitabilityDto {
     pub unresolved: Vec<String>,
 }
 
-pub(super) fn object_suitability(
-    catalog: &Catalog,
-    action: &str,
-    mode: &str,
-    o: ClassId,
-    counts: &HashMap<(String, String), Counts>,
-    state: Option<&SuitabilityState>,
-) -> ObjectSuitability {
-    let t = catalog.taxonomy();
-    let group = catalog.group(action, mode);
-    let hyper = catalog.hyper(action);
-    let tau = hyper.tau();
-    let o_iri = t.iri(o).to_string();
-    // The map is keyed by owned pairs; one reusable key avoids an allocation per lookup.
-    let mut key = (o_iri, String::new());
-    let assessed = assess_cluster(catalog, group, &hyper, o, |m| {
-        key.1.clear();
-        key.1.push_str(m);
-        counts.get(&key).copied().unwrap_or_default()
-    });
-    let empty = SuitabilityState::default();
-    let state = state.unwrap_or(&empty);
-    let keys: Vec<&str> = assessed.iter().map(|a| t.iri(a.member.class)).collect();
-    let priors = state.carried_over(&keys);
-    let betas: Vec<BetaParams> = assessed.iter().map(|a| a.beta).collect();
-    let best = best_generalising(&betas, tau);
-    let own = group.model(o).map(|m| m.id);
-    let (new_model_needed, reason) = specify(own.is_some(), &assessed, tau);
-    ObjectSuitability {
-        object_class: ClassDto::new(t, o),
-        own_model: own,
-        t: state.t,
-        best: best.map(|i| ClassDto::new(t, assessed[i].member.class)),
-        generalises: best.is_some(),
-        new_model_needed,
-        new_model_reason: reason,
-        candidates: assessed
-            .iter()
-            .zip(priors)
-            .map(|(a, prior)| SuitabilityCandidate {
-                object_class: ClassDto::new(t, a.member.class),
-                relation: a.member.relation.into(),
-                similarity: a.member.similarity,
-                model_id: a.model_id,
-                stats: PairStats::from_beta(a.counts, a.beta),
-                p_success: a.beta.mean(),
-                prior,
-            })
-            .collect(),
+impl ObjectSuitability {
+    pub(super) fn new(catalog: &Catalog, s: &Standing) -> Self {
+        let t = catalog.taxonomy();
+        ObjectSuitability {
+            object_class: ClassDto::new(t, s.object),
+            own_model: s.own_model,
+            t: s.t,
+            best: s.best.map(|c| ClassDto::new(t, c)),
+            generalises: s.best.is_some(),
+            new_model_needed: s.new_model_needed,
+            new_model_reason: match s.own_model {
+                Some(_) => Some(NewModelReason::OwnModel),
+                None => s.reason.map(NewModelReason::from),
+            },
+            candidates: s
+                .candidates
+                .iter()
+                .map(|c| {
+                    let a = &c.assessed;
+                    SuitabilityCandidate {
+                        object_class: ClassDto::new(t, a.member.class),
+                        relation: a.member.relation.into(),
+                        similarity: a.member.similarity,
+                        model_id: a.model_id,
+                        stats: PairStats::from_beta(a.counts, a.beta),
+                        p_success: a.beta.mean(),
+                        prior: c.prior,
+                    }
+                })
+                .collect(),
+        }
     }
 }
 
@@ -166,49 +143,24 @@ async fn suitability(
 ) -> Result<ApiJson<SuitabilityDto>, ApiError> {
     let action = Name::parse("action", &q.action)?;
     let mode = Name::mode(q.mode.as_deref())?;
-    let (a, m) = (action.as_str(), mode.as_str());
-    let catalog = state.knowledge.snapshot();
-    let t = catalog.taxonomy();
-    let only = q
-        .object_class
-        .as_deref()
-        .map(|c| resolve(&catalog, "object_class", c))
-        .transpose()?;
-    let mut conn = state.store.read().await?;
-    // Counts and P_t from one snapshot, so a concurrent selection or outcome
-    // is either wholly in this view or not at all.
-    let mut tx = store::begin_read(&mut conn).await?;
-    let counts = store::pair_counts_for_group(&mut tx, a, m).await?;
-    let states = store::states_for_group(&mut tx, a, m).await?;
-    drop(tx);
-    let (objects, unresolved) = match only {
-        Some(o) => (vec![o], Vec::new()),
-        None => {
-            let iris: BTreeSet<&str> = counts
-                .keys()
-                .map(|(o, _)| o.as_str())
-                .chain(states.keys().map(String::as_str))
-                .collect();
-            let mut objects = Vec::new();
-            let mut unresolved = Vec::new();
-            for iri in iris {
-                match t.lookup(iri) {
-                    Ok(c) if t.iri(c) == iri => objects.push(c),
-                    _ => unresolved.push(iri.to_string()),
-                }
-            }
-            (objects, unresolved)
-        }
-    };
+    let view = state
+        .service
+        .suitability(
+            action.as_str().to_string(),
+            mode.as_str().to_string(),
+            q.object_class.as_deref(),
+        )
+        .await?;
     Ok(ApiJson(SuitabilityDto {
-        action: a.to_string(),
-        mode: m.to_string(),
-        tau: catalog.hyper(a).tau(),
-        objects: objects
-            .into_iter()
-            .map(|o| object_suitability(&catalog, a, m, o, &counts, states.get(t.iri(o))))
+        objects: view
+            .objects
+            .iter()
+            .map(|o| ObjectSuitability::new(&view.catalog, o))
             .collect(),
-        unresolved,
+        action: view.action,
+        mode: view.mode,
+        tau: view.tau,
+        unresolved: view.unresolved,
     }))
 }
 
@@ -249,7 +201,6 @@ impl From<RobotActivity> for RobotDto {
 )]
 #[tracing::instrument(skip_all)]
 async fn robots(State(state): State<SharedState>) -> Result<ApiJson<Vec<RobotDto>>, ApiError> {
-    let mut conn = state.store.read().await?;
-    let list = store::robot_activity(&mut conn).await?;
+    let list = state.service.robots().await?;
     Ok(ApiJson(list.into_iter().map(RobotDto::from).collect()))
 }

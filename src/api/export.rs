@@ -12,14 +12,13 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::{ApiError, ApiQuery, Name, SharedState};
-use crate::store::{self, ExportFilter, ExportRow, SqliteStore, StoreError};
+use crate::service::ServiceError;
+use crate::service::views::ExportCursor;
+use crate::store::{ExportRow, StoreError};
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new().routes(routes!(export))
 }
-
-/// Rows fetched per page.
-const PAGE: i64 = 500;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, ToSchema)]
 #[serde(rename_all = "lowercase")]
@@ -176,41 +175,27 @@ fn jsonl_row(out: &mut String, r: &ExportRow) -> Result<(), StoreError> {
     Ok(())
 }
 
-/// Where the stream is: the last id sent, and whether anything is left.
-struct Cursor {
-    store: SqliteStore,
-    filter: ExportFilter,
-    format: ExportFormat,
-    after_id: i64,
-    started: bool,
-    done: bool,
-}
-
-async fn next_chunk(c: &mut Cursor) -> Result<Bytes, StoreError> {
+/// Renders one page; the first also carries the CSV header.
+fn render_page(rows: &[ExportRow], format: ExportFormat, first: bool) -> Result<Bytes, StoreError> {
     let mut out = String::new();
-    if !c.started {
-        c.started = true;
-        if c.format == ExportFormat::Csv {
-            out.push_str(CSV_HEADER);
-        }
+    if first && format == ExportFormat::Csv {
+        out.push_str(CSV_HEADER);
     }
-    let rows = {
-        let mut conn = c.store.read().await?;
-        store::export_page(&mut conn, &c.filter, c.after_id, PAGE).await?
-    };
-    if rows.len() < PAGE as usize {
-        c.done = true;
-    }
-    if let Some(last) = rows.last() {
-        c.after_id = last.outcome_id;
-    }
-    for r in &rows {
-        match c.format {
+    for r in rows {
+        match format {
             ExportFormat::Csv => csv_row(&mut out, r),
             ExportFormat::Jsonl => jsonl_row(&mut out, r)?,
         }
     }
     Ok(Bytes::from(out))
+}
+
+/// The stream's state: the service's cursor and whether a page was sent.
+struct Stream {
+    cursor: ExportCursor,
+    format: ExportFormat,
+    started: bool,
+    failed: bool,
 }
 
 /// The outcome history with its selection context, oldest first.
@@ -244,36 +229,35 @@ async fn export(
     let action = Name::optional("action", q.action.as_deref())?;
     let mode = Name::optional("mode", q.mode.as_deref())?;
     let format = q.format.unwrap_or_default();
-    // Fixing the end before streaming makes the export a snapshot of the
-    // append-only log, and surfaces a database failure as a 500 problem
-    // rather than as a truncated body.
-    let up_to_id = {
-        let mut conn = state.store.read().await?;
-        store::last_outcome_id(&mut conn).await?
-    };
-    let cursor = Cursor {
-        store: state.store.clone(),
-        filter: ExportFilter {
-            action: action.map(|a| a.as_str().to_string()),
-            mode: mode.map(|m| m.as_str().to_string()),
-            up_to_id,
-        },
+    let cursor = state
+        .service
+        .export(
+            action.map(|a| a.as_str().to_string()),
+            mode.map(|m| m.as_str().to_string()),
+        )
+        .await?;
+    let stream = Stream {
+        cursor,
         format,
-        after_id: 0,
         started: false,
-        done: false,
+        failed: false,
     };
-    let stream = futures_util::stream::unfold(cursor, |mut c| async move {
-        if c.done {
+    let stream = futures_util::stream::unfold(stream, |mut s| async move {
+        if s.failed {
             return None;
         }
-        let chunk = next_chunk(&mut c).await;
+        let chunk = match s.cursor.next_page().await {
+            Ok(None) => return None,
+            Ok(Some(rows)) => render_page(&rows, s.format, !s.started).map_err(ServiceError::from),
+            Err(e) => Err(e),
+        };
+        s.started = true;
         if let Err(e) = &chunk {
             // Headers are gone already: all that is left is to cut the body short.
-            tracing::error!(error = %e, after_id = c.after_id, "export failed mid-stream");
-            c.done = true;
+            s.failed = true;
+            tracing::error!(error = %e, after_id = s.cursor.after_id(), "export failed mid-stream");
         }
-        Some((chunk, c))
+        Some((chunk, s))
     });
     let (content_type, file) = match format {
         ExportFormat::Csv => ("text/csv", "outcomes.csv"),

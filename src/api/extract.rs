@@ -11,6 +11,7 @@ use utoipa::ToSchema;
 
 use super::ApiError;
 use crate::ontology::{ClassId, Taxonomy};
+use crate::service::views::{Paged, Paging};
 
 /// `Json<T>` whose rejection is a 400/415/422 problem naming the field.
 #[derive(Debug, Clone, Copy, Default)]
@@ -188,18 +189,25 @@ impl ClassDto {
     }
 }
 
-/// Page size bounds for every list endpoint.
-pub const DEFAULT_LIMIT: i64 = 100;
-pub const MAX_LIMIT: i64 = 1000;
+/// Page size bounds for every list endpoint (kept in the service).
+pub use crate::service::views::{DEFAULT_LIMIT, MAX_LIMIT};
 
 /// Validates `limit`: 1..=1000, default 100.
 pub fn page_limit(limit: Option<i64>) -> Result<i64, ApiError> {
-    match limit {
-        None => Ok(DEFAULT_LIMIT),
-        Some(l) if (1..=MAX_LIMIT).contains(&l) => Ok(l),
-        Some(l) => Err(ApiError::bad_request(format!(
-            "'limit' must be between 1 and {MAX_LIMIT}, got {l}"
-        ))),
+    Ok(Paging::limit_of(limit)?)
+}
+
+/// The paging of an id-ordered list from its `limit` and `cursor`.
+pub fn id_paging(limit: Option<i64>, cursor: Option<&str>) -> Result<Paging, ApiError> {
+    let limit = page_limit(limit)?;
+    Ok(Paging::new(Some(limit), decode_id_cursor(cursor)?)?)
+}
+
+/// A page of an id-ordered list as answered, its cursor encoded.
+pub fn id_page<R, T: ToSchema>(paged: Paged<R>, dto: impl FnMut(R) -> T) -> Page<T> {
+    Page {
+        items: paged.items.into_iter().map(dto).collect(),
+        next_cursor: paged.next_after.map(|id| encode_cursor(&id.to_string())),
     }
 }
 

@@ -7,14 +7,11 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::{ApiError, ApiJson, ApiQuery, Name, SharedState};
-use crate::store::{self, Bucket};
+use crate::store::Bucket;
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new().routes(routes!(histogram))
 }
-
-/// Most buckets one answer holds (a day of minutes is 1440).
-const MAX_BUCKETS: i64 = 2000;
 
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
@@ -79,41 +76,23 @@ async fn histogram(
     State(state): State<SharedState>,
     ApiQuery(q): ApiQuery<HistogramQuery>,
 ) -> Result<ApiJson<HistogramDto>, ApiError> {
-    let param = q.bucket.unwrap_or_default();
-    let (bucket, bucket_name) = match param {
-        BucketParam::Minute => (Bucket::Minute, "minute"),
-        BucketParam::Hour => (Bucket::Hour, "hour"),
-        BucketParam::Day => (Bucket::Day, "day"),
+    let bucket = match q.bucket.unwrap_or_default() {
+        BucketParam::Minute => Bucket::Minute,
+        BucketParam::Hour => Bucket::Hour,
+        BucketParam::Day => Bucket::Day,
     };
-    let limit = q.limit.unwrap_or(200);
-    if !(1..=MAX_BUCKETS).contains(&limit) {
-        return Err(ApiError::unprocessable(format!(
-            "'limit' must be 1 to {MAX_BUCKETS}, got {limit}"
-        )));
-    }
-    let action = q
-        .action
-        .as_deref()
-        .map(|a| Name::parse("action", a))
-        .transpose()?;
-    let mode = q
-        .mode
-        .as_deref()
-        .map(|m| Name::parse("mode", m))
-        .transpose()?;
-    let mut conn = state.store.read().await?;
-    let rows = store::outcome_histogram(
-        &mut conn,
-        bucket,
-        action.as_ref().map(Name::as_str),
-        mode.as_ref().map(Name::as_str),
-        limit,
-    )
-    .await?;
+    let action = Name::optional("action", q.action.as_deref())?;
+    let mode = Name::optional("mode", q.mode.as_deref())?;
+    let action = action.map(|a| a.as_str().to_string());
+    let mode = mode.map(|m| m.as_str().to_string());
+    let rows = state
+        .service
+        .histogram(bucket, action.clone(), mode.clone(), q.limit)
+        .await?;
     Ok(ApiJson(HistogramDto {
-        bucket: bucket_name.to_string(),
-        action: action.map(|a| a.as_str().to_string()),
-        mode: mode.map(|m| m.as_str().to_string()),
+        bucket: bucket.as_str().to_string(),
+        action,
+        mode,
         buckets: rows
             .into_iter()
             .map(|r| BucketDto {

@@ -8,8 +8,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::dto::PairStats;
-use super::extract::{Page, decode_id_cursor, page_limit};
-use super::models::{filter_class, page};
+use super::extract::{Page, id_page, id_paging};
 use super::selections::raw_json;
 use super::{ApiError, ApiJson, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
@@ -17,7 +16,8 @@ use crate::ontology::Taxonomy;
 use crate::service::ServiceError;
 use crate::service::idempotency::IdempotencyKey;
 use crate::service::report::{OutcomeTarget, Recorded, ReportAnswer, ReportRequest};
-use crate::store::{self, OutcomeFilter, OutcomeRecord};
+use crate::service::views::OutcomeQuery;
+use crate::store::OutcomeRecord;
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new().routes(routes!(list_outcomes, create_outcome))
@@ -298,36 +298,22 @@ async fn list_outcomes(
     State(state): State<SharedState>,
     ApiQuery(q): ApiQuery<ListOutcomesQuery>,
 ) -> Result<ApiJson<Page<OutcomeDto>>, ApiError> {
-    let limit = page_limit(q.limit)?;
-    let after_id = decode_id_cursor(q.cursor.as_deref())?;
+    let paging = id_paging(q.limit, q.cursor.as_deref())?;
     let action = Name::optional("action", q.action.as_deref())?;
     let mode = Name::optional("mode", q.mode.as_deref())?;
     let robot_id = Name::optional("robot_id", q.robot_id.as_deref())?;
     let since = q.since.as_deref().map(parse_since).transpose()?;
-    let catalog = state.knowledge.snapshot();
-    let object_class = filter_class(&catalog, "object_class", q.object_class.as_deref())?;
-    let model_class = filter_class(&catalog, "model_class", q.model_class.as_deref())?;
-    let mut conn = state.store.read().await?;
-    let mut rows = store::list_outcomes(
-        &mut conn,
-        &OutcomeFilter {
-            action: action.as_ref().map(Name::as_str),
-            mode: mode.as_ref().map(Name::as_str),
-            object_class: object_class.as_deref(),
-            model_class: model_class.as_deref(),
-            robot_id: robot_id.as_ref().map(Name::as_str),
-            since: since.as_deref(),
-            after_id,
-            limit: limit + 1,
-        },
-    )
-    .await?;
-    Ok(ApiJson(page(
-        rows.drain(..),
-        limit,
-        |r| r.id,
-        |r| OutcomeDto::new(catalog.taxonomy(), r),
-    )))
+    let query = OutcomeQuery {
+        action: action.map(|a| a.as_str().to_string()),
+        mode: mode.map(|m| m.as_str().to_string()),
+        object_class: q.object_class,
+        model_class: q.model_class,
+        robot_id: robot_id.map(|r| r.as_str().to_string()),
+        since,
+    };
+    let listed = state.service.list_outcomes(query, paging).await?;
+    let t = listed.catalog.taxonomy();
+    Ok(ApiJson(id_page(listed.page, |r| OutcomeDto::new(t, r))))
 }
 
 #[cfg(test)]

@@ -7,14 +7,15 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::dto::{NewModelReason, PairStats, RelationDto};
-use super::extract::{Page, decode_id_cursor, page_limit};
-use super::models::{ModelDto, filter_class, page};
+use super::extract::{Page, id_page, id_paging};
+use super::models::ModelDto;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::ontology::Taxonomy;
 use crate::service::ServiceError;
 pub use crate::service::select::Decision;
 use crate::service::select::{SelectRequest, Selected};
-use crate::store::{self, SelectionFilter, SelectionRecord};
+use crate::service::views::SelectionQuery;
+use crate::store::SelectionRecord;
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
@@ -266,33 +267,22 @@ async fn list_selections(
     State(state): State<SharedState>,
     ApiQuery(q): ApiQuery<ListSelectionsQuery>,
 ) -> Result<ApiJson<Page<SelectionSummary>>, ApiError> {
-    let limit = page_limit(q.limit)?;
-    let after_id = decode_id_cursor(q.cursor.as_deref())?;
+    let paging = id_paging(q.limit, q.cursor.as_deref())?;
     let action = Name::optional("action", q.action.as_deref())?;
     let mode = Name::optional("mode", q.mode.as_deref())?;
     let robot_id = Name::optional("robot_id", q.robot_id.as_deref())?;
-    let catalog = state.knowledge.snapshot();
-    let object_class = filter_class(&catalog, "object_class", q.object_class.as_deref())?;
-    let mut conn = state.store.read().await?;
-    let mut rows = store::list_selections(
-        &mut conn,
-        &SelectionFilter {
-            action: action.as_ref().map(Name::as_str),
-            mode: mode.as_ref().map(Name::as_str),
-            object_class: object_class.as_deref(),
-            robot_id: robot_id.as_ref().map(Name::as_str),
-            pending: q.pending,
-            after_id,
-            limit: limit + 1,
-        },
-    )
-    .await?;
-    Ok(ApiJson(page(
-        rows.drain(..),
-        limit,
-        |r| r.id,
-        |r| SelectionSummary::new(catalog.taxonomy(), r),
-    )))
+    let query = SelectionQuery {
+        action: action.map(|a| a.as_str().to_string()),
+        mode: mode.map(|m| m.as_str().to_string()),
+        object_class: q.object_class,
+        robot_id: robot_id.map(|r| r.as_str().to_string()),
+        pending: q.pending,
+    };
+    let listed = state.service.list_selections(query, paging).await?;
+    let t = listed.catalog.taxonomy();
+    Ok(ApiJson(id_page(listed.page, |r| {
+        SelectionSummary::new(t, r)
+    })))
 }
 
 /// One selection, exactly as it was answered.
@@ -308,11 +298,6 @@ async fn get_selection(
     State(state): State<SharedState>,
     ApiPath(id): ApiPath<i64>,
 ) -> Result<Response, ApiError> {
-    let response = state
-        .service
-        .store()
-        .selection_response(id)
-        .await?
-        .ok_or_else(|| ApiError::not_found(format!("no selection with id {id}")))?;
+    let response = state.service.selection(id).await?;
     Ok(raw_json(StatusCode::OK, response))
 }

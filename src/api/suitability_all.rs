@@ -7,10 +7,8 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::classes::resolve;
-use super::dashboards::{ObjectSuitability, object_suitability};
+use super::dashboards::ObjectSuitability;
 use super::{ApiError, ApiJson, ApiQuery, SharedState};
-use crate::store;
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new().routes(routes!(suitability_for_every_action))
@@ -54,29 +52,19 @@ async fn suitability_for_every_action(
     State(state): State<SharedState>,
     ApiQuery(q): ApiQuery<EveryActionQuery>,
 ) -> Result<ApiJson<Vec<ActionSuitability>>, ApiError> {
-    let catalog = state.knowledge.snapshot();
-    let o = resolve(&catalog, "object_class", &q.object_class)?;
-    let iri = catalog.taxonomy().iri(o);
-    let mut groups: Vec<(&str, &str)> = catalog
-        .groups()
-        .filter(|(_, _, g)| !g.classes.is_empty())
-        .map(|(a, m, _)| (a, m))
+    let view = state
+        .service
+        .suitability_for_every_action(&q.object_class)
+        .await?;
+    let out = view
+        .entries
+        .into_iter()
+        .map(|e| ActionSuitability {
+            suitability: ObjectSuitability::new(&view.catalog, &e.standing),
+            action: e.action,
+            mode: e.mode,
+            tau: e.tau,
+        })
         .collect();
-    groups.sort_unstable();
-    let mut conn = state.store.read().await?;
-    // Every group from one snapshot, as in /v1/suitability.
-    let mut tx = store::begin_read(&mut conn).await?;
-    let mut out = Vec::with_capacity(groups.len());
-    for (a, m) in groups {
-        let counts = store::pair_counts_for_group(&mut tx, a, m).await?;
-        let states = store::states_for_group(&mut tx, a, m).await?;
-        out.push(ActionSuitability {
-            action: a.to_string(),
-            mode: m.to_string(),
-            tau: catalog.hyper(a).tau(),
-            suitability: object_suitability(&catalog, a, m, o, &counts, states.get(iri)),
-        });
-    }
-    drop(tx);
     Ok(ApiJson(out))
 }

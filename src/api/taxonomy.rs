@@ -2,21 +2,16 @@
 //! draws the tree with one request instead of one per class. With an
 //! action, each class also carries its standing for that action and mode.
 
-use std::collections::HashMap;
-
 use axum::extract::State;
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::classes::resolve;
-use super::heuristics::{assess_cluster, specify};
 use super::{ApiError, ApiJson, ApiQuery, Name, SharedState};
-use crate::catalog::Catalog;
-use crate::ontology::ClassId;
-use crate::store;
-use crate::suitability::{BetaParams, Counts, best_generalising};
+use crate::ontology::Taxonomy;
+use crate::service::views::ClassStatus as Status;
+use crate::store::GroupKey;
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new().routes(routes!(taxonomy))
@@ -112,122 +107,69 @@ async fn taxonomy(
         return Err(ApiError::unprocessable("'mode' needs 'action'"));
     }
     let group = match &q.action {
-        Some(a) => Some((Name::parse("action", a)?, Name::mode(q.mode.as_deref())?)),
+        Some(a) => Some(GroupKey {
+            action: Name::parse("action", a)?.as_str().to_string(),
+            mode: Name::mode(q.mode.as_deref())?.as_str().to_string(),
+        }),
         None => None,
     };
-    let catalog = state.knowledge.snapshot();
-    let t = catalog.taxonomy();
-    let root = match q.root.as_deref() {
-        Some(r) => resolve(&catalog, "root", r)?,
-        None => t.root(),
-    };
-    let counts = match &group {
-        Some((a, m)) => {
-            let mut conn = state.store.read().await?;
-            Some(store::pair_counts_for_group(&mut conn, a.as_str(), m.as_str()).await?)
-        }
-        None => None,
-    };
-
-    // Breadth first, so each class is listed at its shortest distance from
-    // the root and the depth limit cuts whole levels.
-    let mut index: HashMap<ClassId, usize> = HashMap::new();
-    let mut order: Vec<(ClassId, u32)> = vec![(root, 0)];
-    index.insert(root, 0);
-    let mut next = 0;
-    while next < order.len() {
-        let (c, level) = order[next];
-        next += 1;
-        if level >= depth {
-            continue;
-        }
-        for &child in t.children(c) {
-            if let std::collections::hash_map::Entry::Vacant(e) = index.entry(child) {
-                e.insert(order.len());
-                order.push((child, level + 1));
-            }
-        }
-    }
-    let tau = group.as_ref().map(|(a, _)| catalog.hyper(a.as_str()).tau());
-    let nodes = order
+    let view = state
+        .service
+        .taxonomy(q.root.as_deref(), depth, group)
+        .await?;
+    let t = view.catalog.taxonomy();
+    let nodes = view
+        .entries
         .iter()
-        .map(|&(c, _)| {
-            let kids = t.children(c);
-            let children: Vec<usize> = kids.iter().filter_map(|k| index.get(k).copied()).collect();
+        .map(|e| {
+            let c = e.class;
             TaxonomyNode {
                 iri: t.iri(c).to_string(),
                 name: t.name(c).to_string(),
                 label: t.label(c).map(str::to_string),
                 depth: t.depth(c),
-                truncated: children.len() < kids.len(),
-                children,
-                status: match (&group, &counts) {
-                    (Some((a, m)), Some(counts)) => {
-                        Some(status(&catalog, a.as_str(), m.as_str(), c, counts))
-                    }
-                    _ => None,
-                },
+                children: e.children.clone(),
+                truncated: e.truncated,
+                status: e.status.as_ref().map(|s| ClassStatus::new(t, s)),
             }
         })
         .collect();
+    let (action, mode, tau) = match view.group {
+        Some((g, tau)) => (Some(g.action), Some(g.mode), Some(tau)),
+        None => (None, None, None),
+    };
     Ok(ApiJson(TaxonomyDto {
         root: 0,
         nodes,
-        action: group.as_ref().map(|(a, _)| a.as_str().to_string()),
-        mode: group.as_ref().map(|(_, m)| m.as_str().to_string()),
+        action,
+        mode,
         tau,
     }))
 }
 
-fn status(
-    catalog: &Catalog,
-    action: &str,
-    mode: &str,
-    o: ClassId,
-    counts: &HashMap<(String, String), Counts>,
-) -> ClassStatus {
-    let t = catalog.taxonomy();
-    let group = catalog.group(action, mode);
-    if let Some(own) = group.model(o) {
-        return ClassStatus {
-            kind: "own_model".into(),
-            model_id: Some(own.id),
-            best: None,
-            mean: None,
+impl ClassStatus {
+    fn new(t: &Taxonomy, s: &Status) -> Self {
+        let (kind, model_id, best, mean) = match s {
+            Status::OwnModel { model_id } => ("own_model", Some(*model_id), None, None),
+            Status::Generalised {
+                model_id,
+                best,
+                mean,
+            } => (
+                "generalised",
+                Some(*model_id),
+                Some(t.name(*best).to_string()),
+                Some(*mean),
+            ),
+            Status::NewModelNeeded => ("new_model_needed", None, None, None),
+            Status::Undecided => ("undecided", None, None, None),
+            Status::NoExperience => ("no_experience", None, None, None),
         };
-    }
-    let hyper = catalog.hyper(action);
-    let tau = hyper.tau();
-    let mut key = (t.iri(o).to_string(), String::new());
-    let assessed = assess_cluster(catalog, group, &hyper, o, |m| {
-        key.1.clear();
-        key.1.push_str(m);
-        counts.get(&key).copied().unwrap_or_default()
-    });
-    let betas: Vec<BetaParams> = assessed.iter().map(|a| a.beta).collect();
-    if let Some(i) = best_generalising(&betas, tau) {
-        return ClassStatus {
-            kind: "generalised".into(),
-            model_id: Some(assessed[i].model_id),
-            best: Some(t.name(assessed[i].member.class).to_string()),
-            mean: Some(betas[i].mean()),
-        };
-    }
-    let (needed, _) = specify(false, &assessed, tau);
-    let experienced = assessed
-        .iter()
-        .any(|a| a.counts.successes + a.counts.failures > 0);
-    let kind = if needed {
-        "new_model_needed"
-    } else if experienced {
-        "undecided"
-    } else {
-        "no_experience"
-    };
-    ClassStatus {
-        kind: kind.into(),
-        model_id: None,
-        best: None,
-        mean: None,
+        ClassStatus {
+            kind: kind.into(),
+            model_id,
+            best,
+            mean,
+        }
     }
 }

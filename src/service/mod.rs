@@ -13,6 +13,8 @@ pub mod idempotency;
 pub mod report;
 /// Selecting a model (paper Algorithm 1).
 pub mod select;
+/// The read views: lists, dashboards, taxonomy standing, histogram, export.
+pub mod views;
 
 use std::sync::Arc;
 

@@ -12,6 +12,7 @@
 //! [`Engine::parse`] picks one from the `--database` value.
 
 pub mod postgres;
+pub mod reads;
 pub mod sqlite;
 
 use std::collections::HashMap;
@@ -23,6 +24,7 @@ use thiserror::Error;
 use crate::suitability::{Counts, SuitabilityState};
 
 pub use postgres::{PgConfig, PgStore};
+pub use reads::*;
 pub use sqlite::*;
 
 /// A storage failure, classified so the API can answer 409 for constraint
@@ -269,7 +271,7 @@ pub struct WriteStats {
 /// engines share no code, a test can wrap one, and the boxed future per call
 /// is noise next to a transaction. The futures are boxed by hand
 /// ([`BoxFuture`]) so that no macro crate is needed.
-pub trait Store: Send + Sync + fmt::Debug {
+pub trait Store: ReadStore + Send + Sync + fmt::Debug {
     /// Runs a selection plan and stores its decision atomically; the
     /// response text the plan rendered.
     fn select(

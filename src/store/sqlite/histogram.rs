@@ -3,44 +3,14 @@
 use sqlx::SqliteConnection;
 
 use super::StoreError;
-
-/// A bucket width. Timestamps are stored as RFC 3339 UTC
-/// (`2026-12-14T17:51:43.123Z`), so a bucket is a prefix of the timestamp.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Bucket {
-    Minute,
-    Hour,
-    Day,
-}
-
-impl Bucket {
-    fn prefix_len(self) -> i64 {
-        match self {
-            Bucket::Minute => 16,
-            Bucket::Hour => 13,
-            Bucket::Day => 10,
-        }
-    }
-}
-
-/// Outcomes reported in one bucket.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct BucketCounts {
-    /// The timestamp prefix: `2026-12-14T17:51`, `2026-12-14T17` or `2026-12-14`.
-    pub bucket: String,
-    pub successes: i64,
-    pub failures: i64,
-}
+use crate::store::{BucketCounts, HistogramQuery};
 
 /// Outcome counts per bucket, oldest first, optionally of one action and
 /// mode; only the latest `max_buckets` buckets.
 #[tracing::instrument(skip(conn))]
 pub async fn outcome_histogram(
     conn: &mut SqliteConnection,
-    bucket: Bucket,
-    action: Option<&str>,
-    mode: Option<&str>,
-    max_buckets: i64,
+    q: &HistogramQuery,
 ) -> Result<Vec<BucketCounts>, StoreError> {
     let rows: Vec<(String, i64, i64)> = sqlx::query_as(
         "SELECT b, s, f FROM ( \
@@ -51,10 +21,10 @@ pub async fn outcome_histogram(
            GROUP BY b ORDER BY b DESC LIMIT ?4 \
          ) ORDER BY b",
     )
-    .bind(bucket.prefix_len())
-    .bind(action)
-    .bind(mode)
-    .bind(max_buckets)
+    .bind(q.bucket.prefix_len())
+    .bind(q.action.as_deref())
+    .bind(q.mode.as_deref())
+    .bind(q.max_buckets)
     .fetch_all(&mut *conn)
     .await?;
     Ok(rows

@@ -14,6 +14,7 @@ mod models;
 mod ontologies;
 mod outcomes;
 mod probe;
+mod reads;
 mod reports;
 mod selections;
 mod state;
@@ -33,7 +34,7 @@ use sqlx::{Sqlite, Transaction};
 pub use writer::WriterConfig;
 
 pub use actions::*;
-pub use histogram::{Bucket, BucketCounts, outcome_histogram};
+pub use histogram::outcome_histogram;
 pub use models::*;
 pub use ontologies::*;
 pub use outcomes::*;

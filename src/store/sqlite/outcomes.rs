@@ -4,6 +4,7 @@
 use sqlx::{FromRow, SqliteConnection};
 
 use super::{StoreError, json_column, now};
+use crate::store::{OutcomeFilter, OutcomeRecord};
 
 /// What to store for one reported outcome.
 #[derive(Debug, Clone)]
@@ -17,22 +18,6 @@ pub struct NewOutcome<'a> {
     pub success: bool,
     pub robot_id: Option<&'a str>,
     pub details: &'a serde_json::Value,
-}
-
-/// A stored outcome.
-#[derive(Debug, Clone, PartialEq)]
-pub struct OutcomeRecord {
-    pub id: i64,
-    pub selection_id: Option<i64>,
-    pub action: String,
-    pub mode: String,
-    pub object_class: String,
-    pub model_class: String,
-    pub model_id: Option<i64>,
-    pub success: bool,
-    pub robot_id: Option<String>,
-    pub details: serde_json::Value,
-    pub created_at: String,
 }
 
 #[derive(FromRow)]
@@ -113,27 +98,11 @@ pub async fn outcome_for_selection(
     )
 }
 
-/// Filters for [`list_outcomes`]; `None` matches anything.
-#[derive(Debug, Clone, Default)]
-pub struct OutcomeFilter<'a> {
-    pub action: Option<&'a str>,
-    pub mode: Option<&'a str>,
-    pub object_class: Option<&'a str>,
-    pub model_class: Option<&'a str>,
-    pub robot_id: Option<&'a str>,
-    /// Only outcomes created at or after this RFC 3339 UTC timestamp (the
-    /// stored format, so that text order is time order).
-    pub since: Option<&'a str>,
-    /// Only ids greater than this (keyset pagination).
-    pub after_id: i64,
-    pub limit: i64,
-}
-
 /// Outcomes matching the filter, by id.
 #[tracing::instrument(skip(conn))]
 pub async fn list_outcomes(
     conn: &mut SqliteConnection,
-    f: &OutcomeFilter<'_>,
+    f: &OutcomeFilter,
 ) -> Result<Vec<OutcomeRecord>, StoreError> {
     let rows: Vec<OutcomeRow> = sqlx::query_as(
         "SELECT id, selection_id, action, mode, object_class, model_class, model_id, \
@@ -143,12 +112,12 @@ pub async fn list_outcomes(
          AND (?5 IS NULL OR robot_id = ?5) AND (?6 IS NULL OR created_at >= ?6) AND id > ?7 \
          ORDER BY id LIMIT ?8",
     )
-    .bind(f.action)
-    .bind(f.mode)
-    .bind(f.object_class)
-    .bind(f.model_class)
-    .bind(f.robot_id)
-    .bind(f.since)
+    .bind(f.action.as_deref())
+    .bind(f.mode.as_deref())
+    .bind(f.object_class.as_deref())
+    .bind(f.model_class.as_deref())
+    .bind(f.robot_id.as_deref())
+    .bind(f.since.as_deref())
     .bind(f.after_id)
     .bind(f.limit)
     .fetch_all(&mut *conn)

@@ -6,6 +6,7 @@ use std::collections::HashMap;
 use sqlx::{FromRow, Sqlite, SqliteConnection, Transaction};
 
 use super::{StoreError, json_column};
+use crate::store::{ExportFilter, ExportRow, RobotActivity};
 use crate::suitability::{Counts, SuitabilityState};
 
 /// Starts a read transaction, so that several queries answer from one
@@ -67,18 +68,6 @@ pub async fn states_for_group(
         .collect()
 }
 
-/// What one robot has done, from the audit log.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct RobotActivity {
-    pub robot_id: String,
-    pub selections: i64,
-    pub outcomes: i64,
-    pub successes: i64,
-    pub failures: i64,
-    /// Time of its latest selection or outcome.
-    pub last_seen: Option<String>,
-}
-
 #[derive(FromRow)]
 struct RobotRow {
     robot_id: String,
@@ -117,35 +106,6 @@ pub async fn robot_activity(conn: &mut SqliteConnection) -> Result<Vec<RobotActi
             last_seen: r.last_seen,
         })
         .collect())
-}
-
-/// Filters of the outcome export; `None` matches anything.
-#[derive(Debug, Clone, Default)]
-pub struct ExportFilter {
-    pub action: Option<String>,
-    pub mode: Option<String>,
-    /// Only outcomes with an id up to this one, so that an export is a
-    /// snapshot of the log when it started even while robots keep reporting.
-    pub up_to_id: i64,
-}
-
-/// One outcome with the selection it answers, if any.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ExportRow {
-    pub outcome_id: i64,
-    pub created_at: String,
-    pub robot_id: Option<String>,
-    pub action: String,
-    pub mode: String,
-    pub object_class: String,
-    pub model_class: String,
-    pub model_id: Option<i64>,
-    pub success: bool,
-    pub selection_id: Option<i64>,
-    pub decision: Option<String>,
-    /// t of the selection, as stored with it.
-    pub selection_t: Option<i64>,
-    pub details: serde_json::Value,
 }
 
 #[derive(FromRow)]

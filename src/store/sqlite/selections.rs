@@ -3,6 +3,7 @@
 use sqlx::{FromRow, SqliteConnection};
 
 use super::StoreError;
+use crate::store::{SelectionFilter, SelectionRecord};
 
 /// What to store for one answered selection.
 #[derive(Debug, Clone)]
@@ -23,22 +24,40 @@ pub struct NewSelection<'a> {
     pub created_at: &'a str,
 }
 
-/// A stored selection with the outcome reported for it, if any.
-#[derive(Debug, Clone, PartialEq, FromRow)]
-pub struct SelectionRecord {
-    pub id: i64,
-    pub action: String,
-    pub mode: String,
-    pub object_class: String,
-    pub robot_id: Option<String>,
-    pub decision: String,
-    pub model_id: Option<i64>,
-    pub model_class: Option<String>,
-    pub t: i64,
-    /// The response document as answered, JSON text.
-    pub response: String,
-    pub created_at: String,
-    pub outcome_id: Option<i64>,
+/// A selection row as SQLite returns it.
+#[derive(FromRow)]
+struct SelectionDbRow {
+    id: i64,
+    action: String,
+    mode: String,
+    object_class: String,
+    robot_id: Option<String>,
+    decision: String,
+    model_id: Option<i64>,
+    model_class: Option<String>,
+    t: i64,
+    response: String,
+    created_at: String,
+    outcome_id: Option<i64>,
+}
+
+impl From<SelectionDbRow> for SelectionRecord {
+    fn from(r: SelectionDbRow) -> Self {
+        SelectionRecord {
+            id: r.id,
+            action: r.action,
+            mode: r.mode,
+            object_class: r.object_class,
+            robot_id: r.robot_id,
+            decision: r.decision,
+            model_id: r.model_id,
+            model_class: r.model_class,
+            t: r.t,
+            response: r.response,
+            created_at: r.created_at,
+            outcome_id: r.outcome_id,
+        }
+    }
 }
 
 /// The id the next selection will get.
@@ -97,32 +116,18 @@ pub async fn get_selection(
     id: i64,
 ) -> Result<Option<SelectionRecord>, StoreError> {
     const SQL: &str = select_sql!("WHERE s.id = ?");
-    Ok(sqlx::query_as::<_, SelectionRecord>(SQL)
+    Ok(sqlx::query_as::<_, SelectionDbRow>(SQL)
         .bind(id)
         .fetch_optional(&mut *conn)
-        .await?)
-}
-
-/// Filters for [`list_selections`]; `None` matches anything.
-#[derive(Debug, Clone, Default)]
-pub struct SelectionFilter<'a> {
-    pub action: Option<&'a str>,
-    pub mode: Option<&'a str>,
-    pub object_class: Option<&'a str>,
-    pub robot_id: Option<&'a str>,
-    /// `Some(true)`: selections with a model and no outcome yet;
-    /// `Some(false)`: the others.
-    pub pending: Option<bool>,
-    /// Only ids greater than this (keyset pagination).
-    pub after_id: i64,
-    pub limit: i64,
+        .await?
+        .map(SelectionRecord::from))
 }
 
 /// Selections matching the filter, by id.
 #[tracing::instrument(skip(conn))]
 pub async fn list_selections(
     conn: &mut SqliteConnection,
-    f: &SelectionFilter<'_>,
+    f: &SelectionFilter,
 ) -> Result<Vec<SelectionRecord>, StoreError> {
     const SQL: &str = select_sql!(
         "WHERE (?1 IS NULL OR s.action = ?1) AND (?2 IS NULL OR s.mode = ?2) \
@@ -130,14 +135,15 @@ pub async fn list_selections(
          AND (?5 IS NULL OR ?5 = (s.model_id IS NOT NULL AND o.id IS NULL)) AND s.id > ?6 \
          ORDER BY s.id LIMIT ?7",
     );
-    Ok(sqlx::query_as::<_, SelectionRecord>(SQL)
-        .bind(f.action)
-        .bind(f.mode)
-        .bind(f.object_class)
-        .bind(f.robot_id)
+    let rows = sqlx::query_as::<_, SelectionDbRow>(SQL)
+        .bind(f.action.as_deref())
+        .bind(f.mode.as_deref())
+        .bind(f.object_class.as_deref())
+        .bind(f.robot_id.as_deref())
         .bind(f.pending)
         .bind(f.after_id)
         .bind(f.limit)
         .fetch_all(&mut *conn)
-        .await?)
+        .await?;
+    Ok(rows.into_iter().map(SelectionRecord::from).collect())
 }

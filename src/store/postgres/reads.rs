@@ -1,0 +1,431 @@
+//! [`ReadStore`] on PostgreSQL: the SQLite queries translated.
+//!
+//! Text is compared and ordered with `COLLATE "C"` (byte order, as SQLite
+//! does) so that lists, buckets and `since` give the same answer whatever
+//! the database's default collation: a locale collation would order
+//! `Robot-b` before `robot-a` and could reorder punctuation in timestamps.
+//! Booleans are `BOOLEAN` here, so sums count `CASE WHEN success`.
+
+use std::collections::HashMap;
+
+use futures_util::future::BoxFuture;
+use sqlx::FromRow;
+
+use super::{PgStore, classify};
+use crate::store::{
+    BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery, ObjectKey,
+    OutcomeFilter, OutcomeRecord, ReadStore, RobotActivity, SelectionFilter, SelectionRecord,
+    StoreError,
+};
+use crate::suitability::{Counts, SuitabilityState};
+
+fn counts(successes: i64, failures: i64) -> Counts {
+    // CHECK constraints keep both >= 0.
+    Counts::new(successes.max(0) as u64, failures.max(0) as u64)
+}
+
+fn json_column<T: serde::de::DeserializeOwned>(column: &str, text: &str) -> Result<T, StoreError> {
+    serde_json::from_str(text).map_err(|e| StoreError::Corrupt(format!("{column}: {e}")))
+}
+
+#[derive(FromRow)]
+struct SelectionDbRow {
+    id: i64,
+    action: String,
+    mode: String,
+    object_class: String,
+    robot_id: Option<String>,
+    decision: String,
+    model_id: Option<i64>,
+    model_class: Option<String>,
+    t: i64,
+    response: String,
+    created_at: String,
+    outcome_id: Option<i64>,
+}
+
+impl From<SelectionDbRow> for SelectionRecord {
+    fn from(r: SelectionDbRow) -> Self {
+        SelectionRecord {
+            id: r.id,
+            action: r.action,
+            mode: r.mode,
+            object_class: r.object_class,
+            robot_id: r.robot_id,
+            decision: r.decision,
+            model_id: r.model_id,
+            model_class: r.model_class,
+            t: r.t,
+            response: r.response,
+            created_at: r.created_at,
+            outcome_id: r.outcome_id,
+        }
+    }
+}
+
+/// The selection columns with the outcome id, followed by `$tail`.
+macro_rules! select_sql {
+    ($tail:literal $(,)?) => {
+        concat!(
+            "SELECT s.id, s.action, s.mode, s.object_class, s.robot_id, s.decision, s.model_id, \
+             s.model_class, s.t, s.response, s.created_at, o.id AS outcome_id \
+             FROM selections s LEFT JOIN outcomes o ON o.selection_id = s.id ",
+            $tail
+        )
+    };
+}
+
+#[derive(FromRow)]
+struct OutcomeDbRow {
+    id: i64,
+    selection_id: Option<i64>,
+    action: String,
+    mode: String,
+    object_class: String,
+    model_class: String,
+    model_id: Option<i64>,
+    success: bool,
+    robot_id: Option<String>,
+    details: String,
+    created_at: String,
+}
+
+impl TryFrom<OutcomeDbRow> for OutcomeRecord {
+    type Error = StoreError;
+    fn try_from(r: OutcomeDbRow) -> Result<Self, StoreError> {
+        Ok(OutcomeRecord {
+            details: json_column("outcomes.details", &r.details)?,
+            id: r.id,
+            selection_id: r.selection_id,
+            action: r.action,
+            mode: r.mode,
+            object_class: r.object_class,
+            model_class: r.model_class,
+            model_id: r.model_id,
+            success: r.success,
+            robot_id: r.robot_id,
+            created_at: r.created_at,
+        })
+    }
+}
+
+#[derive(FromRow)]
+struct RobotRow {
+    robot_id: String,
+    selections: i64,
+    outcomes: i64,
+    successes: i64,
+    last_seen: Option<String>,
+}
+
+#[derive(FromRow)]
+struct ExportDbRow {
+    outcome_id: i64,
+    created_at: String,
+    robot_id: Option<String>,
+    action: String,
+    mode: String,
+    object_class: String,
+    model_class: String,
+    model_id: Option<i64>,
+    success: bool,
+    selection_id: Option<i64>,
+    decision: Option<String>,
+    selection_t: Option<i64>,
+    details: String,
+}
+
+impl ReadStore for PgStore {
+    fn list_selections(
+        &self,
+        f: SelectionFilter,
+    ) -> BoxFuture<'_, Result<Vec<SelectionRecord>, StoreError>> {
+        Box::pin(async move {
+            const SQL: &str = select_sql!(
+                "WHERE ($1::text IS NULL OR s.action = $1) AND ($2::text IS NULL OR s.mode = $2) \
+                 AND ($3::text IS NULL OR s.object_class = $3) \
+                 AND ($4::text IS NULL OR s.robot_id = $4) \
+                 AND ($5::boolean IS NULL OR $5 = (s.model_id IS NOT NULL AND o.id IS NULL)) \
+                 AND s.id > $6 ORDER BY s.id LIMIT $7",
+            );
+            let rows = sqlx::query_as::<_, SelectionDbRow>(SQL)
+                .bind(f.action)
+                .bind(f.mode)
+                .bind(f.object_class)
+                .bind(f.robot_id)
+                .bind(f.pending)
+                .bind(f.after_id)
+                .bind(f.limit)
+                .fetch_all(&self.pool)
+                .await
+                .map_err(classify)?;
+            Ok(rows.into_iter().map(SelectionRecord::from).collect())
+        })
+    }
+
+    fn get_selection(&self, id: i64) -> BoxFuture<'_, Result<Option<SelectionRecord>, StoreError>> {
+        Box::pin(async move {
+            const SQL: &str = select_sql!("WHERE s.id = $1");
+            Ok(sqlx::query_as::<_, SelectionDbRow>(SQL)
+                .bind(id)
+                .fetch_optional(&self.pool)
+                .await
+                .map_err(classify)?
+                .map(SelectionRecord::from))
+        })
+    }
+
+    fn list_outcomes(
+        &self,
+        f: OutcomeFilter,
+    ) -> BoxFuture<'_, Result<Vec<OutcomeRecord>, StoreError>> {
+        Box::pin(async move {
+            let rows: Vec<OutcomeDbRow> = sqlx::query_as(
+                "SELECT id, selection_id, action, mode, object_class, model_class, model_id, \
+                 success, robot_id, details, created_at FROM outcomes \
+                 WHERE ($1::text IS NULL OR action = $1) AND ($2::text IS NULL OR mode = $2) \
+                 AND ($3::text IS NULL OR object_class = $3) \
+                 AND ($4::text IS NULL OR model_class = $4) \
+                 AND ($5::text IS NULL OR robot_id = $5) \
+                 AND ($6::text IS NULL OR created_at COLLATE \"C\" >= $6) AND id > $7 \
+                 ORDER BY id LIMIT $8",
+            )
+            .bind(f.action)
+            .bind(f.mode)
+            .bind(f.object_class)
+            .bind(f.model_class)
+            .bind(f.robot_id)
+            .bind(f.since)
+            .bind(f.after_id)
+            .bind(f.limit)
+            .fetch_all(&self.pool)
+            .await
+            .map_err(classify)?;
+            rows.into_iter().map(OutcomeRecord::try_from).collect()
+        })
+    }
+
+    fn outcome_histogram(
+        &self,
+        q: HistogramQuery,
+    ) -> BoxFuture<'_, Result<Vec<BucketCounts>, StoreError>> {
+        Box::pin(async move {
+            // substr counts characters from 1 as SQLite's does; the stored
+            // timestamps are ASCII, so both cut the same prefix.
+            let rows: Vec<(String, i64, i64)> = sqlx::query_as(
+                "SELECT b, s, f FROM ( \
+                   SELECT substr(created_at, 1, $1::integer) COLLATE \"C\" AS b, \
+                          SUM(CASE WHEN success THEN 1 ELSE 0 END)::bigint AS s, \
+                          SUM(CASE WHEN success THEN 0 ELSE 1 END)::bigint AS f \
+                   FROM outcomes \
+                   WHERE ($2::text IS NULL OR action = $2) AND ($3::text IS NULL OR mode = $3) \
+                   GROUP BY b ORDER BY b DESC LIMIT $4 \
+                 ) AS latest ORDER BY b",
+            )
+            .bind(q.bucket.prefix_len())
+            .bind(q.action)
+            .bind(q.mode)
+            .bind(q.max_buckets)
+            .fetch_all(&self.pool)
+            .await
+            .map_err(classify)?;
+            Ok(rows
+                .into_iter()
+                .map(|(bucket, successes, failures)| BucketCounts {
+                    bucket,
+                    successes,
+                    failures,
+                })
+                .collect())
+        })
+    }
+
+    fn robot_activity(&self) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>> {
+        Box::pin(async move {
+            let rows: Vec<RobotRow> = sqlx::query_as(
+                "WITH s AS (SELECT robot_id, COUNT(*) AS n, MAX(created_at COLLATE \"C\") AS last \
+                            FROM selections WHERE robot_id IS NOT NULL GROUP BY robot_id), \
+                      o AS (SELECT robot_id, COUNT(*) AS n, \
+                                   SUM(CASE WHEN success THEN 1 ELSE 0 END) AS ok, \
+                                   MAX(created_at COLLATE \"C\") AS last \
+                            FROM outcomes WHERE robot_id IS NOT NULL GROUP BY robot_id), \
+                      r AS (SELECT robot_id FROM s UNION SELECT robot_id FROM o) \
+                 SELECT r.robot_id AS robot_id, COALESCE(s.n, 0)::bigint AS selections, \
+                        COALESCE(o.n, 0)::bigint AS outcomes, \
+                        COALESCE(o.ok, 0)::bigint AS successes, \
+                        NULLIF(GREATEST(COALESCE(s.last, ''), COALESCE(o.last, '')), '') \
+                          AS last_seen \
+                 FROM r LEFT JOIN s ON s.robot_id = r.robot_id \
+                 LEFT JOIN o ON o.robot_id = r.robot_id \
+                 ORDER BY r.robot_id COLLATE \"C\"",
+            )
+            .fetch_all(&self.pool)
+            .await
+            .map_err(classify)?;
+            Ok(rows
+                .into_iter()
+                .map(|r| RobotActivity {
+                    failures: r.outcomes - r.successes,
+                    robot_id: r.robot_id,
+                    selections: r.selections,
+                    outcomes: r.outcomes,
+                    successes: r.successes,
+                    last_seen: r.last_seen,
+                })
+                .collect())
+        })
+    }
+
+    fn group_snapshots(
+        &self,
+        groups: Vec<GroupKey>,
+    ) -> BoxFuture<'_, Result<Vec<GroupSnapshot>, StoreError>> {
+        Box::pin(async move {
+            let mut tx = self.pool.begin().await.map_err(classify)?;
+            // READ COMMITTED takes a snapshot per statement; one snapshot
+            // for the whole read needs REPEATABLE READ (read-only, so it
+            // never fails with a serialization error).
+            sqlx::query("SET TRANSACTION ISOLATION LEVEL REPEATABLE READ, READ ONLY")
+                .execute(&mut *tx)
+                .await
+                .map_err(classify)?;
+            let mut out = Vec::with_capacity(groups.len());
+            for g in &groups {
+                let rows: Vec<(String, String, i64, i64)> = sqlx::query_as(
+                    "SELECT object_class, model_class, successes, failures FROM pair_counts \
+                     WHERE action = $1 AND mode = $2",
+                )
+                .bind(&g.action)
+                .bind(&g.mode)
+                .fetch_all(&mut *tx)
+                .await
+                .map_err(classify)?;
+                let pair_counts = rows
+                    .into_iter()
+                    .map(|(o, m, s, f)| ((o, m), counts(s, f)))
+                    .collect();
+                let rows: Vec<(String, i64, String)> = sqlx::query_as(
+                    "SELECT object_class, t, log_p FROM suitability_state \
+                     WHERE action = $1 AND mode = $2",
+                )
+                .bind(&g.action)
+                .bind(&g.mode)
+                .fetch_all(&mut *tx)
+                .await
+                .map_err(classify)?;
+                let states = rows
+                    .into_iter()
+                    .map(|(o, t, log_p)| {
+                        let state = SuitabilityState {
+                            t: t.max(0) as u64,
+                            log_p: json_column("suitability_state.log_p", &log_p)?,
+                        };
+                        Ok((o, state))
+                    })
+                    .collect::<Result<HashMap<_, _>, StoreError>>()?;
+                out.push(GroupSnapshot {
+                    counts: pair_counts,
+                    states,
+                });
+            }
+            tx.commit().await.map_err(classify)?;
+            Ok(out)
+        })
+    }
+
+    fn counts_for_object(
+        &self,
+        key: ObjectKey,
+    ) -> BoxFuture<'_, Result<HashMap<String, Counts>, StoreError>> {
+        Box::pin(async move {
+            let rows: Vec<(String, i64, i64)> = sqlx::query_as(
+                "SELECT model_class, successes, failures FROM pair_counts \
+                 WHERE action = $1 AND mode = $2 AND object_class = $3",
+            )
+            .bind(&key.action)
+            .bind(&key.mode)
+            .bind(&key.object_class)
+            .fetch_all(&self.pool)
+            .await
+            .map_err(classify)?;
+            Ok(rows
+                .into_iter()
+                .map(|(m, s, f)| (m, counts(s, f)))
+                .collect())
+        })
+    }
+
+    fn objects_with_experience(
+        &self,
+        group: GroupKey,
+    ) -> BoxFuture<'_, Result<Vec<String>, StoreError>> {
+        Box::pin(async move {
+            sqlx::query_scalar(
+                "SELECT object_class FROM pair_counts WHERE action = $1 AND mode = $2 \
+                 UNION SELECT object_class FROM suitability_state \
+                 WHERE action = $1 AND mode = $2 \
+                 ORDER BY 1 COLLATE \"C\"",
+            )
+            .bind(&group.action)
+            .bind(&group.mode)
+            .fetch_all(&self.pool)
+            .await
+            .map_err(classify)
+        })
+    }
+
+    fn export_page(
+        &self,
+        filter: ExportFilter,
+        after_id: i64,
+        limit: i64,
+    ) -> BoxFuture<'_, Result<Vec<ExportRow>, StoreError>> {
+        Box::pin(async move {
+            let rows: Vec<ExportDbRow> = sqlx::query_as(
+                "SELECT o.id AS outcome_id, o.created_at, o.robot_id, o.action, o.mode, \
+                        o.object_class, o.model_class, o.model_id, o.success, o.selection_id, \
+                        s.decision, s.t AS selection_t, o.details \
+                 FROM outcomes o LEFT JOIN selections s ON s.id = o.selection_id \
+                 WHERE ($1::text IS NULL OR o.action = $1) AND ($2::text IS NULL OR o.mode = $2) \
+                   AND o.id > $3 AND o.id <= $4 \
+                 ORDER BY o.id LIMIT $5",
+            )
+            .bind(filter.action)
+            .bind(filter.mode)
+            .bind(after_id)
+            .bind(filter.up_to_id)
+            .bind(limit)
+            .fetch_all(&self.pool)
+            .await
+            .map_err(classify)?;
+            rows.into_iter()
+                .map(|r| {
+                    Ok(ExportRow {
+                        details: json_column("outcomes.details", &r.details)?,
+                        outcome_id: r.outcome_id,
+                        created_at: r.created_at,
+                        robot_id: r.robot_id,
+                        action: r.action,
+                        mode: r.mode,
+                        object_class: r.object_class,
+                        model_class: r.model_class,
+                        model_id: r.model_id,
+                        success: r.success,
+                        selection_id: r.selection_id,
+                        decision: r.decision,
+                        selection_t: r.selection_t,
+                    })
+                })
+                .collect()
+        })
+    }
+
+    fn last_outcome_id(&self) -> BoxFuture<'_, Result<i64, StoreError>> {
+        Box::pin(async move {
+            sqlx::query_scalar("SELECT COALESCE(MAX(id), 0)::bigint FROM outcomes")
+                .fetch_one(&self.pool)
+                .await
+                .map_err(classify)
+        })
+    }
+}
