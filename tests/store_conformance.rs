@@ -654,3 +654,857 @@ async fn sqlite_writer_survives_a_panicking_plan() {
         "nothing of the panicked plan was stored"
     );
 }
+
+/// The read side ([`suitgraph::store::ReadStore`]): every query on the same
+/// writes gives the same answer on every engine. Selections and outcomes go
+/// through the store's own write path; outcomes that need a fixed time
+/// (buckets, `since`) and the model a selection names are written with
+/// plain SQL, the same text on both engines.
+mod reads {
+    use super::*;
+    use sqlx::Connection;
+    use suitgraph::store::{
+        Bucket, BucketCounts, ExportFilter, GroupKey, HistogramQuery, OutcomeFilter, RobotActivity,
+        SelectionFilter,
+    };
+
+    /// Where the test writes its own rows.
+    enum Raw {
+        Sqlite(String),
+        Pg(String),
+    }
+
+    struct ReadEngine {
+        store: Arc<dyn Store>,
+        raw: Raw,
+        _dir: Option<tempfile::TempDir>,
+        _db: Option<pg::TestDb>,
+    }
+
+    async fn sqlite() -> Option<ReadEngine> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("reads.db").display().to_string();
+        let store = SqliteStore::connect(&path, WriterConfig::default())
+            .await
+            .unwrap();
+        Some(ReadEngine {
+            store: Arc::new(store),
+            raw: Raw::Sqlite(path),
+            _dir: Some(dir),
+            _db: None,
+        })
+    }
+
+    async fn postgres() -> Option<ReadEngine> {
+        let db = pg::TestDb::create().await?;
+        let store = PgStore::connect(&db.url, PgConfig::default())
+            .await
+            .unwrap();
+        Some(ReadEngine {
+            store: Arc::new(store),
+            raw: Raw::Pg(db.url.clone()),
+            _dir: None,
+            _db: Some(db),
+        })
+    }
+
+    /// Runs one statement of literal SQL.
+    async fn exec(raw: &Raw, sql: &str) {
+        match raw {
+            Raw::Sqlite(path) => {
+                let options = sqlx::sqlite::SqliteConnectOptions::new()
+                    .filename(path)
+                    .busy_timeout(std::time::Duration::from_secs(10));
+                let mut c = sqlx::SqliteConnection::connect_with(&options)
+                    .await
+                    .unwrap();
+                sqlx::query(sqlx::AssertSqlSafe(sql.to_string()))
+                    .execute(&mut c)
+                    .await
+                    .unwrap();
+                c.close().await.unwrap();
+            }
+            Raw::Pg(url) => {
+                let mut c = sqlx::PgConnection::connect(url).await.unwrap();
+                sqlx::query(sqlx::AssertSqlSafe(sql.to_string()))
+                    .execute(&mut c)
+                    .await
+                    .unwrap();
+                c.close().await.unwrap();
+            }
+        }
+    }
+
+    /// A model of urn:test#Model for (grasp, default); its id is 1 on a
+    /// fresh database.
+    async fn add_model(raw: &Raw) -> i64 {
+        exec(
+            raw,
+            "INSERT INTO models (action, mode, object_class, name, created_at) \
+             VALUES ('grasp', 'default', 'urn:test#Model', 'm', '2026-01-01T00:00:00.000Z')",
+        )
+        .await;
+        1
+    }
+
+    /// An outcome at a fixed time, without a selection.
+    async fn outcome_at(raw: &Raw, at: &str, action: &str, robot: &str, success: bool) {
+        exec(
+            raw,
+            &format!(
+                "INSERT INTO outcomes (action, mode, object_class, model_class, success, \
+                 robot_id, details, created_at) VALUES ('{action}', 'default', \
+                 'urn:test#Cup', 'urn:test#Model', {}, '{robot}', '{{\"at\":\"{at}\"}}', '{at}')",
+                if success { "TRUE" } else { "FALSE" }
+            ),
+        )
+        .await;
+    }
+
+    /// A selection plan with every stored field chosen by the test.
+    struct Pick {
+        key: ObjectKey,
+        robot: Option<String>,
+        model_id: Option<i64>,
+        created_at: String,
+    }
+
+    impl SelectionPlan for Pick {
+        fn target(&mut self) -> Result<SelectionTarget, Rejection> {
+            Ok(SelectionTarget {
+                key: self.key.clone(),
+                needs_counts: false,
+            })
+        }
+
+        fn decide(
+            self: Box<Self>,
+            id: i64,
+            state: &SuitabilityState,
+            _counts: &HashMap<String, Counts>,
+        ) -> Result<SelectionDecided, Rejection> {
+            let next = SuitabilityState {
+                t: state.t + 1,
+                log_p: vec![("urn:test#Model".into(), -(state.t as f64) - 0.5)],
+            };
+            Ok(SelectionDecided {
+                row: SelectionRow {
+                    decision: if self.model_id.is_some() {
+                        "generalised"
+                    } else {
+                        "none"
+                    },
+                    robot_id: self.robot,
+                    model_id: self.model_id,
+                    model_class: self.model_id.map(|_| "urn:test#Model".to_string()),
+                    t: next.t,
+                    response: format!("{{\"selection_id\":{id}}}"),
+                    created_at: self.created_at,
+                },
+                next: Some(next),
+            })
+        }
+    }
+
+    async fn pick(
+        store: &dyn Store,
+        mode: &str,
+        object: &str,
+        robot: Option<&str>,
+        model_id: Option<i64>,
+        created_at: &str,
+    ) -> i64 {
+        let mut key = key(object);
+        key.mode = mode.into();
+        let row = store
+            .select(Box::new(Pick {
+                key,
+                robot: robot.map(str::to_string),
+                model_id,
+                created_at: created_at.into(),
+            }))
+            .await
+            .unwrap();
+        let doc: serde_json::Value = serde_json::from_str(&row.response).unwrap();
+        doc["selection_id"].as_i64().unwrap()
+    }
+
+    /// An outcome through the store, optionally for a selection.
+    struct Tell {
+        selection: Option<i64>,
+        mode: String,
+        object: String,
+        model_class: String,
+        success: bool,
+        robot: Option<String>,
+    }
+
+    impl OutcomePlan for Tell {
+        fn selection_id(&self) -> Option<i64> {
+            self.selection
+        }
+
+        fn resolve(&mut self, selection: Option<&SelectionRef>) -> Result<OutcomeRow, Rejection> {
+            Ok(OutcomeRow {
+                selection_id: self.selection,
+                action: "grasp".into(),
+                mode: selection.map_or(self.mode.clone(), |s| s.mode.clone()),
+                object_class: selection.map_or(format!("urn:test#{}", self.object), |s| {
+                    s.object_class.clone()
+                }),
+                model_class: self.model_class.clone(),
+                model_id: selection.and_then(|s| s.model_id),
+                success: self.success,
+                robot_id: self.robot.clone(),
+                details: serde_json::json!({"object": self.object}),
+            })
+        }
+
+        fn render(
+            self: Box<Self>,
+            outcome_id: i64,
+            _created_at: &str,
+            _row: &OutcomeRow,
+            _counts: Counts,
+        ) -> Result<String, Rejection> {
+            Ok(format!("{{\"outcome_id\":{outcome_id}}}"))
+        }
+    }
+
+    async fn tell(
+        store: &dyn Store,
+        selection: Option<i64>,
+        object: &str,
+        model: &str,
+        success: bool,
+        robot: Option<&str>,
+    ) -> i64 {
+        let plan = Tell {
+            selection,
+            mode: "default".into(),
+            object: object.into(),
+            model_class: format!("urn:test#{model}"),
+            success,
+            robot: robot.map(str::to_string),
+        };
+        let op = OutcomeOp {
+            claim: None,
+            plan: Box::new(plan),
+        };
+        let Reported::Recorded(text) = store.report(op).await.unwrap() else {
+            panic!("recorded");
+        };
+        let doc: serde_json::Value = serde_json::from_str(&text).unwrap();
+        doc["outcome_id"].as_i64().unwrap()
+    }
+
+    fn selections(limit: i64) -> SelectionFilter {
+        SelectionFilter {
+            limit,
+            ..SelectionFilter::default()
+        }
+    }
+
+    fn outcomes(limit: i64) -> OutcomeFilter {
+        OutcomeFilter {
+            limit,
+            ..OutcomeFilter::default()
+        }
+    }
+
+    fn ids<T>(rows: &[T], id: impl Fn(&T) -> i64) -> Vec<i64> {
+        rows.iter().map(id).collect()
+    }
+
+    fn group(action: &str, mode: &str) -> GroupKey {
+        GroupKey {
+            action: action.into(),
+            mode: mode.into(),
+        }
+    }
+
+    const T0: &str = "2026-12-14T17:51:43.123Z";
+
+    async fn selection_lists_filter_and_page_by_id(e: &ReadEngine) {
+        let store = &*e.store;
+        let model = add_model(&e.raw).await;
+        let s1 = pick(store, "default", "Cup", Some("r1"), Some(model), T0).await;
+        let s2 = pick(store, "default", "Plate", Some("r2"), None, T0).await;
+        let s3 = pick(store, "default", "Cup", Some("r1"), Some(model), T0).await;
+        let s4 = pick(store, "other", "Cup", None, None, T0).await;
+        let o1 = tell(store, Some(s1), "Cup", "Model", true, Some("r1")).await;
+
+        let all = store.list_selections(selections(10)).await.unwrap();
+        assert_eq!(ids(&all, |r| r.id), vec![s1, s2, s3, s4], "by id");
+        let first = &all[0];
+        assert_eq!(
+            (
+                first.action.as_str(),
+                first.mode.as_str(),
+                first.object_class.as_str(),
+                first.robot_id.as_deref(),
+                first.decision.as_str(),
+                first.model_id,
+                first.model_class.as_deref(),
+                first.t,
+                first.created_at.as_str(),
+                first.outcome_id,
+            ),
+            (
+                "grasp",
+                "default",
+                "urn:test#Cup",
+                Some("r1"),
+                "generalised",
+                Some(model),
+                Some("urn:test#Model"),
+                1,
+                T0,
+                Some(o1),
+            )
+        );
+        assert_eq!(first.response, format!("{{\"selection_id\":{s1}}}"));
+        assert_eq!(all[2].t, 2, "t as stored with the selection");
+        assert_eq!(all[3].t, 1, "P_t is per (action, mode, object)");
+
+        let with = |f: SelectionFilter| async move {
+            let rows = store.list_selections(f).await.unwrap();
+            ids(&rows, |r| r.id)
+        };
+        let base = selections(10);
+        let pending = SelectionFilter {
+            pending: Some(true),
+            ..base.clone()
+        };
+        assert_eq!(with(pending).await, vec![s3], "a model and no outcome");
+        let settled = SelectionFilter {
+            pending: Some(false),
+            ..base.clone()
+        };
+        assert_eq!(with(settled).await, vec![s1, s2, s4]);
+        let cup = SelectionFilter {
+            object_class: Some("urn:test#Cup".into()),
+            ..base.clone()
+        };
+        assert_eq!(with(cup).await, vec![s1, s3, s4]);
+        let r2 = SelectionFilter {
+            robot_id: Some("r2".into()),
+            ..base.clone()
+        };
+        assert_eq!(with(r2).await, vec![s2]);
+        let other = SelectionFilter {
+            mode: Some("other".into()),
+            ..base.clone()
+        };
+        assert_eq!(with(other).await, vec![s4]);
+        let push = SelectionFilter {
+            action: Some("push".into()),
+            ..base.clone()
+        };
+        assert!(with(push).await.is_empty());
+        let page = SelectionFilter {
+            after_id: s1,
+            limit: 2,
+            ..base.clone()
+        };
+        assert_eq!(with(page).await, vec![s2, s3], "keyset page");
+        let last = SelectionFilter {
+            after_id: s4,
+            ..base
+        };
+        assert!(with(last).await.is_empty());
+
+        let got = store.get_selection(s1).await.unwrap();
+        assert_eq!(got.as_ref(), Some(first), "get equals the listed record");
+        assert_eq!(store.get_selection(s4 + 100).await.unwrap(), None);
+    }
+
+    async fn outcome_lists_filter_by_every_field_and_since(e: &ReadEngine) {
+        let store = &*e.store;
+        let s1 = pick(store, "default", "Cup", Some("r1"), None, T0).await;
+        let o1 = tell(store, Some(s1), "Cup", "Bowl", true, Some("r1")).await;
+        let o2 = tell(store, None, "Plate", "Model", false, Some("r2")).await;
+        let o3 = tell(store, None, "Cup", "Model", false, None).await;
+        outcome_at(&e.raw, "2020-01-01T00:00:00.000Z", "grasp", "r3", true).await;
+        outcome_at(&e.raw, "2020-01-02T00:00:00.000Z", "push", "r3", false).await;
+        let (o4, o5) = (o3 + 1, o3 + 2);
+
+        let all = store.list_outcomes(outcomes(10)).await.unwrap();
+        assert_eq!(ids(&all, |r| r.id), vec![o1, o2, o3, o4, o5]);
+        let first = &all[0];
+        assert_eq!(
+            (
+                first.selection_id,
+                first.action.as_str(),
+                first.mode.as_str(),
+                first.object_class.as_str(),
+                first.model_class.as_str(),
+                first.success,
+                first.robot_id.as_deref(),
+            ),
+            (
+                Some(s1),
+                "grasp",
+                "default",
+                "urn:test#Cup",
+                "urn:test#Bowl",
+                true,
+                Some("r1")
+            )
+        );
+        assert_eq!(first.details, serde_json::json!({"object": "Cup"}));
+        assert!(!all[1].success && all[3].success && !all[4].success);
+        assert_eq!(all[3].created_at, "2020-01-01T00:00:00.000Z");
+
+        let with = |f: OutcomeFilter| async move {
+            let rows = store.list_outcomes(f).await.unwrap();
+            ids(&rows, |r| r.id)
+        };
+        let base = outcomes(10);
+        for (f, expected) in [
+            (
+                OutcomeFilter {
+                    object_class: Some("urn:test#Cup".into()),
+                    ..base.clone()
+                },
+                vec![o1, o3, o4, o5],
+            ),
+            (
+                OutcomeFilter {
+                    model_class: Some("urn:test#Model".into()),
+                    ..base.clone()
+                },
+                vec![o2, o3, o4, o5],
+            ),
+            (
+                OutcomeFilter {
+                    robot_id: Some("r3".into()),
+                    ..base.clone()
+                },
+                vec![o4, o5],
+            ),
+            (
+                OutcomeFilter {
+                    action: Some("push".into()),
+                    ..base.clone()
+                },
+                vec![o5],
+            ),
+            (
+                OutcomeFilter {
+                    mode: Some("other".into()),
+                    ..base.clone()
+                },
+                vec![],
+            ),
+            (
+                // At or after: the second fixed outcome is exactly at it.
+                OutcomeFilter {
+                    since: Some("2020-01-02T00:00:00.000Z".into()),
+                    ..base.clone()
+                },
+                vec![o1, o2, o3, o5],
+            ),
+            (
+                OutcomeFilter {
+                    since: Some("2020-01-02T00:00:00.001Z".into()),
+                    ..base.clone()
+                },
+                vec![o1, o2, o3],
+            ),
+            (
+                OutcomeFilter {
+                    after_id: o1,
+                    limit: 3,
+                    ..base.clone()
+                },
+                vec![o2, o3, o4],
+            ),
+        ] {
+            assert_eq!(with(f.clone()).await, expected, "{f:?}");
+        }
+    }
+
+    async fn histogram_buckets_are_timestamp_prefixes(e: &ReadEngine) {
+        let store = &*e.store;
+        let hist = |bucket, action: Option<&str>, max_buckets| {
+            let q = HistogramQuery {
+                bucket,
+                action: action.map(str::to_string),
+                mode: None,
+                max_buckets,
+            };
+            async move { store.outcome_histogram(q).await.unwrap() }
+        };
+        assert!(hist(Bucket::Hour, None, 10).await.is_empty());
+        for (at, success) in [
+            ("2026-12-14T17:51:43.123Z", true),
+            ("2026-12-14T17:51:59.999Z", false),
+            ("2026-12-14T17:52:00.000Z", true),
+            ("2026-12-14T18:00:00.000Z", false),
+            ("2026-12-15T00:00:00.000Z", true),
+        ] {
+            outcome_at(&e.raw, at, "grasp", "r1", success).await;
+        }
+        outcome_at(&e.raw, "2026-12-15T00:00:30.000Z", "push", "r1", false).await;
+        let b = |bucket: &str, successes, failures| BucketCounts {
+            bucket: bucket.into(),
+            successes,
+            failures,
+        };
+        assert_eq!(
+            hist(Bucket::Minute, Some("grasp"), 10).await,
+            vec![
+                b("2026-12-14T17:51", 1, 1),
+                b("2026-12-14T17:52", 1, 0),
+                b("2026-12-14T18:00", 0, 1),
+                b("2026-12-15T00:00", 1, 0),
+            ]
+        );
+        assert_eq!(
+            hist(Bucket::Hour, None, 10).await,
+            vec![
+                b("2026-12-14T17", 2, 1),
+                b("2026-12-14T18", 0, 1),
+                b("2026-12-15T00", 1, 1),
+            ]
+        );
+        assert_eq!(
+            hist(Bucket::Day, None, 10).await,
+            vec![b("2026-12-14", 2, 2), b("2026-12-15", 1, 1)]
+        );
+        assert_eq!(
+            hist(Bucket::Minute, None, 2).await,
+            vec![b("2026-12-14T18:00", 0, 1), b("2026-12-15T00:00", 1, 1)],
+            "the latest buckets, oldest first"
+        );
+        assert_eq!(
+            hist(Bucket::Day, Some("push"), 10).await,
+            vec![b("2026-12-15", 0, 1)]
+        );
+        let other_mode = HistogramQuery {
+            bucket: Bucket::Day,
+            action: None,
+            mode: Some("other".into()),
+            max_buckets: 10,
+        };
+        assert!(
+            store
+                .outcome_histogram(other_mode)
+                .await
+                .unwrap()
+                .is_empty()
+        );
+    }
+
+    async fn robots_are_ordered_by_byte_order_with_their_counts(e: &ReadEngine) {
+        let store = &*e.store;
+        assert!(store.robot_activity().await.unwrap().is_empty());
+        // Byte order: 'R' < 'r', '-' < '_'; a locale collation would differ.
+        pick(
+            store,
+            "default",
+            "Cup",
+            Some("robot-a"),
+            None,
+            "2026-12-14T10:00:00.000Z",
+        )
+        .await;
+        pick(
+            store,
+            "default",
+            "Cup",
+            Some("robot-a"),
+            None,
+            "2026-12-14T12:00:00.000Z",
+        )
+        .await;
+        pick(
+            store,
+            "default",
+            "Cup",
+            Some("Robot-b"),
+            None,
+            "2026-12-14T09:00:00.000Z",
+        )
+        .await;
+        pick(
+            store,
+            "default",
+            "Cup",
+            None,
+            None,
+            "2026-12-14T23:00:00.000Z",
+        )
+        .await;
+        outcome_at(&e.raw, "2026-12-14T11:00:00.000Z", "grasp", "robot-a", true).await;
+        outcome_at(
+            &e.raw,
+            "2026-12-14T13:00:00.000Z",
+            "grasp",
+            "Robot-b",
+            false,
+        )
+        .await;
+        outcome_at(&e.raw, "2026-12-14T14:00:00.000Z", "grasp", "robot_c", true).await;
+        outcome_at(
+            &e.raw,
+            "2026-12-14T15:00:00.000Z",
+            "grasp",
+            "robot_c",
+            false,
+        )
+        .await;
+        let r = |id: &str, selections, outcomes, successes, last: &str| RobotActivity {
+            robot_id: id.into(),
+            selections,
+            outcomes,
+            successes,
+            failures: outcomes - successes,
+            last_seen: Some(last.into()),
+        };
+        assert_eq!(
+            store.robot_activity().await.unwrap(),
+            vec![
+                r("Robot-b", 1, 1, 0, "2026-12-14T13:00:00.000Z"),
+                r("robot-a", 2, 1, 1, "2026-12-14T12:00:00.000Z"),
+                r("robot_c", 0, 2, 1, "2026-12-14T15:00:00.000Z"),
+            ]
+        );
+    }
+
+    async fn group_snapshots_hold_counts_and_p_t_in_the_order_asked(e: &ReadEngine) {
+        let store = &*e.store;
+        pick(store, "default", "Cup", None, None, T0).await;
+        pick(store, "default", "Cup", None, None, T0).await;
+        pick(store, "other", "Plate", None, None, T0).await;
+        tell(store, None, "Cup", "Model", true, None).await;
+        tell(store, None, "Cup", "Model", false, None).await;
+        tell(store, None, "Cup", "Bowl", true, None).await;
+        tell(store, None, "Saucer", "Model", false, None).await;
+        let groups = vec![
+            group("grasp", "other"),
+            group("push", "default"),
+            group("grasp", "default"),
+        ];
+        let snaps = store.group_snapshots(groups).await.unwrap();
+        assert_eq!(snaps.len(), 3);
+        let (other, push, grasp) = (&snaps[0], &snaps[1], &snaps[2]);
+        assert!(other.counts.is_empty());
+        assert_eq!(other.states["urn:test#Plate"].t, 1);
+        assert!(push.counts.is_empty() && push.states.is_empty());
+        let c = |o: &str, m: &str| {
+            let k = (format!("urn:test#{o}"), format!("urn:test#{m}"));
+            grasp.counts.get(&k).map(|c| (c.successes, c.failures))
+        };
+        assert_eq!(grasp.counts.len(), 3);
+        assert_eq!(c("Cup", "Model"), Some((1, 1)));
+        assert_eq!(c("Cup", "Bowl"), Some((1, 0)));
+        assert_eq!(c("Saucer", "Model"), Some((0, 1)));
+        assert_eq!(grasp.states.len(), 1);
+        let cup = &grasp.states["urn:test#Cup"];
+        assert_eq!(cup.t, 2);
+        assert_eq!(cup.log_p, vec![("urn:test#Model".to_string(), -1.5)]);
+        assert!(store.group_snapshots(Vec::new()).await.unwrap().is_empty());
+    }
+
+    /// Each cycle stores a selection (P_t) and then its outcome (counts):
+    /// in one snapshot t is the number of outcomes or one more, whatever
+    /// ran between the two queries.
+    async fn a_group_snapshot_is_one_snapshot(e: &ReadEngine) {
+        let store = Arc::clone(&e.store);
+        let writer = {
+            let store = Arc::clone(&store);
+            tokio::spawn(async move {
+                for _ in 0..60 {
+                    pick(&*store, "default", "Cup", None, None, T0).await;
+                    tell(&*store, None, "Cup", "Model", true, None).await;
+                }
+            })
+        };
+        let mut reads = 0;
+        while !writer.is_finished() || reads == 0 {
+            let snap = store
+                .group_snapshots(vec![group("grasp", "default")])
+                .await
+                .unwrap()
+                .pop()
+                .unwrap();
+            let t = snap.states.get("urn:test#Cup").map_or(0, |s| s.t);
+            let n = snap
+                .counts
+                .get(&("urn:test#Cup".to_string(), "urn:test#Model".to_string()))
+                .map_or(0, |c| c.successes);
+            assert!(
+                t == n || t == n + 1,
+                "t = {t} with {n} outcomes: two snapshots"
+            );
+            reads += 1;
+        }
+        writer.await.unwrap();
+    }
+
+    async fn counts_and_objects_with_experience(e: &ReadEngine) {
+        let store = &*e.store;
+        tell(store, None, "apple", "Model", true, None).await;
+        tell(store, None, "apple", "Bowl", false, None).await;
+        tell(store, None, "apple", "Bowl", false, None).await;
+        pick(store, "default", "Banana", None, None, T0).await;
+        pick(store, "other", "Zucchini", None, None, T0).await;
+        let counts = store.counts_for_object(key("apple")).await.unwrap();
+        let pairs: HashMap<&str, (u64, u64)> = counts
+            .iter()
+            .map(|(m, c)| (m.as_str(), (c.successes, c.failures)))
+            .collect();
+        assert_eq!(
+            pairs,
+            HashMap::from([("urn:test#Model", (1, 0)), ("urn:test#Bowl", (0, 2))])
+        );
+        assert!(
+            store
+                .counts_for_object(key("Banana"))
+                .await
+                .unwrap()
+                .is_empty()
+        );
+        assert_eq!(
+            store
+                .objects_with_experience(group("grasp", "default"))
+                .await
+                .unwrap(),
+            vec!["urn:test#Banana".to_string(), "urn:test#apple".to_string()],
+            "counts or P_t, once each, in byte order"
+        );
+        assert_eq!(
+            store
+                .objects_with_experience(group("grasp", "other"))
+                .await
+                .unwrap(),
+            vec!["urn:test#Zucchini".to_string()]
+        );
+    }
+
+    async fn export_pages_join_the_selection_up_to_a_fixed_id(e: &ReadEngine) {
+        let store = &*e.store;
+        assert_eq!(store.last_outcome_id().await.unwrap(), 0);
+        let model = add_model(&e.raw).await;
+        let s1 = pick(store, "default", "Cup", Some("r1"), Some(model), T0).await;
+        pick(store, "default", "Cup", Some("r1"), Some(model), T0).await;
+        let s3 = pick(store, "default", "Cup", Some("r1"), Some(model), T0).await;
+        let o1 = tell(store, Some(s3), "Cup", "Model", true, Some("r1")).await;
+        let o2 = tell(store, None, "Plate", "Bowl", false, None).await;
+        outcome_at(&e.raw, "2020-01-01T00:00:00.000Z", "push", "r9", true).await;
+        let o3 = o2 + 1;
+        let last = store.last_outcome_id().await.unwrap();
+        assert_eq!(last, o3);
+        let o4 = tell(store, Some(s1), "Cup", "Model", false, None).await;
+
+        let filter = ExportFilter {
+            action: None,
+            mode: None,
+            up_to_id: last,
+        };
+        let rows = store.export_page(filter.clone(), 0, 10).await.unwrap();
+        assert_eq!(
+            ids(&rows, |r| r.outcome_id),
+            vec![o1, o2, o3],
+            "up to the id fixed at the start: {o4} is left out"
+        );
+        let r = &rows[0];
+        assert_eq!(
+            (
+                r.selection_id,
+                r.decision.as_deref(),
+                r.selection_t,
+                r.model_id,
+                r.success,
+                r.robot_id.as_deref(),
+                r.object_class.as_str(),
+                r.model_class.as_str(),
+            ),
+            (
+                Some(s3),
+                Some("generalised"),
+                Some(3),
+                Some(model),
+                true,
+                Some("r1"),
+                "urn:test#Cup",
+                "urn:test#Model",
+            )
+        );
+        assert_eq!(r.details, serde_json::json!({"object": "Cup"}));
+        let direct = &rows[1];
+        assert_eq!(
+            (
+                direct.selection_id,
+                direct.decision.as_deref(),
+                direct.selection_t
+            ),
+            (None, None, None)
+        );
+        assert!(!direct.success);
+        assert_eq!(rows[2].created_at, "2020-01-01T00:00:00.000Z");
+        assert_eq!(
+            rows[2].details,
+            serde_json::json!({"at": "2020-01-01T00:00:00.000Z"})
+        );
+
+        let page = |after, limit| store.export_page(filter.clone(), after, limit);
+        assert_eq!(
+            ids(&page(0, 2).await.unwrap(), |r| r.outcome_id),
+            vec![o1, o2]
+        );
+        assert_eq!(ids(&page(o2, 2).await.unwrap(), |r| r.outcome_id), vec![o3]);
+        assert!(page(o3, 2).await.unwrap().is_empty());
+        let push = ExportFilter {
+            action: Some("push".into()),
+            ..filter.clone()
+        };
+        let pushed = store.export_page(push, 0, 10).await.unwrap();
+        assert_eq!(ids(&pushed, |r| r.outcome_id), vec![o3]);
+        let everything = ExportFilter {
+            up_to_id: i64::MAX,
+            mode: Some("default".into()),
+            ..filter
+        };
+        let rows = store.export_page(everything, 0, 10).await.unwrap();
+        assert_eq!(ids(&rows, |r| r.outcome_id), vec![o1, o2, o3, o4]);
+        assert_eq!(rows[3].selection_t, Some(1));
+    }
+
+    macro_rules! read_engine {
+        ($engine:ident: $($case:ident),* $(,)?) => {
+            mod $engine {
+                $(
+                    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                    async fn $case() {
+                        let Some(e) = super::$engine().await else {
+                            return;
+                        };
+                        super::$case(&e).await;
+                    }
+                )*
+            }
+        };
+    }
+
+    macro_rules! read_cases {
+        ($($engine:ident),*) => {
+            $(
+                read_engine!($engine:
+                    selection_lists_filter_and_page_by_id,
+                    outcome_lists_filter_by_every_field_and_since,
+                    histogram_buckets_are_timestamp_prefixes,
+                    robots_are_ordered_by_byte_order_with_their_counts,
+                    group_snapshots_hold_counts_and_p_t_in_the_order_asked,
+                    a_group_snapshot_is_one_snapshot,
+                    counts_and_objects_with_experience,
+                    export_pages_join_the_selection_up_to_a_fixed_id,
+                );
+            )*
+        };
+    }
+
+    read_cases!(sqlite, postgres);
+}

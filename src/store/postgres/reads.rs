@@ -361,10 +361,11 @@ impl ReadStore for PgStore {
     ) -> BoxFuture<'_, Result<Vec<String>, StoreError>> {
         Box::pin(async move {
             sqlx::query_scalar(
-                "SELECT object_class FROM pair_counts WHERE action = $1 AND mode = $2 \
-                 UNION SELECT object_class FROM suitability_state \
-                 WHERE action = $1 AND mode = $2 \
-                 ORDER BY 1 COLLATE \"C\"",
+                "SELECT object_class FROM ( \
+                   SELECT object_class FROM pair_counts WHERE action = $1 AND mode = $2 \
+                   UNION SELECT object_class FROM suitability_state \
+                   WHERE action = $1 AND mode = $2 \
+                 ) AS experienced ORDER BY object_class COLLATE \"C\"",
             )
             .bind(&group.action)
             .bind(&group.mode)
