@@ -1473,6 +1473,282 @@ mod reads {
         assert_eq!(rows[3].selection_t, Some(1));
     }
 
+    /// The views of the service over each engine: the same requests give
+    /// the same answers (timestamps aside), so PostgreSQL can serve the
+    /// read API unchanged.
+    mod views {
+        use super::*;
+        use suitgraph::catalog::{ActiveOntology, Catalog, Knowledge};
+        use suitgraph::ontology::{Format, Limits, Taxonomy, load};
+        use suitgraph::service::report::{Recorded, ReportRequest};
+        use suitgraph::service::select::{SelectRequest, Selected};
+        use suitgraph::service::views::{OutcomeQuery, Paging, SelectionQuery};
+        use suitgraph::service::{Service, ServiceError};
+        use suitgraph::store::{ModelRecord, OntologyRecord};
+
+        const NS: &str = "https://suitgraph.dev/ontologies/household#";
+        const MODELS: [&str; 3] = ["Apple", "SugarBox", "ChipsCan"];
+
+        fn render_selection(_: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceError> {
+            Ok(format!("{{\"selection_id\":{},\"t\":{}}}", s.id, s.t))
+        }
+
+        fn render_outcome(_: &Catalog, r: &Recorded<'_>) -> Result<String, ServiceError> {
+            Ok(format!("{{\"outcome_id\":{}}}", r.outcome_id))
+        }
+
+        /// A service on the bundled household ontology with three grasp
+        /// models, stored in the engine and in the catalog alike.
+        async fn service(e: &ReadEngine) -> Service {
+            let bytes = include_bytes!("../ontologies/household.owl");
+            let taxonomy = load(bytes, Format::RdfXml, &Limits::default())
+                .unwrap()
+                .taxonomy;
+            let ontology = Arc::new(ActiveOntology {
+                record: OntologyRecord {
+                    id: 1,
+                    sha256: String::new(),
+                    format: "rdfxml".into(),
+                    classes: 0,
+                    subclass_edges: 0,
+                    max_depth: 0,
+                    multi_parent_classes: 0,
+                    warnings: Vec::new(),
+                    active: true,
+                    created_at: String::new(),
+                },
+                taxonomy,
+            });
+            let mut models = Vec::new();
+            for (i, class) in MODELS.iter().enumerate() {
+                let id = i as i64 + 1;
+                exec(
+                    &e.raw,
+                    &format!(
+                        "INSERT INTO models (id, action, mode, object_class, name, created_at) \
+                         VALUES ({id}, 'grasp', 'default', '{NS}{class}', 'm{id}', \
+                         '2026-01-01T00:00:00.000Z')"
+                    ),
+                )
+                .await;
+                models.push(ModelRecord {
+                    id,
+                    action: "grasp".into(),
+                    mode: "default".into(),
+                    object_class: format!("{NS}{class}"),
+                    name: format!("m{id}"),
+                    parameters: serde_json::Value::Null,
+                    uri: None,
+                    training_executions: 0,
+                    training_successes: 0,
+                    promoted_from: None,
+                    created_at: "2026-01-01T00:00:00.000Z".into(),
+                    retired_at: None,
+                });
+            }
+            let catalog = Catalog::new(ontology, models, Vec::new());
+            Service::new(Arc::clone(&e.store), Arc::new(Knowledge::new(catalog)))
+        }
+
+        /// Seeded selections for three objects, each answered by an outcome
+        /// but the last, so that every view has something to show.
+        async fn script(svc: &Service) {
+            for (i, object) in [
+                "Orange",
+                "CrackerBox",
+                "Orange",
+                "Banana",
+                "Orange",
+                "CrackerBox",
+            ]
+            .iter()
+            .enumerate()
+            {
+                let answer = svc
+                    .select(
+                        SelectRequest {
+                            action: "grasp".into(),
+                            mode: "default".into(),
+                            object_class: (*object).into(),
+                            robot_id: Some(format!("robot-{}", i % 2)),
+                            seed: 7 + i as u64,
+                            exclude: Vec::new(),
+                        },
+                        render_selection,
+                    )
+                    .await
+                    .unwrap();
+                let doc: serde_json::Value = serde_json::from_str(&answer.response).unwrap();
+                let id = doc["selection_id"].as_i64().unwrap();
+                if i < 5 && answer.decision != "none" {
+                    svc.report(
+                        ReportRequest {
+                            target: suitgraph::service::report::OutcomeTarget::Selection(id),
+                            success: i % 3 != 1,
+                            robot_id: Some(format!("robot-{}", i % 2)),
+                            details: serde_json::json!({"i": i}),
+                        },
+                        None,
+                        render_outcome,
+                    )
+                    .await
+                    .unwrap();
+                }
+            }
+        }
+
+        /// Every view as text, without the times the engines stamped.
+        async fn answers(svc: &Service) -> Vec<String> {
+            let mut out = Vec::new();
+            let v = svc
+                .suitability("grasp".into(), "default".into(), None)
+                .await
+                .unwrap();
+            out.push(format!(
+                "suitability {} {} {:?} {:?}",
+                v.action, v.tau, v.objects, v.unresolved
+            ));
+            let v = svc
+                .suitability("grasp".into(), "default".into(), Some("Orange"))
+                .await
+                .unwrap();
+            out.push(format!("suitability Orange {:?}", v.objects));
+            let v = svc.suitability_for_every_action("Orange").await.unwrap();
+            out.push(format!("every action {:?}", v.entries));
+            let group = GroupKey {
+                action: "grasp".into(),
+                mode: "default".into(),
+            };
+            let v = svc.taxonomy(None, 1000, Some(group)).await.unwrap();
+            let statuses: Vec<_> = v.entries.iter().map(|e| (e.class, &e.status)).collect();
+            out.push(format!("taxonomy {:?} {statuses:?}", v.group));
+            let v = svc
+                .cluster("Orange", "grasp".into(), "default".into())
+                .await
+                .unwrap();
+            out.push(format!("cluster {:?}", v.candidates));
+            let page = Paging::new(Some(2), 0).unwrap();
+            let mut after = page;
+            loop {
+                let l = svc
+                    .list_selections(SelectionQuery::default(), after)
+                    .await
+                    .unwrap();
+                let rows: Vec<_> = l
+                    .page
+                    .items
+                    .iter()
+                    .map(|r| {
+                        (
+                            r.id,
+                            &r.object_class,
+                            &r.decision,
+                            r.model_id,
+                            r.t,
+                            r.outcome_id,
+                        )
+                    })
+                    .collect();
+                out.push(format!("selections {rows:?} {:?}", l.page.next_after));
+                match l.page.next_after {
+                    Some(id) => after = Paging::new(Some(2), id).unwrap(),
+                    None => break,
+                }
+            }
+            let pending = SelectionQuery {
+                pending: Some(true),
+                ..SelectionQuery::default()
+            };
+            let l = svc.list_selections(pending, page).await.unwrap();
+            out.push(format!("pending {:?}", ids(&l.page.items, |r| r.id)));
+            let orange = OutcomeQuery {
+                object_class: Some("Orange".into()),
+                ..OutcomeQuery::default()
+            };
+            let l = svc
+                .list_outcomes(orange, Paging::new(None, 0).unwrap())
+                .await
+                .unwrap();
+            let rows: Vec<_> = l
+                .page
+                .items
+                .iter()
+                .map(|r| (r.id, r.selection_id, &r.model_class, r.success, &r.details))
+                .collect();
+            out.push(format!("outcomes {rows:?}"));
+            let robots: Vec<_> = svc
+                .robots()
+                .await
+                .unwrap()
+                .into_iter()
+                .map(|r| {
+                    (
+                        r.robot_id,
+                        r.selections,
+                        r.outcomes,
+                        r.successes,
+                        r.failures,
+                    )
+                })
+                .collect();
+            out.push(format!("robots {robots:?}"));
+            let h = svc.histogram(Bucket::Day, None, None, None).await.unwrap();
+            let total: (i64, i64) = h
+                .iter()
+                .fold((0, 0), |(s, f), b| (s + b.successes, f + b.failures));
+            out.push(format!("histogram {total:?}"));
+            let mut export = svc.export(None, None).await.unwrap();
+            while let Some(rows) = export.next_page().await.unwrap() {
+                let rows: Vec<_> = rows
+                    .iter()
+                    .map(|r| {
+                        (
+                            r.outcome_id,
+                            r.selection_id,
+                            &r.decision,
+                            r.selection_t,
+                            r.success,
+                        )
+                    })
+                    .collect();
+                out.push(format!("export {rows:?}"));
+            }
+            out
+        }
+
+        #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+        async fn every_view_answers_the_same_on_both_engines() {
+            let lite = super::sqlite().await.unwrap();
+            let svc = service(&lite).await;
+            script(&svc).await;
+            let on_sqlite = answers(&svc).await;
+            // The script gives every view something to show.
+            let text = on_sqlite.join("\n");
+            assert!(text.contains("Generalised"), "{text}");
+            assert!(
+                text.contains("robot-0") && text.contains("robot-1"),
+                "{text}"
+            );
+            assert!(
+                on_sqlite
+                    .iter()
+                    .filter(|l| l.starts_with("selections"))
+                    .count()
+                    == 3
+            );
+            let Some(pg) = super::postgres().await else {
+                return;
+            };
+            let svc = service(&pg).await;
+            script(&svc).await;
+            let on_postgres = answers(&svc).await;
+            for (a, b) in on_sqlite.iter().zip(&on_postgres) {
+                assert_eq!(a, b, "SQLite and PostgreSQL differ");
+            }
+            assert_eq!(on_sqlite.len(), on_postgres.len());
+        }
+    }
+
     macro_rules! read_engine {
         ($engine:ident: $($case:ident),* $(,)?) => {
             mod $engine {
