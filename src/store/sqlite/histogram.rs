@@ -8,7 +8,7 @@ use crate::store::{BucketCounts, HistogramQuery};
 /// Outcome counts per bucket, oldest first, optionally of one action and
 /// mode; only the latest `max_buckets` buckets.
 #[tracing::instrument(skip(conn))]
-pub async fn outcome_histogram(
+pub(super) async fn outcome_histogram(
     conn: &mut SqliteConnection,
     q: &HistogramQuery,
 ) -> Result<Vec<BucketCounts>, StoreError> {

@@ -34,12 +34,12 @@ use sqlx::{Sqlite, Transaction};
 pub use writer::WriterConfig;
 
 pub use actions::*;
-pub use histogram::outcome_histogram;
+use histogram::outcome_histogram;
 pub use models::*;
 pub use ontologies::*;
 pub use outcomes::*;
 pub use probe::{CommitRate, durable_commit_rate};
-pub use reports::*;
+use reports::*;
 pub use selections::*;
 pub use state::*;
 

@@ -100,7 +100,7 @@ pub async fn outcome_for_selection(
 
 /// Outcomes matching the filter, by id.
 #[tracing::instrument(skip(conn))]
-pub async fn list_outcomes(
+pub(super) async fn list_outcomes(
     conn: &mut SqliteConnection,
     f: &OutcomeFilter,
 ) -> Result<Vec<OutcomeRecord>, StoreError> {

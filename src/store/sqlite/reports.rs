@@ -1,5 +1,6 @@
 //! Read-only queries behind the dashboards, the heuristics and the export.
-//! Nothing here writes.
+//! Nothing here writes. Only [`crate::store::ReadStore`] calls them, so that
+//! every engine answers the same reads.
 
 use std::collections::HashMap;
 
@@ -11,7 +12,7 @@ use crate::suitability::{Counts, SuitabilityState};
 
 /// Starts a read transaction, so that several queries answer from one
 /// snapshot of the database (WAL readers never block the writer).
-pub async fn begin_read(
+pub(super) async fn begin_read(
     conn: &mut SqliteConnection,
 ) -> Result<Transaction<'_, Sqlite>, StoreError> {
     Ok(sqlx::Connection::begin(conn).await?)
@@ -20,7 +21,7 @@ pub async fn begin_read(
 /// Outcome counts of every (object class, model class) pair of (action, mode),
 /// keyed by (object IRI, model IRI).
 #[tracing::instrument(skip(conn))]
-pub async fn pair_counts_for_group(
+pub(super) async fn pair_counts_for_group(
     conn: &mut SqliteConnection,
     action: &str,
     mode: &str,
@@ -45,7 +46,7 @@ pub async fn pair_counts_for_group(
 
 /// The stored P_t of every object of (action, mode), keyed by object IRI.
 #[tracing::instrument(skip(conn))]
-pub async fn states_for_group(
+pub(super) async fn states_for_group(
     conn: &mut SqliteConnection,
     action: &str,
     mode: &str,
@@ -80,7 +81,9 @@ struct RobotRow {
 /// Every robot that made a selection or reported an outcome, by id.
 /// Requests without a robot id are not attributed to anyone.
 #[tracing::instrument(skip_all)]
-pub async fn robot_activity(conn: &mut SqliteConnection) -> Result<Vec<RobotActivity>, StoreError> {
+pub(super) async fn robot_activity(
+    conn: &mut SqliteConnection,
+) -> Result<Vec<RobotActivity>, StoreError> {
     let rows: Vec<RobotRow> = sqlx::query_as(
         "WITH s AS (SELECT robot_id, COUNT(*) AS n, MAX(created_at) AS last FROM selections \
                     WHERE robot_id IS NOT NULL GROUP BY robot_id), \
@@ -127,7 +130,7 @@ struct ExportDbRow {
 
 /// The id of the newest outcome (0 when there is none).
 #[tracing::instrument(skip_all)]
-pub async fn last_outcome_id(conn: &mut SqliteConnection) -> Result<i64, StoreError> {
+pub(super) async fn last_outcome_id(conn: &mut SqliteConnection) -> Result<i64, StoreError> {
     Ok(
         sqlx::query_scalar("SELECT COALESCE(MAX(id), 0) FROM outcomes")
             .fetch_one(&mut *conn)
@@ -137,7 +140,7 @@ pub async fn last_outcome_id(conn: &mut SqliteConnection) -> Result<i64, StoreEr
 
 /// Up to `limit` outcomes with an id greater than `after_id`, by id.
 #[tracing::instrument(skip(conn))]
-pub async fn export_page(
+pub(super) async fn export_page(
     conn: &mut SqliteConnection,
     filter: &ExportFilter,
     after_id: i64,

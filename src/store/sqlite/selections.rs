@@ -111,7 +111,7 @@ macro_rules! select_sql {
 }
 
 #[tracing::instrument(skip(conn))]
-pub async fn get_selection(
+pub(super) async fn get_selection(
     conn: &mut SqliteConnection,
     id: i64,
 ) -> Result<Option<SelectionRecord>, StoreError> {
@@ -125,7 +125,7 @@ pub async fn get_selection(
 
 /// Selections matching the filter, by id.
 #[tracing::instrument(skip(conn))]
-pub async fn list_selections(
+pub(super) async fn list_selections(
     conn: &mut SqliteConnection,
     f: &SelectionFilter,
 ) -> Result<Vec<SelectionRecord>, StoreError> {

@@ -60,7 +60,7 @@ pub async fn counts_for_model_class(
 
 /// Object classes with outcomes or suitability state for (action, mode), by IRI.
 #[tracing::instrument(skip(conn))]
-pub async fn objects_with_experience(
+pub(super) async fn objects_with_experience(
     conn: &mut SqliteConnection,
     action: &str,
     mode: &str,
