@@ -12,11 +12,12 @@ use thiserror::Error;
 use tokio::net::TcpListener;
 
 use crate::api::{self, AppState, BodyLimits, auth::Auth};
-use crate::catalog::{ActiveOntology, Catalog, Knowledge};
+use crate::catalog::Knowledge;
 use crate::config::ServeConfig;
 use crate::ontology::{self, Format};
 use crate::server::{self, ServerLimits};
 use crate::service::Service;
+use crate::service::catalog::{self, BadOntology, InitialOntology};
 use crate::store::{self, SqliteStore, StoreError, WriterConfig};
 
 /// The project's own household ontology, used when none is stored or given.
@@ -87,38 +88,10 @@ fn tokens(config: &ServeConfig) -> Result<Auth, AppError> {
     Ok(Auth::parse(&text)?)
 }
 
-/// Loads the stored active ontology, or installs the configured (or bundled)
-/// one when the database has none yet.
-async fn active_ontology(
-    store: &SqliteStore,
-    config: &ServeConfig,
-    limits: &ontology::Limits,
-) -> Result<ActiveOntology, AppError> {
-    let mut tx = store.begin_write().await?;
-    if let Some((record, source)) = store::active_ontology(&mut tx).await? {
-        let format = api::ontologies::stored_format(&record.format);
-        let loaded =
-            ontology::load(&source, format, limits).map_err(|source| AppError::Ontology {
-                origin: format!("version {} stored in the database", record.id),
-                source,
-            })?;
-        tx.commit().await.map_err(StoreError::from)?;
-        if let Some(path) = &config.ontology {
-            // Replacing the ontology re-keys what the fleet has learned, so it
-            // is an explicit upload, never a side effect of a restart flag.
-            tracing::warn!(
-                ontology = %path.display(),
-                active_version = record.id,
-                "--ontology is ignored: the database already has an active ontology; \
-                 upload the file with POST /v1/ontologies to replace it"
-            );
-        }
-        return Ok(ActiveOntology {
-            record,
-            taxonomy: loaded.taxonomy,
-        });
-    }
-    let (bytes, format, origin) = match &config.ontology {
+/// The configured ontology file, or the bundled one: what a database
+/// without an ontology starts with.
+fn initial_ontology(config: &ServeConfig) -> Result<InitialOntology, AppError> {
+    Ok(match &config.ontology {
         Some(path) => {
             let bytes = std::fs::read(path).map_err(|source| AppError::OntologyFile {
                 path: path.display().to_string(),
@@ -128,27 +101,27 @@ async fn active_ontology(
                 origin: path.display().to_string(),
                 source,
             })?;
-            (bytes, format, path.display().to_string())
+            InitialOntology {
+                bytes,
+                format,
+                origin: path.display().to_string(),
+            }
         }
-        None => (
-            BUNDLED_ONTOLOGY.to_vec(),
-            Format::RdfXml,
-            "ontologies/household.owl (bundled)".to_string(),
-        ),
-    };
-    let loaded = ontology::load(&bytes, format, limits).map_err(|source| AppError::Ontology {
-        origin: origin.clone(),
-        source,
-    })?;
-    let record =
-        api::ontologies::store_active(&mut tx, &bytes, format, &loaded.taxonomy, &loaded.warnings)
-            .await?;
-    tx.commit().await.map_err(StoreError::from)?;
-    tracing::info!(%origin, classes = record.classes, "loaded the initial ontology");
-    Ok(ActiveOntology {
-        record,
-        taxonomy: loaded.taxonomy,
+        None => InitialOntology {
+            bytes: BUNDLED_ONTOLOGY.to_vec(),
+            format: Format::RdfXml,
+            origin: "ontologies/household.owl (bundled)".to_string(),
+        },
     })
+}
+
+impl From<BadOntology> for AppError {
+    fn from(e: BadOntology) -> Self {
+        AppError::Ontology {
+            origin: e.origin,
+            source: e.source,
+        }
+    }
 }
 
 /// A database URL without its password, for messages and logs.
@@ -192,15 +165,20 @@ pub async fn build(config: ServeConfig) -> Result<App, AppError> {
     };
     // The upload limit is for the network; a file the operator names, or one
     // already stored, is read with the parser's own bounds.
-    let active = active_ontology(&store, &config, &file_limits).await?;
-    let (models, actions) = {
-        let mut conn = store.read().await?;
-        (
-            store::active_models(&mut conn).await?,
-            store::list_actions(&mut conn).await?,
-        )
-    };
-    let catalog = Catalog::new(Arc::new(active), models, actions);
+    let loaded = catalog::load(&store, &file_limits, || initial_ontology(&config)).await?;
+    if !loaded.installed
+        && let Some(path) = &config.ontology
+    {
+        // Replacing the ontology re-keys what the fleet has learned, so it
+        // is an explicit upload, never a side effect of a restart flag.
+        tracing::warn!(
+            ontology = %path.display(),
+            active_version = loaded.catalog.ontology.record.id,
+            "--ontology is ignored: the database already has an active ontology; \
+             upload the file with POST /v1/ontologies to replace it"
+        );
+    }
+    let catalog = loaded.catalog;
     let listener = TcpListener::bind(config.listen)
         .await
         .map_err(|source| AppError::Bind {

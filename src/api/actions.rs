@@ -4,10 +4,8 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::models::rebuild_catalog;
 use super::{ApiError, ApiJson, ApiPath, Name, SharedState};
-use crate::service::catalog;
-use crate::store::{self, ActionRecord};
+use crate::store::ActionRecord;
 use crate::suitability::{Hyperparameters, PosteriorForm};
 
 pub fn router() -> OpenApiRouter<SharedState> {
@@ -181,18 +179,8 @@ async fn put_action(
 ) -> Result<ApiJson<ActionDto>, ApiError> {
     let action = Name::parse("action", &action)?;
     let hyper = body.hyperparameters()?;
-    let record = catalog::change(
-        &state.store,
-        &state.knowledge,
-        async |tx, current| -> Result<_, ApiError> {
-            let record = store::put_action(tx, action.as_str(), &hyper).await?;
-            let next = rebuild_catalog(&current, tx).await?;
-            Ok((record, next))
-        },
-    )
-    .await?;
-    tracing::info!(action = %record.action, "action hyperparameters stored");
+    let record = state.service.put_action(action.as_str(), hyper).await?;
     let mut dto = ActionDto::from(&record);
-    dto.models = model_count(&state.knowledge.snapshot(), &record.action);
+    dto.models = model_count(&state.service.knowledge().snapshot(), &record.action);
     Ok(ApiJson(dto))
 }

@@ -218,6 +218,7 @@ impl From<ServiceError> for ApiError {
             ServiceError::NotFound(m) => ApiError::not_found(m),
             ServiceError::Conflict(m) => ApiError::Conflict(m),
             ServiceError::Suitability(e) => e.into(),
+            ServiceError::Ontology(e) => e.into(),
             ServiceError::Busy(m) => ApiError::Overloaded(m),
             ServiceError::Store(e) => e.into(),
             ServiceError::Internal(m) => ApiError::Internal(m),

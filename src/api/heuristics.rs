@@ -2,8 +2,6 @@
 //! promotion of a model to its class's parent when the generalisation
 //! heuristic holds.
 
-use std::collections::HashMap;
-
 use axum::extract::State;
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -12,57 +10,19 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::classes::resolve;
 use super::dto::{GeneralisationReasonDto, NewModelReason, PairStats, RelationDto};
 use super::models::ModelDto;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
-use crate::catalog::{Catalog, ModelGroup};
-use crate::ontology::{ClassId, ClusterMember};
-use crate::service::catalog;
-use crate::store::{self, ModelFilter, NewModel, StoreError};
-use crate::suitability::{
-    BetaParams, Counts, GeneralisationReason, Hyperparameters, generalisation, specification,
-};
+use crate::service::heuristics::GeneralisationCheck;
+pub(super) use crate::service::heuristics::{Assessed, assess_cluster};
+use crate::service::promote;
+use crate::suitability::{BetaParams, specification};
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
         .routes(routes!(generalisation_check))
         .routes(routes!(specification_check))
         .routes(routes!(promote))
-}
-
-/// One member of C_o with its model and the counts of that model on o.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Assessed {
-    pub member: ClusterMember,
-    pub model_id: i64,
-    pub counts: Counts,
-    pub beta: BetaParams,
-}
-
-/// C_o of `o` in `group`, each member with the Beta of its model used on o.
-/// `counts` maps a model class IRI to its counts on o.
-pub(super) fn assess_cluster(
-    catalog: &Catalog,
-    group: &ModelGroup,
-    hyper: &Hyperparameters,
-    o: ClassId,
-    mut counts: impl FnMut(&str) -> Counts,
-) -> Vec<Assessed> {
-    let t = catalog.taxonomy();
-    t.cluster(o, &group.classes)
-        .into_iter()
-        .filter_map(|member| {
-            let model = group.model(member.class)?;
-            let c = counts(t.iri(member.class));
-            Some(Assessed {
-                member,
-                model_id: model.id,
-                counts: c,
-                beta: hyper.posterior(c),
-            })
-        })
-        .collect()
 }
 
 /// The specification heuristic with the own-model case in front of it.
@@ -121,49 +81,29 @@ pub struct GeneralisationDto {
     pub siblings: Vec<SiblingDto>,
 }
 
-/// Computes the generalisation heuristic for the model of `o` from the
-/// counts of that model class on each object (keyed by object IRI).
-fn assess_generalisation(
-    catalog: &Catalog,
-    action: &Name,
-    mode: &Name,
-    o: ClassId,
-    model_id: i64,
-    counts: &HashMap<String, Counts>,
-) -> GeneralisationDto {
-    let t = catalog.taxonomy();
-    let hyper = catalog.hyper(action.as_str());
-    let tau = hyper.tau();
-    let mut siblings = t.siblings(o);
-    siblings.sort_unstable_by(|&a, &b| t.iri(a).cmp(t.iri(b)));
-    let per_sibling: Vec<(ClassId, Counts, BetaParams)> = siblings
-        .iter()
-        .map(|&s| {
-            let c = counts.get(t.iri(s)).copied().unwrap_or_default();
-            (s, c, hyper.posterior(c))
-        })
-        .collect();
-    let betas: Vec<BetaParams> = per_sibling.iter().map(|x| x.2).collect();
-    let g = generalisation(&betas, tau);
-    GeneralisationDto {
-        action: action.as_str().to_string(),
-        mode: mode.as_str().to_string(),
-        model_class: ClassDto::new(t, o),
-        model_id,
-        parents: t.parents(o).iter().map(|&p| ClassDto::new(t, p)).collect(),
-        tau,
-        general: g.general,
-        reason: g.reason.into(),
-        siblings: per_sibling
-            .iter()
-            .zip(&g.meets)
-            .map(|(&(s, c, b), &meets)| SiblingDto {
-                object_class: ClassDto::new(t, s),
-                stats: PairStats::from_beta(c, b),
-                p_success: b.mean(),
-                meets,
-            })
-            .collect(),
+impl From<&GeneralisationCheck> for GeneralisationDto {
+    fn from(c: &GeneralisationCheck) -> Self {
+        let t = c.catalog.taxonomy();
+        GeneralisationDto {
+            action: c.action.clone(),
+            mode: c.mode.clone(),
+            model_class: ClassDto::new(t, c.o),
+            model_id: c.model_id,
+            parents: c.parents.iter().map(|&p| ClassDto::new(t, p)).collect(),
+            tau: c.tau,
+            general: c.verdict.general,
+            reason: c.verdict.reason.into(),
+            siblings: c
+                .siblings
+                .iter()
+                .map(|s| SiblingDto {
+                    object_class: ClassDto::new(t, s.class),
+                    stats: PairStats::from_beta(s.counts, s.beta),
+                    p_success: s.beta.mean(),
+                    meets: s.meets,
+                })
+                .collect(),
+        }
     }
 }
 
@@ -192,32 +132,11 @@ async fn generalisation_check(
 ) -> Result<ApiJson<GeneralisationDto>, ApiError> {
     let action = Name::parse("action", &q.action)?;
     let mode = Name::mode(q.mode.as_deref())?;
-    let catalog = state.knowledge.snapshot();
-    let o = resolve(&catalog, "model_class", &q.model_class)?;
-    let model = catalog
-        .group(action.as_str(), mode.as_str())
-        .model(o)
-        .ok_or_else(|| no_model(&catalog, o, &action, &mode))?;
-    let mut conn = state.store.read().await?;
-    let counts = store::counts_for_model_class(
-        &mut conn,
-        action.as_str(),
-        mode.as_str(),
-        model.object_class.as_str(),
-    )
-    .await?;
-    Ok(ApiJson(assess_generalisation(
-        &catalog, &action, &mode, o, model.id, &counts,
-    )))
-}
-
-fn no_model(catalog: &Catalog, o: ClassId, action: &Name, mode: &Name) -> ApiError {
-    ApiError::not_found(format!(
-        "class {} has no active model for action '{}', mode '{}'",
-        catalog.taxonomy().iri(o),
-        action.as_str(),
-        mode.as_str()
-    ))
+    let check = state
+        .service
+        .generalisation_check(action.as_str(), mode.as_str(), &q.model_class)
+        .await?;
+    Ok(ApiJson(GeneralisationDto::from(&check)))
 }
 
 #[derive(Debug, Deserialize, IntoParams)]
@@ -291,29 +210,29 @@ async fn specification_check(
 ) -> Result<ApiJson<SpecificationDto>, ApiError> {
     let action = Name::parse("action", &q.action)?;
     let mode = Name::mode(q.mode.as_deref())?;
-    let catalog = state.knowledge.snapshot();
-    let t = catalog.taxonomy();
-    let o = resolve(&catalog, "object_class", &q.object_class)?;
-    let group = catalog.group(action.as_str(), mode.as_str());
-    let hyper = catalog.hyper(action.as_str());
-    let tau = hyper.tau();
-    let mut conn = state.store.read().await?;
-    let counts =
-        store::counts_for_object(&mut conn, action.as_str(), mode.as_str(), t.iri(o)).await?;
-    let assessed = assess_cluster(&catalog, group, &hyper, o, |m| {
-        counts.get(m).copied().unwrap_or_default()
-    });
-    let own = group.model(o).map(|m| m.id);
-    let (new_model_needed, reason) = specify(own.is_some(), &assessed, tau);
+    let check = state
+        .service
+        .specification_check(action.as_str(), mode.as_str(), &q.object_class)
+        .await?;
+    let t = check.catalog.taxonomy();
+    let (new_model_needed, reason) = match check.own_model {
+        Some(_) => (false, Some(NewModelReason::OwnModel)),
+        None => (
+            check.verdict.new_model_needed,
+            check.verdict.reason.map(NewModelReason::from),
+        ),
+    };
+    let tau = check.tau;
     Ok(ApiJson(SpecificationDto {
         action: action.as_str().to_string(),
         mode: mode.as_str().to_string(),
-        object_class: ClassDto::new(t, o),
-        own_model: own,
+        object_class: ClassDto::new(t, check.o),
+        own_model: check.own_model,
         tau,
         new_model_needed,
         reason,
-        candidates: assessed
+        candidates: check
+            .candidates
             .iter()
             .map(|a| SpecificationCandidate {
                 object_class: ClassDto::new(t, a.member.class),
@@ -349,15 +268,14 @@ enum PromoteError {
     },
 }
 
-impl From<ApiError> for PromoteError {
-    fn from(e: ApiError) -> Self {
-        PromoteError::Api(e)
-    }
-}
-
-impl From<StoreError> for PromoteError {
-    fn from(e: StoreError) -> Self {
-        PromoteError::Api(e.into())
+impl From<promote::PromoteError> for PromoteError {
+    fn from(e: promote::PromoteError) -> Self {
+        match e {
+            promote::PromoteError::Refused { reason, detail } => {
+                PromoteError::Refused { reason, detail }
+            }
+            promote::PromoteError::Service(e) => PromoteError::Api(e.into()),
+        }
     }
 }
 
@@ -408,137 +326,18 @@ async fn promote(
     State(state): State<SharedState>,
     ApiPath(id): ApiPath<i64>,
 ) -> Result<(StatusCode, ApiJson<PromotionDto>), PromoteError> {
-    let (created, check, catalog) = catalog::change(
-        &state.store,
-        &state.knowledge,
-        async |tx, catalog| -> Result<_, PromoteError> {
-    let t = catalog.taxonomy();
-    let source = match store::get_model(tx, id).await? {
-        Some(m) if m.retired_at.is_none() => m,
-        Some(_) => return Err(ApiError::not_found(format!("model {id} is retired")).into()),
-        None => return Err(ApiError::not_found(format!("no model with id {id}")).into()),
-    };
-    let action = Name::parse("action", &source.action)?;
-    let mode = Name::parse("mode", &source.mode)?;
-    let o = match t.lookup(&source.object_class) {
-        Ok(c) if t.iri(c) == source.object_class => c,
-        _ => {
-            return Err(PromoteError::Refused {
-                reason: "class_not_in_ontology",
-                detail: format!(
-                    "model {id} is for class {}, which the active ontology does not contain",
-                    source.object_class
-                ),
-            });
-        }
-    };
-    let parents = t.parents(o).to_vec();
-    if parents.contains(&t.root()) {
-        return Err(PromoteError::Refused {
-            reason: "parent_is_root",
-            detail: format!(
-                "the parent of {} is owl:Thing, the root; a model is not promoted to everything",
-                t.iri(o)
-            ),
-        });
-    }
-    let counts = store::counts_for_model_class(
-        tx,
-        action.as_str(),
-        mode.as_str(),
-        &source.object_class,
-    )
-    .await?;
-    let check = assess_generalisation(&catalog, &action, &mode, o, id, &counts);
-    if !check.general {
-        if check.siblings.is_empty() {
-            return Err(PromoteError::Refused {
-                reason: GeneralisationReason::NoSiblings.as_str(),
-                detail: format!(
-                    "{} has no siblings, so nothing shows the model generalises",
-                    t.iri(o)
-                ),
-            });
-        }
-        let below: Vec<&str> = check
-            .siblings
-            .iter()
-            .filter(|s| !s.meets)
-            .map(|s| s.object_class.name.as_str())
-            .collect();
-        return Err(PromoteError::Refused {
-            reason: GeneralisationReason::SiblingsBelowTau.as_str(),
-            detail: format!(
-                "the generalisation heuristic does not hold: siblings below tau = {}: {}",
-                check.tau,
-                below.join(", ")
-            ),
-        });
-    }
-    for &p in &parents {
-        let existing = store::list_models(
-            tx,
-            &ModelFilter {
-                action: Some(action.as_str()),
-                mode: Some(mode.as_str()),
-                object_class: Some(t.iri(p)),
-                include_retired: false,
-                after_id: 0,
-                limit: 1,
-            },
-        )
-        .await?;
-        if let Some(m) = existing.first() {
-            return Err(PromoteError::Refused {
-                reason: "parent_has_model",
-                detail: format!(
-                    "parent {} already has an active model ({}) for action '{}', mode '{}'",
-                    t.iri(p),
-                    m.id,
-                    action.as_str(),
-                    mode.as_str()
-                ),
-            });
-        }
-    }
-    let mut created = Vec::with_capacity(parents.len());
-    for &p in &parents {
-        let name = format!("{} (promoted to {})", source.name, t.name(p));
-        let (model, _) = store::insert_model(
-            tx,
-            &NewModel {
-                action: action.as_str(),
-                mode: mode.as_str(),
-                object_class: t.iri(p),
-                name: &name,
-                parameters: &source.parameters,
-                uri: source.uri.as_deref(),
-                training_executions: source.training_executions,
-                training_successes: source.training_successes,
-                promoted_from: Some(id),
-            },
-            false,
-        )
-        .await?;
-        created.push(model);
-    }
-    let next = catalog.with_models(created.iter().cloned());
-    Ok(((created, check, catalog), next))
-        },
-    )
-    .await?;
-    let t = catalog.taxonomy();
-    tracing::info!(
-        from = id,
-        to = ?created.iter().map(|m| m.id).collect::<Vec<_>>(),
-        "model promoted"
-    );
+    let promotion = state.service.promote(id).await?;
+    let t = promotion.check.catalog.taxonomy();
     Ok((
         StatusCode::CREATED,
         ApiJson(PromotionDto {
-            promoted_from: id,
-            models: created.iter().map(|m| ModelDto::new(t, m)).collect(),
-            generalisation: check,
+            promoted_from: promotion.promoted_from,
+            models: promotion
+                .models
+                .iter()
+                .map(|m| ModelDto::new(t, m))
+                .collect(),
+            generalisation: GeneralisationDto::from(&promotion.check),
         }),
     ))
 }

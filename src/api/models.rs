@@ -1,9 +1,6 @@
-use std::sync::Arc;
-
 use axum::extract::State;
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
-use sqlx::SqliteConnection;
 use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
@@ -13,24 +10,13 @@ use super::extract::{Page, decode_id_cursor, encode_cursor, page_limit};
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
 use crate::ontology::{LookupError, Taxonomy};
-use crate::service::catalog;
-use crate::store::{self, ModelFilter, ModelRecord, NewModel};
+use crate::service::models::Registration;
+use crate::store::{ModelFilter, ModelRecord};
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
         .routes(routes!(list_models, create_model))
         .routes(routes!(get_model, delete_model))
-}
-
-/// A catalog on `current`'s ontology with the models and actions as the
-/// write transaction `conn` sees them; swap it in after the commit.
-pub(super) async fn rebuild_catalog(
-    current: &Catalog,
-    conn: &mut SqliteConnection,
-) -> Result<Catalog, ApiError> {
-    let models = store::active_models(conn).await?;
-    let actions = store::list_actions(conn).await?;
-    Ok(Catalog::new(Arc::clone(&current.ontology), models, actions))
 }
 
 /// The IRI a class filter of a list endpoint stands for. History outlives
@@ -210,65 +196,25 @@ async fn create_model(
     let successes = i64::try_from(successes)
         .map_err(|_| ApiError::unprocessable("'training.successes' is too large"))?;
 
-    let (record, retired, catalog) = catalog::change(
-        &state.store,
-        &state.knowledge,
-        async |tx, catalog| -> Result<_, ApiError> {
-    let t = catalog.taxonomy();
-    let class = resolve(&catalog, "object_class", &body.object_class)?;
-    let iri = t.iri(class);
-    if !body.replace {
-        let current = store::list_models(
-            tx,
-            &ModelFilter {
-                action: Some(action.as_str()),
-                mode: Some(mode.as_str()),
-                object_class: Some(iri),
-                limit: 1,
-                ..ModelFilter::default()
-            },
-        )
-        .await?;
-        if let Some(m) = current.first() {
-            return Err(ApiError::Conflict(format!(
-                "model {} ('{}') is already active for action '{}', mode '{}' and class {}; \
-                 send \"replace\": true to retire it",
-                m.id,
-                m.name,
-                action.as_str(),
-                mode.as_str(),
-                iri
-            )));
-        }
-    }
-    let (record, retired) = store::insert_model(
-        tx,
-        &NewModel {
-            action: action.as_str(),
-            mode: mode.as_str(),
-            object_class: iri,
-            name: name.as_str(),
-            parameters: &body.parameters,
-            uri: body.uri.as_deref(),
+    let registered = state
+        .service
+        .register_model(Registration {
+            action: action.as_str().to_string(),
+            mode: mode.as_str().to_string(),
+            object_class: body.object_class,
+            name: name.as_str().to_string(),
+            parameters: body.parameters,
+            uri: body.uri,
             training_executions: executions,
             training_successes: successes,
-            promoted_from: None,
-        },
-        body.replace,
-    )
-    .await?;
-    let next = catalog.with_model(record.clone(), retired);
-    Ok(((record, retired, catalog), next))
-        },
-    )
-    .await?;
-    let t = catalog.taxonomy();
-    tracing::info!(id = record.id, retired, object_class = %record.object_class, "model registered");
+            replace: body.replace,
+        })
+        .await?;
     Ok((
         StatusCode::CREATED,
         ApiJson(CreatedModel {
-            model: ModelDto::new(t, &record),
-            retired_model_id: retired,
+            model: ModelDto::new(registered.catalog.taxonomy(), &registered.model),
+            retired_model_id: registered.retired,
         }),
     ))
 }
@@ -317,19 +263,17 @@ async fn list_models(
     let mode = Name::optional("mode", q.mode.as_deref())?;
     let catalog = state.knowledge.snapshot();
     let object_class = filter_class(&catalog, "object_class", q.object_class.as_deref())?;
-    let mut conn = state.store.read().await?;
-    let mut rows = store::list_models(
-        &mut conn,
-        &ModelFilter {
+    let mut rows = state
+        .service
+        .models(&ModelFilter {
             action: action.as_ref().map(Name::as_str),
             mode: mode.as_ref().map(Name::as_str),
             object_class: object_class.as_deref(),
             include_retired: q.include_retired.unwrap_or(false),
             after_id,
             limit: limit + 1,
-        },
-    )
-    .await?;
+        })
+        .await?;
     Ok(ApiJson(page(
         rows.drain(..),
         limit,
@@ -378,10 +322,7 @@ async fn get_model(
     State(state): State<SharedState>,
     ApiPath(id): ApiPath<i64>,
 ) -> Result<ApiJson<ModelDto>, ApiError> {
-    let mut conn = state.store.read().await?;
-    let model = store::get_model(&mut conn, id)
-        .await?
-        .ok_or_else(|| ApiError::not_found(format!("no model with id {id}")))?;
+    let model = state.service.model(id).await?;
     let catalog = state.knowledge.snapshot();
     Ok(ApiJson(ModelDto::new(catalog.taxonomy(), &model)))
 }
@@ -403,18 +344,6 @@ async fn delete_model(
     State(state): State<SharedState>,
     ApiPath(id): ApiPath<i64>,
 ) -> Result<ApiJson<ModelDto>, ApiError> {
-    let dto = catalog::change(
-        &state.store,
-        &state.knowledge,
-        async |tx, catalog| -> Result<_, ApiError> {
-            let model = store::retire_model(tx, id)
-                .await?
-                .ok_or_else(|| ApiError::not_found(format!("no model with id {id}")))?;
-            let next = catalog.without_model(&model);
-            Ok((ModelDto::new(next.taxonomy(), &model), next))
-        },
-    )
-    .await?;
-    tracing::info!(id, "model retired");
-    Ok(ApiJson(dto))
+    let (model, catalog) = state.service.retire_model(id).await?;
+    Ok(ApiJson(ModelDto::new(catalog.taxonomy(), &model)))
 }

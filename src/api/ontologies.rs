@@ -1,19 +1,14 @@
-use std::sync::Arc;
-
 use axum::body::Bytes;
 use axum::extract::{DefaultBodyLimit, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use serde::Serialize;
-use sha2::{Digest, Sha256};
 use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::{ApiError, ApiJson, SharedState};
-use crate::catalog::{ActiveOntology, Catalog};
-use crate::ontology::{self, Format};
-use crate::service::catalog;
-use crate::store::{self, NewOntology, OntologyRecord};
+use crate::ontology::Format;
+use crate::store::OntologyRecord;
 
 pub fn router(upload_limit: usize) -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
@@ -55,106 +50,6 @@ impl From<&OntologyRecord> for OntologyDto {
     }
 }
 
-/// How a format is stored in `ontologies.format`.
-fn format_slug(f: Format) -> &'static str {
-    match f {
-        Format::RdfXml => "rdfxml",
-        Format::Turtle => "turtle",
-    }
-}
-
-/// The format of a stored version (the column's CHECK allows only these two).
-pub(crate) fn stored_format(slug: &str) -> Format {
-    if slug == "turtle" {
-        Format::Turtle
-    } else {
-        Format::RdfXml
-    }
-}
-
-/// Stores a parsed document as the new active version.
-pub(crate) async fn store_active(
-    conn: &mut sqlx::SqliteConnection,
-    bytes: &[u8],
-    format: Format,
-    taxonomy: &crate::ontology::Taxonomy,
-    warnings: &[String],
-) -> Result<OntologyRecord, store::StoreError> {
-    let stats = taxonomy.stats();
-    let sha256 = hex::encode(Sha256::digest(bytes));
-    store::insert_active_ontology(
-        conn,
-        &NewOntology {
-            sha256: &sha256,
-            format: format_slug(format),
-            source: bytes,
-            classes: stats.classes as i64,
-            subclass_edges: stats.subclass_edges as i64,
-            max_depth: i64::from(stats.max_depth),
-            multi_parent_classes: stats.multi_parent_classes as i64,
-            warnings,
-        },
-    )
-    .await
-}
-
-/// Parses, checks and stores an ontology, and makes it the active one.
-///
-/// Returns the stored record with the upload's warnings, which also name
-/// active models whose class the new version does not contain.
-pub async fn install(
-    state: &SharedState,
-    bytes: &[u8],
-    format: Format,
-) -> Result<OntologyRecord, ApiError> {
-    let limits = state.ontology_limits.clone();
-    let owned = bytes.to_vec();
-    // Parsing a large ontology takes CPU time; keep it off the async workers.
-    let loaded = tokio::task::spawn_blocking(move || ontology::load(&owned, format, &limits))
-        .await
-        .map_err(|e| ApiError::Internal(format!("ontology parser task failed: {e}")))??;
-    let taxonomy = loaded.taxonomy;
-
-    let record = catalog::change(
-        &state.store,
-        &state.knowledge,
-        async |tx, _current| -> Result<_, ApiError> {
-    let models = store::active_models(tx).await?;
-    let mut warnings = loaded.warnings;
-    for m in &models {
-        let known = taxonomy
-            .lookup(&m.object_class)
-            .is_ok_and(|c| taxonomy.iri(c) == m.object_class);
-        if !known {
-            warnings.push(format!(
-                "model {} ('{}', action '{}', mode '{}') is for class {}, which this ontology does not contain; it is kept but cannot be selected",
-                m.id, m.name, m.action, m.mode, m.object_class
-            ));
-        }
-    }
-    let record = store_active(tx, bytes, format, &taxonomy, &warnings).await?;
-    let actions = store::list_actions(tx).await?;
-    let catalog = Catalog::new(
-        Arc::new(ActiveOntology {
-            record: record.clone(),
-            taxonomy,
-        }),
-        models,
-        actions,
-    );
-    Ok((record, catalog))
-        },
-    )
-    .await?;
-    tracing::info!(
-        id = record.id,
-        classes = record.classes,
-        sha256 = %record.sha256,
-        "ontology installed"
-    );
-    Ok(record)
-}
-
 /// Upload a new ontology version and make it active.
 ///
 /// The body is RDF/XML (`application/rdf+xml`) or Turtle (`text/turtle`).
@@ -186,7 +81,10 @@ async fn upload_ontology(
             )
         })?;
     let format = Format::from_media_type(media)?;
-    let record = install(&state, &body, format).await?;
+    let record = state
+        .service
+        .upload_ontology(body.to_vec(), format, &state.ontology_limits)
+        .await?;
     Ok((StatusCode::CREATED, ApiJson(OntologyDto::from(&record))))
 }
 
@@ -201,8 +99,7 @@ async fn upload_ontology(
 async fn list_ontologies(
     State(state): State<SharedState>,
 ) -> Result<ApiJson<Vec<OntologyDto>>, ApiError> {
-    let mut conn = state.store.read().await?;
-    let list = store::list_ontologies(&mut conn).await?;
+    let list = state.service.ontologies().await?;
     Ok(ApiJson(list.iter().map(OntologyDto::from).collect()))
 }
 

@@ -1,40 +1,163 @@
 //! Every change to what the catalog holds (ontology, models, actions) runs
-//! through [`change`]: take the change lock, take the write connection,
-//! write, build the next catalog, commit, swap, release.
+//! through [`Service::change`]: take the change lock, open the store's
+//! catalog change, write, build the next catalog, commit, swap, release.
 //!
-//! The write connection is held until after the swap, and the group-commit
-//! writer takes the same connection for each batch, so a selection can never
-//! run between a change's commit and its swap on the catalog from before it.
-//! The lock makes the next change start from the catalog the database now
-//! describes and keeps swaps in commit order.
+//! The store runs the swap after its commit and before it lets a selection
+//! of this process in (SQLite: the change holds the write connection, which
+//! the group-commit writer takes for every batch), so a selection can never
+//! run between a change's commit and its swap on the catalog from before
+//! it. The lock makes the next change start from the catalog the database
+//! now describes and keeps swaps in commit order.
+//!
+//! The start-up load ([`load`]) reads the same rows in a change, so that of
+//! several processes starting on an empty database one installs the initial
+//! ontology and the others load it.
 
 use std::sync::Arc;
 
-use sqlx::SqliteConnection;
+use thiserror::Error;
 
-use crate::catalog::{Catalog, Knowledge};
-use crate::store::{SqliteStore, StoreError};
+use super::Service;
+use super::ontology::{new_ontology, stored_format};
+use crate::catalog::{ActiveOntology, Catalog, Knowledge};
+use crate::ontology::{self, Format, OntologyError};
+use crate::store::{CatalogStore, CatalogTx, StoreError};
 
-/// Runs one catalog change. `write` gets the open transaction and the
-/// current catalog, and returns its result with the catalog to swap in; an
-/// error from it rolls everything back and keeps the current catalog.
+/// The open change a catalog write works in: the store's [`CatalogTx`].
+///
+/// A named type rather than `&mut dyn CatalogTx` in the closure's
+/// signature: with the trait object's own lifetime in it, the compiler
+/// cannot show that the handlers' futures are `Send`.
+pub struct ChangeTx(Box<dyn CatalogTx>);
+
+impl std::fmt::Debug for ChangeTx {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("ChangeTx")
+    }
+}
+
+impl std::ops::Deref for ChangeTx {
+    type Target = dyn CatalogTx;
+    fn deref(&self) -> &Self::Target {
+        &*self.0
+    }
+}
+
+impl std::ops::DerefMut for ChangeTx {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut *self.0
+    }
+}
+
+impl Service {
+    /// Runs one catalog change. `write` gets the open change and the
+    /// current catalog, and returns its result with the catalog to swap in;
+    /// an error from it rolls everything back and keeps the current catalog.
+    pub async fn change<T, E>(
+        &self,
+        write: impl AsyncFnOnce(&mut ChangeTx, Arc<Catalog>) -> Result<(T, Catalog), E>,
+    ) -> Result<T, E>
+    where
+        E: From<StoreError>,
+    {
+        change(&*self.store, &self.knowledge, write).await
+    }
+}
+
+/// [`Service::change`] on any catalog store.
 pub async fn change<T, E>(
-    store: &SqliteStore,
-    knowledge: &Knowledge,
-    write: impl AsyncFnOnce(&mut SqliteConnection, Arc<Catalog>) -> Result<(T, Catalog), E>,
+    store: &dyn CatalogStore,
+    knowledge: &Arc<Knowledge>,
+    write: impl AsyncFnOnce(&mut ChangeTx, Arc<Catalog>) -> Result<(T, Catalog), E>,
 ) -> Result<T, E>
 where
     E: From<StoreError>,
 {
     let _changing = knowledge.lock_changes().await;
-    let mut conn = store.write_connection().await?;
-    let mut tx = sqlx::Connection::begin_with(&mut *conn, "BEGIN IMMEDIATE")
-        .await
-        .map_err(StoreError::from)?;
+    let mut tx = ChangeTx(store.begin_change().await?);
     let current = knowledge.snapshot();
     let (value, next) = write(&mut tx, current).await?;
-    tx.commit().await.map_err(StoreError::from)?;
-    knowledge.replace(next);
-    drop(conn);
+    let swap = Arc::clone(knowledge);
+    tx.0.commit(Box::new(move |_version| swap.replace(next)))
+        .await?;
     Ok(value)
+}
+
+/// The ontology to install when the database has none yet.
+#[derive(Debug, Clone)]
+pub struct InitialOntology {
+    pub bytes: Vec<u8>,
+    pub format: Format,
+    /// Where it comes from, for messages.
+    pub origin: String,
+}
+
+/// An ontology that does not load, and where it came from.
+#[derive(Debug, Error)]
+#[error("ontology {origin}: {source}")]
+pub struct BadOntology {
+    pub origin: String,
+    pub source: OntologyError,
+}
+
+/// The catalog a process starts with.
+#[derive(Debug)]
+pub struct Loaded {
+    pub catalog: Catalog,
+    /// The initial ontology was installed now (the database had none).
+    pub installed: bool,
+}
+
+/// Loads the catalog from the store, installing the ontology `initial`
+/// gives when none is stored yet. `initial` is only called then.
+pub async fn load<E>(
+    store: &dyn CatalogStore,
+    limits: &ontology::Limits,
+    initial: impl FnOnce() -> Result<InitialOntology, E>,
+) -> Result<Loaded, E>
+where
+    E: From<StoreError> + From<BadOntology>,
+{
+    let mut tx = store.begin_change().await?;
+    let (active, installed) = match tx.active_ontology().await? {
+        Some(stored) => {
+            let format = stored_format(&stored.record.format);
+            let loaded =
+                ontology::load(&stored.source, format, limits).map_err(|source| BadOntology {
+                    origin: format!("version {} stored in the database", stored.record.id),
+                    source,
+                })?;
+            let active = ActiveOntology {
+                record: stored.record,
+                taxonomy: loaded.taxonomy,
+            };
+            (active, false)
+        }
+        None => {
+            let InitialOntology {
+                bytes,
+                format,
+                origin,
+            } = initial()?;
+            let loaded = ontology::load(&bytes, format, limits).map_err(|source| BadOntology {
+                origin: origin.clone(),
+                source,
+            })?;
+            let new = new_ontology(bytes, format, &loaded.taxonomy, loaded.warnings);
+            let record = tx.insert_active_ontology(&new).await?;
+            tracing::info!(%origin, classes = record.classes, "loaded the initial ontology");
+            let active = ActiveOntology {
+                record,
+                taxonomy: loaded.taxonomy,
+            };
+            (active, true)
+        }
+    };
+    let models = tx.active_models().await?;
+    let actions = tx.actions().await?;
+    tx.commit(Box::new(|_| {})).await?;
+    Ok(Loaded {
+        catalog: Catalog::new(Arc::new(active), models, actions),
+        installed,
+    })
 }

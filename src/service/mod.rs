@@ -5,10 +5,21 @@
 //! the [`Store`] interface, never HTTP and never an engine: the store runs
 //! the plans built here inside its own transaction (see [`crate::store`]).
 
-/// Catalog changes: one function for lock, write, rebuild, commit, swap.
+/// Setting an action's hyperparameters.
+pub mod actions;
+/// Catalog changes: one function for lock, write, rebuild, commit, swap;
+/// the start-up load.
 pub mod catalog;
+/// The generalisation and specification heuristics as read views.
+pub mod heuristics;
 /// `Idempotency-Key` handling of outcome reports.
 pub mod idempotency;
+/// Registering, replacing, retiring and reading models.
+pub mod models;
+/// Uploading and listing ontology versions.
+pub mod ontology;
+/// Promoting a model to its class's parents.
+pub mod promote;
 /// Reporting an outcome.
 pub mod report;
 /// Selecting a model (paper Algorithm 1).
@@ -19,7 +30,7 @@ use std::sync::Arc;
 use thiserror::Error;
 
 use crate::catalog::{Catalog, Knowledge};
-use crate::ontology::{ClassId, LookupError};
+use crate::ontology::{ClassId, LookupError, OntologyError};
 use crate::store::{Rejection, Store, StoreError};
 use crate::suitability::SuitabilityError;
 
@@ -42,6 +53,9 @@ pub enum ServiceError {
     Conflict(String),
     #[error(transparent)]
     Suitability(#[from] SuitabilityError),
+    /// An uploaded ontology does not load.
+    #[error(transparent)]
+    Ontology(#[from] OntologyError),
     /// Too many writes are waiting: retry later.
     #[error("{0}")]
     Busy(String),

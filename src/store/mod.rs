@@ -11,6 +11,7 @@
 //! The engines (`sqlite`, `postgres`) are the only modules that speak SQL;
 //! [`Engine::parse`] picks one from the `--database` value.
 
+pub mod catalog;
 pub mod postgres;
 pub mod sqlite;
 
@@ -22,6 +23,7 @@ use thiserror::Error;
 
 use crate::suitability::{Counts, SuitabilityState};
 
+pub use catalog::*;
 pub use postgres::{PgConfig, PgStore};
 pub use sqlite::*;
 
@@ -269,7 +271,7 @@ pub struct WriteStats {
 /// engines share no code, a test can wrap one, and the boxed future per call
 /// is noise next to a transaction. The futures are boxed by hand
 /// ([`BoxFuture`]) so that no macro crate is needed.
-pub trait Store: Send + Sync + fmt::Debug {
+pub trait Store: Send + Sync + fmt::Debug + CatalogStore {
     /// Runs a selection plan and stores its decision atomically; the
     /// response text the plan rendered.
     fn select(

@@ -20,6 +20,8 @@
 //! connection, is retried a bounded number of times while the plan has not
 //! run yet (a plan is consumed by running it).
 
+mod catalog;
+
 use std::collections::HashMap;
 use std::time::Duration;
 

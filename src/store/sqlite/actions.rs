@@ -3,15 +3,8 @@
 use sqlx::{FromRow, SqliteConnection};
 
 use super::{StoreError, now};
+use crate::store::catalog::ActionRecord;
 use crate::suitability::{Hyperparameters, PosteriorForm};
-
-/// Stored hyperparameters of one action.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ActionRecord {
-    pub action: String,
-    pub hyper: Hyperparameters,
-    pub updated_at: String,
-}
 
 #[derive(FromRow)]
 struct ActionRow {

@@ -9,6 +9,7 @@
 //! survives a crash or kill -9.
 
 mod actions;
+mod catalog;
 mod histogram;
 mod models;
 mod ontologies;

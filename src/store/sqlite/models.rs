@@ -3,25 +3,7 @@
 use sqlx::{FromRow, SqliteConnection};
 
 use super::{StoreError, json_column, now};
-
-/// A stored execution model.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ModelRecord {
-    pub id: i64,
-    pub action: String,
-    pub mode: String,
-    /// IRI of the class the model was learned for.
-    pub object_class: String,
-    pub name: String,
-    pub parameters: serde_json::Value,
-    pub uri: Option<String>,
-    pub training_executions: i64,
-    pub training_successes: i64,
-    /// The model this one was promoted from (generalisation heuristic).
-    pub promoted_from: Option<i64>,
-    pub created_at: String,
-    pub retired_at: Option<String>,
-}
+use crate::store::catalog::{ModelFilter, ModelRecord, NewModel};
 
 #[derive(FromRow)]
 struct ModelRow {
@@ -59,27 +41,13 @@ impl TryFrom<ModelRow> for ModelRecord {
     }
 }
 
-/// What to store for a new model.
-#[derive(Debug, Clone)]
-pub struct NewModel<'a> {
-    pub action: &'a str,
-    pub mode: &'a str,
-    pub object_class: &'a str,
-    pub name: &'a str,
-    pub parameters: &'a serde_json::Value,
-    pub uri: Option<&'a str>,
-    pub training_executions: i64,
-    pub training_successes: i64,
-    pub promoted_from: Option<i64>,
-}
-
 /// Inserts a model. A second active model for the same (action, mode,
 /// object class) is a [`StoreError::Conflict`] unless `replace` is set, in
 /// which case the current one is retired first.
-#[tracing::instrument(skip_all, fields(action = new.action, mode = new.mode, object_class = new.object_class))]
+#[tracing::instrument(skip_all, fields(action = %new.action, mode = %new.mode, object_class = %new.object_class))]
 pub async fn insert_model(
     conn: &mut SqliteConnection,
-    new: &NewModel<'_>,
+    new: &NewModel,
     replace: bool,
 ) -> Result<(ModelRecord, Option<i64>), StoreError> {
     let at = now();
@@ -90,13 +58,13 @@ pub async fn insert_model(
              AND retired_at IS NULL RETURNING id",
         )
         .bind(&at)
-        .bind(new.action)
-        .bind(new.mode)
-        .bind(new.object_class)
+        .bind(&new.action)
+        .bind(&new.mode)
+        .bind(&new.object_class)
         .fetch_optional(&mut *conn)
         .await?;
     }
-    let parameters = serde_json::to_string(new.parameters)
+    let parameters = serde_json::to_string(&new.parameters)
         .map_err(|e| StoreError::Corrupt(format!("parameters: {e}")))?;
     let row: ModelRow = sqlx::query_as(
         "INSERT INTO models (action, mode, object_class, name, parameters, uri, training_executions, \
@@ -104,12 +72,12 @@ pub async fn insert_model(
          RETURNING id, action, mode, object_class, name, parameters, uri, training_executions, \
          training_successes, promoted_from, created_at, retired_at",
     )
-    .bind(new.action)
-    .bind(new.mode)
-    .bind(new.object_class)
-    .bind(new.name)
+    .bind(&new.action)
+    .bind(&new.mode)
+    .bind(&new.object_class)
+    .bind(&new.name)
     .bind(parameters)
-    .bind(new.uri)
+    .bind(&new.uri)
     .bind(new.training_executions)
     .bind(new.training_successes)
     .bind(new.promoted_from)
@@ -161,18 +129,6 @@ pub async fn active_models(conn: &mut SqliteConnection) -> Result<Vec<ModelRecor
     .fetch_all(&mut *conn)
     .await?;
     rows.into_iter().map(ModelRecord::try_from).collect()
-}
-
-/// Filters for [`list_models`]; `None` matches anything.
-#[derive(Debug, Clone, Default)]
-pub struct ModelFilter<'a> {
-    pub action: Option<&'a str>,
-    pub mode: Option<&'a str>,
-    pub object_class: Option<&'a str>,
-    pub include_retired: bool,
-    /// Only ids greater than this (keyset pagination).
-    pub after_id: i64,
-    pub limit: i64,
 }
 
 /// Models matching the filter, by id.

@@ -3,21 +3,7 @@
 use sqlx::{FromRow, SqliteConnection};
 
 use super::{StoreError, json_column, now};
-
-/// An ontology version as listed (the source bytes are loaded separately).
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct OntologyRecord {
-    pub id: i64,
-    pub sha256: String,
-    pub format: String,
-    pub classes: i64,
-    pub subclass_edges: i64,
-    pub max_depth: i64,
-    pub multi_parent_classes: i64,
-    pub warnings: Vec<String>,
-    pub active: bool,
-    pub created_at: String,
-}
+use crate::store::catalog::{NewOntology, OntologyRecord, StoredOntology};
 
 #[derive(FromRow)]
 struct OntologyRow {
@@ -51,30 +37,16 @@ impl TryFrom<OntologyRow> for OntologyRecord {
     }
 }
 
-/// What to store for a new version.
-#[derive(Debug, Clone)]
-pub struct NewOntology<'a> {
-    pub sha256: &'a str,
-    /// `rdfxml` or `turtle`.
-    pub format: &'a str,
-    pub source: &'a [u8],
-    pub classes: i64,
-    pub subclass_edges: i64,
-    pub max_depth: i64,
-    pub multi_parent_classes: i64,
-    pub warnings: &'a [String],
-}
-
 /// Stores a version and makes it the active one.
-#[tracing::instrument(skip_all, fields(sha256 = new.sha256))]
+#[tracing::instrument(skip_all, fields(sha256 = %new.sha256))]
 pub async fn insert_active_ontology(
     conn: &mut SqliteConnection,
-    new: &NewOntology<'_>,
+    new: &NewOntology,
 ) -> Result<OntologyRecord, StoreError> {
     sqlx::query("UPDATE ontologies SET active = 0 WHERE active = 1")
         .execute(&mut *conn)
         .await?;
-    let warnings = serde_json::to_string(new.warnings)
+    let warnings = serde_json::to_string(&new.warnings)
         .map_err(|e| StoreError::Corrupt(format!("warnings: {e}")))?;
     let row: OntologyRow = sqlx::query_as(
         "INSERT INTO ontologies (sha256, format, source, classes, subclass_edges, max_depth, \
@@ -82,9 +54,9 @@ pub async fn insert_active_ontology(
          VALUES (?, ?, ?, ?, ?, ?, ?, ?, 1, ?) \
          RETURNING id, sha256, format, classes, subclass_edges, max_depth, multi_parent_classes, warnings, active, created_at",
     )
-    .bind(new.sha256)
-    .bind(new.format)
-    .bind(new.source)
+    .bind(&new.sha256)
+    .bind(&new.format)
+    .bind(&new.source)
     .bind(new.classes)
     .bind(new.subclass_edges)
     .bind(new.max_depth)
@@ -100,7 +72,7 @@ pub async fn insert_active_ontology(
 #[tracing::instrument(skip_all)]
 pub async fn active_ontology(
     conn: &mut SqliteConnection,
-) -> Result<Option<(OntologyRecord, Vec<u8>)>, StoreError> {
+) -> Result<Option<StoredOntology>, StoreError> {
     let record = match sqlx::query_as::<_, OntologyRow>(
         "SELECT id, sha256, format, classes, subclass_edges, max_depth, multi_parent_classes, warnings, active, created_at \
          FROM ontologies WHERE active = 1",
@@ -115,7 +87,7 @@ pub async fn active_ontology(
         .bind(record.id)
         .fetch_one(&mut *conn)
         .await?;
-    Ok(Some((record, source)))
+    Ok(Some(StoredOntology { record, source }))
 }
 
 /// Every stored version, newest first.

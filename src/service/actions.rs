@@ -1,0 +1,30 @@
+//! Setting an action's hyperparameters.
+
+use std::sync::Arc;
+
+use super::{Service, ServiceError};
+use crate::catalog::Catalog;
+use crate::store::ActionRecord;
+use crate::suitability::Hyperparameters;
+
+impl Service {
+    /// Stores an action's hyperparameters; later selections and reads use
+    /// them.
+    pub async fn put_action(
+        &self,
+        action: &str,
+        hyper: Hyperparameters,
+    ) -> Result<ActionRecord, ServiceError> {
+        let record = self
+            .change(async |tx, current| -> Result<_, ServiceError> {
+                let record = tx.put_action(action, &hyper).await?;
+                let models = tx.active_models().await?;
+                let actions = tx.actions().await?;
+                let next = Catalog::new(Arc::clone(&current.ontology), models, actions);
+                Ok((record, next))
+            })
+            .await?;
+        tracing::info!(action = %record.action, "action hyperparameters stored");
+        Ok(record)
+    }
+}

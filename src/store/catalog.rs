@@ -1,0 +1,247 @@
+//! What the in-memory catalog is built from (the active ontology, the
+//! active models, the actions' hyperparameters) and the one way to change
+//! it: [`CatalogStore::begin_change`] opens a transaction that excludes
+//! every other catalog change and every selection of this process, the
+//! service reads and writes through [`CatalogTx`], builds its next catalog
+//! and hands [`CatalogTx::commit`] the swap to run once the commit is
+//! durable, before anything else may write.
+//!
+//! Domain types only: an engine maps its rows to these and its errors to
+//! [`StoreError`].
+
+use std::collections::HashMap;
+
+use futures_util::future::BoxFuture;
+
+use super::StoreError;
+use crate::suitability::{Counts, Hyperparameters};
+
+/// A stored execution model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelRecord {
+    pub id: i64,
+    pub action: String,
+    pub mode: String,
+    /// IRI of the class the model was learned for.
+    pub object_class: String,
+    pub name: String,
+    pub parameters: serde_json::Value,
+    pub uri: Option<String>,
+    pub training_executions: i64,
+    pub training_successes: i64,
+    /// The model this one was promoted from (generalisation heuristic).
+    pub promoted_from: Option<i64>,
+    pub created_at: String,
+    pub retired_at: Option<String>,
+}
+
+/// What to store for a new model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NewModel {
+    pub action: String,
+    pub mode: String,
+    pub object_class: String,
+    pub name: String,
+    pub parameters: serde_json::Value,
+    pub uri: Option<String>,
+    pub training_executions: i64,
+    pub training_successes: i64,
+    pub promoted_from: Option<i64>,
+}
+
+/// What [`CatalogTx::insert_model`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Inserted {
+    /// Stored, with the id of the model it replaced (if `replace` retired one).
+    Model {
+        model: ModelRecord,
+        retired: Option<i64>,
+    },
+    /// Nothing stored: the slot (action, mode, class) has this active model
+    /// and `replace` was not set.
+    Occupied(ModelRecord),
+}
+
+/// Filters for listing models; `None` matches anything.
+#[derive(Debug, Clone, Default)]
+pub struct ModelFilter<'a> {
+    pub action: Option<&'a str>,
+    pub mode: Option<&'a str>,
+    pub object_class: Option<&'a str>,
+    pub include_retired: bool,
+    /// Only ids greater than this (keyset pagination).
+    pub after_id: i64,
+    pub limit: i64,
+}
+
+/// An ontology version as listed (the source bytes are loaded separately).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OntologyRecord {
+    pub id: i64,
+    pub sha256: String,
+    /// `rdfxml` or `turtle`.
+    pub format: String,
+    pub classes: i64,
+    pub subclass_edges: i64,
+    pub max_depth: i64,
+    pub multi_parent_classes: i64,
+    pub warnings: Vec<String>,
+    pub active: bool,
+    pub created_at: String,
+}
+
+/// What to store for a new ontology version.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NewOntology {
+    pub sha256: String,
+    /// `rdfxml` or `turtle`.
+    pub format: String,
+    pub source: Vec<u8>,
+    pub classes: i64,
+    pub subclass_edges: i64,
+    pub max_depth: i64,
+    pub multi_parent_classes: i64,
+    pub warnings: Vec<String>,
+}
+
+/// Stored hyperparameters of one action.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActionRecord {
+    pub action: String,
+    pub hyper: Hyperparameters,
+    pub updated_at: String,
+}
+
+/// The active ontology version with its source document.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StoredOntology {
+    pub record: OntologyRecord,
+    pub source: Vec<u8>,
+}
+
+/// Everything a catalog is built from, read in one transaction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CatalogSource {
+    /// `None` while no version was ever uploaded.
+    pub ontology: Option<StoredOntology>,
+    /// Active models, by id.
+    pub models: Vec<ModelRecord>,
+    /// Stored hyperparameters, by action.
+    pub actions: Vec<ActionRecord>,
+    /// The [`CatalogStore::catalog_version`] these rows are at.
+    pub version: u64,
+}
+
+/// Runs once a change is durable, before the engine lets a selection or
+/// another change in: the swap of the in-memory catalog. Gets the new
+/// catalog version.
+pub type Publish = Box<dyn FnOnce(u64) + Send>;
+
+/// An open catalog change. Dropping it without [`CatalogTx::commit`] rolls
+/// everything back.
+pub trait CatalogTx: Send {
+    /// The active ontology version and its source, if any.
+    fn active_ontology(&mut self) -> BoxFuture<'_, Result<Option<StoredOntology>, StoreError>>;
+
+    /// A model, active or retired.
+    fn model(&mut self, id: i64) -> BoxFuture<'_, Result<Option<ModelRecord>, StoreError>>;
+
+    /// The active model of (action, mode, class), if there is one.
+    fn active_model<'a>(
+        &'a mut self,
+        action: &'a str,
+        mode: &'a str,
+        object_class: &'a str,
+    ) -> BoxFuture<'a, Result<Option<ModelRecord>, StoreError>>;
+
+    /// Every active model, by id.
+    fn active_models(&mut self) -> BoxFuture<'_, Result<Vec<ModelRecord>, StoreError>>;
+
+    /// Every action with stored hyperparameters, by name.
+    fn actions(&mut self) -> BoxFuture<'_, Result<Vec<ActionRecord>, StoreError>>;
+
+    /// Outcome counts of the model of `model_class` on every object it was
+    /// used for, by object IRI.
+    fn counts_for_model_class<'a>(
+        &'a mut self,
+        action: &'a str,
+        mode: &'a str,
+        model_class: &'a str,
+    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>>;
+
+    /// Stores a model. Its slot (action, mode, class) must be vacant, which
+    /// is checked here, inside the transaction; with `replace` its active
+    /// model is retired instead.
+    fn insert_model<'a>(
+        &'a mut self,
+        new: &'a NewModel,
+        replace: bool,
+    ) -> BoxFuture<'a, Result<Inserted, StoreError>>;
+
+    /// Retires a model and returns it, or `None` when there is no such
+    /// model. Retiring a retired model keeps its first retirement time.
+    fn retire_model(&mut self, id: i64) -> BoxFuture<'_, Result<Option<ModelRecord>, StoreError>>;
+
+    /// Stores an ontology version as the only active one.
+    fn insert_active_ontology<'a>(
+        &'a mut self,
+        new: &'a NewOntology,
+    ) -> BoxFuture<'a, Result<OntologyRecord, StoreError>>;
+
+    /// Creates or replaces an action's hyperparameters.
+    fn put_action<'a>(
+        &'a mut self,
+        action: &'a str,
+        hyper: &'a Hyperparameters,
+    ) -> BoxFuture<'a, Result<ActionRecord, StoreError>>;
+
+    /// Commits (bumping the catalog version if anything was written), runs
+    /// `publish` with the version while still excluding selections and other
+    /// changes, then lets them in. Returns the version.
+    fn commit(self: Box<Self>, publish: Publish) -> BoxFuture<'static, Result<u64, StoreError>>;
+}
+
+/// The catalog part of the storage interface.
+pub trait CatalogStore: Send + Sync {
+    /// Opens a catalog change: one at a time per database (changes from
+    /// several replicas serialise), and no selection of this process runs
+    /// until it is committed and published or dropped.
+    fn begin_change(&self) -> BoxFuture<'_, Result<Box<dyn CatalogTx>, StoreError>>;
+
+    /// What the catalog is built from, as one consistent read.
+    fn catalog_source(&self) -> BoxFuture<'_, Result<CatalogSource, StoreError>>;
+
+    /// A number that grows with every committed catalog change; one cheap
+    /// read, so that a replica can tell that its catalog is stale.
+    fn catalog_version(&self) -> BoxFuture<'_, Result<u64, StoreError>>;
+
+    /// A model, active or retired.
+    fn get_model(&self, id: i64) -> BoxFuture<'_, Result<Option<ModelRecord>, StoreError>>;
+
+    /// Models matching the filter, by id.
+    fn list_models<'a>(
+        &'a self,
+        filter: &'a ModelFilter<'a>,
+    ) -> BoxFuture<'a, Result<Vec<ModelRecord>, StoreError>>;
+
+    /// Every stored ontology version, newest first.
+    fn list_ontologies(&self) -> BoxFuture<'_, Result<Vec<OntologyRecord>, StoreError>>;
+
+    /// Outcome counts of the model of `model_class` on every object it was
+    /// used for, by object IRI.
+    fn model_class_counts<'a>(
+        &'a self,
+        action: &'a str,
+        mode: &'a str,
+        model_class: &'a str,
+    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>>;
+
+    /// Outcome counts of every model class tried on `object_class`, by
+    /// model class IRI.
+    fn object_counts<'a>(
+        &'a self,
+        action: &'a str,
+        mode: &'a str,
+        object_class: &'a str,
+    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>>;
+}

@@ -1,0 +1,564 @@
+//! [`CatalogStore`] on PostgreSQL.
+//!
+//! A change starts by locking the `catalog_version` row (`SELECT ... FOR
+//! UPDATE`), so changes from every replica serialise on it and each sees
+//! the rows the previous one committed; the commit bumps the row in the
+//! same transaction. Another replica compares the version with the one its
+//! catalog was built from to tell that it is stale.
+
+use std::collections::HashMap;
+
+use futures_util::future::BoxFuture;
+use sqlx::{FromRow, PgConnection, Postgres, Transaction};
+
+use super::{PgStore, classify};
+use crate::store::catalog::{
+    ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, ModelFilter, ModelRecord,
+    NewModel, NewOntology, OntologyRecord, Publish, StoredOntology,
+};
+use crate::store::{StoreError, now};
+use crate::suitability::{Counts, Hyperparameters, PosteriorForm};
+
+const MODEL_COLUMNS: &str = "id, action, mode, object_class, name, parameters, uri, \
+     training_executions, training_successes, promoted_from, created_at, retired_at";
+
+const ONTOLOGY_COLUMNS: &str = "id, sha256, format, classes, subclass_edges, max_depth, \
+     multi_parent_classes, warnings, active, created_at";
+
+#[derive(FromRow)]
+struct ModelRow {
+    id: i64,
+    action: String,
+    mode: String,
+    object_class: String,
+    name: String,
+    parameters: String,
+    uri: Option<String>,
+    training_executions: i64,
+    training_successes: i64,
+    promoted_from: Option<i64>,
+    created_at: String,
+    retired_at: Option<String>,
+}
+
+impl TryFrom<ModelRow> for ModelRecord {
+    type Error = StoreError;
+    fn try_from(r: ModelRow) -> Result<Self, StoreError> {
+        Ok(ModelRecord {
+            parameters: serde_json::from_str(&r.parameters)
+                .map_err(|e| StoreError::Corrupt(format!("models.parameters: {e}")))?,
+            id: r.id,
+            action: r.action,
+            mode: r.mode,
+            object_class: r.object_class,
+            name: r.name,
+            uri: r.uri,
+            training_executions: r.training_executions,
+            training_successes: r.training_successes,
+            promoted_from: r.promoted_from,
+            created_at: r.created_at,
+            retired_at: r.retired_at,
+        })
+    }
+}
+
+#[derive(FromRow)]
+struct OntologyRow {
+    id: i64,
+    sha256: String,
+    format: String,
+    classes: i64,
+    subclass_edges: i64,
+    max_depth: i64,
+    multi_parent_classes: i64,
+    warnings: String,
+    active: bool,
+    created_at: String,
+}
+
+impl TryFrom<OntologyRow> for OntologyRecord {
+    type Error = StoreError;
+    fn try_from(r: OntologyRow) -> Result<Self, StoreError> {
+        Ok(OntologyRecord {
+            warnings: serde_json::from_str(&r.warnings)
+                .map_err(|e| StoreError::Corrupt(format!("ontologies.warnings: {e}")))?,
+            id: r.id,
+            sha256: r.sha256,
+            format: r.format,
+            classes: r.classes,
+            subclass_edges: r.subclass_edges,
+            max_depth: r.max_depth,
+            multi_parent_classes: r.multi_parent_classes,
+            active: r.active,
+            created_at: r.created_at,
+        })
+    }
+}
+
+#[derive(FromRow)]
+struct ActionRow {
+    action: String,
+    alpha0: f64,
+    beta0: f64,
+    tau: f64,
+    samples: i64,
+    posterior: String,
+    updated_at: String,
+}
+
+impl TryFrom<ActionRow> for ActionRecord {
+    type Error = StoreError;
+    fn try_from(r: ActionRow) -> Result<Self, StoreError> {
+        let corrupt = |e: crate::suitability::SuitabilityError| {
+            StoreError::Corrupt(format!("actions row '{}': {e}", r.action))
+        };
+        let form: PosteriorForm = r.posterior.parse().map_err(corrupt)?;
+        let samples = u64::try_from(r.samples).unwrap_or(0);
+        let hyper =
+            Hyperparameters::new(r.alpha0, r.beta0, r.tau, samples, form).map_err(corrupt)?;
+        Ok(ActionRecord {
+            action: r.action,
+            hyper,
+            updated_at: r.updated_at,
+        })
+    }
+}
+
+fn models(rows: Vec<ModelRow>) -> Result<Vec<ModelRecord>, StoreError> {
+    rows.into_iter().map(ModelRecord::try_from).collect()
+}
+
+async fn get_model(conn: &mut PgConnection, id: i64) -> Result<Option<ModelRecord>, StoreError> {
+    sqlx::query_as::<_, ModelRow>(sqlx::AssertSqlSafe(format!(
+        "SELECT {MODEL_COLUMNS} FROM models WHERE id = $1"
+    )))
+    .bind(id)
+    .fetch_optional(&mut *conn)
+    .await
+    .map_err(classify)?
+    .map(ModelRecord::try_from)
+    .transpose()
+}
+
+async fn list_models(
+    conn: &mut PgConnection,
+    f: &ModelFilter<'_>,
+) -> Result<Vec<ModelRecord>, StoreError> {
+    let rows: Vec<ModelRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {MODEL_COLUMNS} FROM models \
+         WHERE ($1::text IS NULL OR action = $1) AND ($2::text IS NULL OR mode = $2) \
+         AND ($3::text IS NULL OR object_class = $3) AND ($4 OR retired_at IS NULL) \
+         AND id > $5 ORDER BY id LIMIT $6"
+    )))
+    .bind(f.action)
+    .bind(f.mode)
+    .bind(f.object_class)
+    .bind(f.include_retired)
+    .bind(f.after_id)
+    .bind(f.limit)
+    .fetch_all(&mut *conn)
+    .await
+    .map_err(classify)?;
+    models(rows)
+}
+
+async fn active_in_slot(
+    conn: &mut PgConnection,
+    action: &str,
+    mode: &str,
+    object_class: &str,
+) -> Result<Option<ModelRecord>, StoreError> {
+    let found = list_models(
+        conn,
+        &ModelFilter {
+            action: Some(action),
+            mode: Some(mode),
+            object_class: Some(object_class),
+            limit: 1,
+            ..ModelFilter::default()
+        },
+    )
+    .await?;
+    Ok(found.into_iter().next())
+}
+
+async fn active_models(conn: &mut PgConnection) -> Result<Vec<ModelRecord>, StoreError> {
+    let rows: Vec<ModelRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {MODEL_COLUMNS} FROM models WHERE retired_at IS NULL ORDER BY id"
+    )))
+    .fetch_all(&mut *conn)
+    .await
+    .map_err(classify)?;
+    models(rows)
+}
+
+async fn list_actions(conn: &mut PgConnection) -> Result<Vec<ActionRecord>, StoreError> {
+    let rows: Vec<ActionRow> = sqlx::query_as(
+        "SELECT action, alpha0, beta0, tau, samples, posterior, updated_at FROM actions \
+         ORDER BY action",
+    )
+    .fetch_all(&mut *conn)
+    .await
+    .map_err(classify)?;
+    rows.into_iter().map(ActionRecord::try_from).collect()
+}
+
+async fn active_ontology(conn: &mut PgConnection) -> Result<Option<StoredOntology>, StoreError> {
+    let row: Option<OntologyRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {ONTOLOGY_COLUMNS} FROM ontologies WHERE active"
+    )))
+    .fetch_optional(&mut *conn)
+    .await
+    .map_err(classify)?;
+    let Some(row) = row else {
+        return Ok(None);
+    };
+    let record = OntologyRecord::try_from(row)?;
+    let source: Vec<u8> = sqlx::query_scalar("SELECT source FROM ontologies WHERE id = $1")
+        .bind(record.id)
+        .fetch_one(&mut *conn)
+        .await
+        .map_err(classify)?;
+    Ok(Some(StoredOntology { record, source }))
+}
+
+async fn list_ontologies(conn: &mut PgConnection) -> Result<Vec<OntologyRecord>, StoreError> {
+    let rows: Vec<OntologyRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {ONTOLOGY_COLUMNS} FROM ontologies ORDER BY id DESC"
+    )))
+    .fetch_all(&mut *conn)
+    .await
+    .map_err(classify)?;
+    rows.into_iter().map(OntologyRecord::try_from).collect()
+}
+
+/// Counts of one pair side: `by` is `object_class` (the model class is
+/// fixed) or `model_class` (the object is fixed).
+async fn counts(
+    conn: &mut PgConnection,
+    action: &str,
+    mode: &str,
+    fixed: &str,
+    by_object: bool,
+) -> Result<HashMap<String, Counts>, StoreError> {
+    let sql = if by_object {
+        "SELECT object_class, successes, failures FROM pair_counts \
+         WHERE action = $1 AND mode = $2 AND model_class = $3"
+    } else {
+        "SELECT model_class, successes, failures FROM pair_counts \
+         WHERE action = $1 AND mode = $2 AND object_class = $3"
+    };
+    let rows: Vec<(String, i64, i64)> = sqlx::query_as(sql)
+        .bind(action)
+        .bind(mode)
+        .bind(fixed)
+        .fetch_all(&mut *conn)
+        .await
+        .map_err(classify)?;
+    Ok(rows
+        .into_iter()
+        .map(|(k, s, f)| (k, Counts::new(s.max(0) as u64, f.max(0) as u64)))
+        .collect())
+}
+
+fn version(v: i64) -> u64 {
+    u64::try_from(v).unwrap_or(0)
+}
+
+/// A change in a transaction that holds the `catalog_version` row lock.
+struct Change {
+    tx: Transaction<'static, Postgres>,
+    /// The version the change started from.
+    version: i64,
+    dirty: bool,
+}
+
+impl CatalogTx for Change {
+    fn active_ontology(&mut self) -> BoxFuture<'_, Result<Option<StoredOntology>, StoreError>> {
+        Box::pin(async move { active_ontology(&mut self.tx).await })
+    }
+
+    fn model(&mut self, id: i64) -> BoxFuture<'_, Result<Option<ModelRecord>, StoreError>> {
+        Box::pin(async move { get_model(&mut self.tx, id).await })
+    }
+
+    fn active_model<'a>(
+        &'a mut self,
+        action: &'a str,
+        mode: &'a str,
+        object_class: &'a str,
+    ) -> BoxFuture<'a, Result<Option<ModelRecord>, StoreError>> {
+        Box::pin(async move { active_in_slot(&mut self.tx, action, mode, object_class).await })
+    }
+
+    fn active_models(&mut self) -> BoxFuture<'_, Result<Vec<ModelRecord>, StoreError>> {
+        Box::pin(async move { active_models(&mut self.tx).await })
+    }
+
+    fn actions(&mut self) -> BoxFuture<'_, Result<Vec<ActionRecord>, StoreError>> {
+        Box::pin(async move { list_actions(&mut self.tx).await })
+    }
+
+    fn counts_for_model_class<'a>(
+        &'a mut self,
+        action: &'a str,
+        mode: &'a str,
+        model_class: &'a str,
+    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>> {
+        Box::pin(async move { counts(&mut self.tx, action, mode, model_class, true).await })
+    }
+
+    fn insert_model<'a>(
+        &'a mut self,
+        new: &'a NewModel,
+        replace: bool,
+    ) -> BoxFuture<'a, Result<Inserted, StoreError>> {
+        Box::pin(async move {
+            let at = now();
+            let mut retired = None;
+            if replace {
+                retired = sqlx::query_scalar(
+                    "UPDATE models SET retired_at = $1 WHERE action = $2 AND mode = $3 \
+                     AND object_class = $4 AND retired_at IS NULL RETURNING id",
+                )
+                .bind(&at)
+                .bind(&new.action)
+                .bind(&new.mode)
+                .bind(&new.object_class)
+                .fetch_optional(&mut *self.tx)
+                .await
+                .map_err(classify)?;
+            } else if let Some(current) =
+                active_in_slot(&mut self.tx, &new.action, &new.mode, &new.object_class).await?
+            {
+                return Ok(Inserted::Occupied(current));
+            }
+            let parameters = serde_json::to_string(&new.parameters)
+                .map_err(|e| StoreError::Corrupt(format!("parameters: {e}")))?;
+            let row: ModelRow = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+                "INSERT INTO models (action, mode, object_class, name, parameters, uri, \
+                 training_executions, training_successes, promoted_from, created_at) \
+                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10) RETURNING {MODEL_COLUMNS}"
+            )))
+            .bind(&new.action)
+            .bind(&new.mode)
+            .bind(&new.object_class)
+            .bind(&new.name)
+            .bind(parameters)
+            .bind(&new.uri)
+            .bind(new.training_executions)
+            .bind(new.training_successes)
+            .bind(new.promoted_from)
+            .bind(&at)
+            .fetch_one(&mut *self.tx)
+            .await
+            .map_err(classify)?;
+            self.dirty = true;
+            Ok(Inserted::Model {
+                model: row.try_into()?,
+                retired,
+            })
+        })
+    }
+
+    fn retire_model(&mut self, id: i64) -> BoxFuture<'_, Result<Option<ModelRecord>, StoreError>> {
+        Box::pin(async move {
+            let changed = sqlx::query(
+                "UPDATE models SET retired_at = $1 WHERE id = $2 AND retired_at IS NULL",
+            )
+            .bind(now())
+            .bind(id)
+            .execute(&mut *self.tx)
+            .await
+            .map_err(classify)?;
+            self.dirty |= changed.rows_affected() > 0;
+            get_model(&mut self.tx, id).await
+        })
+    }
+
+    fn insert_active_ontology<'a>(
+        &'a mut self,
+        new: &'a NewOntology,
+    ) -> BoxFuture<'a, Result<OntologyRecord, StoreError>> {
+        Box::pin(async move {
+            sqlx::query("UPDATE ontologies SET active = FALSE WHERE active")
+                .execute(&mut *self.tx)
+                .await
+                .map_err(classify)?;
+            let warnings = serde_json::to_string(&new.warnings)
+                .map_err(|e| StoreError::Corrupt(format!("warnings: {e}")))?;
+            let row: OntologyRow = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+                "INSERT INTO ontologies (sha256, format, source, classes, subclass_edges, \
+                 max_depth, multi_parent_classes, warnings, active, created_at) \
+                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, TRUE, $9) RETURNING {ONTOLOGY_COLUMNS}"
+            )))
+            .bind(&new.sha256)
+            .bind(&new.format)
+            .bind(&new.source)
+            .bind(new.classes)
+            .bind(new.subclass_edges)
+            .bind(new.max_depth)
+            .bind(new.multi_parent_classes)
+            .bind(warnings)
+            .bind(now())
+            .fetch_one(&mut *self.tx)
+            .await
+            .map_err(classify)?;
+            self.dirty = true;
+            row.try_into()
+        })
+    }
+
+    fn put_action<'a>(
+        &'a mut self,
+        action: &'a str,
+        hyper: &'a Hyperparameters,
+    ) -> BoxFuture<'a, Result<ActionRecord, StoreError>> {
+        Box::pin(async move {
+            let row: ActionRow = sqlx::query_as(
+                "INSERT INTO actions (action, alpha0, beta0, tau, samples, posterior, updated_at) \
+                 VALUES ($1, $2, $3, $4, $5, $6, $7) \
+                 ON CONFLICT (action) DO UPDATE SET alpha0 = excluded.alpha0, \
+                 beta0 = excluded.beta0, tau = excluded.tau, samples = excluded.samples, \
+                 posterior = excluded.posterior, updated_at = excluded.updated_at \
+                 RETURNING action, alpha0, beta0, tau, samples, posterior, updated_at",
+            )
+            .bind(action)
+            .bind(hyper.alpha0())
+            .bind(hyper.beta0())
+            .bind(hyper.tau())
+            .bind(i64::from(hyper.samples()))
+            .bind(hyper.posterior_form().as_str())
+            .bind(now())
+            .fetch_one(&mut *self.tx)
+            .await
+            .map_err(classify)?;
+            self.dirty = true;
+            row.try_into()
+        })
+    }
+
+    fn commit(self: Box<Self>, publish: Publish) -> BoxFuture<'static, Result<u64, StoreError>> {
+        Box::pin(async move {
+            let Change {
+                mut tx,
+                version: mut v,
+                dirty,
+            } = *self;
+            if dirty {
+                v = sqlx::query_scalar(
+                    "UPDATE catalog_version SET version = version + 1 WHERE id RETURNING version",
+                )
+                .fetch_one(&mut *tx)
+                .await
+                .map_err(classify)?;
+            }
+            tx.commit().await.map_err(classify)?;
+            // No process-wide exclusion of selections here: every replica
+            // learns of the change through the version, not through memory.
+            publish(version(v));
+            Ok(version(v))
+        })
+    }
+}
+
+impl CatalogStore for PgStore {
+    fn begin_change(&self) -> BoxFuture<'_, Result<Box<dyn CatalogTx>, StoreError>> {
+        Box::pin(async move {
+            let mut tx = self.begin().await?;
+            let version: i64 =
+                sqlx::query_scalar("SELECT version FROM catalog_version WHERE id FOR UPDATE")
+                    .fetch_one(&mut *tx)
+                    .await
+                    .map_err(classify)?;
+            Ok(Box::new(Change {
+                tx,
+                version,
+                dirty: false,
+            }) as Box<dyn CatalogTx>)
+        })
+    }
+
+    fn catalog_source(&self) -> BoxFuture<'_, Result<CatalogSource, StoreError>> {
+        Box::pin(async move {
+            let mut tx = self.begin().await?;
+            // One snapshot for every read of the transaction.
+            sqlx::query("SET TRANSACTION ISOLATION LEVEL REPEATABLE READ, READ ONLY")
+                .execute(&mut *tx)
+                .await
+                .map_err(classify)?;
+            let v: i64 = sqlx::query_scalar("SELECT version FROM catalog_version WHERE id")
+                .fetch_one(&mut *tx)
+                .await
+                .map_err(classify)?;
+            let ontology = active_ontology(&mut tx).await?;
+            let models = active_models(&mut tx).await?;
+            let actions = list_actions(&mut tx).await?;
+            tx.commit().await.map_err(classify)?;
+            Ok(CatalogSource {
+                ontology,
+                models,
+                actions,
+                version: version(v),
+            })
+        })
+    }
+
+    fn catalog_version(&self) -> BoxFuture<'_, Result<u64, StoreError>> {
+        Box::pin(async move {
+            let v: i64 = sqlx::query_scalar("SELECT version FROM catalog_version WHERE id")
+                .fetch_one(&self.pool)
+                .await
+                .map_err(classify)?;
+            Ok(version(v))
+        })
+    }
+
+    fn get_model(&self, id: i64) -> BoxFuture<'_, Result<Option<ModelRecord>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.pool.acquire().await.map_err(classify)?;
+            get_model(&mut conn, id).await
+        })
+    }
+
+    fn list_models<'a>(
+        &'a self,
+        filter: &'a ModelFilter<'a>,
+    ) -> BoxFuture<'a, Result<Vec<ModelRecord>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.pool.acquire().await.map_err(classify)?;
+            list_models(&mut conn, filter).await
+        })
+    }
+
+    fn list_ontologies(&self) -> BoxFuture<'_, Result<Vec<OntologyRecord>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.pool.acquire().await.map_err(classify)?;
+            list_ontologies(&mut conn).await
+        })
+    }
+
+    fn model_class_counts<'a>(
+        &'a self,
+        action: &'a str,
+        mode: &'a str,
+        model_class: &'a str,
+    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.pool.acquire().await.map_err(classify)?;
+            counts(&mut conn, action, mode, model_class, true).await
+        })
+    }
+
+    fn object_counts<'a>(
+        &'a self,
+        action: &'a str,
+        mode: &'a str,
+        object_class: &'a str,
+    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.pool.acquire().await.map_err(classify)?;
+            counts(&mut conn, action, mode, object_class, false).await
+        })
+    }
+}

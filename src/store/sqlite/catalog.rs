@@ -1,0 +1,294 @@
+//! [`CatalogStore`] on SQLite, over the model, ontology and action queries
+//! of this engine.
+//!
+//! A change holds the one write connection from `BEGIN IMMEDIATE` until its
+//! swap has run. The group-commit writer takes that same connection for each
+//! batch, so no selection runs between a change's commit and its swap on the
+//! catalog from before it.
+//!
+//! The catalog version is `PRAGMA user_version`: an integer in the database
+//! header, written inside the change's transaction (so it is as durable as
+//! the change and survives restarts) and read without touching a table.
+//! Nothing else in suitgraph uses it; sqlx's migrator keeps its own table.
+
+use std::collections::HashMap;
+
+use futures_util::future::BoxFuture;
+use sqlx::pool::PoolConnection;
+use sqlx::{Sqlite, SqliteConnection};
+
+use super::{SqliteStore, StoreError};
+use crate::store::catalog::{
+    ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, ModelFilter, ModelRecord,
+    NewModel, NewOntology, OntologyRecord, Publish, StoredOntology,
+};
+use crate::suitability::{Counts, Hyperparameters};
+
+/// The active model of a slot, if any.
+async fn active_in_slot(
+    conn: &mut SqliteConnection,
+    action: &str,
+    mode: &str,
+    object_class: &str,
+) -> Result<Option<ModelRecord>, StoreError> {
+    let found = super::list_models(
+        conn,
+        &ModelFilter {
+            action: Some(action),
+            mode: Some(mode),
+            object_class: Some(object_class),
+            limit: 1,
+            ..ModelFilter::default()
+        },
+    )
+    .await?;
+    Ok(found.into_iter().next())
+}
+
+async fn user_version(conn: &mut SqliteConnection) -> Result<u64, StoreError> {
+    let v: i64 = sqlx::query_scalar("PRAGMA user_version")
+        .fetch_one(&mut *conn)
+        .await?;
+    Ok(u64::try_from(v).unwrap_or(0))
+}
+
+/// A change on the write connection, in a `BEGIN IMMEDIATE` transaction.
+struct Change {
+    /// `None` once committed.
+    conn: Option<PoolConnection<Sqlite>>,
+    /// Something was written: the commit bumps the version.
+    dirty: bool,
+}
+
+impl Change {
+    fn conn(&mut self) -> Result<&mut SqliteConnection, StoreError> {
+        self.conn
+            .as_deref_mut()
+            .ok_or_else(|| StoreError::Database("the catalog change is finished".into()))
+    }
+}
+
+impl Drop for Change {
+    fn drop(&mut self) {
+        let Some(mut conn) = self.conn.take() else {
+            return;
+        };
+        // The transaction must be rolled back before anyone else gets the
+        // connection: the rollback task owns it meanwhile, so the writer
+        // waits for it. Without a runtime the connection is closed instead,
+        // which rolls back too.
+        match tokio::runtime::Handle::try_current() {
+            Ok(runtime) => {
+                runtime.spawn(async move {
+                    if let Err(e) = sqlx::query("ROLLBACK").execute(&mut *conn).await {
+                        tracing::warn!(error = %e, "rolling back a catalog change failed; the connection is closed");
+                        conn.close_on_drop();
+                    }
+                });
+            }
+            Err(_) => conn.close_on_drop(),
+        }
+    }
+}
+
+impl CatalogTx for Change {
+    fn active_ontology(&mut self) -> BoxFuture<'_, Result<Option<StoredOntology>, StoreError>> {
+        Box::pin(async move { super::active_ontology(self.conn()?).await })
+    }
+
+    fn model(&mut self, id: i64) -> BoxFuture<'_, Result<Option<ModelRecord>, StoreError>> {
+        Box::pin(async move { super::get_model(self.conn()?, id).await })
+    }
+
+    fn active_model<'a>(
+        &'a mut self,
+        action: &'a str,
+        mode: &'a str,
+        object_class: &'a str,
+    ) -> BoxFuture<'a, Result<Option<ModelRecord>, StoreError>> {
+        Box::pin(async move { active_in_slot(self.conn()?, action, mode, object_class).await })
+    }
+
+    fn active_models(&mut self) -> BoxFuture<'_, Result<Vec<ModelRecord>, StoreError>> {
+        Box::pin(async move { super::active_models(self.conn()?).await })
+    }
+
+    fn actions(&mut self) -> BoxFuture<'_, Result<Vec<ActionRecord>, StoreError>> {
+        Box::pin(async move { super::list_actions(self.conn()?).await })
+    }
+
+    fn counts_for_model_class<'a>(
+        &'a mut self,
+        action: &'a str,
+        mode: &'a str,
+        model_class: &'a str,
+    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>> {
+        Box::pin(async move {
+            super::counts_for_model_class(self.conn()?, action, mode, model_class).await
+        })
+    }
+
+    fn insert_model<'a>(
+        &'a mut self,
+        new: &'a NewModel,
+        replace: bool,
+    ) -> BoxFuture<'a, Result<Inserted, StoreError>> {
+        Box::pin(async move {
+            let conn = self.conn()?;
+            if !replace
+                && let Some(current) =
+                    active_in_slot(conn, &new.action, &new.mode, &new.object_class).await?
+            {
+                return Ok(Inserted::Occupied(current));
+            }
+            let (model, retired) = super::insert_model(conn, new, replace).await?;
+            self.dirty = true;
+            Ok(Inserted::Model { model, retired })
+        })
+    }
+
+    fn retire_model(&mut self, id: i64) -> BoxFuture<'_, Result<Option<ModelRecord>, StoreError>> {
+        Box::pin(async move {
+            let retired = super::retire_model(self.conn()?, id).await?;
+            self.dirty |= retired.is_some();
+            Ok(retired)
+        })
+    }
+
+    fn insert_active_ontology<'a>(
+        &'a mut self,
+        new: &'a NewOntology,
+    ) -> BoxFuture<'a, Result<OntologyRecord, StoreError>> {
+        Box::pin(async move {
+            let record = super::insert_active_ontology(self.conn()?, new).await?;
+            self.dirty = true;
+            Ok(record)
+        })
+    }
+
+    fn put_action<'a>(
+        &'a mut self,
+        action: &'a str,
+        hyper: &'a Hyperparameters,
+    ) -> BoxFuture<'a, Result<ActionRecord, StoreError>> {
+        Box::pin(async move {
+            let record = super::put_action(self.conn()?, action, hyper).await?;
+            self.dirty = true;
+            Ok(record)
+        })
+    }
+
+    fn commit(
+        mut self: Box<Self>,
+        publish: Publish,
+    ) -> BoxFuture<'static, Result<u64, StoreError>> {
+        Box::pin(async move {
+            let dirty = self.dirty;
+            let conn = self.conn()?;
+            let mut version = user_version(conn).await?;
+            if dirty {
+                version += 1;
+                // A PRAGMA takes no bound parameters; the value is a number.
+                sqlx::query(sqlx::AssertSqlSafe(format!(
+                    "PRAGMA user_version = {}",
+                    i64::try_from(version).unwrap_or(i64::MAX)
+                )))
+                .execute(&mut *conn)
+                .await?;
+            }
+            // On failure the change is dropped, which rolls back.
+            sqlx::query("COMMIT").execute(&mut *conn).await?;
+            let held = self.conn.take();
+            publish(version);
+            drop(held);
+            Ok(version)
+        })
+    }
+}
+
+impl CatalogStore for SqliteStore {
+    fn begin_change(&self) -> BoxFuture<'_, Result<Box<dyn CatalogTx>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.write.acquire().await?;
+            sqlx::query("BEGIN IMMEDIATE").execute(&mut *conn).await?;
+            Ok(Box::new(Change {
+                conn: Some(conn),
+                dirty: false,
+            }) as Box<dyn CatalogTx>)
+        })
+    }
+
+    fn catalog_source(&self) -> BoxFuture<'_, Result<CatalogSource, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read.acquire().await?;
+            // One read transaction, so the rows are of one version.
+            let mut tx = sqlx::Connection::begin(&mut *conn).await?;
+            let version = user_version(&mut tx).await?;
+            let ontology = super::active_ontology(&mut tx).await?;
+            let models = super::active_models(&mut tx).await?;
+            let actions = super::list_actions(&mut tx).await?;
+            tx.commit().await?;
+            Ok(CatalogSource {
+                ontology,
+                models,
+                actions,
+                version,
+            })
+        })
+    }
+
+    fn catalog_version(&self) -> BoxFuture<'_, Result<u64, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read.acquire().await?;
+            user_version(&mut conn).await
+        })
+    }
+
+    fn get_model(&self, id: i64) -> BoxFuture<'_, Result<Option<ModelRecord>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read.acquire().await?;
+            super::get_model(&mut conn, id).await
+        })
+    }
+
+    fn list_models<'a>(
+        &'a self,
+        filter: &'a ModelFilter<'a>,
+    ) -> BoxFuture<'a, Result<Vec<ModelRecord>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read.acquire().await?;
+            super::list_models(&mut conn, filter).await
+        })
+    }
+
+    fn list_ontologies(&self) -> BoxFuture<'_, Result<Vec<OntologyRecord>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read.acquire().await?;
+            super::list_ontologies(&mut conn).await
+        })
+    }
+
+    fn model_class_counts<'a>(
+        &'a self,
+        action: &'a str,
+        mode: &'a str,
+        model_class: &'a str,
+    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read.acquire().await?;
+            super::counts_for_model_class(&mut conn, action, mode, model_class).await
+        })
+    }
+
+    fn object_counts<'a>(
+        &'a self,
+        action: &'a str,
+        mode: &'a str,
+        object_class: &'a str,
+    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read.acquire().await?;
+            super::counts_for_object(&mut conn, action, mode, object_class).await
+        })
+    }
+}
