@@ -654,3 +654,467 @@ async fn sqlite_writer_survives_a_panicking_plan() {
         "nothing of the panicked plan was stored"
     );
 }
+
+/// The catalog part of the interface ([`suitgraph::store::CatalogStore`]):
+/// changes through [`suitgraph::store::CatalogTx`], reads, and the catalog
+/// version, on every engine.
+mod catalog {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::time::Duration;
+
+    use suitgraph::store::{
+        CatalogTx, Inserted, ModelFilter, ModelRecord, NewModel, NewOntology, OutcomeOp, Store,
+    };
+    use suitgraph::suitability::{Hyperparameters, PosteriorForm};
+
+    use super::report;
+
+    const CUP: &str = "urn:test#Cup";
+    const MUG: &str = "urn:test#Mug";
+
+    fn new_model(class: &str, name: &str) -> NewModel {
+        NewModel {
+            action: "grasp".into(),
+            mode: "default".into(),
+            object_class: class.into(),
+            name: name.into(),
+            parameters: serde_json::json!({"gripper": "parallel", "width": 0.08}),
+            uri: Some("https://models.example/grasp".into()),
+            training_executions: 10,
+            training_successes: 7,
+            promoted_from: None,
+        }
+    }
+
+    fn new_ontology(source: &str, warnings: &[&str]) -> NewOntology {
+        NewOntology {
+            sha256: format!("{:0>64}", source.len()),
+            format: "turtle".into(),
+            source: source.as_bytes().to_vec(),
+            classes: 3,
+            subclass_edges: 2,
+            max_depth: 2,
+            multi_parent_classes: 0,
+            warnings: warnings.iter().map(|w| w.to_string()).collect(),
+        }
+    }
+
+    async fn commit(tx: Box<dyn CatalogTx>) -> u64 {
+        tx.commit(Box::new(|_| {})).await.unwrap()
+    }
+
+    /// Registers a model in its own change; the model and the new version.
+    async fn register(store: &dyn Store, class: &str, name: &str) -> (ModelRecord, u64) {
+        let mut tx = store.begin_change().await.unwrap();
+        let Inserted::Model { model, retired } = tx
+            .insert_model(&new_model(class, name), false)
+            .await
+            .unwrap()
+        else {
+            panic!("{class} is vacant");
+        };
+        assert_eq!(retired, None);
+        (model, commit(tx).await)
+    }
+
+    async fn active(store: &dyn Store) -> Vec<ModelRecord> {
+        store
+            .list_models(&ModelFilter {
+                limit: 100,
+                ..ModelFilter::default()
+            })
+            .await
+            .unwrap()
+    }
+
+    pub async fn a_model_is_stored_read_and_listed(store: &dyn Store) {
+        let (cup, _) = register(store, CUP, "cup grasp").await;
+        assert!(cup.id > 0);
+        assert_eq!(cup.object_class, CUP);
+        assert_eq!(cup.parameters["width"], 0.08);
+        assert_eq!(cup.uri.as_deref(), Some("https://models.example/grasp"));
+        assert_eq!((cup.training_executions, cup.training_successes), (10, 7));
+        assert_eq!(cup.retired_at, None);
+        assert!(!cup.created_at.is_empty());
+        assert_eq!(store.get_model(cup.id).await.unwrap(), Some(cup.clone()));
+        assert_eq!(store.get_model(cup.id + 1000).await.unwrap(), None);
+
+        let (mug, _) = register(store, MUG, "mug grasp").await;
+        assert!(mug.id > cup.id);
+        assert_eq!(active(store).await, vec![cup.clone(), mug.clone()]);
+        let only_mug = store
+            .list_models(&ModelFilter {
+                object_class: Some(MUG),
+                limit: 10,
+                ..ModelFilter::default()
+            })
+            .await
+            .unwrap();
+        assert_eq!(only_mug, vec![mug.clone()]);
+        let after_cup = store
+            .list_models(&ModelFilter {
+                after_id: cup.id,
+                limit: 10,
+                ..ModelFilter::default()
+            })
+            .await
+            .unwrap();
+        assert_eq!(after_cup, vec![mug.clone()], "keyset paging");
+        let other_action = store
+            .list_models(&ModelFilter {
+                action: Some("pour"),
+                limit: 10,
+                ..ModelFilter::default()
+            })
+            .await
+            .unwrap();
+        assert!(other_action.is_empty());
+
+        // The change sees its own writes, and the active set.
+        let mut tx = store.begin_change().await.unwrap();
+        assert_eq!(tx.model(cup.id).await.unwrap(), Some(cup.clone()));
+        assert_eq!(
+            tx.active_model("grasp", "default", CUP).await.unwrap(),
+            Some(cup.clone())
+        );
+        assert_eq!(tx.active_model("grasp", "side", CUP).await.unwrap(), None);
+        assert_eq!(tx.active_models().await.unwrap(), vec![cup, mug]);
+        commit(tx).await;
+    }
+
+    pub async fn an_occupied_slot_is_refused_unless_replaced(store: &dyn Store) {
+        let (first, _) = register(store, CUP, "first").await;
+        let before = store.catalog_version().await.unwrap();
+
+        let mut tx = store.begin_change().await.unwrap();
+        let refused = tx
+            .insert_model(&new_model(CUP, "second"), false)
+            .await
+            .unwrap();
+        assert_eq!(refused, Inserted::Occupied(first.clone()));
+        assert_eq!(commit(tx).await, before, "nothing written, no new version");
+        assert_eq!(active(store).await, vec![first.clone()]);
+
+        // Another mode is another slot.
+        let mut side = new_model(CUP, "side");
+        side.mode = "side".into();
+        let mut tx = store.begin_change().await.unwrap();
+        assert!(matches!(
+            tx.insert_model(&side, false).await.unwrap(),
+            Inserted::Model { .. }
+        ));
+        commit(tx).await;
+
+        let mut tx = store.begin_change().await.unwrap();
+        let Inserted::Model { model, retired } = tx
+            .insert_model(&new_model(CUP, "second"), true)
+            .await
+            .unwrap()
+        else {
+            panic!("replace stores");
+        };
+        assert_eq!(retired, Some(first.id));
+        commit(tx).await;
+        let old = store.get_model(first.id).await.unwrap().unwrap();
+        assert!(old.retired_at.is_some(), "the replaced model is retired");
+        let in_default: Vec<i64> = active(store)
+            .await
+            .into_iter()
+            .filter(|m| m.mode == "default")
+            .map(|m| m.id)
+            .collect();
+        assert_eq!(in_default, vec![model.id]);
+        let with_retired = store
+            .list_models(&ModelFilter {
+                include_retired: true,
+                limit: 10,
+                ..ModelFilter::default()
+            })
+            .await
+            .unwrap();
+        assert_eq!(with_retired.len(), 3);
+
+        // Replacing in a vacant slot retires nothing.
+        let mut tx = store.begin_change().await.unwrap();
+        let Inserted::Model { retired, .. } =
+            tx.insert_model(&new_model(MUG, "mug"), true).await.unwrap()
+        else {
+            panic!("stored");
+        };
+        assert_eq!(retired, None);
+        commit(tx).await;
+    }
+
+    pub async fn retiring_twice_keeps_the_first_retirement(store: &dyn Store) {
+        let (cup, _) = register(store, CUP, "cup").await;
+        let mut tx = store.begin_change().await.unwrap();
+        let retired = tx.retire_model(cup.id).await.unwrap().unwrap();
+        commit(tx).await;
+        let at = retired.retired_at.clone().expect("retired");
+        assert!(active(store).await.is_empty());
+
+        tokio::time::sleep(Duration::from_millis(5)).await;
+        let mut tx = store.begin_change().await.unwrap();
+        let again = tx.retire_model(cup.id).await.unwrap().unwrap();
+        commit(tx).await;
+        assert_eq!(again.retired_at.as_deref(), Some(at.as_str()));
+        assert_eq!(store.get_model(cup.id).await.unwrap(), Some(again));
+
+        let mut tx = store.begin_change().await.unwrap();
+        assert_eq!(tx.retire_model(cup.id + 1000).await.unwrap(), None);
+        commit(tx).await;
+
+        // The slot is vacant again.
+        let (next, _) = register(store, CUP, "cup again").await;
+        assert!(next.id > cup.id);
+    }
+
+    pub async fn a_dropped_change_stores_nothing(store: &dyn Store) {
+        let before = store.catalog_version().await.unwrap();
+        let mut tx = store.begin_change().await.unwrap();
+        tx.insert_model(&new_model(CUP, "dropped"), false)
+            .await
+            .unwrap();
+        tx.put_action("grasp", &Hyperparameters::default())
+            .await
+            .unwrap();
+        drop(tx);
+        // The next change waits for the rollback, then starts clean.
+        let (cup, _) = register(store, CUP, "kept").await;
+        assert_eq!(active(store).await, vec![cup]);
+        let source = store.catalog_source().await.unwrap();
+        assert!(source.actions.is_empty());
+        assert_eq!(store.catalog_version().await.unwrap(), before + 1);
+    }
+
+    pub async fn the_last_ontology_is_the_active_one(store: &dyn Store) {
+        let empty = store.catalog_source().await.unwrap();
+        assert_eq!(empty.ontology, None);
+        assert!(store.list_ontologies().await.unwrap().is_empty());
+
+        let mut tx = store.begin_change().await.unwrap();
+        assert_eq!(tx.active_ontology().await.unwrap(), None);
+        let first = tx
+            .insert_active_ontology(&new_ontology("@prefix : <urn:a#> .", &[]))
+            .await
+            .unwrap();
+        commit(tx).await;
+        assert!(first.active);
+        assert_eq!(first.format, "turtle");
+        assert_eq!(first.classes, 3);
+
+        let mut tx = store.begin_change().await.unwrap();
+        let second = tx
+            .insert_active_ontology(&new_ontology("@prefix : <urn:b#> . # v2", &["a warning"]))
+            .await
+            .unwrap();
+        let stored = tx.active_ontology().await.unwrap().unwrap();
+        assert_eq!(stored.record, second, "the change sees its own version");
+        commit(tx).await;
+        assert!(second.id > first.id);
+        assert_eq!(second.warnings, vec!["a warning".to_string()]);
+
+        let list = store.list_ontologies().await.unwrap();
+        let ids: Vec<(i64, bool)> = list.iter().map(|o| (o.id, o.active)).collect();
+        assert_eq!(
+            ids,
+            vec![(second.id, true), (first.id, false)],
+            "newest first, one active"
+        );
+        let source = store.catalog_source().await.unwrap();
+        let active = source.ontology.unwrap();
+        assert_eq!(active.record, second);
+        assert_eq!(active.source, b"@prefix : <urn:b#> . # v2".to_vec());
+    }
+
+    pub async fn putting_an_action_replaces_its_hyperparameters(store: &dyn Store) {
+        let first = Hyperparameters::new(2.0, 4.0, 0.7, 50, PosteriorForm::Paper).unwrap();
+        let second = Hyperparameters::new(0.5, 0.5, 0.3, 10, PosteriorForm::Conjugate).unwrap();
+        let mut tx = store.begin_change().await.unwrap();
+        let a = tx.put_action("grasp", &first).await.unwrap();
+        tx.put_action("pour", &Hyperparameters::default())
+            .await
+            .unwrap();
+        commit(tx).await;
+        assert_eq!((a.action.as_str(), a.hyper), ("grasp", first));
+
+        let mut tx = store.begin_change().await.unwrap();
+        let b = tx.put_action("grasp", &second).await.unwrap();
+        assert_eq!(b.hyper, second);
+        let names: Vec<String> = tx
+            .actions()
+            .await
+            .unwrap()
+            .into_iter()
+            .map(|r| r.action)
+            .collect();
+        assert_eq!(names, vec!["grasp".to_string(), "pour".to_string()]);
+        commit(tx).await;
+        let source = store.catalog_source().await.unwrap();
+        assert_eq!(source.actions.len(), 2, "an upsert, not a second row");
+        assert_eq!(source.actions[0], b);
+    }
+
+    pub async fn every_written_change_bumps_the_version(store: &dyn Store) {
+        let v0 = store.catalog_version().await.unwrap();
+        let (cup, v1) = register(store, CUP, "cup").await;
+        assert_eq!(v1, v0 + 1);
+        assert_eq!(store.catalog_version().await.unwrap(), v1);
+
+        // A change that only reads keeps the version.
+        let mut tx = store.begin_change().await.unwrap();
+        tx.active_models().await.unwrap();
+        assert_eq!(commit(tx).await, v1);
+
+        // The swap hook gets the committed version.
+        let published = std::sync::Arc::new(AtomicU64::new(0));
+        let seen = std::sync::Arc::clone(&published);
+        let mut tx = store.begin_change().await.unwrap();
+        tx.retire_model(cup.id).await.unwrap();
+        let v2 = tx
+            .commit(Box::new(move |v| seen.store(v, Ordering::SeqCst)))
+            .await
+            .unwrap();
+        assert_eq!(v2, v1 + 1);
+        assert_eq!(published.load(Ordering::SeqCst), v2);
+
+        let mut tx = store.begin_change().await.unwrap();
+        tx.put_action("grasp", &Hyperparameters::default())
+            .await
+            .unwrap();
+        tx.insert_active_ontology(&new_ontology("@prefix : <urn:c#> .", &[]))
+            .await
+            .unwrap();
+        let v3 = commit(tx).await;
+        assert_eq!(v3, v2 + 1, "one change, one version");
+        assert_eq!(store.catalog_source().await.unwrap().version, v3);
+    }
+
+    pub async fn changes_serialise(store: std::sync::Arc<dyn Store>) {
+        let mut first = store.begin_change().await.unwrap();
+        first
+            .insert_model(&new_model(CUP, "first"), false)
+            .await
+            .unwrap();
+        let other = std::sync::Arc::clone(&store);
+        let second = tokio::spawn(async move {
+            // Waits for the first change, then sees its model.
+            let mut tx = other.begin_change().await.unwrap();
+            let answer = tx
+                .insert_model(&new_model(CUP, "second"), false)
+                .await
+                .unwrap();
+            commit(tx).await;
+            answer
+        });
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        assert!(!second.is_finished(), "the second change waits");
+        commit(first).await;
+        let answer = second.await.unwrap();
+        assert!(
+            matches!(&answer, Inserted::Occupied(m) if m.name == "first"),
+            "{answer:?}"
+        );
+    }
+
+    pub async fn pair_counts_are_read_from_both_sides(store: &dyn Store) {
+        for (object, success) in [("Cup", true), ("Cup", false), ("Mug", true)] {
+            let (plan, _) = report(object, None, success);
+            store.report(OutcomeOp { claim: None, plan }).await.unwrap();
+        }
+        let on_cup = store.object_counts("grasp", "default", CUP).await.unwrap();
+        let c = on_cup["urn:test#Model"];
+        assert_eq!((c.successes, c.failures), (1, 1));
+        assert_eq!(on_cup.len(), 1);
+        let of_model = store
+            .model_class_counts("grasp", "default", "urn:test#Model")
+            .await
+            .unwrap();
+        assert_eq!(of_model.len(), 2);
+        assert_eq!(of_model[MUG].successes, 1);
+        assert_eq!(of_model[CUP].failures, 1);
+        assert!(
+            store
+                .object_counts("grasp", "side", CUP)
+                .await
+                .unwrap()
+                .is_empty()
+        );
+        let mut tx = store.begin_change().await.unwrap();
+        let in_tx = tx
+            .counts_for_model_class("grasp", "default", "urn:test#Model")
+            .await
+            .unwrap();
+        assert_eq!(in_tx, of_model);
+        commit(tx).await;
+    }
+
+    macro_rules! catalog_engine {
+        ($engine:ident) => {
+            mod $engine {
+                use super::*;
+
+                async fn engine() -> Option<super::super::Engine> {
+                    super::super::$engine().await
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn a_model_is_stored_read_and_listed() {
+                    let Some(e) = engine().await else { return };
+                    super::a_model_is_stored_read_and_listed(&*e.store).await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn an_occupied_slot_is_refused_unless_replaced() {
+                    let Some(e) = engine().await else { return };
+                    super::an_occupied_slot_is_refused_unless_replaced(&*e.store).await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn retiring_twice_keeps_the_first_retirement() {
+                    let Some(e) = engine().await else { return };
+                    super::retiring_twice_keeps_the_first_retirement(&*e.store).await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn a_dropped_change_stores_nothing() {
+                    let Some(e) = engine().await else { return };
+                    super::a_dropped_change_stores_nothing(&*e.store).await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn the_last_ontology_is_the_active_one() {
+                    let Some(e) = engine().await else { return };
+                    super::the_last_ontology_is_the_active_one(&*e.store).await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn putting_an_action_replaces_its_hyperparameters() {
+                    let Some(e) = engine().await else { return };
+                    super::putting_an_action_replaces_its_hyperparameters(&*e.store).await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn every_written_change_bumps_the_version() {
+                    let Some(e) = engine().await else { return };
+                    super::every_written_change_bumps_the_version(&*e.store).await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn changes_serialise() {
+                    let Some(e) = engine().await else { return };
+                    super::changes_serialise(std::sync::Arc::clone(&e.store)).await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn pair_counts_are_read_from_both_sides() {
+                    let Some(e) = engine().await else { return };
+                    super::pair_counts_are_read_from_both_sides(&*e.store).await;
+                }
+            }
+        };
+    }
+
+    catalog_engine!(sqlite);
+    catalog_engine!(postgres);
+}
