@@ -1052,8 +1052,6 @@ mod catalog {
     macro_rules! catalog_engine {
         ($engine:ident) => {
             mod $engine {
-                use super::*;
-
                 async fn engine() -> Option<super::super::Engine> {
                     super::super::$engine().await
                 }
