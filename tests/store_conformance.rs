@@ -854,9 +854,10 @@ mod catalog {
         assert!(active(store).await.is_empty());
 
         tokio::time::sleep(Duration::from_millis(5)).await;
+        let version = store.catalog_version().await.unwrap();
         let mut tx = store.begin_change().await.unwrap();
         let again = tx.retire_model(cup.id).await.unwrap().unwrap();
-        commit(tx).await;
+        assert_eq!(commit(tx).await, version, "nothing changed, no new version");
         assert_eq!(again.retired_at.as_deref(), Some(at.as_str()));
         assert_eq!(store.get_model(cup.id).await.unwrap(), Some(again));
 

@@ -120,7 +120,7 @@ async fn list_actions(
     State(state): State<SharedState>,
 ) -> Result<ApiJson<Vec<ActionDto>>, ApiError> {
     // The catalog holds exactly the stored actions and active models.
-    let catalog = state.knowledge.snapshot();
+    let catalog = state.service.catalog();
     let mut by_name: std::collections::BTreeMap<&str, ActionDto> = catalog
         .actions()
         .map(|a| (a.action.as_str(), ActionDto::from(a)))
@@ -149,7 +149,7 @@ async fn get_action(
 ) -> Result<ApiJson<ActionDto>, ApiError> {
     let action = Name::parse("action", &action)?;
     // The catalog holds exactly what selections use.
-    let catalog = state.knowledge.snapshot();
+    let catalog = state.service.catalog();
     let mut dto = match catalog.action(action.as_str()) {
         Some(record) => ActionDto::from(record),
         None => ActionDto::new(action.as_str(), &Hyperparameters::default(), None),
@@ -181,6 +181,6 @@ async fn put_action(
     let hyper = body.hyperparameters()?;
     let record = state.service.put_action(action.as_str(), hyper).await?;
     let mut dto = ActionDto::from(&record);
-    dto.models = model_count(&state.service.knowledge().snapshot(), &record.action);
+    dto.models = model_count(&state.service.catalog(), &record.action);
     Ok(ApiJson(dto))
 }

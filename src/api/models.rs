@@ -261,7 +261,7 @@ async fn list_models(
     let after_id = decode_id_cursor(q.cursor.as_deref())?;
     let action = Name::optional("action", q.action.as_deref())?;
     let mode = Name::optional("mode", q.mode.as_deref())?;
-    let catalog = state.knowledge.snapshot();
+    let catalog = state.service.catalog();
     let object_class = filter_class(&catalog, "object_class", q.object_class.as_deref())?;
     let mut rows = state
         .service
@@ -323,7 +323,7 @@ async fn get_model(
     ApiPath(id): ApiPath<i64>,
 ) -> Result<ApiJson<ModelDto>, ApiError> {
     let model = state.service.model(id).await?;
-    let catalog = state.knowledge.snapshot();
+    let catalog = state.service.catalog();
     Ok(ApiJson(ModelDto::new(catalog.taxonomy(), &model)))
 }
 

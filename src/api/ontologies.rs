@@ -112,7 +112,7 @@ async fn list_ontologies(
 )]
 #[tracing::instrument(skip_all)]
 async fn active_ontology(State(state): State<SharedState>) -> ApiJson<OntologyDto> {
-    let catalog = state.knowledge.snapshot();
+    let catalog = state.service.catalog();
     let mut dto = OntologyDto::from(&catalog.ontology.record);
     dto.active = true;
     ApiJson(dto)

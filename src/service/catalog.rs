@@ -50,6 +50,11 @@ impl std::ops::DerefMut for ChangeTx {
 }
 
 impl Service {
+    /// The current catalog; holding it never blocks a change.
+    pub fn catalog(&self) -> Arc<Catalog> {
+        self.knowledge.snapshot()
+    }
+
     /// Runs one catalog change. `write` gets the open change and the
     /// current catalog, and returns its result with the catalog to swap in;
     /// an error from it rolls everything back and keeps the current catalog.

@@ -232,8 +232,9 @@ async fn list_ontologies(conn: &mut PgConnection) -> Result<Vec<OntologyRecord>,
     rows.into_iter().map(OntologyRecord::try_from).collect()
 }
 
-/// Counts of one pair side: `by` is `object_class` (the model class is
-/// fixed) or `model_class` (the object is fixed).
+/// Pair counts with one side fixed: `by_object` keys the counts of model
+/// class `fixed` by object class; otherwise those on object `fixed` by
+/// model class.
 async fn counts(
     conn: &mut PgConnection,
     action: &str,

@@ -149,9 +149,10 @@ impl CatalogTx for Change {
 
     fn retire_model(&mut self, id: i64) -> BoxFuture<'_, Result<Option<ModelRecord>, StoreError>> {
         Box::pin(async move {
-            let retired = super::retire_model(self.conn()?, id).await?;
-            self.dirty |= retired.is_some();
-            Ok(retired)
+            let (model, changed) = super::retire_model(self.conn()?, id).await?;
+            // Only a retirement that changes a row makes a new version.
+            self.dirty |= changed;
+            Ok(model)
         })
     }
 

@@ -87,19 +87,21 @@ pub async fn insert_model(
     Ok((row.try_into()?, retired))
 }
 
-/// Retires a model; returns it, or `None` if there is no such model.
-/// Retiring a retired model keeps its first retirement time.
+/// Retires a model; returns it, or `None` if there is no such model, and
+/// whether this call retired it. Retiring a retired model keeps its first
+/// retirement time.
 #[tracing::instrument(skip(conn))]
 pub async fn retire_model(
     conn: &mut SqliteConnection,
     id: i64,
-) -> Result<Option<ModelRecord>, StoreError> {
-    sqlx::query("UPDATE models SET retired_at = ? WHERE id = ? AND retired_at IS NULL")
-        .bind(now())
-        .bind(id)
-        .execute(&mut *conn)
-        .await?;
-    get_model(conn, id).await
+) -> Result<(Option<ModelRecord>, bool), StoreError> {
+    let changed =
+        sqlx::query("UPDATE models SET retired_at = ? WHERE id = ? AND retired_at IS NULL")
+            .bind(now())
+            .bind(id)
+            .execute(&mut *conn)
+            .await?;
+    Ok((get_model(conn, id).await?, changed.rows_affected() > 0))
 }
 
 #[tracing::instrument(skip(conn))]
