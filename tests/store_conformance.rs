@@ -662,6 +662,8 @@ mod catalog {
     use std::sync::atomic::{AtomicU64, Ordering};
     use std::time::Duration;
 
+    use suitgraph::ontology::{Format, Limits};
+    use suitgraph::service::catalog::{InitialOntology, load};
     use suitgraph::store::{
         CatalogTx, Inserted, ModelFilter, ModelRecord, NewModel, NewOntology, OutcomeOp, Store,
     };
@@ -1050,6 +1052,66 @@ mod catalog {
         commit(tx).await;
     }
 
+    type AnyError = Box<dyn std::error::Error + Send + Sync>;
+
+    fn bundled() -> Result<InitialOntology, AnyError> {
+        Ok(InitialOntology {
+            bytes: suitgraph::app::BUNDLED_ONTOLOGY.to_vec(),
+            format: Format::RdfXml,
+            origin: "bundled".into(),
+        })
+    }
+
+    /// The start-up load of the service: of processes starting together on
+    /// an empty database, one installs the initial ontology and the others
+    /// load it; a later start only loads.
+    pub async fn the_start_up_load_installs_the_ontology_once(store: std::sync::Arc<dyn Store>) {
+        let limits = Limits::default();
+        let starts: Vec<_> = (0..3)
+            .map(|_| {
+                let store = std::sync::Arc::clone(&store);
+                let limits = limits.clone();
+                tokio::spawn(async move { load(&*store, &limits, bundled).await.unwrap() })
+            })
+            .collect();
+        let mut installed = 0;
+        let mut ids = Vec::new();
+        for s in starts {
+            let loaded = s.await.unwrap();
+            installed += usize::from(loaded.installed);
+            ids.push(loaded.catalog.ontology.record.id);
+        }
+        assert_eq!(installed, 1, "one start installs");
+        ids.dedup();
+        assert_eq!(ids.len(), 1, "every start has the same version");
+        assert_eq!(store.list_ontologies().await.unwrap().len(), 1);
+
+        let (mug, _) = register(
+            &*store,
+            "https://suitgraph.dev/ontologies/household#Mug",
+            "mug",
+        )
+        .await;
+        let again = load(&*store, &limits, || -> Result<InitialOntology, AnyError> {
+            panic!("an ontology is stored")
+        })
+        .await
+        .unwrap();
+        assert!(!again.installed);
+        assert_eq!(again.catalog.ontology.record.id, ids[0]);
+        let t = again.catalog.taxonomy();
+        let class = t.lookup("Mug").unwrap();
+        assert_eq!(
+            again
+                .catalog
+                .group("grasp", "default")
+                .model(class)
+                .map(|m| m.id),
+            Some(mug.id),
+            "the models are loaded with it"
+        );
+    }
+
     macro_rules! catalog_engine {
         ($engine:ident) => {
             mod $engine {
@@ -1103,6 +1165,15 @@ mod catalog {
                 async fn changes_serialise() {
                     let Some(e) = engine().await else { return };
                     super::changes_serialise(std::sync::Arc::clone(&e.store)).await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn the_start_up_load_installs_the_ontology_once() {
+                    let Some(e) = engine().await else { return };
+                    super::the_start_up_load_installs_the_ontology_once(std::sync::Arc::clone(
+                        &e.store,
+                    ))
+                    .await;
                 }
 
                 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
