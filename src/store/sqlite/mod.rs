@@ -3,7 +3,7 @@
 //! Two pools share one database file in WAL mode: a reader pool for queries
 //! and a single-connection writer pool. Selections and outcomes go through
 //! the group-commit writer (`writer`), catalog changes through
-//! [`SqliteStore::begin_write`] on the same connection, so in-process writers
+//! [`super::CatalogStore::begin_change`] on the same connection, so in-process writers
 //! are serialised (no 'database is locked', no lost update) while readers
 //! never wait for them. Commits are `synchronous = FULL`: an answered write
 //! survives a crash or kill -9.
@@ -25,11 +25,11 @@ use std::str::FromStr;
 use std::time::Duration;
 
 use futures_util::future::BoxFuture;
+use sqlx::Sqlite;
 use sqlx::pool::PoolConnection;
 use sqlx::sqlite::{
     SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
 };
-use sqlx::{Sqlite, Transaction};
 
 pub use writer::WriterConfig;
 
@@ -45,9 +45,6 @@ pub use state::*;
 
 use super::StoreError;
 pub use super::now;
-
-/// A write transaction on the single writer connection.
-pub type WriteTx = Transaction<'static, Sqlite>;
 
 impl From<sqlx::Error> for StoreError {
     fn from(e: sqlx::Error) -> Self {
@@ -127,18 +124,6 @@ impl SqliteStore {
             write,
             writer,
         })
-    }
-
-    /// Starts a write transaction; only one is open at a time in this
-    /// process, and none while the writer commits a batch.
-    pub async fn begin_write(&self) -> Result<WriteTx, StoreError> {
-        Ok(self.write.begin().await?)
-    }
-
-    /// The write connection, held by a catalog change from its write until
-    /// its catalog swap so that no batch runs in between.
-    pub async fn write_connection(&self) -> Result<PoolConnection<Sqlite>, StoreError> {
-        Ok(self.write.acquire().await?)
     }
 
     /// A connection for reads.
