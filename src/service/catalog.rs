@@ -83,8 +83,12 @@ where
     let current = knowledge.snapshot();
     let (value, next) = write(&mut tx, current).await?;
     let swap = Arc::clone(knowledge);
-    tx.0.commit(Box::new(move |_version| swap.replace(next)))
-        .await?;
+    // A task of its own, so that a request dropped while the commit runs
+    // (the client went away, its deadline passed) cannot leave a committed
+    // change without its swap.
+    tokio::spawn(tx.0.commit(Box::new(move |_version| swap.replace(next))))
+        .await
+        .map_err(|e| StoreError::Database(format!("the catalog commit task failed: {e}")))??;
     Ok(value)
 }
 
