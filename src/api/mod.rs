@@ -67,7 +67,6 @@ pub use extract::{ApiJson, ApiPath, ApiQuery, ClassDto, Name};
 use crate::catalog::Knowledge;
 use crate::ontology::Limits as OntologyLimits;
 use crate::service::Service;
-use crate::store::SqliteStore;
 use auth::SecurityAddon;
 
 /// Request size limits.
@@ -91,10 +90,8 @@ impl Default for BodyLimits {
 /// Shared state of every handler.
 #[derive(Debug)]
 pub struct AppState {
-    /// The use cases; selections and outcomes go only through it.
+    /// The use cases: every handler goes through it, never to the store.
     pub service: Service,
-    /// The SQLite engine, for the handlers not yet moved to the service.
-    pub store: SqliteStore,
     pub knowledge: Arc<Knowledge>,
     pub auth: auth::Auth,
     pub metrics: metrics::Metrics,

@@ -46,7 +46,7 @@ pub struct Ready {
     responses((status = 200, body = Ready), (status = 503, body = super::Problem))
 )]
 async fn readyz(State(state): State<SharedState>) -> Result<ApiJson<Ready>, ApiError> {
-    if !state.store.ping().await {
+    if !state.service.store().ping().await {
         return Err(ApiError::Unavailable("the database does not answer".into()));
     }
     let catalog = state.knowledge.snapshot();

@@ -9,9 +9,10 @@
 use std::collections::{BTreeSet, HashMap};
 use std::sync::Arc;
 
+use super::heuristics::{Assessed, assess_cluster};
 use super::{Service, ServiceError, resolve};
 use crate::catalog::{Catalog, ModelGroup};
-use crate::ontology::{ClassId, ClusterMember, LookupError};
+use crate::ontology::{ClassId, LookupError};
 use crate::store::{
     Bucket, BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery,
     ObjectKey, OutcomeFilter, OutcomeRecord, RobotActivity, SelectionFilter, SelectionRecord,
@@ -142,40 +143,6 @@ pub struct OutcomeQuery {
 pub struct Listed<T> {
     pub catalog: Arc<Catalog>,
     pub page: Paged<T>,
-}
-
-/// One member õ of C_o with the Beta of its model used on o.
-#[derive(Debug, Clone, Copy)]
-pub struct Assessed {
-    pub member: ClusterMember,
-    pub model_id: i64,
-    pub counts: Counts,
-    pub beta: BetaParams,
-}
-
-/// C_o of `o` in `group`, each member with the Beta of its model used on o.
-/// `counts` maps a model class IRI to its counts on o.
-pub fn assess_cluster(
-    catalog: &Catalog,
-    group: &ModelGroup,
-    hyper: &Hyperparameters,
-    o: ClassId,
-    mut counts: impl FnMut(&str) -> Counts,
-) -> Vec<Assessed> {
-    let t = catalog.taxonomy();
-    t.cluster(o, &group.classes)
-        .into_iter()
-        .filter_map(|member| {
-            let model = group.model(member.class)?;
-            let c = counts(t.iri(member.class));
-            Some(Assessed {
-                member,
-                model_id: model.id,
-                counts: c,
-                beta: hyper.posterior(c),
-            })
-        })
-        .collect()
 }
 
 /// C_o of `o` with the counts of a group snapshot.

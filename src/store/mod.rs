@@ -11,6 +11,7 @@
 //! The engines (`sqlite`, `postgres`) are the only modules that speak SQL;
 //! [`Engine::parse`] picks one from the `--database` value.
 
+pub mod catalog;
 pub mod postgres;
 pub mod reads;
 pub mod sqlite;
@@ -23,6 +24,7 @@ use thiserror::Error;
 
 use crate::suitability::{Counts, SuitabilityState};
 
+pub use catalog::*;
 pub use postgres::{PgConfig, PgStore};
 pub use reads::*;
 pub use sqlite::*;
@@ -271,7 +273,7 @@ pub struct WriteStats {
 /// engines share no code, a test can wrap one, and the boxed future per call
 /// is noise next to a transaction. The futures are boxed by hand
 /// ([`BoxFuture`]) so that no macro crate is needed.
-pub trait Store: ReadStore + Send + Sync + fmt::Debug {
+pub trait Store: ReadStore + CatalogStore + Send + Sync + fmt::Debug {
     /// Runs a selection plan and stores its decision atomically; the
     /// response text the plan rendered.
     fn select(
@@ -287,6 +289,9 @@ pub trait Store: ReadStore + Send + Sync + fmt::Debug {
 
     /// Whether the database answers.
     fn ping(&self) -> BoxFuture<'_, bool>;
+
+    /// Closes the engine's connections, waiting for in-flight queries.
+    fn close(&self) -> BoxFuture<'_, ()>;
 
     fn write_stats(&self) -> WriteStats;
 }

@@ -20,6 +20,7 @@
 //! connection, is retried a bounded number of times while the plan has not
 //! run yet (a plan is consumed by running it).
 
+mod catalog;
 mod reads;
 
 use std::collections::HashMap;
@@ -319,6 +320,10 @@ impl Store for PgStore {
                 .await
                 .map_err(classify)
         })
+    }
+
+    fn close(&self) -> BoxFuture<'_, ()> {
+        Box::pin(PgStore::close(self))
     }
 
     fn ping(&self) -> BoxFuture<'_, bool> {
