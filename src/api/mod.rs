@@ -12,6 +12,8 @@ pub mod contract;
 pub mod dto;
 /// The problem+json error type.
 pub mod error;
+/// ETags and 304 answers for the `/v1` reads.
+pub mod etag;
 /// Extractors with problem rejections; shared request and response types.
 pub mod extract;
 /// Prometheus metrics and the request-recording middleware.
@@ -148,6 +150,7 @@ pub fn api_router(limits: &BodyLimits) -> OpenApiRouter<SharedState> {
     // After the merge, so it sees every operation.
     contract::ErrorResponses.modify(router.get_openapi_mut());
     contract::BodyRules.modify(router.get_openapi_mut());
+    etag::Documented.modify(router.get_openapi_mut());
     router
 }
 
@@ -175,6 +178,7 @@ pub fn router(state: SharedState) -> Router {
         .merge(web::router())
         .fallback(|| async { ApiError::not_found("no such route") })
         .method_not_allowed_fallback(|| async { ApiError::MethodNotAllowed })
+        .layer(axum::middleware::from_fn(etag::conditional_get))
         .layer(axum::middleware::from_fn_with_state(
             Arc::clone(&state),
             auth::require_role,

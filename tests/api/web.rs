@@ -457,3 +457,154 @@ async fn suitability_for_every_action_at_once() {
     )
     .await;
 }
+
+/// A GET with an optional `If-None-Match` (and the app's token).
+async fn get_if(app: &TestApp, path: &str, tag: Option<&str>) -> reqwest::Response {
+    let mut rb = app.client.get(app.url(path));
+    if let Some(t) = &app.token {
+        rb = rb.bearer_auth(t);
+    }
+    if let Some(tag) = tag {
+        rb = rb.header("if-none-match", tag);
+    }
+    rb.send().await.unwrap()
+}
+
+fn etag(r: &reqwest::Response) -> String {
+    r.headers()
+        .get("etag")
+        .unwrap_or_else(|| panic!("no ETag on {}", r.url()))
+        .to_str()
+        .unwrap()
+        .to_string()
+}
+
+#[tokio::test]
+async fn polled_reads_answer_304_while_unchanged_and_200_after_a_new_outcome() {
+    let app = spawn().await;
+    model(&app, "Apple").await;
+    experience(&app, "Orange", true).await;
+    for path in [
+        "/v1/outcomes?limit=1000",
+        "/v1/selections?pending=true",
+        "/v1/outcomes/histogram?bucket=day",
+        "/v1/robots",
+        "/v1/taxonomy?action=grasp",
+    ] {
+        let first = get_if(&app, path, None).await;
+        assert_eq!(first.status(), StatusCode::OK, "{path}");
+        let tag = etag(&first);
+        assert!(
+            tag.starts_with('"') && !tag.starts_with("W/"),
+            "{path}: {tag}"
+        );
+        assert_eq!(first.headers()["cache-control"], "no-cache", "{path}");
+        assert!(
+            first.headers()["vary"]
+                .to_str()
+                .unwrap()
+                .to_ascii_lowercase()
+                .contains("authorization"),
+            "{path}"
+        );
+        let body = first.bytes().await.unwrap();
+        assert!(!body.is_empty());
+
+        // The same answer again: 304, no body, the same tag.
+        let again = get_if(&app, path, Some(&tag)).await;
+        assert_eq!(again.status(), StatusCode::NOT_MODIFIED, "{path}");
+        assert_eq!(etag(&again), tag, "{path}");
+        assert!(again.headers().get("content-type").is_none(), "{path}");
+        assert!(again.bytes().await.unwrap().is_empty(), "{path}");
+        // In a list, weak or not, and `*`.
+        for inm in [
+            format!("\"stale\", {tag}"),
+            format!("W/{tag}"),
+            "*".to_string(),
+        ] {
+            let r = get_if(&app, path, Some(&inm)).await;
+            assert_eq!(r.status(), StatusCode::NOT_MODIFIED, "{path} {inm}");
+        }
+        // Another tag is not a match: the full answer, identical to the first.
+        let other = get_if(&app, path, Some("\"0123\"")).await;
+        assert_eq!(other.status(), StatusCode::OK, "{path}");
+        assert_eq!(etag(&other), tag, "{path}");
+        assert_eq!(other.bytes().await.unwrap(), body, "{path}");
+    }
+
+    // A new outcome changes what the polls see.
+    let outcomes = get_if(&app, "/v1/outcomes?limit=1000", None).await;
+    let tag = etag(&outcomes);
+    let count = json(outcomes, StatusCode::OK).await["items"]
+        .as_array()
+        .unwrap()
+        .len();
+    experience(&app, "Orange", false).await;
+    let changed = get_if(&app, "/v1/outcomes?limit=1000", Some(&tag)).await;
+    assert_eq!(changed.status(), StatusCode::OK);
+    assert_ne!(etag(&changed), tag);
+    let items = json(changed, StatusCode::OK).await["items"].clone();
+    assert_eq!(items.as_array().unwrap().len(), count + 1);
+}
+
+#[tokio::test]
+async fn writes_errors_and_non_json_answers_get_no_etag() {
+    let app = spawn().await;
+    // A write is never tagged nor answered 304, whatever it sends.
+    let r = app
+        .client
+        .post(app.url("/v1/models"))
+        .header("if-none-match", "*")
+        .json(&json!({"action": "grasp", "object_class": "Apple", "name": "m"}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::CREATED);
+    assert!(r.headers().get("etag").is_none());
+    // Neither is an error, even for `*`.
+    let r = get_if(&app, "/v1/classes/NoSuchThing", Some("*")).await;
+    assert!(r.headers().get("etag").is_none());
+    problem(r, StatusCode::NOT_FOUND, "NoSuchThing").await;
+    let r = get_if(&app, "/v1/outcomes?limit=0", Some("*")).await;
+    assert!(r.headers().get("etag").is_none());
+    assert!(r.status().is_client_error(), "{}", r.status());
+    // Nor the streamed export, the page or the operations endpoints.
+    for path in ["/v1/export?format=csv", "/", "/healthz", "/openapi.json"] {
+        let r = get_if(&app, path, Some("*")).await;
+        assert_eq!(r.status(), StatusCode::OK, "{path}");
+        assert!(r.headers().get("etag").is_none(), "{path}");
+    }
+}
+
+#[tokio::test]
+async fn a_304_is_decided_after_the_token_check_and_per_token_body() {
+    let mut app = spawn_with(|c| c.tokens = Some("read:r,admin:a".into())).await;
+    app.token = Some("r".into());
+    let read = get_if(&app, "/v1/session", None).await;
+    let read_tag = etag(&read);
+    // Without a token the tag does not help: 401, not 304.
+    app.token = None;
+    let r = get_if(&app, "/v1/session", Some(&read_tag)).await;
+    problem(r, StatusCode::UNAUTHORIZED, "Bearer").await;
+    // Another token has another body (its role), so the read token's tag is
+    // not a match for it.
+    app.token = Some("a".into());
+    let r = get_if(&app, "/v1/session", Some(&read_tag)).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_ne!(etag(&r), read_tag);
+    assert_eq!(json(r, StatusCode::OK).await["role"], "admin");
+}
+
+#[tokio::test]
+async fn the_openapi_document_declares_the_etag_and_the_304() {
+    let app = spawn().await;
+    let doc = json(app.get("/openapi.json").await, StatusCode::OK).await;
+    for path in ["/v1/outcomes", "/v1/selections", "/v1/taxonomy"] {
+        let responses = &doc["paths"][path]["get"]["responses"];
+        assert!(responses["304"].is_object(), "{path}");
+        assert!(responses["200"]["headers"]["ETag"].is_object(), "{path}");
+    }
+    // Not on writes, nor on the CSV export.
+    assert!(doc["paths"]["/v1/outcomes"]["post"]["responses"]["304"].is_null());
+    assert!(doc["paths"]["/v1/export"]["get"]["responses"]["304"].is_null());
+}
