@@ -59,9 +59,14 @@ impl Drop for Server {
 }
 
 async fn serve(tokens: Option<&str>) -> Server {
+    serve_with(tokens, None).await
+}
+
+async fn serve_with(tokens: Option<&str>, ontology: Option<PathBuf>) -> Server {
     let dir = tempfile::tempdir().expect("temp dir");
     let mut config = ServeConfig::for_database(dir.path().join("db.sqlite").display().to_string());
     config.tokens = tokens.map(str::to_string);
+    config.ontology = ontology;
     let app = app::build(config).await.expect("app builds");
     let base = format!("http://{}", app.local_addr());
     let (tx, rx) = oneshot::channel::<()>();
@@ -352,6 +357,36 @@ async fn every_view_renders_and_updates_live() {
     assert_eq!(curves, rows, "one density per candidate");
     b.screenshot("object").await;
 
+    // The object's lists show its latest 100, newest first, not its first.
+    let http = Client::new();
+    let mut newest = 0;
+    for i in 0..120 {
+        let o = post(
+            &http,
+            base,
+            "/v1/outcomes",
+            json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple",
+                   "success": i % 4 != 0, "robot_id": "bulk-bot"}),
+        )
+        .await;
+        newest = o["outcome_id"].as_i64().expect("outcome id");
+    }
+    b.goto(&format!("{base}/#/object/Apple")).await;
+    b.wait_text("#object-view", &["Apple"]).await;
+    b.goto(&format!("{base}/#/object/Orange")).await;
+    let outcomes = b
+        .wait_text("#object-outcomes", &[&newest.to_string(), "bulk-bot"])
+        .await;
+    let first_row = b
+        .text("#object-outcomes tbody tr:first-child td:first-child")
+        .await;
+    assert_eq!(first_row, newest.to_string(), "newest first: {outcomes}");
+    let rows = b
+        .js("return document.querySelectorAll('#object-outcomes tbody tr').length;")
+        .await;
+    assert_eq!(rows, 100);
+    assert!(b.text("#view").await.contains("Outcomes (latest 100)"));
+
     b.goto(&format!("{base}/#/model/{}", models[0])).await;
     b.wait_text("#siblings", &["Orange"]).await;
     assert!(b.text("#model-view").await.contains("Promote"));
@@ -360,8 +395,22 @@ async fn every_view_renders_and_updates_live() {
     b.goto(&format!("{base}/#/overview")).await;
     b.wait_text("#actions-view", &["grasp"]).await;
     b.wait_text("#robots", &["hsr-1"]).await;
+    // Per action: models, selections (the six seeded ones) and outcomes
+    // (six seeded, 120 bulk).
+    let row = b
+        .js("return [...document.querySelectorAll('#actions-view tbody tr:first-child td')].map(t => t.innerText);")
+        .await;
+    assert_eq!(row[0], "grasp", "{row}");
+    assert_eq!(row[1], "5", "models: {row}");
+    assert_eq!(row[2], "6", "selections: {row}");
+    assert_eq!(row[3], "126", "outcomes: {row}");
+    // Polls that found nothing new were answered 304 (ETags).
+    let deadline = Instant::now() + WAIT;
+    while b.js("return S.notModified;").await.as_i64().unwrap_or(0) < 2 {
+        assert!(Instant::now() < deadline, "no poll was answered 304");
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
     // An outcome reported through the API appears without a reload.
-    let http = Client::new();
     let s = post(
         &http,
         base,
@@ -451,5 +500,216 @@ async fn a_server_with_tokens_asks_for_one() {
         .filter(|e| !e.contains("401"))
         .collect();
     assert!(errors.is_empty(), "console errors: {errors:?}");
+    b.quit().await;
+}
+
+/// KnowRob (951 classes) from ../shared, or None with a message.
+fn knowrob() -> Option<PathBuf> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/ontologies/knowrob.owl");
+    if path.exists() {
+        Some(path)
+    } else {
+        eprintln!(
+            "skipping the KnowRob render measurement: {} is missing",
+            path.display()
+        );
+        None
+    }
+}
+
+/// The page's own `suitgraph:first-render` mark after loading `url` in a
+/// fresh document: milliseconds from navigation start, and the view.
+async fn first_render(b: &Browser, url: &str) -> (f64, String) {
+    b.goto("about:blank").await;
+    b.goto(url).await;
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let mark = b
+            .js(
+                "const m = performance.getEntriesByName('suitgraph:first-render')[0]; \
+                 return m ? [m.startTime, m.detail] : null;",
+            )
+            .await;
+        if let Some(m) = mark.as_array() {
+            return (
+                m[0].as_f64().expect("startTime"),
+                m[1].as_str().unwrap_or_default().to_string(),
+            );
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{url} never marked its first render"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// The issue's target: the first meaningful render under 1 s on KnowRob with
+/// 10,000 outcomes stored. Measured here and printed, not asserted: on a
+/// shared 2-core machine (and in a debug build) a wall-clock bound would be
+/// flaky; the figure goes into the README with its date and build. Run it
+/// in release with
+/// `cargo test --release --test dashboard knowrob -- --nocapture`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn first_render_on_knowrob_with_10000_outcomes_is_measured() {
+    if !browser_available() {
+        return;
+    }
+    let Some(ontology) = knowrob() else {
+        return;
+    };
+    let setup = Instant::now();
+    let server = serve_with(None, Some(ontology)).await;
+    let base = server.base.clone();
+    let http = Client::new();
+    // Models on a few everyday classes; experience spread over a few hundred
+    // classes across the whole hierarchy, most of it reported without a
+    // selection (a pair outcome), some through selections.
+    let tree: Value = http
+        .get(format!("{base}/v1/taxonomy"))
+        .send()
+        .await
+        .expect("taxonomy")
+        .json()
+        .await
+        .expect("taxonomy json");
+    let names: Vec<String> = tree["nodes"]
+        .as_array()
+        .expect("nodes")
+        .iter()
+        .filter_map(|n| n["name"].as_str().map(str::to_string))
+        .collect();
+    assert!(names.len() > 900, "KnowRob has {} classes", names.len());
+    let model_classes = [
+        "Apple",
+        "Banana",
+        "Bottle",
+        "Bowl-Eating",
+        "Cup",
+        "Knife",
+        "DinnerPlate",
+        "Spoon",
+    ];
+    for class in model_classes {
+        post(
+            &http,
+            &base,
+            "/v1/models",
+            json!({"action": "grasp", "object_class": class, "name": format!("grasp-{class}")}),
+        )
+        .await;
+    }
+    let objects: Vec<String> = names.iter().step_by(4).cloned().collect();
+    const OUTCOMES: usize = 10_000;
+    const THROUGH_SELECTIONS: usize = 500;
+    let next = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let mut workers = Vec::new();
+    for w in 0..8 {
+        let (http, base, next, objects) = (
+            http.clone(),
+            base.clone(),
+            std::sync::Arc::clone(&next),
+            objects.clone(),
+        );
+        workers.push(tokio::spawn(async move {
+            loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                if i >= OUTCOMES {
+                    break;
+                }
+                let object = &objects[i % objects.len()];
+                let robot = format!("knowrob-bot-{w}");
+                let success = i % 3 != 0;
+                if i < THROUGH_SELECTIONS {
+                    let s = post(
+                        &http,
+                        &base,
+                        "/v1/selections",
+                        json!({"action": "grasp", "object_class": object, "robot_id": robot, "seed": i}),
+                    )
+                    .await;
+                    if !s["model"].is_null() {
+                        post(
+                            &http,
+                            &base,
+                            "/v1/outcomes",
+                            json!({"selection_id": s["selection_id"], "success": success}),
+                        )
+                        .await;
+                        continue;
+                    }
+                }
+                post(
+                    &http,
+                    &base,
+                    "/v1/outcomes",
+                    json!({"action": "grasp", "object_class": object,
+                           "model_class": model_classes[i % model_classes.len()],
+                           "success": success, "robot_id": robot}),
+                )
+                .await;
+            }
+        }));
+    }
+    for w in workers {
+        w.await.expect("worker");
+    }
+    let hist: Value = http
+        .get(format!("{base}/v1/outcomes/histogram?bucket=day"))
+        .send()
+        .await
+        .expect("histogram")
+        .json()
+        .await
+        .expect("histogram json");
+    let stored: i64 = hist["buckets"]
+        .as_array()
+        .expect("buckets")
+        .iter()
+        .map(|b| b["successes"].as_i64().unwrap_or(0) + b["failures"].as_i64().unwrap_or(0))
+        .sum();
+    assert_eq!(stored, OUTCOMES as i64);
+    eprintln!(
+        "KnowRob setup: {} classes, {stored} outcomes stored in {:.1} s",
+        names.len(),
+        setup.elapsed().as_secs_f64()
+    );
+
+    let b = Browser::start().await;
+    // Once to warm the server's and the browser's caches as a returning
+    // user would have them, then measured.
+    first_render(&b, &format!("{base}/#/ontology")).await;
+    let build = if cfg!(debug_assertions) {
+        "debug"
+    } else {
+        "release"
+    };
+    for (view, check) in [("ontology", "#tree"), ("overview", "#actions-view")] {
+        let mut times = Vec::new();
+        for _ in 0..3 {
+            let (ms, marked) = first_render(&b, &format!("{base}/#/{view}")).await;
+            assert_eq!(marked, view);
+            times.push(ms);
+        }
+        times.sort_by(f64::total_cmp);
+        // The mark follows a view that shows the data.
+        let shown = b.text(check).await;
+        match view {
+            "ontology" => assert!(shown.contains("Thing"), "{shown}"),
+            _ => assert!(
+                shown.contains("grasp") && shown.contains("10000"),
+                "{shown}"
+            ),
+        }
+        eprintln!(
+            "KnowRob first render of #/{view} ({build} build): median {:.0} ms (runs {:?} ms)",
+            times[1],
+            times.iter().map(|t| t.round()).collect::<Vec<_>>()
+        );
+    }
+    if let Some(s) = screenshot_dir().to_str() {
+        eprintln!("screenshots in {s}");
+    }
+    b.screenshot("knowrob-overview").await;
     b.quit().await;
 }

@@ -1,7 +1,9 @@
 // suitgraph dashboard: plain JS + SVG, no library, no build step.
 // Live updates poll /v1/outcomes and /v1/selections with an id cursor every
 // 2 s: EventSource cannot send a bearer header, and polling with a cursor
-// costs one indexed query per resource when nothing changed.
+// costs one indexed query per resource when nothing changed. Every GET
+// sends the ETag of the answer it last got for that URL as If-None-Match;
+// a 304 means nothing changed, so nothing is transferred or redrawn.
 'use strict';
 
 const TOKEN_KEY = 'suitgraph.token';
@@ -30,16 +32,41 @@ const qs = (o) => Object.entries(o).filter(([, v]) => v !== undefined && v !== n
 
 class AuthNeeded extends Error {}
 
+// The last ETag and body per GET URL, oldest first (a Map keeps insertion
+// order), bounded so that a long session with moving cursors stays small.
+const ETAGS = new Map();
+const ETAG_ENTRIES = 64;
+// Counts the GETs answered 304, for the browser test.
+S.notModified = 0;
+
 async function api(path, opts = {}) {
+  const method = opts.method || 'GET';
   const headers = Object.assign({ accept: 'application/json' }, opts.headers || {});
   if (S.token) headers.authorization = `Bearer ${S.token}`;
   if (opts.body !== undefined) headers['content-type'] = 'application/json';
-  const r = await fetch(path, { method: opts.method || 'GET', headers, body: opts.body === undefined ? undefined : JSON.stringify(opts.body) });
+  const key = `${S.token || ''} ${path}`;
+  const known = method === 'GET' ? ETAGS.get(key) : undefined;
+  if (known) headers['if-none-match'] = known.tag;
+  // no-store: the page does its own revalidation, so that a 304 reaches it
+  // instead of being turned into a 200 by the browser's cache.
+  const r = await fetch(path, { method, headers, cache: 'no-store', body: opts.body === undefined ? undefined : JSON.stringify(opts.body) });
   if (r.status === 401) {
     showLogin(S.token ? 'That token was not accepted.' : '');
     throw new AuthNeeded();
   }
+  if (r.status === 304 && known) {
+    S.notModified += 1;
+    if (opts.fresh) opts.fresh.changed = false;
+    return known.body;
+  }
+  if (opts.fresh) opts.fresh.changed = true;
   const body = r.headers.get('content-type')?.includes('json') ? await r.json() : await r.text();
+  const tag = r.headers.get('etag');
+  if (method === 'GET' && r.ok && tag) {
+    ETAGS.delete(key);
+    ETAGS.set(key, { tag, body });
+    if (ETAGS.size > ETAG_ENTRIES) ETAGS.delete(ETAGS.keys().next().value);
+  }
   if (!r.ok) {
     const e = new Error(body?.detail || `${r.status} ${r.statusText}`);
     e.status = r.status;
@@ -92,6 +119,12 @@ async function render() {
   const view = views[route.view] || renderOverview;
   try {
     await view(route);
+    if (!S.rendered) {
+      S.rendered = true;
+      // After the next frame, so that the mark follows layout and paint;
+      // tests/dashboard.rs reads it to measure the first meaningful render.
+      requestAnimationFrame(() => setTimeout(() => performance.mark('suitgraph:first-render', { detail: route.view }), 0));
+    }
   } catch (e) {
     if (e instanceof AuthNeeded) return;
     $('#view').innerHTML = `<section class="wide"><h2>Could not load this view</h2><p class="error">${esc(e.message)}</p></section>`;
@@ -178,17 +211,23 @@ function feedHtml() {
 
 async function renderOverview() {
   const a = S.action;
-  const [models, robots, pending, hist, hours] = await Promise.all([
+  const [actions, models, robots, pending, hist, hours] = await Promise.all([
+    api('/v1/actions'),
     api(`/v1/models?${qs({ limit: 1000 })}`),
     api('/v1/robots'),
     api(`/v1/selections?${qs({ pending: true, limit: 100 })}`),
     api(`/v1/outcomes/histogram?${qs({ bucket: 'day', limit: 2000 })}`),
     a ? api(`/v1/outcomes/histogram?${qs({ bucket: S.bucket || 'minute', action: a, mode: S.mode, limit: 120 })}`) : null,
   ]);
-  const perAction = new Map(S.actions.map((x) => [x, { models: 0, successes: 0, failures: 0 }]));
+  const blank = () => ({ models: 0, selections: 0, successes: 0, failures: 0 });
+  const perAction = new Map(S.actions.map((x) => [x, blank()]));
   for (const m of models.items) {
-    if (!perAction.has(m.action)) perAction.set(m.action, { models: 0, successes: 0, failures: 0 });
+    if (!perAction.has(m.action)) perAction.set(m.action, blank());
     perAction.get(m.action).models += 1;
+  }
+  for (const x of actions) {
+    if (!perAction.has(x.action)) perAction.set(x.action, blank());
+    perAction.get(x.action).selections = x.selections ?? 0;
   }
   const totals = await Promise.all([...perAction.keys()].map((x) => api(`/v1/outcomes/histogram?${qs({ bucket: 'day', action: x, limit: 2000 })}`)));
   [...perAction.keys()].forEach((x, i) => {
@@ -197,8 +236,8 @@ async function renderOverview() {
   const all = hist.buckets.reduce((s, b) => s + b.successes + b.failures, 0);
   $('#view').innerHTML = `
   <section class="wide" id="actions-view"><h2>Actions in use</h2>
-    <table><thead><tr><th>action</th><th class="num">models</th><th class="num">outcomes</th><th class="num">successes</th><th class="num">failures</th><th class="num">success rate</th></tr></thead><tbody>
-    ${[...perAction].map(([x, v]) => `<tr><td><a href="#/ontology" data-action="${esc(x)}">${esc(x)}</a></td><td class="num">${v.models}</td><td class="num">${v.successes + v.failures}</td><td class="num">${v.successes}</td><td class="num">${v.failures}</td><td class="num">${v.successes + v.failures ? fmt(v.successes / (v.successes + v.failures), 2) : '–'}</td></tr>`).join('')}
+    <table><thead><tr><th>action</th><th class="num">models</th><th class="num">selections</th><th class="num">outcomes</th><th class="num">successes</th><th class="num">failures</th><th class="num">success rate</th></tr></thead><tbody>
+    ${[...perAction].map(([x, v]) => `<tr><td><a href="#/ontology" data-action="${esc(x)}">${esc(x)}</a></td><td class="num">${v.models}</td><td class="num">${v.selections}</td><td class="num">${v.successes + v.failures}</td><td class="num">${v.successes}</td><td class="num">${v.failures}</td><td class="num">${v.successes + v.failures ? fmt(v.successes / (v.successes + v.failures), 2) : '–'}</td></tr>`).join('')}
     </tbody></table><p class="muted">${all} outcomes stored in all.</p></section>
   <section><h2>Success rate of ${esc(a || '–')} over time</h2>
     <label>Bucket <select id="bucket">${['minute', 'hour', 'day'].map((b) => `<option${(S.bucket || 'minute') === b ? ' selected' : ''}>${b}</option>`).join('')}</select></label>
@@ -345,6 +384,32 @@ function why(o, detail, tau) {
   return `${c.object_class.name}'s model: ${rel}, Wu-Palmer ${fmt(c.similarity, 2)}, ${c.successes} of ${c.successes + c.failures} successes, mean ${fmt(c.mean, 2)} ≥ τ ${tau}.`;
 }
 
+// The latest `n` items of a list, newest first. The lists go oldest first
+// with an id cursor and have no 'newest first', so the cursor is bisected:
+// the smallest id after which at most n items follow. One request when
+// everything fits in a page, about 2·log2(newest id / n) small pages
+// otherwise (every probe is a page of at most n).
+async function latestPage(path, filter, idOf, n = 100) {
+  const page = (after) => api(`${path}?${qs({ ...filter, limit: n, cursor: after ? cursorAfter(after) : undefined })}`);
+  const first = await page(0);
+  if (!first.next_cursor) return { items: [...first.items].reverse(), more: false };
+  // Invariant: more than n items follow lo; at most n follow hi (once
+  // found), whose page is `last`. Gallop up from the first page's last id.
+  let lo = 0;
+  let hi = null;
+  let last = null;
+  for (let step = Math.max(idOf(first.items[first.items.length - 1]), 1); hi === null; step *= 2) {
+    const probe = await page(lo + step);
+    if (probe.next_cursor) lo += step; else { hi = lo + step; last = probe; }
+  }
+  while (hi - lo > 1) {
+    const mid = Math.floor((lo + hi) / 2);
+    const probe = await page(mid);
+    if (probe.next_cursor) lo = mid; else { hi = mid; last = probe; }
+  }
+  return { items: [...last.items].reverse(), more: true };
+}
+
 async function renderObject(route) {
   const name = route.arg;
   if (!name) {
@@ -353,12 +418,12 @@ async function renderObject(route) {
     return;
   }
   if (!S.action) { $('#view').innerHTML = '<section class="wide"><p>No action is configured or in use yet.</p></section>'; return; }
-  const filter = { action: S.action, mode: S.mode, object_class: name, limit: 100 };
+  const filter = { action: S.action, mode: S.mode, object_class: name };
   const [detail, suit, sels, outs, every] = await Promise.all([
     api(`/v1/classes/${encodeURIComponent(name)}`),
     api(`/v1/suitability?${qs({ action: S.action, mode: S.mode, object_class: name })}`),
-    api(`/v1/selections?${qs(filter)}`),
-    api(`/v1/outcomes?${qs(filter)}`),
+    latestPage('/v1/selections', filter, (x) => x.selection_id),
+    latestPage('/v1/outcomes', filter, (x) => x.outcome_id),
     api(`/v1/suitability/actions?${qs({ object_class: name })}`),
   ]);
   const o = suit.objects[0];
@@ -375,10 +440,10 @@ async function renderObject(route) {
   <section class="wide"><h2>${esc(detail.name)} for every action</h2><table id="every-action"><thead><tr><th>action</th><th>mode</th><th class="num">τ</th><th class="num">candidates</th><th>standing</th></tr></thead><tbody>
     ${every.map((x) => `<tr><td>${esc(x.action)}</td><td>${esc(x.mode)}</td><td class="num">${x.tau}</td><td class="num">${x.candidates.length}</td><td>${esc(standing(x))}</td></tr>`).join('') || '<tr><td colspan="5" class="muted">no action has models</td></tr>'}
     </tbody></table></section>
-  <section><h2>Selections (${sels.items.length}${sels.next_cursor ? '+' : ''})</h2><div class="scroll"><table><thead><tr><th>id</th><th>t</th><th>decision</th><th>model</th><th>robot</th><th>pending</th></tr></thead><tbody>
+  <section><h2>Selections (${sels.more ? `latest ${sels.items.length}` : sels.items.length})</h2><div class="scroll"><table id="object-selections"><thead><tr><th>id</th><th>t</th><th>decision</th><th>model</th><th>robot</th><th>pending</th></tr></thead><tbody>
     ${sels.items.map((s) => `<tr><td>${s.selection_id}</td><td>${s.t}</td><td>${esc(s.decision)}</td><td>${classLink(s.model_class)}</td><td>${esc(s.robot_id || '–')}</td><td>${s.pending ? 'yes' : ''}</td></tr>`).join('') || '<tr><td colspan="6" class="muted">none</td></tr>'}
     </tbody></table></div></section>
-  <section><h2>Outcomes (${outs.items.length}${outs.next_cursor ? '+' : ''})</h2><div class="scroll"><table id="object-outcomes"><thead><tr><th>id</th><th>model</th><th>outcome</th><th>robot</th><th>at</th></tr></thead><tbody>
+  <section><h2>Outcomes (${outs.more ? `latest ${outs.items.length}` : outs.items.length})</h2><div class="scroll"><table id="object-outcomes"><thead><tr><th>id</th><th>model</th><th>outcome</th><th>robot</th><th>at</th></tr></thead><tbody>
     ${outs.items.map((x) => `<tr><td>${x.outcome_id}</td><td>${classLink(x.model_class)}</td><td>${outcomeCell(x.success)}</td><td>${esc(x.robot_id || '–')}</td><td>${esc(x.created_at)}</td></tr>`).join('') || '<tr><td colspan="5" class="muted">none</td></tr>'}
     </tbody></table></div></section>`;
 }
@@ -420,7 +485,10 @@ async function drain(path, last, idOf) {
   let cursor = cursorAfter(last);
   // Bounded: at most 10 pages per poll; the rest comes with the next one.
   for (let page = 0; page < 10; page++) {
-    const r = await api(`${path}${path.includes('?') ? '&' : '?'}${qs({ limit: 1000, cursor })}`);
+    const fresh = {};
+    const r = await api(`${path}${path.includes('?') ? '&' : '?'}${qs({ limit: 1000, cursor })}`, { fresh });
+    // 304: the same answer as last time, whose items are already shown.
+    if (!fresh.changed) break;
     items.push(...r.items);
     if (!r.next_cursor) break;
     cursor = r.next_cursor;

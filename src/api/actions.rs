@@ -34,6 +34,10 @@ pub struct ActionDto {
     pub updated_at: Option<String>,
     /// Active models registered for the action, over every mode.
     pub models: usize,
+    /// Stored selections of the action, over every mode and decision; only
+    /// in the list (`GET /v1/actions`), for fleet views.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub selections: Option<i64>,
 }
 
 impl ActionDto {
@@ -48,6 +52,7 @@ impl ActionDto {
             stored: updated_at.is_some(),
             updated_at: updated_at.map(str::to_string),
             models: 0,
+            selections: None,
         }
     }
 }
@@ -132,6 +137,14 @@ async fn list_actions(
             .entry(action)
             .or_insert_with(|| ActionDto::new(action, &Hyperparameters::default(), None))
             .models += group.len();
+    }
+    let mut conn = state.store.read().await?;
+    let counts: std::collections::BTreeMap<String, i64> = store::selections_per_action(&mut conn)
+        .await?
+        .into_iter()
+        .collect();
+    for (action, dto) in &mut by_name {
+        dto.selections = Some(counts.get(*action).copied().unwrap_or(0));
     }
     Ok(ApiJson(by_name.into_values().collect()))
 }

@@ -608,3 +608,43 @@ async fn the_openapi_document_declares_the_etag_and_the_304() {
     assert!(doc["paths"]["/v1/outcomes"]["post"]["responses"]["304"].is_null());
     assert!(doc["paths"]["/v1/export"]["get"]["responses"]["304"].is_null());
 }
+
+#[tokio::test]
+async fn the_actions_list_counts_each_actions_selections() {
+    let app = spawn().await;
+    model(&app, "Apple").await;
+    let list = json(app.get("/v1/actions").await, StatusCode::OK).await;
+    assert_eq!(list[0]["selections"], 0);
+    experience(&app, "Orange", true).await;
+    experience(&app, "Orange", false).await;
+    // A selection in another mode counts too; one answered `none` as well.
+    for (object, mode) in [("Banana", "careful"), ("Orange", "default")] {
+        json(
+            app.post_json(
+                "/v1/selections",
+                &json!({"action": "grasp", "mode": mode, "object_class": object}),
+            )
+            .await,
+            StatusCode::CREATED,
+        )
+        .await;
+    }
+    let r = app.put_json("/v1/actions/stow", &json!({"tau": 0.7})).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    let list = json(app.get("/v1/actions").await, StatusCode::OK).await;
+    let counts: Vec<(String, i64)> = list
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| {
+            (
+                a["action"].as_str().unwrap().to_string(),
+                a["selections"].as_i64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(counts, [("grasp".to_string(), 4), ("stow".to_string(), 0)]);
+    // The single action's answer has no count.
+    let one = json(app.get("/v1/actions/grasp").await, StatusCode::OK).await;
+    assert!(one.get("selections").is_none(), "{one}");
+}

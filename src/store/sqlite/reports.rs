@@ -119,6 +119,20 @@ pub async fn robot_activity(conn: &mut SqliteConnection) -> Result<Vec<RobotActi
         .collect())
 }
 
+/// Stored selections per action, over every mode and decision. The
+/// `selections_by_object` index leads with the action, so this reads the
+/// index, not the table.
+#[tracing::instrument(skip_all)]
+pub async fn selections_per_action(
+    conn: &mut SqliteConnection,
+) -> Result<Vec<(String, i64)>, StoreError> {
+    Ok(
+        sqlx::query_as("SELECT action, COUNT(*) FROM selections GROUP BY action ORDER BY action")
+            .fetch_all(&mut *conn)
+            .await?,
+    )
+}
+
 /// Filters of the outcome export; `None` matches anything.
 #[derive(Debug, Clone, Default)]
 pub struct ExportFilter {
