@@ -4,7 +4,7 @@
 //! token), so serving it needs no token.
 
 use axum::Router;
-use axum::http::header;
+use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Redirect, Response};
 use axum::routing::get;
 
@@ -21,24 +21,43 @@ pub fn router<S: Clone + Send + Sync + 'static>() -> Router<S> {
     Router::new()
         .route(
             "/",
-            get(|| async { asset("text/html; charset=utf-8", INDEX) }),
+            get(|h: HeaderMap| async move { asset(&h, "text/html; charset=utf-8", INDEX) }),
         )
         .route("/ui", get(|| async { Redirect::permanent("/") }))
         .route("/ui/", get(|| async { Redirect::permanent("/") }))
         .route(
             "/ui/app.js",
-            get(|| async { asset("text/javascript; charset=utf-8", APP_JS) }),
+            get(|h: HeaderMap| async move { asset(&h, "text/javascript; charset=utf-8", APP_JS) }),
         )
         .route(
             "/ui/app.css",
-            get(|| async { asset("text/css; charset=utf-8", APP_CSS) }),
+            get(|h: HeaderMap| async move { asset(&h, "text/css; charset=utf-8", APP_CSS) }),
         )
 }
 
 /// The assets change only with the binary; `no-cache` makes the browser
-/// revalidate, so an upgraded server is never shown with a stale script.
-fn asset(content_type: &'static str, body: &'static str) -> Response {
+/// revalidate, so an upgraded server is never shown with a stale script,
+/// and the ETag makes that revalidation a bodiless 304 otherwise.
+fn asset(request: &HeaderMap, content_type: &'static str, body: &'static str) -> Response {
+    let tag = super::etag::tag_of(body.as_bytes());
+    let unchanged = request
+        .get_all(header::IF_NONE_MATCH)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+        .any(|t| t.trim().trim_start_matches("W/") == tag);
+    if unchanged {
+        return (
+            StatusCode::NOT_MODIFIED,
+            [
+                (header::ETAG, tag),
+                (header::CACHE_CONTROL, "no-cache".into()),
+            ],
+        )
+            .into_response();
+    }
     (
+        [(header::ETAG, tag)],
         [
             (header::CONTENT_TYPE, content_type),
             (header::CACHE_CONTROL, "no-cache"),

@@ -568,8 +568,9 @@ async fn writes_errors_and_non_json_answers_get_no_etag() {
     let r = get_if(&app, "/v1/outcomes?limit=0", Some("*")).await;
     assert!(r.headers().get("etag").is_none());
     assert!(r.status().is_client_error(), "{}", r.status());
-    // Nor the streamed export, the page or the operations endpoints.
-    for path in ["/v1/export?format=csv", "/", "/healthz", "/openapi.json"] {
+    // Nor the streamed export or the operations endpoints (the page's
+    // assets have tags of their own, from the binary).
+    for path in ["/v1/export?format=csv", "/healthz", "/openapi.json"] {
         let r = get_if(&app, path, Some("*")).await;
         assert_eq!(r.status(), StatusCode::OK, "{path}");
         assert!(r.headers().get("etag").is_none(), "{path}");
@@ -647,4 +648,22 @@ async fn the_actions_list_counts_each_actions_selections() {
     // The single action's answer has no count.
     let one = json(app.get("/v1/actions/grasp").await, StatusCode::OK).await;
     assert!(one.get("selections").is_none(), "{one}");
+}
+
+#[tokio::test]
+async fn the_page_and_its_assets_revalidate_with_their_etag() {
+    let app = spawn().await;
+    for path in ["/", "/ui/app.js", "/ui/app.css"] {
+        let first = app.get(path).await;
+        assert_eq!(first.status(), StatusCode::OK, "{path}");
+        let tag = etag(&first);
+        let body = first.text().await.unwrap();
+        let again = get_if(&app, path, Some(&tag)).await;
+        assert_eq!(again.status(), StatusCode::NOT_MODIFIED, "{path}");
+        assert_eq!(etag(&again), tag);
+        assert!(again.bytes().await.unwrap().is_empty());
+        let other = get_if(&app, path, Some("\"x\"")).await;
+        assert_eq!(other.status(), StatusCode::OK, "{path}");
+        assert_eq!(other.text().await.unwrap(), body, "{path}");
+    }
 }
