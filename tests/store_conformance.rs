@@ -1197,6 +1197,18 @@ mod reads {
         );
     }
 
+    async fn selections_are_counted_per_action_over_every_mode(e: &ReadEngine) {
+        let store = &*e.store;
+        assert!(store.selections_per_action().await.unwrap().is_empty());
+        for (mode, object) in [("default", "Cup"), ("side", "Cup"), ("default", "Bowl")] {
+            pick(store, mode, object, None, None, "2026-12-14T10:00:00.000Z").await;
+        }
+        assert_eq!(
+            store.selections_per_action().await.unwrap(),
+            vec![("grasp".to_string(), 3)]
+        );
+    }
+
     async fn robots_are_ordered_by_byte_order_with_their_counts(e: &ReadEngine) {
         let store = &*e.store;
         assert!(store.robot_activity().await.unwrap().is_empty());
@@ -1773,6 +1785,7 @@ mod reads {
                     outcome_lists_filter_by_every_field_and_since,
                     histogram_buckets_are_timestamp_prefixes,
                     robots_are_ordered_by_byte_order_with_their_counts,
+                    selections_are_counted_per_action_over_every_mode,
                     group_snapshots_hold_counts_and_p_t_in_the_order_asked,
                     a_group_snapshot_is_one_snapshot,
                     counts_and_objects_with_experience,

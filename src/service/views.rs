@@ -456,6 +456,18 @@ impl Service {
     }
 
     /// Every robot that asked for a selection or reported an outcome.
+    /// Stored selections per action, every mode and decision.
+    pub async fn selections_per_action(
+        &self,
+    ) -> Result<std::collections::BTreeMap<String, i64>, ServiceError> {
+        Ok(self
+            .store
+            .selections_per_action()
+            .await?
+            .into_iter()
+            .collect())
+    }
+
     pub async fn robots(&self) -> Result<Vec<RobotActivity>, ServiceError> {
         Ok(self.store.robot_activity().await?)
     }

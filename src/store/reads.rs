@@ -217,6 +217,9 @@ pub trait ReadStore: Send + Sync {
     /// Requests without a robot id are not attributed to anyone.
     fn robot_activity(&self) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>>;
 
+    /// Stored selections per action (every mode and decision), by action.
+    fn selections_per_action(&self) -> BoxFuture<'_, Result<Vec<(String, i64)>, StoreError>>;
+
     /// The pair counts and P_t of each group, in the order given, all from
     /// one snapshot of the database: a concurrent selection or outcome is
     /// either wholly in the answer or not at all.

@@ -240,6 +240,19 @@ impl ReadStore for PgStore {
         })
     }
 
+    fn selections_per_action(&self) -> BoxFuture<'_, Result<Vec<(String, i64)>, StoreError>> {
+        Box::pin(async move {
+            // Byte order, as SQLite sorts.
+            Ok(sqlx::query_as(
+                "SELECT action, COUNT(*)::bigint FROM selections GROUP BY action \
+                 ORDER BY action COLLATE \"C\"",
+            )
+            .fetch_all(&self.pool)
+            .await
+            .map_err(classify)?)
+        })
+    }
+
     fn robot_activity(&self) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>> {
         Box::pin(async move {
             let rows: Vec<RobotRow> = sqlx::query_as(

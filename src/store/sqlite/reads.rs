@@ -54,6 +54,13 @@ impl ReadStore for SqliteStore {
         })
     }
 
+    fn selections_per_action(&self) -> BoxFuture<'_, Result<Vec<(String, i64)>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read().await?;
+            super::reports::selections_per_action(&mut conn).await
+        })
+    }
+
     fn robot_activity(&self) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>> {
         Box::pin(async move {
             let mut conn = self.read().await?;
