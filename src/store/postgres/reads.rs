@@ -243,13 +243,13 @@ impl ReadStore for PgStore {
     fn selections_per_action(&self) -> BoxFuture<'_, Result<Vec<(String, i64)>, StoreError>> {
         Box::pin(async move {
             // Byte order, as SQLite sorts.
-            Ok(sqlx::query_as(
+            sqlx::query_as(
                 "SELECT action, COUNT(*)::bigint FROM selections GROUP BY action \
                  ORDER BY action COLLATE \"C\"",
             )
             .fetch_all(&self.pool)
             .await
-            .map_err(classify)?)
+            .map_err(classify)
         })
     }
 
