@@ -105,7 +105,11 @@ impl SqliteStore {
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Full)
             .foreign_keys(true)
-            .busy_timeout(Duration::from_secs(10));
+            .busy_timeout(Duration::from_secs(10))
+            // A batch's multi-row INSERTs keep a statement journal; past
+            // 64 KiB SQLite spills it to a temporary file, which cost the
+            // writer a file write per page on every batch.
+            .pragma("temp_store", "memory");
         // The writer takes this connection for every batch; testing it
         // before each would be one more round trip per batch.
         let write = SqlitePoolOptions::new()
@@ -120,7 +124,7 @@ impl SqliteStore {
             .acquire_timeout(Duration::from_secs(30))
             .connect_with(options.read_only(true))
             .await?;
-        let writer = writer::Handle::spawn(write.clone(), writes);
+        let writer = writer::Handle::spawn(write.clone(), writes)?;
         Ok(SqliteStore {
             read,
             write,

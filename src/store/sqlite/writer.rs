@@ -113,6 +113,16 @@ pub(super) enum Op {
     },
 }
 
+impl Op {
+    /// Whether the caller stopped waiting for the answer.
+    fn abandoned(&self) -> bool {
+        match self {
+            Op::Select { reply, .. } => reply.is_closed(),
+            Op::Report { reply, .. } => reply.is_closed(),
+        }
+    }
+}
+
 /// The sending side; cheap to clone.
 #[derive(Debug, Clone)]
 pub(super) struct Handle {
@@ -121,7 +131,16 @@ pub(super) struct Handle {
 }
 
 impl Handle {
-    pub(super) fn spawn(pool: SqlitePool, config: WriterConfig) -> Handle {
+    /// Starts the writer on a thread of its own.
+    ///
+    /// Every batch is a chain of round trips to the connection's worker
+    /// thread, and the writer is the only one doing them: on a shared
+    /// runtime each wake-up of the writer would wait behind the request
+    /// tasks queued on the same workers, which made batches take several
+    /// times their own work under load. With its own current-thread runtime
+    /// it runs as soon as a statement is done. The thread ends when the last
+    /// [`Handle`] is dropped.
+    pub(super) fn spawn(pool: SqlitePool, config: WriterConfig) -> Result<Handle, StoreError> {
         let (tx, rx) = mpsc::channel(config.queue.max(1));
         let stats = Arc::new(Stats::default());
         let writer = Writer {
@@ -130,8 +149,18 @@ impl Handle {
             stats: Arc::clone(&stats),
             cache: Cache::default(),
         };
-        tokio::spawn(writer.run(rx));
-        Handle { tx, stats }
+        let unavailable = |e: std::io::Error| {
+            StoreError::Unavailable(format!("cannot start the writer thread: {e}"))
+        };
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(unavailable)?;
+        std::thread::Builder::new()
+            .name("suitgraph-writer".into())
+            .spawn(move || runtime.block_on(writer.run(rx)))
+            .map_err(unavailable)?;
+        Ok(Handle { tx, stats })
     }
 
     pub(super) async fn submit<T>(
@@ -340,6 +369,13 @@ impl Writer {
         let mut keys = idempotency_records(conn, &claimed).await?;
 
         for op in batch.drain(..) {
+            // A caller that has gone (its request timed out or was dropped
+            // while queued) gets no answer, so nothing of it is stored: it
+            // would otherwise commit an outcome no one was told about.
+            if op.abandoned() {
+                tracing::debug!("a queued write was skipped: its caller had gone");
+                continue;
+            }
             match op {
                 Op::Select { mut plan, reply } => {
                     let target = match guarded(|| plan.target()) {
@@ -764,4 +800,111 @@ async fn idempotency_records(
         }
     }
     Ok(found)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use super::*;
+    use crate::store::{SelectionDecided, SelectionTarget};
+
+    struct Plan;
+
+    impl SelectionPlan for Plan {
+        fn target(&mut self) -> Result<SelectionTarget, crate::store::Rejection> {
+            Ok(SelectionTarget {
+                key: ObjectKey {
+                    action: "grasp".into(),
+                    mode: "default".into(),
+                    object_class: "urn:test#Banana".into(),
+                },
+                needs_counts: true,
+            })
+        }
+
+        fn decide(
+            self: Box<Self>,
+            id: i64,
+            state: &SuitabilityState,
+            _counts: &HashMap<String, Counts>,
+        ) -> Result<SelectionDecided, crate::store::Rejection> {
+            let t = state.t + 1;
+            Ok(SelectionDecided {
+                row: SelectionRow {
+                    decision: "none",
+                    robot_id: None,
+                    model_id: None,
+                    model_class: None,
+                    t,
+                    response: format!("{{\"selection_id\":{id}}}"),
+                    created_at: now(),
+                },
+                next: Some(SuitabilityState {
+                    t,
+                    log_p: vec![("urn:test#Apple".into(), 0.0)],
+                }),
+            })
+        }
+    }
+
+    async fn stored(pool: &SqlitePool) -> (i64, Option<i64>) {
+        sqlx::query_as(
+            "SELECT (SELECT COUNT(*) FROM selections), \
+             (SELECT t FROM suitability_state WHERE object_class = 'urn:test#Banana')",
+        )
+        .fetch_one(pool)
+        .await
+        .unwrap()
+    }
+
+    #[tokio::test]
+    async fn an_operation_whose_caller_has_gone_is_not_stored() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("w.db");
+        let store = super::super::SqliteStore::connect(
+            path.to_str().unwrap(),
+            WriterConfig {
+                batch_max: 8,
+                ..WriterConfig::default()
+            },
+        )
+        .await
+        .unwrap();
+        let handle = &store.writer;
+
+        // Queued, then abandoned before the writer reaches it: a request
+        // that timed out while it waited.
+        let (reply, answer) = oneshot::channel();
+        drop(answer);
+        handle
+            .tx
+            .try_send(Op::Select {
+                plan: Box::new(Plan),
+                reply,
+            })
+            .unwrap();
+        // A live caller after it: once it is answered, the writer has been
+        // past the abandoned one.
+        let row = handle
+            .submit(|reply| Op::Select {
+                plan: Box::new(Plan),
+                reply,
+            })
+            .await
+            .unwrap();
+
+        assert_eq!(row.t, 1, "the abandoned selection did not advance t");
+        assert_eq!(
+            stored(&store.read).await,
+            (1, Some(1)),
+            "only the answered selection is stored"
+        );
+        assert!(
+            row.response.contains("\"selection_id\":1"),
+            "{}",
+            row.response
+        );
+        store.close().await;
+    }
 }
