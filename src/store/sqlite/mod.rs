@@ -109,7 +109,11 @@ impl SqliteStore {
             // A batch's multi-row INSERTs keep a statement journal; past
             // 64 KiB SQLite spills it to a temporary file, which cost the
             // writer a file write per page on every batch.
-            .pragma("temp_store", "memory");
+            .pragma("temp_store", "memory")
+            // The writer's background checkpoints copy the WAL as it grows;
+            // the automatic one, inside a commit, is the bound on its size,
+            // and is rarer with a larger bound (16 MiB of 4 KiB pages).
+            .pragma("wal_autocheckpoint", "4000");
         // The writer takes this connection for every batch; testing it
         // before each would be one more round trip per batch.
         let write = SqlitePoolOptions::new()

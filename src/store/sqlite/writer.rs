@@ -24,8 +24,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
+use sqlx::sqlite::SqliteConnectOptions;
 use sqlx::{QueryBuilder, Sqlite, SqliteConnection, SqlitePool};
-use tokio::sync::{mpsc, oneshot};
+use tokio::sync::{Notify, mpsc, oneshot};
 
 use super::super::{
     IdempotencyClaim, ObjectKey, OutcomeOp, OutcomeRow, Reported, SelectionPlan, SelectionRef,
@@ -156,9 +157,16 @@ impl Handle {
             .enable_all()
             .build()
             .map_err(unavailable)?;
+        let options = (*writer.pool.connect_options()).clone();
         std::thread::Builder::new()
             .name("suitgraph-writer".into())
-            .spawn(move || runtime.block_on(writer.run(rx)))
+            .spawn(move || {
+                runtime.block_on(async move {
+                    let checkpoints = Arc::new(Notify::new());
+                    tokio::spawn(checkpointer(options, Arc::clone(&checkpoints)));
+                    writer.run(rx, &checkpoints).await;
+                })
+            })
             .map_err(unavailable)?;
         Ok(Handle { tx, stats })
     }
@@ -275,7 +283,7 @@ fn lost() -> StoreError {
 }
 
 impl Writer {
-    async fn run(mut self, mut rx: mpsc::Receiver<Op>) {
+    async fn run(mut self, mut rx: mpsc::Receiver<Op>, checkpoints: &Notify) {
         let max = self.config.batch_max.max(1);
         let mut batch = Vec::with_capacity(max);
         while let Some(first) = rx.recv().await {
@@ -298,6 +306,7 @@ impl Writer {
             self.stats.observe(batch.len());
             self.run_batch(&mut batch).await;
             batch.clear();
+            checkpoints.notify_one();
         }
     }
 
@@ -676,6 +685,45 @@ impl Writer {
             q.build().execute(&mut *conn).await?;
         }
         Ok(())
+    }
+}
+
+/// Shortest pause between two background checkpoints.
+const CHECKPOINT_PAUSE: Duration = Duration::from_millis(20);
+
+/// Copies committed WAL frames into the database file from a connection of
+/// its own, so that the writer's commits rarely do it themselves.
+///
+/// SQLite's automatic checkpoint runs inside the commit that crosses
+/// `wal_autocheckpoint` pages: it writes and fsyncs the database file while
+/// every request of that batch waits. A PASSIVE checkpoint here runs on
+/// this connection's own thread, beside the writer, and takes no lock a
+/// writer or reader waits for. The writer's automatic checkpoint stays as
+/// the bound on the WAL's size (a passive checkpoint under steady load
+/// never lets the WAL restart); it then finds little left to copy.
+async fn checkpointer(options: SqliteConnectOptions, batches: Arc<Notify>) {
+    let mut conn: Option<SqliteConnection> = None;
+    loop {
+        batches.notified().await;
+        let c = match conn.as_mut() {
+            Some(c) => c,
+            None => match <SqliteConnection as sqlx::Connection>::connect_with(&options).await {
+                Ok(c) => conn.insert(c),
+                Err(e) => {
+                    tracing::warn!(error = %e, "the checkpoint connection failed to open");
+                    tokio::time::sleep(Duration::from_secs(1)).await;
+                    continue;
+                }
+            },
+        };
+        if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
+            .execute(&mut *c)
+            .await
+        {
+            tracing::warn!(error = %e, "a background checkpoint failed");
+            conn = None;
+        }
+        tokio::time::sleep(CHECKPOINT_PAUSE).await;
     }
 }
 
