@@ -153,11 +153,11 @@ impl Handle {
         let unavailable = |e: std::io::Error| {
             StoreError::Unavailable(format!("cannot start the writer thread: {e}"))
         };
+        let options = (*writer.pool.connect_options()).clone();
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()
             .map_err(unavailable)?;
-        let options = (*writer.pool.connect_options()).clone();
         std::thread::Builder::new()
             .name("suitgraph-writer".into())
             .spawn(move || {
@@ -241,6 +241,18 @@ struct Rows {
 }
 
 impl Rows {
+    /// About how many bytes the rows add to the database: the documents,
+    /// which are most of it (an outcome's is stored twice with a key).
+    fn bytes(&self) -> usize {
+        let selections: usize = self
+            .selections
+            .iter()
+            .map(|(_, _, r)| r.response.len())
+            .sum();
+        let outcomes: usize = self.outcomes.iter().map(|(_, _, _, r)| 2 * r.len()).sum();
+        selections + outcomes
+    }
+
     /// Answers every held-back request once the batch is durable.
     fn answer(self, pending: Vec<Pending>) {
         let mut selections: Vec<Option<SelectionRow>> = self
@@ -286,6 +298,8 @@ impl Writer {
     async fn run(mut self, mut rx: mpsc::Receiver<Op>, checkpoints: &Notify) {
         let max = self.config.batch_max.max(1);
         let mut batch = Vec::with_capacity(max);
+        // Bytes committed since the last background checkpoint was asked.
+        let mut written = 0;
         while let Some(first) = rx.recv().await {
             batch.push(first);
             while batch.len() < max {
@@ -304,20 +318,30 @@ impl Writer {
                 }
             }
             self.stats.observe(batch.len());
-            self.run_batch(&mut batch).await;
+            written += self.run_batch(&mut batch).await;
             batch.clear();
-            checkpoints.notify_one();
+            if written >= CHECKPOINT_BYTES {
+                written = 0;
+                checkpoints.notify_one();
+            }
         }
     }
 
-    async fn run_batch(&mut self, batch: &mut Vec<Op>) {
+    /// Runs one batch; returns about how many bytes it committed.
+    async fn run_batch(&mut self, batch: &mut Vec<Op>) -> usize {
         let mut conn = match self.pool.acquire().await {
             Ok(c) => c,
-            Err(e) => return fail_all(batch.drain(..), &StoreError::from(e)),
+            Err(e) => {
+                fail_all(batch.drain(..), &StoreError::from(e));
+                return 0;
+            }
         };
         let mut tx = match sqlx::Connection::begin_with(&mut *conn, "BEGIN IMMEDIATE").await {
             Ok(tx) => tx,
-            Err(e) => return fail_all(batch.drain(..), &StoreError::from(e)),
+            Err(e) => {
+                fail_all(batch.drain(..), &StoreError::from(e));
+                return 0;
+            }
         };
         let mut rows = Rows::default();
         let mut pending = Vec::with_capacity(batch.len());
@@ -327,16 +351,19 @@ impl Writer {
         };
         match result {
             Ok(()) => {
+                let bytes = rows.bytes();
                 rows.answer(pending);
                 if self.cache.objects.len() > MAX_CACHED_OBJECTS {
                     self.cache.objects.clear();
                 }
+                bytes
             }
             Err(e) => {
                 // The transaction rolled back when dropped; forget what the
                 // batch changed in memory, the next batch reloads.
                 self.cache = Cache::default();
                 fail_pending(pending, &e);
+                0
             }
         }
     }
@@ -690,6 +717,11 @@ impl Writer {
 
 /// Shortest pause between two background checkpoints.
 const CHECKPOINT_PAUSE: Duration = Duration::from_millis(20);
+
+/// Committed bytes (about 256 pages) after which the writer asks for a
+/// background checkpoint: each one fsyncs the database file, which a lone
+/// client's commits should not wait behind after every batch.
+const CHECKPOINT_BYTES: usize = 1 << 20;
 
 /// Copies committed WAL frames into the database file from a connection of
 /// its own, so that the writer's commits rarely do it themselves.
