@@ -24,8 +24,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
+use sqlx::sqlite::SqliteConnectOptions;
 use sqlx::{QueryBuilder, Sqlite, SqliteConnection, SqlitePool};
-use tokio::sync::{mpsc, oneshot};
+use tokio::sync::{Notify, mpsc, oneshot};
 
 use super::super::{
     IdempotencyClaim, ObjectKey, OutcomeOp, OutcomeRow, Reported, SelectionPlan, SelectionRef,
@@ -113,6 +114,16 @@ pub(super) enum Op {
     },
 }
 
+impl Op {
+    /// Whether the caller stopped waiting for the answer.
+    fn abandoned(&self) -> bool {
+        match self {
+            Op::Select { reply, .. } => reply.is_closed(),
+            Op::Report { reply, .. } => reply.is_closed(),
+        }
+    }
+}
+
 /// The sending side; cheap to clone.
 #[derive(Debug, Clone)]
 pub(super) struct Handle {
@@ -121,7 +132,16 @@ pub(super) struct Handle {
 }
 
 impl Handle {
-    pub(super) fn spawn(pool: SqlitePool, config: WriterConfig) -> Handle {
+    /// Starts the writer on a thread of its own.
+    ///
+    /// Every batch is a chain of round trips to the connection's worker
+    /// thread, and the writer is the only one doing them: on a shared
+    /// runtime each wake-up of the writer would wait behind the request
+    /// tasks queued on the same workers, which made batches take several
+    /// times their own work under load. With its own current-thread runtime
+    /// it runs as soon as a statement is done. The thread ends when the last
+    /// [`Handle`] is dropped.
+    pub(super) fn spawn(pool: SqlitePool, config: WriterConfig) -> Result<Handle, StoreError> {
         let (tx, rx) = mpsc::channel(config.queue.max(1));
         let stats = Arc::new(Stats::default());
         let writer = Writer {
@@ -130,8 +150,25 @@ impl Handle {
             stats: Arc::clone(&stats),
             cache: Cache::default(),
         };
-        tokio::spawn(writer.run(rx));
-        Handle { tx, stats }
+        let unavailable = |e: std::io::Error| {
+            StoreError::Unavailable(format!("cannot start the writer thread: {e}"))
+        };
+        let options = (*writer.pool.connect_options()).clone();
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(unavailable)?;
+        std::thread::Builder::new()
+            .name("suitgraph-writer".into())
+            .spawn(move || {
+                runtime.block_on(async move {
+                    let checkpoints = Arc::new(Notify::new());
+                    tokio::spawn(checkpointer(options, Arc::clone(&checkpoints)));
+                    writer.run(rx, &checkpoints).await;
+                })
+            })
+            .map_err(unavailable)?;
+        Ok(Handle { tx, stats })
     }
 
     pub(super) async fn submit<T>(
@@ -204,6 +241,18 @@ struct Rows {
 }
 
 impl Rows {
+    /// About how many bytes the rows add to the database: the documents,
+    /// which are most of it (an outcome's is stored twice with a key).
+    fn bytes(&self) -> usize {
+        let selections: usize = self
+            .selections
+            .iter()
+            .map(|(_, _, r)| r.response.len())
+            .sum();
+        let outcomes: usize = self.outcomes.iter().map(|(_, _, _, r)| 2 * r.len()).sum();
+        selections + outcomes
+    }
+
     /// Answers every held-back request once the batch is durable.
     fn answer(self, pending: Vec<Pending>) {
         let mut selections: Vec<Option<SelectionRow>> = self
@@ -246,9 +295,11 @@ fn lost() -> StoreError {
 }
 
 impl Writer {
-    async fn run(mut self, mut rx: mpsc::Receiver<Op>) {
+    async fn run(mut self, mut rx: mpsc::Receiver<Op>, checkpoints: &Notify) {
         let max = self.config.batch_max.max(1);
         let mut batch = Vec::with_capacity(max);
+        // Bytes committed since the last background checkpoint was asked.
+        let mut written = 0;
         while let Some(first) = rx.recv().await {
             batch.push(first);
             while batch.len() < max {
@@ -267,19 +318,30 @@ impl Writer {
                 }
             }
             self.stats.observe(batch.len());
-            self.run_batch(&mut batch).await;
+            written += self.run_batch(&mut batch).await;
             batch.clear();
+            if written >= CHECKPOINT_BYTES {
+                written = 0;
+                checkpoints.notify_one();
+            }
         }
     }
 
-    async fn run_batch(&mut self, batch: &mut Vec<Op>) {
+    /// Runs one batch; returns about how many bytes it committed.
+    async fn run_batch(&mut self, batch: &mut Vec<Op>) -> usize {
         let mut conn = match self.pool.acquire().await {
             Ok(c) => c,
-            Err(e) => return fail_all(batch.drain(..), &StoreError::from(e)),
+            Err(e) => {
+                fail_all(batch.drain(..), &StoreError::from(e));
+                return 0;
+            }
         };
         let mut tx = match sqlx::Connection::begin_with(&mut *conn, "BEGIN IMMEDIATE").await {
             Ok(tx) => tx,
-            Err(e) => return fail_all(batch.drain(..), &StoreError::from(e)),
+            Err(e) => {
+                fail_all(batch.drain(..), &StoreError::from(e));
+                return 0;
+            }
         };
         let mut rows = Rows::default();
         let mut pending = Vec::with_capacity(batch.len());
@@ -289,16 +351,19 @@ impl Writer {
         };
         match result {
             Ok(()) => {
+                let bytes = rows.bytes();
                 rows.answer(pending);
                 if self.cache.objects.len() > MAX_CACHED_OBJECTS {
                     self.cache.objects.clear();
                 }
+                bytes
             }
             Err(e) => {
                 // The transaction rolled back when dropped; forget what the
                 // batch changed in memory, the next batch reloads.
                 self.cache = Cache::default();
                 fail_pending(pending, &e);
+                0
             }
         }
     }
@@ -340,6 +405,13 @@ impl Writer {
         let mut keys = idempotency_records(conn, &claimed).await?;
 
         for op in batch.drain(..) {
+            // A caller that has gone (its request timed out or was dropped
+            // while queued) gets no answer, so nothing of it is stored: it
+            // would otherwise commit an outcome no one was told about.
+            if op.abandoned() {
+                tracing::debug!("a queued write was skipped: its caller had gone");
+                continue;
+            }
             match op {
                 Op::Select { mut plan, reply } => {
                     let target = match guarded(|| plan.target()) {
@@ -643,6 +715,50 @@ impl Writer {
     }
 }
 
+/// Shortest pause between two background checkpoints.
+const CHECKPOINT_PAUSE: Duration = Duration::from_millis(20);
+
+/// Committed bytes (about 256 pages) after which the writer asks for a
+/// background checkpoint: each one fsyncs the database file, which a lone
+/// client's commits should not wait behind after every batch.
+const CHECKPOINT_BYTES: usize = 1 << 20;
+
+/// Copies committed WAL frames into the database file from a connection of
+/// its own, so that the writer's commits rarely do it themselves.
+///
+/// SQLite's automatic checkpoint runs inside the commit that crosses
+/// `wal_autocheckpoint` pages: it writes and fsyncs the database file while
+/// every request of that batch waits. A PASSIVE checkpoint here runs on
+/// this connection's own thread, beside the writer, and takes no lock a
+/// writer or reader waits for. The writer's automatic checkpoint stays as
+/// the bound on the WAL's size (a passive checkpoint under steady load
+/// never lets the WAL restart); it then finds little left to copy.
+async fn checkpointer(options: SqliteConnectOptions, batches: Arc<Notify>) {
+    let mut conn: Option<SqliteConnection> = None;
+    loop {
+        batches.notified().await;
+        let c = match conn.as_mut() {
+            Some(c) => c,
+            None => match <SqliteConnection as sqlx::Connection>::connect_with(&options).await {
+                Ok(c) => conn.insert(c),
+                Err(e) => {
+                    tracing::warn!(error = %e, "the checkpoint connection failed to open");
+                    tokio::time::sleep(Duration::from_secs(1)).await;
+                    continue;
+                }
+            },
+        };
+        if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
+            .execute(&mut *c)
+            .await
+        {
+            tracing::warn!(error = %e, "a background checkpoint failed");
+            conn = None;
+        }
+        tokio::time::sleep(CHECKPOINT_PAUSE).await;
+    }
+}
+
 fn fail_all(ops: impl Iterator<Item = Op>, e: &StoreError) {
     for op in ops {
         match op {
@@ -764,4 +880,111 @@ async fn idempotency_records(
         }
     }
     Ok(found)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use super::*;
+    use crate::store::{SelectionDecided, SelectionTarget};
+
+    struct Plan;
+
+    impl SelectionPlan for Plan {
+        fn target(&mut self) -> Result<SelectionTarget, crate::store::Rejection> {
+            Ok(SelectionTarget {
+                key: ObjectKey {
+                    action: "grasp".into(),
+                    mode: "default".into(),
+                    object_class: "urn:test#Banana".into(),
+                },
+                needs_counts: true,
+            })
+        }
+
+        fn decide(
+            self: Box<Self>,
+            id: i64,
+            state: &SuitabilityState,
+            _counts: &HashMap<String, Counts>,
+        ) -> Result<SelectionDecided, crate::store::Rejection> {
+            let t = state.t + 1;
+            Ok(SelectionDecided {
+                row: SelectionRow {
+                    decision: "none",
+                    robot_id: None,
+                    model_id: None,
+                    model_class: None,
+                    t,
+                    response: format!("{{\"selection_id\":{id}}}"),
+                    created_at: now(),
+                },
+                next: Some(SuitabilityState {
+                    t,
+                    log_p: vec![("urn:test#Apple".into(), 0.0)],
+                }),
+            })
+        }
+    }
+
+    async fn stored(pool: &SqlitePool) -> (i64, Option<i64>) {
+        sqlx::query_as(
+            "SELECT (SELECT COUNT(*) FROM selections), \
+             (SELECT t FROM suitability_state WHERE object_class = 'urn:test#Banana')",
+        )
+        .fetch_one(pool)
+        .await
+        .unwrap()
+    }
+
+    #[tokio::test]
+    async fn an_operation_whose_caller_has_gone_is_not_stored() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("w.db");
+        let store = super::super::SqliteStore::connect(
+            path.to_str().unwrap(),
+            WriterConfig {
+                batch_max: 8,
+                ..WriterConfig::default()
+            },
+        )
+        .await
+        .unwrap();
+        let handle = &store.writer;
+
+        // Queued, then abandoned before the writer reaches it: a request
+        // that timed out while it waited.
+        let (reply, answer) = oneshot::channel();
+        drop(answer);
+        handle
+            .tx
+            .try_send(Op::Select {
+                plan: Box::new(Plan),
+                reply,
+            })
+            .unwrap();
+        // A live caller after it: once it is answered, the writer has been
+        // past the abandoned one.
+        let row = handle
+            .submit(|reply| Op::Select {
+                plan: Box::new(Plan),
+                reply,
+            })
+            .await
+            .unwrap();
+
+        assert_eq!(row.t, 1, "the abandoned selection did not advance t");
+        assert_eq!(
+            stored(&store.read).await,
+            (1, Some(1)),
+            "only the answered selection is stored"
+        );
+        assert!(
+            row.response.contains("\"selection_id\":1"),
+            "{}",
+            row.response
+        );
+        store.close().await;
+    }
 }
