@@ -237,6 +237,21 @@ impl Catalog {
     pub fn actions(&self) -> impl Iterator<Item = &ActionRecord> {
         self.actions.values()
     }
+
+    /// Whether an action is in use: it has stored hyperparameters or an
+    /// active model (what `GET /v1/actions` lists).
+    pub fn action_in_use(&self, action: &str) -> bool {
+        self.actions.contains_key(action) || self.groups.contains_key(action)
+    }
+
+    /// Every action in use, by name, each once.
+    pub fn actions_in_use(&self) -> std::collections::BTreeSet<&str> {
+        self.actions
+            .keys()
+            .chain(self.groups.keys())
+            .map(String::as_str)
+            .collect()
+    }
 }
 
 /// The swappable current [`Catalog`].

@@ -236,7 +236,7 @@ pub struct ClusterDto {
     path = "/v1/clusters/{class}",
     tag = "classes",
     params(("class" = super::contract::ClassRefSchema, Path, description = "IRI (percent-encoded) or unique local name"), ClusterQuery),
-    responses((status = 200, body = ClusterDto), (status = 404, body = super::Problem))
+    responses((status = 200, body = ClusterDto), (status = 404, description = "Unknown class, or unknown action (not in use: no stored hyperparameters, no active model; `suggestions` lists close names)", body = super::Problem))
 )]
 #[tracing::instrument(skip(state))]
 async fn cluster(

@@ -216,6 +216,15 @@ impl From<ServiceError> for ApiError {
             ServiceError::Invalid(m) => ApiError::unprocessable(m),
             ServiceError::Lookup(e) => e.into(),
             ServiceError::NotFound(m) => ApiError::not_found(m),
+            ServiceError::UnknownAction {
+                action,
+                suggestions,
+            } => {
+                let detail = crate::service::unknown_action(&action, &suggestions);
+                let mut extra = Map::new();
+                extra.insert("suggestions".into(), suggestions.into());
+                ApiError::NotFound(detail, extra)
+            }
             ServiceError::Conflict(m) => ApiError::Conflict(m),
             ServiceError::Suitability(e) => e.into(),
             ServiceError::Ontology(e) => e.into(),

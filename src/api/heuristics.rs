@@ -105,7 +105,7 @@ impl From<&GeneralisationCheck> for GeneralisationDto {
     responses(
         (status = 200, body = GeneralisationDto),
         (status = 400, body = super::Problem),
-        (status = 404, description = "Unknown class, or the class has no active model for the action and mode", body = super::Problem),
+        (status = 404, description = "Unknown class, the class has no active model for the action and mode, or unknown action (not in use: no stored hyperparameters, no active model; `suggestions` lists close names)", body = super::Problem),
         (status = 422, body = super::Problem),
     )
 )]
@@ -183,7 +183,7 @@ pub struct SpecificationDto {
     responses(
         (status = 200, body = SpecificationDto),
         (status = 400, body = super::Problem),
-        (status = 404, body = super::Problem),
+        (status = 404, description = "Unknown class, or unknown action (not in use: no stored hyperparameters, no active model; `suggestions` lists close names)", body = super::Problem),
         (status = 422, body = super::Problem),
     )
 )]

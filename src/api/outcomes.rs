@@ -161,7 +161,7 @@ fn render_outcome(catalog: &Catalog, r: &Recorded<'_>) -> Result<String, Service
         (status = 201, description = "Recorded", body = OutcomeCreated),
         (status = 200, description = "A retry: the first response", body = OutcomeCreated),
         (status = 400, description = "Malformed JSON or Idempotency-Key", body = super::Problem),
-        (status = 404, description = "Unknown selection or class", body = super::Problem),
+        (status = 404, description = "Unknown selection or class, or unknown action (not in use: no stored hyperparameters, no active model; `suggestions` lists close names)", body = super::Problem),
         (status = 409, description = "The selection already has an outcome, or has no model", body = super::Problem),
         (status = 422, description = "Invalid field, or the key was used with another body", body = super::Problem),
         (status = 503, description = "Too many writes are waiting; retry after `Retry-After` seconds (with the same key)", body = super::Problem,

@@ -4,6 +4,7 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
+use super::actions::require_action;
 use super::{Service, ServiceError, resolve};
 use crate::catalog::{Catalog, ModelGroup};
 use crate::ontology::{ClassId, ClusterMember};
@@ -143,6 +144,7 @@ impl Service {
         model_class: &str,
     ) -> Result<GeneralisationCheck, ServiceError> {
         let catalog = self.knowledge.snapshot();
+        require_action(&catalog, action)?;
         let o = resolve(&catalog, "model_class", model_class)?;
         let model = catalog
             .group(action, mode)
@@ -166,6 +168,7 @@ impl Service {
         object_class: &str,
     ) -> Result<SpecificationCheck, ServiceError> {
         let catalog = self.knowledge.snapshot();
+        require_action(&catalog, action)?;
         let o = resolve(&catalog, "object_class", object_class)?;
         let hyper = catalog.hyper(action);
         let tau = hyper.tau();

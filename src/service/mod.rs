@@ -50,6 +50,13 @@ pub enum ServiceError {
     Lookup(#[from] LookupError),
     #[error("{0}")]
     NotFound(String),
+    /// An action that is not in use (no stored hyperparameters, no active
+    /// model), with the names it may have meant.
+    #[error("{}", unknown_action(.action, .suggestions))]
+    UnknownAction {
+        action: String,
+        suggestions: Vec<String>,
+    },
     /// The request conflicts with what is stored.
     #[error("{0}")]
     Conflict(String),
@@ -106,6 +113,17 @@ impl Service {
     pub fn knowledge(&self) -> &Arc<Knowledge> {
         &self.knowledge
     }
+}
+
+pub(crate) fn unknown_action(action: &str, suggestions: &[String]) -> String {
+    let mut text = format!(
+        "unknown action '{action}': it has no stored hyperparameters and no registered model"
+    );
+    if !suggestions.is_empty() {
+        let quoted: Vec<String> = suggestions.iter().map(|s| format!("'{s}'")).collect();
+        text.push_str(&format!("; did you mean {}?", quoted.join(" or ")));
+    }
+    text
 }
 
 /// Resolves a class reference (IRI or unique local name) in the catalog's

@@ -6,6 +6,7 @@ use std::sync::Arc;
 
 use serde_json::Value;
 
+use super::actions::require_action;
 use super::idempotency::{self, IdempotencyKey};
 use super::{Service, ServiceError, resolve};
 use crate::catalog::{Catalog, Knowledge};
@@ -155,6 +156,7 @@ impl OutcomePlan for Plan {
                 model_class,
             } => {
                 let t = catalog.taxonomy();
+                require_action(&catalog, action)?;
                 let object = resolve(&catalog, "object_class", object_class)?;
                 let model = resolve(&catalog, "model_class", model_class)?;
                 OutcomeRow {

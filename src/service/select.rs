@@ -13,6 +13,7 @@ use std::sync::Arc;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use super::actions::require_action;
 use super::{Service, ServiceError, resolve};
 use crate::catalog::{Catalog, Knowledge, ModelGroup};
 use crate::ontology::{ClassId, ClusterMember, Relation, Taxonomy};
@@ -158,6 +159,7 @@ impl SelectionPlan for Plan {
         // arrived: a catalog change committed before this point is visible.
         let catalog = self.knowledge.snapshot();
         let r = &self.request;
+        require_action(&catalog, &r.action)?;
         let object = resolve(&catalog, "object_class", &r.object_class)?;
         let mut excluded = r
             .exclude

@@ -9,6 +9,7 @@
 use std::collections::{BTreeSet, HashMap};
 use std::sync::Arc;
 
+use super::actions::require_action;
 use super::heuristics::{Assessed, assess_cluster};
 use super::{Service, ServiceError, resolve};
 use crate::catalog::{Catalog, ModelGroup};
@@ -481,6 +482,7 @@ impl Service {
         object_class: Option<&str>,
     ) -> Result<SuitabilityView, ServiceError> {
         let catalog = self.knowledge.snapshot();
+        require_action(&catalog, &action)?;
         let only = object_class
             .map(|c| resolve(&catalog, "object_class", c))
             .transpose()?;
@@ -583,6 +585,9 @@ impl Service {
         group: Option<GroupKey>,
     ) -> Result<TaxonomyView, ServiceError> {
         let catalog = self.knowledge.snapshot();
+        if let Some(g) = &group {
+            require_action(&catalog, &g.action)?;
+        }
         let t = catalog.taxonomy();
         let root = match root {
             Some(r) => resolve(&catalog, "root", r)?,
@@ -646,6 +651,7 @@ impl Service {
         mode: String,
     ) -> Result<ClusterView, ServiceError> {
         let catalog = self.knowledge.snapshot();
+        require_action(&catalog, &action)?;
         let o = resolve(&catalog, "class", class)?;
         let counts = self
             .store

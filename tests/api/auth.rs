@@ -63,6 +63,15 @@ async fn each_role_may_do_what_it_should_and_no_more() {
         json!({"action": "grasp", "object_class": "Banana", "robot_id": "r1", "seed": 1});
     let outcome = json!({"action": "grasp", "object_class": "Banana", "model_class": "Apple", "success": true});
 
+    // An action is in use once it has hyperparameters or a model; views of
+    // any other action are a 404.
+    as_role(&mut app, Some("a"));
+    json(
+        app.put_json("/v1/actions/grasp", &json!({})).await,
+        StatusCode::OK,
+    )
+    .await;
+
     // read: every GET, nothing else.
     as_role(&mut app, Some("r"));
     for path in [

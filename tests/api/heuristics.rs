@@ -179,6 +179,12 @@ async fn generalisation_input_errors() {
 async fn specification_reasons() {
     let app = spawn_small().await;
     let spec = |o: &str| format!("/v1/heuristics/specification?action=grasp&object_class={o}");
+    // An action with hyperparameters and no model yet is in use.
+    json(
+        app.put_json("/v1/actions/grasp", &json!({})).await,
+        StatusCode::OK,
+    )
+    .await;
 
     // No model anywhere near Pear: C_o is empty.
     let s = json(app.get(&spec("Pear")).await, StatusCode::OK).await;

@@ -258,12 +258,14 @@ async fn get_and_delete() {
     assert_eq!(got["active"], false);
     let list = json(app.get("/v1/models").await, StatusCode::OK).await;
     assert_eq!(list["items"], json!([]));
-    let c = json(
+    // Its only model retired, with no stored hyperparameters, the action is
+    // no longer in use.
+    problem(
         app.get("/v1/clusters/Orange?action=grasp").await,
-        StatusCode::OK,
+        StatusCode::NOT_FOUND,
+        "unknown action 'grasp'",
     )
     .await;
-    assert_eq!(c["candidates"], json!([]));
     // The class is free again.
     add_model(&app, "grasp", "Apple").await;
 }

@@ -298,6 +298,12 @@ async fn history_is_listed_with_filters_and_since() {
     for (o, m, success, robot) in pairs {
         report(&app, json!({"action": "grasp", "object_class": o, "model_class": m, "success": success, "robot_id": robot})).await;
     }
+    // stow has no model, but stored hyperparameters put it in use.
+    json(
+        app.put_json("/v1/actions/stow", &json!({})).await,
+        StatusCode::OK,
+    )
+    .await;
     report(&app, json!({"action": "stow", "object_class": "Orange", "model_class": "Apple", "success": true})).await;
     let count = |q: String| {
         let app = &app;

@@ -165,7 +165,13 @@ async fn an_empty_cluster_means_a_new_model_is_needed() {
     assert_eq!(s["new_model_needed"], true);
     assert_eq!(s["new_model_reason"], "empty_cluster");
     assert_eq!(s["t"], 0);
-    // An action without any model at all.
+    // An action without any model but with stored hyperparameters is in
+    // use (one with neither is a 404, see `unknown_actions_are_404_...`).
+    json(
+        app.put_json("/v1/actions/pour", &json!({})).await,
+        StatusCode::OK,
+    )
+    .await;
     let s = select(&app, json!({"action": "pour", "object_class": "Apple"})).await;
     assert_eq!(s["decision"], "none");
 }
@@ -519,4 +525,97 @@ async fn selections_are_listed_with_filters() {
         "Nope",
     )
     .await;
+}
+
+/// An action is in use once it has stored hyperparameters or an active
+/// model. A selection, outcome or view naming any other action is a 404
+/// with the names it may have meant, and stores nothing.
+#[tokio::test]
+async fn unknown_actions_are_404_with_suggestions_and_nothing_is_stored() {
+    let app = spawn().await;
+    add_model(&app, "grasp", "Apple").await;
+    json(
+        app.put_json("/v1/actions/stow", &json!({})).await,
+        StatusCode::OK,
+    )
+    .await;
+    let suggested = |body: &Value| -> Vec<String> {
+        body["suggestions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s.as_str().unwrap().to_string())
+            .collect()
+    };
+
+    let r = app
+        .post_json(
+            "/v1/selections",
+            &json!({"action": "graps", "object_class": "Orange", "robot_id": "hsr-1"}),
+        )
+        .await;
+    let p = problem(r, StatusCode::NOT_FOUND, "unknown action 'graps'").await;
+    assert_eq!(suggested(&p), ["grasp"]);
+    assert!(
+        p["detail"]
+            .as_str()
+            .unwrap()
+            .contains("did you mean 'grasp'?")
+    );
+    for (wrong, meant) in [("GRASP", "grasp"), ("sto", "stow"), ("stwo", "stow")] {
+        let r = app
+            .post_json(
+                "/v1/selections",
+                &json!({"action": wrong, "object_class": "Orange"}),
+            )
+            .await;
+        let p = problem(r, StatusCode::NOT_FOUND, &format!("'{wrong}'")).await;
+        assert_eq!(suggested(&p), [meant], "{wrong}");
+    }
+    let p = problem(
+        app.post_json(
+            "/v1/selections",
+            &json!({"action": "launch", "object_class": "Orange"}),
+        )
+        .await,
+        StatusCode::NOT_FOUND,
+        "unknown action 'launch'",
+    )
+    .await;
+    assert!(suggested(&p).is_empty());
+
+    let r = app
+        .post_json(
+            "/v1/outcomes",
+            &json!({"action": "graps", "object_class": "Orange", "model_class": "Apple", "success": true}),
+        )
+        .await;
+    let p = problem(r, StatusCode::NOT_FOUND, "unknown action 'graps'").await;
+    assert_eq!(suggested(&p), ["grasp"]);
+
+    for view in [
+        "/v1/suitability?action=graps",
+        "/v1/suitability?action=graps&object_class=Orange",
+        "/v1/heuristics/generalisation?action=graps&model_class=Apple",
+        "/v1/heuristics/specification?action=graps&object_class=Orange",
+        "/v1/clusters/Orange?action=graps",
+        "/v1/taxonomy?action=graps",
+    ] {
+        let p = problem(app.get(view).await, StatusCode::NOT_FOUND, "'graps'").await;
+        assert_eq!(suggested(&p), ["grasp"], "{view}");
+    }
+
+    // Nothing was stored, and the robot was never seen.
+    for list in ["/v1/selections", "/v1/outcomes"] {
+        let page = json(app.get(list).await, StatusCode::OK).await;
+        assert_eq!(page["items"], json!([]), "{list}");
+    }
+    let robots = json(app.get("/v1/robots").await, StatusCode::OK).await;
+    assert!(!robots.to_string().contains("hsr-1"), "{robots}");
+
+    // Both actions in use are answered: stow has hyperparameters only.
+    let s = select(&app, json!({"action": "stow", "object_class": "Orange"})).await;
+    assert_eq!(s["decision"], "none");
+    let s = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    assert_eq!(s["decision"], "generalised");
 }
