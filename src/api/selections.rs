@@ -12,7 +12,7 @@ use super::models::ModelDto;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::ontology::Taxonomy;
 use crate::service::ServiceError;
-pub use crate::service::select::Decision;
+pub use crate::service::select::{Decision, NextStep};
 use crate::service::select::{SelectRequest, Selected};
 use crate::service::views::SelectionQuery;
 use crate::store::SelectionRecord;
@@ -90,6 +90,18 @@ pub struct SelectionDto {
     pub object_class: ClassDto,
     pub robot_id: Option<String>,
     pub decision: Decision,
+    /// What to do now, from the paper's rules: `execute` the model (a model
+    /// was selected and `new_model_needed` is false), `execute_and_learn`
+    /// (a model was selected but every candidate's failure mean is ≥ τ:
+    /// execute it, it is still the best there is, and also learn a model for
+    /// the object class), or `learn` (no model: C_o is empty or every member
+    /// was excluded; learn one and register it).
+    pub next_step: NextStep,
+    /// One sentence for a person, built from the numbers of this answer
+    /// (relation, LCS, Wu-Palmer similarity, successes of trials, mean
+    /// against τ, P_t); its wording may change between releases, so do not
+    /// parse it.
+    pub explanation: String,
     /// The model to execute; null when `decision` is `none`.
     pub model: Option<ModelDto>,
     /// Updates applied to the object's P_t, this one included.
@@ -130,6 +142,8 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
         object_class: ClassDto::new(t, s.object),
         robot_id: s.robot_id.map(str::to_string),
         decision: s.decision,
+        next_step: s.next_step(),
+        explanation: s.explanation.clone(),
         model: s.model.map(|m| ModelDto::new(t, m)),
         t: s.t,
         candidates,

@@ -10,6 +10,8 @@ pub mod actions;
 /// Catalog changes: one function for lock, write, rebuild, commit, swap;
 /// the start-up load.
 pub mod catalog;
+/// One readable sentence per selection and heuristic answer.
+pub mod explain;
 /// The generalisation and specification heuristics as read views.
 pub mod heuristics;
 /// `Idempotency-Key` handling of outcome reports.

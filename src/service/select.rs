@@ -14,6 +14,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::actions::require_action;
+use super::explain;
 use super::{Service, ServiceError, resolve};
 use crate::catalog::{Catalog, Knowledge, ModelGroup};
 use crate::ontology::{ClassId, ClusterMember, Relation, Taxonomy};
@@ -49,6 +50,33 @@ impl Decision {
             Decision::OwnModel => "own_model",
             Decision::Generalised => "generalised",
             Decision::None => "none",
+        }
+    }
+}
+
+/// What the robot should do with a selection, from the paper's rules:
+/// Algorithm 1 picks the model, the specification heuristic says whether a
+/// new one is needed.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum NextStep {
+    /// A model was selected and no new one is needed: execute it and report.
+    Execute,
+    /// A model was selected, but every candidate's failure mean is ≥ τ:
+    /// execute it (it is still the best there is) and also learn a model.
+    ExecuteAndLearn,
+    /// No model (C_o is empty or fully excluded): learn one and register it.
+    Learn,
+}
+
+impl NextStep {
+    pub fn of(has_model: bool, new_model_needed: bool) -> NextStep {
+        match (has_model, new_model_needed) {
+            (false, _) => NextStep::Learn,
+            (true, true) => NextStep::ExecuteAndLearn,
+            (true, false) => NextStep::Execute,
         }
     }
 }
@@ -102,6 +130,14 @@ pub struct Selected<'a> {
     pub reason: Option<SpecificationReason>,
     pub seed: u64,
     pub created_at: &'a str,
+    /// One sentence for a person, built from the numbers above.
+    pub explanation: String,
+}
+
+impl Selected<'_> {
+    pub fn next_step(&self) -> NextStep {
+        NextStep::of(self.model.is_some(), self.reason.is_some())
+    }
 }
 
 /// Renders the stored response document of a selection.
@@ -221,6 +257,14 @@ impl SelectionPlan for Plan {
             }
         };
         let created_at = now();
+        let explanation = explain::selection(
+            t,
+            resolved.object,
+            answer.decision,
+            &answer.candidates,
+            answer.reason,
+            catalog.hyper(&r.action).tau(),
+        );
         let selected = Selected {
             id,
             action: &r.action,
@@ -234,6 +278,7 @@ impl SelectionPlan for Plan {
             reason: answer.reason,
             seed: r.seed,
             created_at: &created_at,
+            explanation,
         };
         let response = (self.render)(t, &selected)?;
         let row = SelectionRow {

@@ -619,3 +619,89 @@ async fn unknown_actions_are_404_with_suggestions_and_nothing_is_stored() {
     let s = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
     assert_eq!(s["decision"], "generalised");
 }
+
+/// `next_step` follows the paper's rules (Algorithm 1 picks the model, the
+/// specification heuristic says whether to learn one), and `explanation`
+/// says why in one sentence built from the numbers.
+#[tokio::test]
+async fn next_step_and_explanation_follow_the_paper_rules() {
+    let app = spawn().await;
+    add_model(&app, "grasp", "Apple").await;
+    let consistent = |s: &Value| {
+        let expected = match (
+            s["model"].is_null(),
+            s["new_model_needed"].as_bool().unwrap(),
+        ) {
+            (true, _) => "learn",
+            (false, true) => "execute_and_learn",
+            (false, false) => "execute",
+        };
+        assert_eq!(s["next_step"], expected, "{s}");
+        let e = s["explanation"].as_str().unwrap();
+        assert!(!e.contains("https://"), "class names, not IRIs: {e}");
+        e.to_string()
+    };
+
+    let own = select(&app, json!({"action": "grasp", "object_class": "Apple"})).await;
+    assert_eq!(own["next_step"], "execute");
+    assert_eq!(consistent(&own), "Apple has its own model: execute it");
+
+    let first = select(
+        &app,
+        json!({"action": "grasp", "object_class": "Orange", "seed": 1, "robot_id": "hsr-1"}),
+    )
+    .await;
+    assert_eq!(first["next_step"], "execute");
+    let e = consistent(&first);
+    let similarity = first["candidates"][0]["similarity"].as_f64().unwrap();
+    assert!(
+        e.starts_with(&format!(
+            "Apple's model: sibling of orange under fruit, Wu-Palmer {similarity:.2}, 0 of 0 successes, mean 0.50 < τ 0.6; P_t"
+        )),
+        "{e}"
+    );
+    assert!(e.ends_with("the highest of 1 candidate: execute it"), "{e}");
+
+    // One failure: Apple's model is still the best, but its failure mean
+    // (3/5) reaches τ, so the robot also learns a model for Orange.
+    let id = first["selection_id"].as_i64().unwrap();
+    json(
+        app.post_json(
+            "/v1/outcomes",
+            &json!({"selection_id": id, "success": false}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    let again = select(
+        &app,
+        json!({"action": "grasp", "object_class": "Orange", "seed": 2}),
+    )
+    .await;
+    assert_eq!(again["next_step"], "execute_and_learn");
+    assert_eq!(again["new_model_reason"], "all_unsuitable");
+    let e = consistent(&again);
+    assert!(e.contains("0 of 1 successes, mean 0.40 < τ 0.6"), "{e}");
+    assert!(
+        e.ends_with("learn a model for orange: every candidate's failure mean is ≥ τ 0.6"),
+        "{e}"
+    );
+
+    let none = select(
+        &app,
+        json!({"action": "grasp", "object_class": "WineGlass"}),
+    )
+    .await;
+    assert_eq!(none["next_step"], "learn");
+    assert!(consistent(&none).ends_with("learn a model for wine glass"));
+
+    // The stored answer carries both, byte for byte.
+    let stored = json(
+        app.get(&format!("/v1/selections/{id}")).await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(stored["next_step"], first["next_step"]);
+    assert_eq!(stored["explanation"], first["explanation"]);
+}
