@@ -63,6 +63,9 @@ pub struct GeneralisationDto {
     pub reason: GeneralisationReasonDto,
     /// Every sibling of o in the taxonomy, tried or not, by IRI.
     pub siblings: Vec<SiblingDto>,
+    /// One sentence for a person: the verdict and the sibling with the
+    /// lowest mean, which decides it (do not parse it).
+    pub explanation: String,
 }
 
 impl From<&GeneralisationCheck> for GeneralisationDto {
@@ -77,6 +80,7 @@ impl From<&GeneralisationCheck> for GeneralisationDto {
             tau: c.tau,
             general: c.verdict.general,
             reason: c.verdict.reason.into(),
+            explanation: c.explanation.clone(),
             siblings: c
                 .siblings
                 .iter()
@@ -168,6 +172,9 @@ pub struct SpecificationDto {
     pub reason: Option<NewModelReason>,
     /// The members of C_o, as in `/v1/clusters`.
     pub candidates: Vec<SpecificationCandidate>,
+    /// One sentence for a person: the verdict and the candidate least
+    /// likely to fail, which decides it (do not parse it).
+    pub explanation: String,
 }
 
 /// Specification heuristic: does o need a model of its own?
@@ -215,6 +222,7 @@ async fn specification_check(
         tau,
         new_model_needed,
         reason,
+        explanation: check.explanation.clone(),
         candidates: check
             .candidates
             .iter()

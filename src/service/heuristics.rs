@@ -5,6 +5,7 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use super::actions::require_action;
+use super::explain;
 use super::{Service, ServiceError, resolve};
 use crate::catalog::{Catalog, ModelGroup};
 use crate::ontology::{ClassId, ClusterMember};
@@ -71,6 +72,8 @@ pub struct GeneralisationCheck {
     pub verdict: Generalisation,
     /// Every sibling of o in the taxonomy, by IRI.
     pub siblings: Vec<SiblingCheck>,
+    /// One sentence for a person: the verdict and the sibling that decides.
+    pub explanation: String,
 }
 
 /// Computes the generalisation heuristic for the model of `o` from the
@@ -97,7 +100,7 @@ pub fn assess_generalisation(
         .collect();
     let betas: Vec<BetaParams> = per_sibling.iter().map(|x| x.2).collect();
     let verdict = generalisation(&betas, tau);
-    let siblings = per_sibling
+    let siblings: Vec<SiblingCheck> = per_sibling
         .iter()
         .zip(&verdict.meets)
         .map(|(&(class, counts, beta), &meets)| SiblingCheck {
@@ -108,7 +111,9 @@ pub fn assess_generalisation(
         })
         .collect();
     let parents = t.parents(o).to_vec();
+    let explanation = explain::generalisation(t, o, &parents, verdict.reason, &siblings, tau);
     GeneralisationCheck {
+        explanation,
         action: action.to_string(),
         mode: mode.to_string(),
         o,
@@ -133,6 +138,8 @@ pub struct SpecificationCheck {
     pub verdict: Specification,
     /// The members of C_o with a model.
     pub candidates: Vec<Assessed>,
+    /// One sentence for a person: the verdict and the candidate that decides.
+    pub explanation: String,
 }
 
 impl Service {
@@ -183,7 +190,16 @@ impl Service {
         let own_model = group.model(o).map(|m| m.id);
         let betas: Vec<BetaParams> = candidates.iter().map(|a| a.beta).collect();
         let verdict = specification(&betas, tau);
+        let explanation = explain::specification(
+            catalog.taxonomy(),
+            o,
+            own_model.is_some(),
+            verdict.reason,
+            &candidates,
+            tau,
+        );
         Ok(SpecificationCheck {
+            explanation,
             catalog,
             o,
             own_model,

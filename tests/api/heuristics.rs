@@ -400,3 +400,47 @@ async fn a_class_with_two_parents_is_promoted_to_both() {
     parents.sort_unstable();
     assert_eq!(parents, ["Ball", "Toy"]);
 }
+
+/// Both heuristics answer one sentence naming the verdict and the numbers
+/// of the class that decides it.
+#[tokio::test]
+async fn heuristics_explain_their_verdict() {
+    let app = spawn_small().await;
+    register(&app, "grasp", "Apple").await;
+    let general = "/v1/heuristics/generalisation?action=grasp&model_class=Apple";
+    let explanation = |v: &Value| v["explanation"].as_str().unwrap().to_string();
+
+    report_many(&app, "grasp", "Pear", "Apple", 7, 3).await;
+    report_many(&app, "grasp", "Plum", "Apple", 1, 2).await;
+    let g = json(app.get(general).await, StatusCode::OK).await;
+    assert_eq!(g["general"], false);
+    assert_eq!(
+        explanation(&g),
+        "Apple's model does not generalise to Fruit: 1 of 2 siblings are below τ 0.6; the lowest is Plum: 1 of 3 successes, mean 0.43 < τ 0.6"
+    );
+    report_many(&app, "grasp", "Plum", "Apple", 5, 0).await;
+    let g = json(app.get(general).await, StatusCode::OK).await;
+    assert_eq!(g["general"], true);
+    assert_eq!(
+        explanation(&g),
+        "Apple's model generalises to Fruit: all 2 siblings meet τ 0.6; the lowest is Pear: 7 of 10 successes, mean 0.64 ≥ τ 0.6"
+    );
+
+    let spec = |o: &str| format!("/v1/heuristics/specification?action=grasp&object_class={o}");
+    let s = json(app.get(&spec("Pear")).await, StatusCode::OK).await;
+    let similarity = s["candidates"][0]["similarity"].as_f64().unwrap();
+    assert_eq!(
+        explanation(&s),
+        format!(
+            "Apple's model: sibling of Pear under Fruit, Wu-Palmer {similarity:.2}, 7 of 10 successes, failure mean 0.36 < τ 0.6: it may still work, so no new model is needed yet"
+        )
+    );
+    let s = json(app.get(&spec("Lonely")).await, StatusCode::OK).await;
+    assert_eq!(s["reason"], "empty_cluster");
+    assert!(explanation(&s).ends_with("learn a model for Lonely"), "{s}");
+    let s = json(app.get(&spec("Apple")).await, StatusCode::OK).await;
+    assert_eq!(
+        explanation(&s),
+        "Apple has its own model: no new model is needed"
+    );
+}
