@@ -34,7 +34,8 @@ def execute_grasp_on_robot(model, object_class: str) -> bool:
 def grasp(client: Client, object_class: str, robot_id: str) -> None:
     detected = detect_object(object_class)
     selection = client.select("grasp", detected, robot_id=robot_id)
-    if selection.model is None:
+    print(f"  {selection.explanation}")
+    if selection.next_step == "learn":
         print(f"  no model fits {detected}: learn a new one ({selection.decision})")
         return
     print(f"  decision {selection.decision}: model {selection.model.name}")
@@ -45,7 +46,7 @@ def grasp(client: Client, object_class: str, robot_id: str) -> None:
     print(f"  reported {'success' if success else 'failure'}: "
           f"{pair.successes}/{pair.successes + pair.failures} so far, "
           f"posterior mean {pair.mean:.2f} (95% {lo:.2f}-{hi:.2f})")
-    if selection.new_model_needed:
+    if selection.next_step == "execute_and_learn":
         print(f"  no model is suitable enough for {detected} ({selection.new_model_reason}): learn one too")
 
 

@@ -145,11 +145,13 @@ class Selection(_Typed):
     ``generalised`` (a related class's model, chosen by the recursive
     posterior) or ``none`` (nothing fits: ``model`` is None).
 
-    ``new_model_needed`` is the paper's specification heuristic, and it can
-    be true together with a model: the model is still the best to execute,
-    and a model for this class should also be learned. So a robot executes
-    ``model`` when it is not None, and learns a new model when
-    ``new_model_needed`` (``next_step`` says which of the three applies).
+    ``next_step`` is the field to act on, as the server decides it by the
+    paper's rules: ``execute`` the model; ``execute_and_learn`` (the model
+    is still the best there is, and a model for this class should also be
+    learned: ``new_model_needed`` is true together with a model); or
+    ``learn`` (no model). A server older than 0.2 does not send it; it is
+    then derived from ``model`` and ``new_model_needed`` the same way.
+    ``explanation`` is one sentence for a person (log it, do not parse it).
     """
 
     selection_id: int
@@ -161,6 +163,9 @@ class Selection(_Typed):
     t: int
     candidates: List[Candidate]
     new_model_needed: bool
+    #: ``execute``, ``execute_and_learn`` or ``learn``.
+    next_step: Optional[str] = None
+    explanation: Optional[str] = None
     new_model_reason: Optional[str] = None
     robot_id: Optional[str] = None
     seed: Optional[int] = None
@@ -169,12 +174,12 @@ class Selection(_Typed):
 
     _nested = {"object_class": _class, "model": Model.from_json, "candidates": _list(Candidate.from_json)}
 
-    @property
-    def next_step(self) -> str:
-        """``execute``, ``execute_and_learn`` or ``learn``."""
-        if self.model is None:
-            return "learn"
-        return "execute_and_learn" if self.new_model_needed else "execute"
+    def __post_init__(self):
+        if self.next_step is None:
+            # Servers before 0.2 do not send it: the same rule, client side.
+            step = "learn" if self.model is None else (
+                "execute_and_learn" if self.new_model_needed else "execute")
+            object.__setattr__(self, "next_step", step)
 
 
 @dataclass(frozen=True)
@@ -386,6 +391,8 @@ class Generalisation(_Typed):
     model_id: Optional[int] = None
     parents: List[ClassRef] = field(default_factory=list)
     reason: Optional[str] = None
+    #: One sentence for a person: the verdict and the sibling that decides.
+    explanation: Optional[str] = None
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
 
     _nested = {"model_class": _class, "parents": _classes, "siblings": _list(SiblingStats.from_json)}
@@ -422,6 +429,8 @@ class Specification(_Typed):
     candidates: List[SpecificationCandidate]
     own_model: Optional[Any] = None
     reason: Optional[str] = None
+    #: One sentence for a person: the verdict and the candidate that decides.
+    explanation: Optional[str] = None
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
 
     _nested = {"object_class": _class, "candidates": _list(SpecificationCandidate.from_json)}

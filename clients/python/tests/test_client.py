@@ -39,12 +39,26 @@ def test_own_model_and_none(client):
     register_training_models(client)
     own = client.select("grasp", "Apple")
     assert own.decision == "own_model" and own.model.object_class.name == "Apple"
-    # Stow has no models at all: nothing to generalise from.
+    # Stow has hyperparameters but no models at all: nothing to generalise from.
+    client.set_action("stow")
     none = client.select("stow", "Banana")
     assert none.decision == "none" and none.model is None and none.new_model_needed
+    assert none.next_step == "learn" and none.raw["next_step"] == "learn"
+    assert "learn a model for banana" in none.explanation
+
+
+def test_unknown_action_is_a_typed_404_with_suggestions(client):
+    register_training_models(client)
+    with pytest.raises(ProblemError) as e:
+        client.select("graps", "Orange")
+    assert e.value.status == 404
+    assert "unknown action 'graps'" in e.value.detail
+    assert e.value.suggestions == ["grasp"]
+    assert list(client.pending_selections()) == []  # nothing was stored
 
 
 def test_unknown_class_is_a_typed_404(client):
+    register_training_models(client)
     with pytest.raises(ProblemError) as e:
         client.select("grasp", "Aple")
     assert e.value.status == 404
@@ -178,17 +192,22 @@ def test_every_call_returns_a_typed_result(client):
                                   OntologyVersion, OutcomeRecord, RobotStats, SelectionSummary,
                                   SimilarityResult, Specification, Suitability)
 
-    # From an empty database, as the README starts: a selection has nothing to reuse.
-    first = client.select("grasp", "Baseball", robot_id="hsr-1")
-    assert first.model is None and first.next_step == "learn"
+    # From an empty database, as the README starts: no action is in use yet,
+    # so a selection is a 404 until a model is registered.
+    with pytest.raises(ProblemError) as unknown:
+        client.select("grasp", "Baseball", robot_id="hsr-1")
+    assert unknown.value.status == 404
     m = client.register_model("grasp", "TennisBall", name="grasp-tennis-ball", uri="file:///m.gp",
                               training={"executions": 25, "successes": 17})
+    first = client.select("grasp", "WineGlass", robot_id="hsr-1")
+    assert first.model is None and first.next_step == "learn"
     assert isinstance(m, Model) and m.object_class.name == "TennisBall"
     assert m.training.executions == 25 and m.training.successes == 17 and m.active
     assert m["id"] == m.id  # the 0.x dict reading still works
 
     sel = client.select("grasp", "Baseball", robot_id="hsr-1", seed=3)
     assert sel.decision == "generalised" and sel.next_step == "execute"
+    assert sel.explanation.startswith("Tennis ball's model: sibling of baseball")
     assert sel.robot_id == "hsr-1" and sel.seed == 3
     c = sel.candidates[0]
     assert c.model_id == m.id and c.alpha == 2.0 and len(c.interval) == 2
@@ -230,9 +249,11 @@ def test_every_call_returns_a_typed_result(client):
     assert row.new_model_needed and row.candidates[0].mean == pytest.approx(0.4)
     spec = client.specification("grasp", "Baseball")
     assert isinstance(spec, Specification) and spec.new_model_needed
+    assert spec.explanation.endswith("learn a model for baseball")
     assert spec.candidates[0].p_failure == pytest.approx(0.6) and spec.candidates[0].unsuitable
     gen = client.generalisation("grasp", "TennisBall")
     assert isinstance(gen, Generalisation) and gen.general is False and gen.siblings
+    assert "does not generalise" in gen.explanation
     pending = list(client.pending_selections(robot_id="hsr-1"))
     assert [p.selection_id for p in pending] == [again.selection_id]
     assert isinstance(pending[0], SelectionSummary) and pending[0].pending
