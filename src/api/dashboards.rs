@@ -44,8 +44,12 @@ pub struct SuitabilityCandidate {
     pub model_id: i64,
     #[serde(flatten)]
     pub stats: PairStats,
-    /// Exact posterior mean of P(S=1 | M_õ used on o); never sampled here.
+    /// Deprecated (0.x only): the exact posterior `mean` under its old name
+    /// (never sampled here).
+    #[schema(deprecated)]
     pub p_success: f64,
+    /// The exact posterior `mean` is ≥ τ.
+    pub meets_tau: bool,
     /// The stored P_t(õ | o) carried over to the current C_o, as the next
     /// selection will start from it.
     pub prior: f64,
@@ -59,15 +63,21 @@ pub struct ObjectSuitability {
     pub own_model: Option<i64>,
     /// Selections applied to o's P_t so far.
     pub t: u64,
-    /// The paper's o*: the candidate with the highest p_success among those
-    /// with p_success >= tau, or null (the paper's '/').
+    /// The paper's o*: the candidate with the highest exact mean among those
+    /// with mean ≥ τ, or null (the paper's '/').
     pub best: Option<ClassDto>,
-    /// Some candidate has p_success >= tau.
+    /// Some candidate's exact mean is ≥ τ (so `best` is not null).
+    pub meets_tau: bool,
+    /// Deprecated (0.x only): the old name of `meets_tau`.
+    #[schema(deprecated)]
     pub generalises: bool,
     /// The specification heuristic (false when o has its own model).
     pub new_model_needed: bool,
     /// `empty_cluster`, `all_unsuitable`, `own_model` or null.
     pub new_model_reason: Option<NewModelReason>,
+    /// One sentence for a person: the model a selection would rely on (the
+    /// best that meets τ), or why there is none yet (do not parse it).
+    pub explanation: String,
     pub candidates: Vec<SuitabilityCandidate>,
 }
 
@@ -87,11 +97,14 @@ pub struct SuitabilityDto {
 impl ObjectSuitability {
     pub(super) fn new(catalog: &Catalog, s: &Standing) -> Self {
         let t = catalog.taxonomy();
+        let tau = s.tau;
         ObjectSuitability {
+            explanation: s.explanation.clone(),
             object_class: ClassDto::new(t, s.object),
             own_model: s.own_model,
             t: s.t,
             best: s.best.map(|c| ClassDto::new(t, c)),
+            meets_tau: s.best.is_some(),
             generalises: s.best.is_some(),
             new_model_needed: s.new_model_needed,
             new_model_reason: match s.own_model {
@@ -110,6 +123,7 @@ impl ObjectSuitability {
                         model_id: a.model_id,
                         stats: PairStats::from_beta(a.counts, a.beta),
                         p_success: a.beta.mean(),
+                        meets_tau: a.beta.mean() >= tau,
                         prior: c.prior,
                     }
                 })

@@ -42,9 +42,13 @@ pub struct SiblingDto {
     pub object_class: ClassDto,
     #[serde(flatten)]
     pub stats: PairStats,
-    /// Exact posterior mean of P(S=1 | M_o used on õ).
+    /// Deprecated (0.x only): the exact posterior `mean` under its old name.
+    #[schema(deprecated)]
     pub p_success: f64,
-    /// Whether p_success >= tau.
+    /// The exact posterior `mean` of P(S=1 | M_o used on õ) is ≥ τ.
+    pub meets_tau: bool,
+    /// Deprecated (0.x only): the old name of `meets_tau`.
+    #[schema(deprecated)]
     pub meets: bool,
 }
 
@@ -58,7 +62,10 @@ pub struct GeneralisationDto {
     /// The classes M_o would be transferred to.
     pub parents: Vec<ClassDto>,
     pub tau: f64,
-    /// Every sibling meets tau (and there is at least one).
+    /// The heuristic holds: every sibling meets τ (and there is at least one).
+    pub meets_tau: bool,
+    /// Deprecated (0.x only): the old name of `meets_tau`.
+    #[schema(deprecated)]
     pub general: bool,
     pub reason: GeneralisationReasonDto,
     /// Every sibling of o in the taxonomy, tried or not, by IRI.
@@ -78,6 +85,7 @@ impl From<&GeneralisationCheck> for GeneralisationDto {
             model_id: c.model_id,
             parents: c.parents.iter().map(|&p| ClassDto::new(t, p)).collect(),
             tau: c.tau,
+            meets_tau: c.verdict.general,
             general: c.verdict.general,
             reason: c.verdict.reason.into(),
             explanation: c.explanation.clone(),
@@ -88,6 +96,7 @@ impl From<&GeneralisationCheck> for GeneralisationDto {
                     object_class: ClassDto::new(t, s.class),
                     stats: PairStats::from_beta(s.counts, s.beta),
                     p_success: s.beta.mean(),
+                    meets_tau: s.meets,
                     meets: s.meets,
                 })
                 .collect(),

@@ -61,7 +61,8 @@ pub struct PairDto {
     pub model_class: ClassDto,
     #[serde(flatten)]
     pub stats: PairStats,
-    /// The exact posterior mean (never sampled outside a selection).
+    /// Deprecated (0.x only): the exact posterior `mean` under its old name.
+    #[schema(deprecated)]
     pub p_success: f64,
 }
 

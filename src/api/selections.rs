@@ -70,8 +70,15 @@ pub struct SelectionCandidate {
     #[serde(flatten)]
     pub stats: PairStats,
     /// The |B|-draw estimate of P(S=1 | õ, o) used in this update (the exact
-    /// mean for an excluded candidate, which is not updated).
+    /// mean for an excluded candidate, which is not updated). `mean` is the
+    /// exact posterior mean.
+    pub sampled_mean: f64,
+    /// Deprecated (0.x only): the old name of `sampled_mean`, which other
+    /// endpoints used for the exact mean.
+    #[schema(deprecated)]
     pub p_success: f64,
+    /// The exact posterior `mean` is ≥ τ.
+    pub meets_tau: bool,
     /// P_t(õ | o).
     pub prior: f64,
     /// P_{t+1}(õ | o).
@@ -119,6 +126,7 @@ pub struct SelectionDto {
 
 /// The stored response document of a selection.
 fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceError> {
+    let tau = s.tau;
     let candidates = s
         .candidates
         .iter()
@@ -128,7 +136,9 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
             similarity: c.similarity,
             model_id: c.model_id,
             stats: PairStats::from_beta(c.counts, c.beta),
+            sampled_mean: c.p_success,
             p_success: c.p_success,
+            meets_tau: c.beta.mean() >= tau,
             prior: c.prior,
             posterior: c.posterior,
             chosen: c.chosen,

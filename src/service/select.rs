@@ -132,6 +132,8 @@ pub struct Selected<'a> {
     pub created_at: &'a str,
     /// One sentence for a person, built from the numbers above.
     pub explanation: String,
+    /// The action's τ this selection was made with.
+    pub tau: f64,
 }
 
 impl Selected<'_> {
@@ -257,13 +259,14 @@ impl SelectionPlan for Plan {
             }
         };
         let created_at = now();
+        let tau = catalog.hyper(&r.action).tau();
         let explanation = explain::selection(
             t,
             resolved.object,
             answer.decision,
             &answer.candidates,
             answer.reason,
-            catalog.hyper(&r.action).tau(),
+            tau,
         );
         let selected = Selected {
             id,
@@ -279,6 +282,7 @@ impl SelectionPlan for Plan {
             seed: r.seed,
             created_at: &created_at,
             explanation,
+            tau,
         };
         let response = (self.render)(t, &selected)?;
         let row = SelectionRow {

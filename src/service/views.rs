@@ -10,6 +10,7 @@ use std::collections::{BTreeSet, HashMap};
 use std::sync::Arc;
 
 use super::actions::require_action;
+use super::explain;
 use super::heuristics::{Assessed, assess_cluster};
 use super::{Service, ServiceError, resolve};
 use crate::catalog::{Catalog, ModelGroup};
@@ -189,6 +190,11 @@ pub struct Standing {
     /// Why a new model is needed; `None` with an own model or when none is.
     pub reason: Option<SpecificationReason>,
     pub candidates: Vec<StandingCandidate>,
+    /// The action's τ the standing was judged with.
+    pub tau: f64,
+    /// One sentence for a person: the model a selection would rely on, or
+    /// why there is none yet.
+    pub explanation: String,
 }
 
 /// The standing of `o` from a group snapshot.
@@ -219,13 +225,17 @@ pub fn standing(
             (s.new_model_needed, s.reason)
         }
     };
+    let best = best.map(|i| assessed[i].member.class);
+    let explanation = explain::standing(t, o, own_model.is_some(), best, reason, &assessed, tau);
     Standing {
         object: o,
         own_model,
         t: state.t,
-        best: best.map(|i| assessed[i].member.class),
+        best,
         new_model_needed,
         reason,
+        tau,
+        explanation,
         candidates: assessed
             .into_iter()
             .zip(priors)

@@ -705,3 +705,85 @@ async fn next_step_and_explanation_follow_the_paper_rules() {
     assert_eq!(stored["next_step"], first["next_step"]);
     assert_eq!(stored["explanation"], first["explanation"]);
 }
+
+/// One word for "meets τ" everywhere (`meets_tau`), and sampled values
+/// named apart from exact ones (`sampled_mean` vs `mean`); the old names are
+/// deprecated aliases with the same values for 0.x.
+#[tokio::test]
+async fn meets_tau_and_sampled_mean_are_named_alike_everywhere() {
+    let app = spawn().await;
+    add_model(&app, "grasp", "Apple").await;
+    let s = select(
+        &app,
+        json!({"action": "grasp", "object_class": "Orange", "seed": 5}),
+    )
+    .await;
+    let c = &s["candidates"][0];
+    assert_eq!(c["sampled_mean"], c["p_success"]);
+    assert_ne!(c["sampled_mean"], c["mean"], "sampled, not exact: {c}");
+    assert_eq!(c["meets_tau"], false, "untried: mean 0.5 < 0.6");
+    let id = s["selection_id"].as_i64().unwrap();
+    json(
+        app.post_json(
+            "/v1/outcomes",
+            &json!({"selection_id": id, "success": true}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+
+    // One success: mean 3/5 = 0.6 meets τ.
+    let v = json(
+        app.get("/v1/suitability?action=grasp&object_class=Orange")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    let o = &v["objects"][0];
+    assert_eq!(o["meets_tau"], true);
+    assert_eq!(o["generalises"], o["meets_tau"]);
+    assert_eq!(o["candidates"][0]["meets_tau"], true);
+    assert_eq!(o["candidates"][0]["p_success"], o["candidates"][0]["mean"]);
+    let e = o["explanation"].as_str().unwrap();
+    assert!(
+        e.starts_with("Apple's model: sibling of orange under fruit")
+            && e.ends_with("1 of 1 successes, mean 0.60 ≥ τ 0.6: the best candidate that meets τ"),
+        "{e}"
+    );
+
+    let g = json(
+        app.get("/v1/heuristics/generalisation?action=grasp&model_class=Apple")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(g["meets_tau"], false, "untried siblings");
+    assert_eq!(g["general"], g["meets_tau"]);
+    for sib in g["siblings"].as_array().unwrap() {
+        assert_eq!(sib["meets"], sib["meets_tau"]);
+        let mean = sib["mean"].as_f64().unwrap();
+        assert_eq!(sib["meets_tau"], mean >= 0.6, "{sib}");
+    }
+
+    // The old names are marked deprecated in the contract.
+    let spec = serde_json::to_value(suitgraph::api::openapi()).unwrap();
+    let schemas = &spec["components"]["schemas"];
+    for (schema, old) in [
+        ("SelectionCandidate", "p_success"),
+        ("ObjectSuitability", "generalises"),
+        ("SuitabilityCandidate", "p_success"),
+        ("GeneralisationDto", "general"),
+        ("SiblingDto", "meets"),
+        ("SiblingDto", "p_success"),
+        ("PairDto", "p_success"),
+    ] {
+        // A schema with flattened fields lists them under `allOf`.
+        let s = &schemas[schema];
+        let property = std::iter::once(s)
+            .chain(s["allOf"].as_array().into_iter().flatten())
+            .find_map(|part| part["properties"].get(old))
+            .unwrap_or_else(|| panic!("{schema}.{old} is documented"));
+        assert_eq!(property["deprecated"], true, "{schema}.{old}");
+    }
+}
