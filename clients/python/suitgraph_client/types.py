@@ -112,9 +112,10 @@ class Model(_Typed):
 class Candidate(_Typed):
     """A cluster member with a model, and its pair posterior.
 
-    ``mean`` and ``interval`` are exact (the Beta posterior's mean and 95%
-    interval). In a selection ``p_success`` is the value sampled for this
-    selection; in other views it equals ``mean``.
+    ``mean`` and ``interval`` are exact (the Beta posterior's mean and 90%
+    interval). In a selection ``sampled_mean`` is the value sampled for this
+    selection. ``meets_tau``: the exact mean is >= tau. ``p_success`` is the
+    deprecated 0.1 name (sampled in a selection, ``mean`` elsewhere).
     """
 
     object_class: ClassRef
@@ -127,6 +128,8 @@ class Candidate(_Typed):
     model_id: Optional[int] = None
     alpha: Optional[float] = None
     beta: Optional[float] = None
+    sampled_mean: Optional[float] = None
+    meets_tau: Optional[bool] = None
     p_success: Optional[float] = None
     prior: Optional[float] = None
     posterior: Optional[float] = None
@@ -336,14 +339,19 @@ class ActionSettings(_Typed):
 
 @dataclass(frozen=True)
 class ObjectSuitability(_Typed):
+    """``meets_tau``: some candidate's exact mean is >= tau (``best`` is set);
+    ``generalises`` is its deprecated 0.1 name."""
+
     object_class: ClassRef
     t: int
-    generalises: bool
     new_model_needed: bool
     candidates: List[Candidate]
+    meets_tau: Optional[bool] = None
+    generalises: Optional[bool] = None
     own_model: Optional[Any] = None
     best: Optional[ClassRef] = None
     new_model_reason: Optional[str] = None
+    explanation: Optional[str] = None
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
 
     _nested = {"object_class": _class, "best": _class, "candidates": _list(Candidate.from_json)}
@@ -371,7 +379,9 @@ class SiblingStats(_Typed):
     beta: float
     mean: float
     interval: Tuple[float, float]
-    meets: bool
+    meets_tau: Optional[bool] = None
+    #: Deprecated 0.1 names of ``meets_tau`` and ``mean``.
+    meets: Optional[bool] = None
     p_success: Optional[float] = None
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
 
@@ -386,8 +396,10 @@ class Generalisation(_Typed):
     mode: str
     model_class: ClassRef
     tau: float
-    general: bool
     siblings: List[SiblingStats]
+    #: The heuristic holds: every sibling meets tau (``general`` in 0.1).
+    meets_tau: Optional[bool] = None
+    general: Optional[bool] = None
     model_id: Optional[int] = None
     parents: List[ClassRef] = field(default_factory=list)
     reason: Optional[str] = None

@@ -211,6 +211,7 @@ def test_every_call_returns_a_typed_result(client):
     assert sel.robot_id == "hsr-1" and sel.seed == 3
     c = sel.candidates[0]
     assert c.model_id == m.id and c.alpha == 2.0 and len(c.interval) == 2
+    assert c.sampled_mean == c.p_success and c.meets_tau is False
     out = client.report(sel, False)
     # The pair posterior after one failure: Beta(2, 3), mean 0.4.
     assert out.pair.mean == pytest.approx(0.4)
@@ -254,6 +255,8 @@ def test_every_call_returns_a_typed_result(client):
     gen = client.generalisation("grasp", "TennisBall")
     assert isinstance(gen, Generalisation) and gen.general is False and gen.siblings
     assert "does not generalise" in gen.explanation
+    assert gen.meets_tau is False and all(s.meets_tau == (s.mean >= 0.6) for s in gen.siblings)
+    assert row.meets_tau is False and row.explanation
     pending = list(client.pending_selections(robot_id="hsr-1"))
     assert [p.selection_id for p in pending] == [again.selection_id]
     assert isinstance(pending[0], SelectionSummary) and pending[0].pending
