@@ -12,7 +12,7 @@ use super::models::ModelDto;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::ontology::Taxonomy;
 use crate::service::ServiceError;
-pub use crate::service::select::Decision;
+pub use crate::service::select::{Decision, NextStep};
 use crate::service::select::{SelectRequest, Selected};
 use crate::service::views::SelectionQuery;
 use crate::store::SelectionRecord;
@@ -70,8 +70,15 @@ pub struct SelectionCandidate {
     #[serde(flatten)]
     pub stats: PairStats,
     /// The |B|-draw estimate of P(S=1 | õ, o) used in this update (the exact
-    /// mean for an excluded candidate, which is not updated).
+    /// mean for an excluded candidate, which is not updated). `mean` is the
+    /// exact posterior mean.
+    pub sampled_mean: f64,
+    /// Deprecated (0.x only): the old name of `sampled_mean`, which other
+    /// endpoints used for the exact mean.
+    #[schema(deprecated)]
     pub p_success: f64,
+    /// The exact posterior `mean` is ≥ τ.
+    pub meets_tau: bool,
     /// P_t(õ | o).
     pub prior: f64,
     /// P_{t+1}(õ | o).
@@ -90,6 +97,18 @@ pub struct SelectionDto {
     pub object_class: ClassDto,
     pub robot_id: Option<String>,
     pub decision: Decision,
+    /// What to do now, from the paper's rules: `execute` the model (a model
+    /// was selected and `new_model_needed` is false), `execute_and_learn`
+    /// (a model was selected but every candidate's failure mean is ≥ τ:
+    /// execute it, it is still the best there is, and also learn a model for
+    /// the object class), or `learn` (no model: C_o is empty or every member
+    /// was excluded; learn one and register it).
+    pub next_step: NextStep,
+    /// One sentence for a person, built from the numbers of this answer
+    /// (relation, LCS, Wu-Palmer similarity, successes of trials, mean
+    /// against τ, P_t); its wording may change between releases, so do not
+    /// parse it.
+    pub explanation: String,
     /// The model to execute; null when `decision` is `none`.
     pub model: Option<ModelDto>,
     /// Updates applied to the object's P_t, this one included.
@@ -107,6 +126,7 @@ pub struct SelectionDto {
 
 /// The stored response document of a selection.
 fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceError> {
+    let tau = s.tau;
     let candidates = s
         .candidates
         .iter()
@@ -116,7 +136,9 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
             similarity: c.similarity,
             model_id: c.model_id,
             stats: PairStats::from_beta(c.counts, c.beta),
+            sampled_mean: c.p_success,
             p_success: c.p_success,
+            meets_tau: c.beta.mean() >= tau,
             prior: c.prior,
             posterior: c.posterior,
             chosen: c.chosen,
@@ -130,6 +152,8 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
         object_class: ClassDto::new(t, s.object),
         robot_id: s.robot_id.map(str::to_string),
         decision: s.decision,
+        next_step: s.next_step(),
+        explanation: s.explanation.clone(),
         model: s.model.map(|m| ModelDto::new(t, m)),
         t: s.t,
         candidates,
@@ -157,7 +181,7 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
     responses(
         (status = 201, description = "Selected (the decision may be `none`)", body = SelectionDto),
         (status = 400, description = "Malformed JSON", body = super::Problem),
-        (status = 404, description = "Unknown class", body = super::Problem),
+        (status = 404, description = "Unknown class, or unknown action (not in use: no stored hyperparameters, no active model; `suggestions` lists close names)", body = super::Problem),
         (status = 422, description = "Invalid field or ambiguous class name", body = super::Problem),
         (status = 503, description = "Too many writes are waiting; retry after `Retry-After` seconds", body = super::Problem,
             headers(("Retry-After" = u32, description = "Seconds to wait before retrying"))),

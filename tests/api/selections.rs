@@ -165,7 +165,13 @@ async fn an_empty_cluster_means_a_new_model_is_needed() {
     assert_eq!(s["new_model_needed"], true);
     assert_eq!(s["new_model_reason"], "empty_cluster");
     assert_eq!(s["t"], 0);
-    // An action without any model at all.
+    // An action without any model but with stored hyperparameters is in
+    // use (one with neither is a 404, see `unknown_actions_are_404_...`).
+    json(
+        app.put_json("/v1/actions/pour", &json!({})).await,
+        StatusCode::OK,
+    )
+    .await;
     let s = select(&app, json!({"action": "pour", "object_class": "Apple"})).await;
     assert_eq!(s["decision"], "none");
 }
@@ -519,4 +525,265 @@ async fn selections_are_listed_with_filters() {
         "Nope",
     )
     .await;
+}
+
+/// An action is in use once it has stored hyperparameters or an active
+/// model. A selection, outcome or view naming any other action is a 404
+/// with the names it may have meant, and stores nothing.
+#[tokio::test]
+async fn unknown_actions_are_404_with_suggestions_and_nothing_is_stored() {
+    let app = spawn().await;
+    add_model(&app, "grasp", "Apple").await;
+    json(
+        app.put_json("/v1/actions/stow", &json!({})).await,
+        StatusCode::OK,
+    )
+    .await;
+    let suggested = |body: &Value| -> Vec<String> {
+        body["suggestions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s.as_str().unwrap().to_string())
+            .collect()
+    };
+
+    let r = app
+        .post_json(
+            "/v1/selections",
+            &json!({"action": "graps", "object_class": "Orange", "robot_id": "hsr-1"}),
+        )
+        .await;
+    let p = problem(r, StatusCode::NOT_FOUND, "unknown action 'graps'").await;
+    assert_eq!(suggested(&p), ["grasp"]);
+    assert!(
+        p["detail"]
+            .as_str()
+            .unwrap()
+            .contains("did you mean 'grasp'?")
+    );
+    for (wrong, meant) in [("GRASP", "grasp"), ("sto", "stow"), ("stwo", "stow")] {
+        let r = app
+            .post_json(
+                "/v1/selections",
+                &json!({"action": wrong, "object_class": "Orange"}),
+            )
+            .await;
+        let p = problem(r, StatusCode::NOT_FOUND, &format!("'{wrong}'")).await;
+        assert_eq!(suggested(&p), [meant], "{wrong}");
+    }
+    let p = problem(
+        app.post_json(
+            "/v1/selections",
+            &json!({"action": "launch", "object_class": "Orange"}),
+        )
+        .await,
+        StatusCode::NOT_FOUND,
+        "unknown action 'launch'",
+    )
+    .await;
+    assert!(suggested(&p).is_empty());
+
+    let r = app
+        .post_json(
+            "/v1/outcomes",
+            &json!({"action": "graps", "object_class": "Orange", "model_class": "Apple", "success": true}),
+        )
+        .await;
+    let p = problem(r, StatusCode::NOT_FOUND, "unknown action 'graps'").await;
+    assert_eq!(suggested(&p), ["grasp"]);
+
+    for view in [
+        "/v1/suitability?action=graps",
+        "/v1/suitability?action=graps&object_class=Orange",
+        "/v1/heuristics/generalisation?action=graps&model_class=Apple",
+        "/v1/heuristics/specification?action=graps&object_class=Orange",
+        "/v1/clusters/Orange?action=graps",
+        "/v1/taxonomy?action=graps",
+    ] {
+        let p = problem(app.get(view).await, StatusCode::NOT_FOUND, "'graps'").await;
+        assert_eq!(suggested(&p), ["grasp"], "{view}");
+    }
+
+    // Nothing was stored, and the robot was never seen.
+    for list in ["/v1/selections", "/v1/outcomes"] {
+        let page = json(app.get(list).await, StatusCode::OK).await;
+        assert_eq!(page["items"], json!([]), "{list}");
+    }
+    let robots = json(app.get("/v1/robots").await, StatusCode::OK).await;
+    assert!(!robots.to_string().contains("hsr-1"), "{robots}");
+
+    // Both actions in use are answered: stow has hyperparameters only.
+    let s = select(&app, json!({"action": "stow", "object_class": "Orange"})).await;
+    assert_eq!(s["decision"], "none");
+    let s = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    assert_eq!(s["decision"], "generalised");
+}
+
+/// `next_step` follows the paper's rules (Algorithm 1 picks the model, the
+/// specification heuristic says whether to learn one), and `explanation`
+/// says why in one sentence built from the numbers.
+#[tokio::test]
+async fn next_step_and_explanation_follow_the_paper_rules() {
+    let app = spawn().await;
+    add_model(&app, "grasp", "Apple").await;
+    let consistent = |s: &Value| {
+        let expected = match (
+            s["model"].is_null(),
+            s["new_model_needed"].as_bool().unwrap(),
+        ) {
+            (true, _) => "learn",
+            (false, true) => "execute_and_learn",
+            (false, false) => "execute",
+        };
+        assert_eq!(s["next_step"], expected, "{s}");
+        let e = s["explanation"].as_str().unwrap();
+        assert!(!e.contains("https://"), "class names, not IRIs: {e}");
+        e.to_string()
+    };
+
+    let own = select(&app, json!({"action": "grasp", "object_class": "Apple"})).await;
+    assert_eq!(own["next_step"], "execute");
+    assert_eq!(consistent(&own), "Apple has its own model: execute it");
+
+    let first = select(
+        &app,
+        json!({"action": "grasp", "object_class": "Orange", "seed": 1, "robot_id": "hsr-1"}),
+    )
+    .await;
+    assert_eq!(first["next_step"], "execute");
+    let e = consistent(&first);
+    let similarity = first["candidates"][0]["similarity"].as_f64().unwrap();
+    assert!(
+        e.starts_with(&format!(
+            "Apple's model: sibling of orange under fruit, Wu-Palmer {similarity:.2}, 0 of 0 successes, mean 0.50 < τ 0.6; P_t"
+        )),
+        "{e}"
+    );
+    assert!(e.ends_with("the highest of 1 candidate: execute it"), "{e}");
+
+    // One failure: Apple's model is still the best, but its failure mean
+    // (3/5) reaches τ, so the robot also learns a model for Orange.
+    let id = first["selection_id"].as_i64().unwrap();
+    json(
+        app.post_json(
+            "/v1/outcomes",
+            &json!({"selection_id": id, "success": false}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    let again = select(
+        &app,
+        json!({"action": "grasp", "object_class": "Orange", "seed": 2}),
+    )
+    .await;
+    assert_eq!(again["next_step"], "execute_and_learn");
+    assert_eq!(again["new_model_reason"], "all_unsuitable");
+    let e = consistent(&again);
+    assert!(e.contains("0 of 1 successes, mean 0.40 < τ 0.6"), "{e}");
+    assert!(
+        e.ends_with("learn a model for orange: every candidate's failure mean is ≥ τ 0.6"),
+        "{e}"
+    );
+
+    let none = select(
+        &app,
+        json!({"action": "grasp", "object_class": "WineGlass"}),
+    )
+    .await;
+    assert_eq!(none["next_step"], "learn");
+    assert!(consistent(&none).ends_with("learn a model for wine glass"));
+
+    // The stored answer carries both, byte for byte.
+    let stored = json(
+        app.get(&format!("/v1/selections/{id}")).await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(stored["next_step"], first["next_step"]);
+    assert_eq!(stored["explanation"], first["explanation"]);
+}
+
+/// One word for "meets τ" everywhere (`meets_tau`), and sampled values
+/// named apart from exact ones (`sampled_mean` vs `mean`); the old names are
+/// deprecated aliases with the same values for 0.x.
+#[tokio::test]
+async fn meets_tau_and_sampled_mean_are_named_alike_everywhere() {
+    let app = spawn().await;
+    add_model(&app, "grasp", "Apple").await;
+    let s = select(
+        &app,
+        json!({"action": "grasp", "object_class": "Orange", "seed": 5}),
+    )
+    .await;
+    let c = &s["candidates"][0];
+    assert_eq!(c["sampled_mean"], c["p_success"]);
+    assert_ne!(c["sampled_mean"], c["mean"], "sampled, not exact: {c}");
+    assert_eq!(c["meets_tau"], false, "untried: mean 0.5 < 0.6");
+    let id = s["selection_id"].as_i64().unwrap();
+    json(
+        app.post_json(
+            "/v1/outcomes",
+            &json!({"selection_id": id, "success": true}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+
+    // One success: mean 3/5 = 0.6 meets τ.
+    let v = json(
+        app.get("/v1/suitability?action=grasp&object_class=Orange")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    let o = &v["objects"][0];
+    assert_eq!(o["meets_tau"], true);
+    assert_eq!(o["generalises"], o["meets_tau"]);
+    assert_eq!(o["candidates"][0]["meets_tau"], true);
+    assert_eq!(o["candidates"][0]["p_success"], o["candidates"][0]["mean"]);
+    let e = o["explanation"].as_str().unwrap();
+    assert!(
+        e.starts_with("Apple's model: sibling of orange under fruit")
+            && e.ends_with("1 of 1 successes, mean 0.60 ≥ τ 0.6: the best candidate that meets τ"),
+        "{e}"
+    );
+
+    let g = json(
+        app.get("/v1/heuristics/generalisation?action=grasp&model_class=Apple")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(g["meets_tau"], false, "untried siblings");
+    assert_eq!(g["general"], g["meets_tau"]);
+    for sib in g["siblings"].as_array().unwrap() {
+        assert_eq!(sib["meets"], sib["meets_tau"]);
+        let mean = sib["mean"].as_f64().unwrap();
+        assert_eq!(sib["meets_tau"], mean >= 0.6, "{sib}");
+    }
+
+    // The old names are marked deprecated in the contract.
+    let spec = serde_json::to_value(suitgraph::api::openapi()).unwrap();
+    let schemas = &spec["components"]["schemas"];
+    for (schema, old) in [
+        ("SelectionCandidate", "p_success"),
+        ("ObjectSuitability", "generalises"),
+        ("SuitabilityCandidate", "p_success"),
+        ("GeneralisationDto", "general"),
+        ("SiblingDto", "meets"),
+        ("SiblingDto", "p_success"),
+        ("PairDto", "p_success"),
+    ] {
+        // A schema with flattened fields lists them under `allOf`.
+        let s = &schemas[schema];
+        let property = std::iter::once(s)
+            .chain(s["allOf"].as_array().into_iter().flatten())
+            .find_map(|part| part["properties"].get(old))
+            .unwrap_or_else(|| panic!("{schema}.{old} is documented"));
+        assert_eq!(property["deprecated"], true, "{schema}.{old}");
+    }
 }
