@@ -665,7 +665,7 @@ mod reads {
     use sqlx::Connection;
     use suitgraph::store::{
         Bucket, BucketCounts, ExportFilter, GroupKey, HistogramQuery, OutcomeFilter, RobotActivity,
-        SelectionFilter,
+        RobotPage, SelectionFilter,
     };
 
     /// Where the test writes its own rows.
@@ -1211,7 +1211,11 @@ mod reads {
 
     async fn robots_are_ordered_by_byte_order_with_their_counts(e: &ReadEngine) {
         let store = &*e.store;
-        assert!(store.robot_activity().await.unwrap().is_empty());
+        let all = || RobotPage {
+            after_robot_id: None,
+            limit: 100,
+        };
+        assert!(store.robot_activity(all()).await.unwrap().is_empty());
         // Byte order: 'R' < 'r', '-' < '_'; a locale collation would differ.
         pick(
             store,
@@ -1276,12 +1280,43 @@ mod reads {
             last_seen: Some(last.into()),
         };
         assert_eq!(
-            store.robot_activity().await.unwrap(),
+            store.robot_activity(all()).await.unwrap(),
             vec![
                 r("Robot-b", 1, 1, 0, "2026-12-14T13:00:00.000Z"),
                 r("robot-a", 2, 1, 1, "2026-12-14T12:00:00.000Z"),
                 r("robot_c", 0, 2, 1, "2026-12-14T15:00:00.000Z"),
             ]
+        );
+        // A page starts after its cursor in byte order and counts whole
+        // robots: robot-a's selections and outcome are all on its page.
+        let page = |after: Option<&str>, limit| RobotPage {
+            after_robot_id: after.map(str::to_string),
+            limit,
+        };
+        assert_eq!(
+            store.robot_activity(page(None, 1)).await.unwrap(),
+            vec![r("Robot-b", 1, 1, 0, "2026-12-14T13:00:00.000Z")]
+        );
+        assert_eq!(
+            store
+                .robot_activity(page(Some("Robot-b"), 1))
+                .await
+                .unwrap(),
+            vec![r("robot-a", 2, 1, 1, "2026-12-14T12:00:00.000Z")]
+        );
+        assert_eq!(
+            store
+                .robot_activity(page(Some("robot-a"), 5))
+                .await
+                .unwrap(),
+            vec![r("robot_c", 0, 2, 1, "2026-12-14T15:00:00.000Z")]
+        );
+        assert!(
+            store
+                .robot_activity(page(Some("robot_c"), 5))
+                .await
+                .unwrap()
+                .is_empty()
         );
     }
 
@@ -1613,7 +1648,7 @@ mod reads {
         async fn answers(svc: &Service) -> Vec<String> {
             let mut out = Vec::new();
             let v = svc
-                .suitability("grasp".into(), "default".into(), None)
+                .suitability("grasp".into(), "default".into(), None, false)
                 .await
                 .unwrap();
             out.push(format!(
@@ -1621,7 +1656,7 @@ mod reads {
                 v.action, v.tau, v.objects, v.unresolved
             ));
             let v = svc
-                .suitability("grasp".into(), "default".into(), Some("Orange"))
+                .suitability("grasp".into(), "default".into(), Some("Orange"), false)
                 .await
                 .unwrap();
             out.push(format!("suitability Orange {:?}", v.objects));
@@ -1689,9 +1724,10 @@ mod reads {
                 .collect();
             out.push(format!("outcomes {rows:?}"));
             let robots: Vec<_> = svc
-                .robots()
+                .robots(None, None)
                 .await
                 .unwrap()
+                .0
                 .into_iter()
                 .map(|r| {
                     (

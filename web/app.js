@@ -214,7 +214,7 @@ async function renderOverview() {
   const [actions, models, robots, pending, hist, hours] = await Promise.all([
     api('/v1/actions'),
     api(`/v1/models?${qs({ limit: 1000 })}`),
-    api('/v1/robots'),
+    api(`/v1/robots?${qs({ limit: 1000 })}`),
     api(`/v1/selections?${qs({ pending: true, limit: 100 })}`),
     api(`/v1/outcomes/histogram?${qs({ bucket: 'day', limit: 2000 })}`),
     a ? api(`/v1/outcomes/histogram?${qs({ bucket: S.bucket || 'minute', action: a, mode: S.mode, limit: 120 })}`) : null,
@@ -225,7 +225,7 @@ async function renderOverview() {
     if (!perAction.has(m.action)) perAction.set(m.action, blank());
     perAction.get(m.action).models += 1;
   }
-  for (const x of actions) {
+  for (const x of actions.items) {
     if (!perAction.has(x.action)) perAction.set(x.action, blank());
     perAction.get(x.action).selections = x.selections ?? 0;
   }
@@ -247,7 +247,7 @@ async function renderOverview() {
     ${models.items.map((m) => `<tr><td><a href="#/model/${m.id}">${m.id}</a></td><td>${esc(m.action)}</td><td>${esc(m.mode)}</td><td>${classLink(m.object_class)}</td><td>${esc(m.name)}</td></tr>`).join('')}
     </tbody></table></div></section>
   <section><h2>Robots</h2><div class="scroll"><table id="robots"><thead><tr><th>robot</th><th class="num">selections</th><th class="num">outcomes</th><th class="num">successes</th><th>last seen</th></tr></thead><tbody>
-    ${robots.map((r) => `<tr><td>${esc(r.robot_id)}</td><td class="num">${r.selections}</td><td class="num">${r.outcomes}</td><td class="num">${r.successes}</td><td>${esc(r.last_seen || '–')}</td></tr>`).join('') || '<tr><td colspan="5" class="muted">none yet</td></tr>'}
+    ${robots.items.map((r) => `<tr><td>${esc(r.robot_id)}</td><td class="num">${r.selections}</td><td class="num">${r.outcomes}</td><td class="num">${r.successes}</td><td>${esc(r.last_seen || '–')}</td></tr>`).join('') || '<tr><td colspan="5" class="muted">none yet</td></tr>'}
     </tbody></table></div></section>
   <section><h2>Pending selections (${pending.items.length}${pending.next_cursor ? '+' : ''})</h2><div class="scroll"><table><thead><tr><th>id</th><th>action</th><th>object</th><th>model</th><th>robot</th><th>at</th></tr></thead><tbody>
     ${pending.items.map((s) => `<tr><td>${s.selection_id}</td><td>${esc(s.action)}</td><td>${classLink(s.object_class)}</td><td>${classLink(s.model_class)}</td><td>${esc(s.robot_id || '–')}</td><td>${esc(s.created_at)}</td></tr>`).join('') || '<tr><td colspan="6" class="muted">none</td></tr>'}
@@ -567,7 +567,7 @@ async function start() {
     $('#logout').hidden = !session.tokens_required;
     $('#role').textContent = session.tokens_required ? `token: ${session.role}` : 'no tokens configured';
     const [actions, models] = await Promise.all([api('/v1/actions'), api(`/v1/models?${qs({ limit: 1000 })}`)]);
-    S.actions = [...new Set([...actions.map((x) => x.action), ...models.items.map((m) => m.action)])].sort();
+    S.actions = [...new Set([...actions.items.map((x) => x.action), ...models.items.map((m) => m.action)])].sort();
     const sel = $('#action');
     sel.innerHTML = S.actions.map((a) => `<option>${esc(a)}</option>`).join('');
     if (S.actions.length) setAction(S.actions.includes(S.action) ? S.action : S.actions[0]);

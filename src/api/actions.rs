@@ -4,6 +4,7 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::extract::Page;
 use super::{ApiError, ApiJson, ApiPath, Name, SharedState};
 use crate::store::ActionRecord;
 use crate::suitability::{Hyperparameters, PosteriorForm};
@@ -114,16 +115,20 @@ fn model_count(catalog: &crate::catalog::Catalog, action: &str) -> usize {
 /// Actions in use, by name: those with stored hyperparameters and those with
 /// a registered model (the defaults, `stored: false`), each with its count of
 /// active models.
+///
+/// The envelope of every list; the actions are few (they are held in the
+/// in-memory catalog), so the whole list is one page and `next_cursor` is
+/// always null.
 #[utoipa::path(
     get,
     path = "/v1/actions",
     tag = "actions",
-    responses((status = 200, body = Vec<ActionDto>))
+    responses((status = 200, body = Page<ActionDto>))
 )]
 #[tracing::instrument(skip_all)]
 async fn list_actions(
     State(state): State<SharedState>,
-) -> Result<ApiJson<Vec<ActionDto>>, ApiError> {
+) -> Result<ApiJson<Page<ActionDto>>, ApiError> {
     // The catalog holds exactly the stored actions and active models.
     let catalog = state.service.catalog();
     let mut by_name: std::collections::BTreeMap<&str, ActionDto> = catalog
@@ -140,7 +145,10 @@ async fn list_actions(
     for (action, dto) in &mut by_name {
         dto.selections = Some(counts.get(*action).copied().unwrap_or(0));
     }
-    Ok(ApiJson(by_name.into_values().collect()))
+    Ok(ApiJson(Page {
+        items: by_name.into_values().collect(),
+        next_cursor: None,
+    }))
 }
 
 /// An action's hyperparameters: the stored ones, or the defaults (`stored: false`).

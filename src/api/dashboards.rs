@@ -8,9 +8,10 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::dto::{NewModelReason, PairStats, RelationDto};
+use super::extract::{Page, decode_cursor, encode_cursor};
 use super::{ApiError, ApiJson, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
-use crate::service::views::Standing;
+use crate::service::views::{Standing, SuitabilityView};
 use crate::store::RobotActivity;
 
 pub fn router() -> OpenApiRouter<SharedState> {
@@ -22,15 +23,30 @@ pub fn router() -> OpenApiRouter<SharedState> {
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct SuitabilityQuery {
-    #[param(value_type = super::contract::NameSchema)]
-    pub action: String,
-    /// Qualitative mode (default `default`).
+    /// One action; without it, every (action, mode) with active models, as
+    /// a list (`items`, one page).
+    #[param(value_type = Option<super::contract::NameSchema>)]
+    pub action: Option<String>,
+    /// Qualitative mode (default `default` with an action; without an
+    /// action, every mode unless one is given).
     #[param(value_type = Option<super::contract::NameSchema>)]
     pub mode: Option<String>,
     /// One object class (IRI or unique local name); without it, every class
     /// with outcomes or suitability state for the action and mode.
     #[param(value_type = Option<super::contract::ClassRefSchema>)]
     pub object_class: Option<String>,
+    /// Without `object_class`: also list every class that has its own
+    /// active model of the group but no outcome or P_t yet (default false).
+    pub include_untried: Option<bool>,
+}
+
+/// `/v1/suitability` with an action: its standing; without: the standing
+/// of every (action, mode) with models.
+#[derive(Debug, Serialize, ToSchema)]
+#[serde(untagged)]
+pub enum SuitabilityAnswer {
+    One(SuitabilityDto),
+    Every(Page<SuitabilityDto>),
 }
 
 /// One member õ of C_o with its current standing.
@@ -122,15 +138,20 @@ impl ObjectSuitability {
 /// changing anything.
 ///
 /// For one object class, or for every class with outcomes or suitability
-/// state. `p_success` is the exact posterior mean (selections sample it,
-/// this view does not) and `prior` the stored P_t; no state is written.
+/// state (with `include_untried=true` also the classes that have their own
+/// model but no experience yet). With `action`, one (action, mode); without
+/// it, `{items, next_cursor}` with one such document per (action, mode)
+/// with active models, by action and mode, all read from one snapshot
+/// (`next_cursor` is always null). `p_success` is the exact posterior mean
+/// (selections sample it, this view does not) and `prior` the stored P_t;
+/// no state is written.
 #[utoipa::path(
     get,
     path = "/v1/suitability",
     tag = "dashboards",
     params(SuitabilityQuery),
     responses(
-        (status = 200, body = SuitabilityDto),
+        (status = 200, body = SuitabilityAnswer),
         (status = 400, body = super::Problem),
         (status = 404, body = super::Problem),
         (status = 422, body = super::Problem),
@@ -140,8 +161,24 @@ impl ObjectSuitability {
 async fn suitability(
     State(state): State<SharedState>,
     ApiQuery(q): ApiQuery<SuitabilityQuery>,
-) -> Result<ApiJson<SuitabilityDto>, ApiError> {
-    let action = Name::parse("action", &q.action)?;
+) -> Result<ApiJson<SuitabilityAnswer>, ApiError> {
+    let untried = q.include_untried.unwrap_or(false);
+    let Some(action) = q.action.as_deref() else {
+        let mode = q.mode.as_deref().map(|m| Name::mode(Some(m))).transpose()?;
+        let views = state
+            .service
+            .suitability_of_every_group(
+                mode.map(|m| m.as_str().to_string()),
+                q.object_class.as_deref(),
+                untried,
+            )
+            .await?;
+        return Ok(ApiJson(SuitabilityAnswer::Every(Page {
+            items: views.into_iter().map(SuitabilityDto::from).collect(),
+            next_cursor: None,
+        })));
+    };
+    let action = Name::parse("action", action)?;
     let mode = Name::mode(q.mode.as_deref())?;
     let view = state
         .service
@@ -149,19 +186,26 @@ async fn suitability(
             action.as_str().to_string(),
             mode.as_str().to_string(),
             q.object_class.as_deref(),
+            untried,
         )
         .await?;
-    Ok(ApiJson(SuitabilityDto {
-        objects: view
-            .objects
-            .iter()
-            .map(|o| ObjectSuitability::new(&view.catalog, o))
-            .collect(),
-        action: view.action,
-        mode: view.mode,
-        tau: view.tau,
-        unresolved: view.unresolved,
-    }))
+    Ok(ApiJson(SuitabilityAnswer::One(SuitabilityDto::from(view))))
+}
+
+impl From<SuitabilityView> for SuitabilityDto {
+    fn from(view: SuitabilityView) -> Self {
+        SuitabilityDto {
+            objects: view
+                .objects
+                .iter()
+                .map(|o| ObjectSuitability::new(&view.catalog, o))
+                .collect(),
+            action: view.action,
+            mode: view.mode,
+            tau: view.tau,
+            unresolved: view.unresolved,
+        }
+    }
 }
 
 /// What one robot has done.
@@ -191,16 +235,36 @@ impl From<RobotActivity> for RobotDto {
     }
 }
 
-/// Every robot that asked for a selection or reported an outcome, by id,
-/// with its counts. Requests sent without a `robot_id` are not counted.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct RobotsQuery {
+    /// Page size, 1 to 1000 (default 100).
+    #[param(minimum = 1, maximum = 1000)]
+    pub limit: Option<i64>,
+    /// The `next_cursor` of the previous page.
+    #[param(value_type = Option<super::contract::CursorSchema>)]
+    pub cursor: Option<String>,
+}
+
+/// Every robot that asked for a selection or reported an outcome, by id
+/// (byte order), with its counts, one page at a time. Requests sent without
+/// a `robot_id` are not counted.
 #[utoipa::path(
     get,
     path = "/v1/robots",
     tag = "dashboards",
-    responses((status = 200, body = Vec<RobotDto>))
+    params(RobotsQuery),
+    responses((status = 200, body = Page<RobotDto>), (status = 400, body = super::Problem))
 )]
 #[tracing::instrument(skip_all)]
-async fn robots(State(state): State<SharedState>) -> Result<ApiJson<Vec<RobotDto>>, ApiError> {
-    let list = state.service.robots().await?;
-    Ok(ApiJson(list.into_iter().map(RobotDto::from).collect()))
+async fn robots(
+    State(state): State<SharedState>,
+    ApiQuery(q): ApiQuery<RobotsQuery>,
+) -> Result<ApiJson<Page<RobotDto>>, ApiError> {
+    let after = decode_cursor(q.cursor.as_deref())?;
+    let (list, next) = state.service.robots(after, q.limit).await?;
+    Ok(ApiJson(Page {
+        items: list.into_iter().map(RobotDto::from).collect(),
+        next_cursor: next.as_deref().map(encode_cursor),
+    }))
 }

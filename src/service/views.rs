@@ -15,8 +15,8 @@ use crate::catalog::{Catalog, ModelGroup};
 use crate::ontology::{ClassId, LookupError};
 use crate::store::{
     Bucket, BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery,
-    ObjectKey, OutcomeFilter, OutcomeRecord, RobotActivity, SelectionFilter, SelectionRecord,
-    Store,
+    ObjectKey, OutcomeFilter, OutcomeRecord, RobotActivity, RobotPage, SelectionFilter,
+    SelectionRecord, Store,
 };
 use crate::suitability::{
     BetaParams, Counts, Hyperparameters, SpecificationReason, SuitabilityState, best_generalising,
@@ -365,6 +365,69 @@ impl ExportCursor {
     }
 }
 
+/// The standing of `only`, or of every class with experience in the
+/// snapshot (and, with `include_untried`, every class with its own model of
+/// the group), for one group.
+fn suitability_view(
+    catalog: Arc<Catalog>,
+    group: GroupKey,
+    snapshot: &GroupSnapshot,
+    only: Option<ClassId>,
+    include_untried: bool,
+) -> SuitabilityView {
+    let t = catalog.taxonomy();
+    let (objects, unresolved) = match only {
+        Some(o) => (vec![o], Vec::new()),
+        None => {
+            let iris: BTreeSet<&str> = snapshot
+                .counts
+                .keys()
+                .map(|(o, _)| o.as_str())
+                .chain(snapshot.states.keys().map(String::as_str))
+                .collect();
+            let mut objects = BTreeSet::new();
+            let mut unresolved = Vec::new();
+            for iri in iris {
+                match t.find(iri) {
+                    Some(c) => {
+                        objects.insert((t.iri(c), c));
+                    }
+                    None => unresolved.push(iri.to_string()),
+                }
+            }
+            if include_untried {
+                // A class with a model of its own stands without any
+                // outcome: selections use that model directly.
+                for c in catalog.group(&group.action, &group.mode).classes.iter() {
+                    objects.insert((t.iri(c), c));
+                }
+            }
+            (objects.into_iter().map(|(_, c)| c).collect(), unresolved)
+        }
+    };
+    let objects = objects
+        .into_iter()
+        .map(|o| {
+            standing(
+                &catalog,
+                &group.action,
+                &group.mode,
+                o,
+                &snapshot.counts,
+                snapshot.states.get(t.iri(o)),
+            )
+        })
+        .collect();
+    SuitabilityView {
+        tau: catalog.hyper(&group.action).tau(),
+        action: group.action,
+        mode: group.mode,
+        objects,
+        unresolved,
+        catalog,
+    }
+}
+
 impl Service {
     /// Selections matching the filters, oldest first.
     pub async fn list_selections(
@@ -468,69 +531,88 @@ impl Service {
             .collect())
     }
 
-    pub async fn robots(&self) -> Result<Vec<RobotActivity>, ServiceError> {
-        Ok(self.store.robot_activity().await?)
+    /// Robots by id (byte order) after the robot id a cursor named, one
+    /// page of at most `limit` (1 to [`MAX_LIMIT`], default
+    /// [`DEFAULT_LIMIT`]); with the robot id to continue after, when
+    /// another page follows.
+    pub async fn robots(
+        &self,
+        after_robot_id: Option<String>,
+        limit: Option<i64>,
+    ) -> Result<(Vec<RobotActivity>, Option<String>), ServiceError> {
+        let limit = Paging::limit_of(limit)?;
+        let mut rows = self
+            .store
+            .robot_activity(RobotPage {
+                after_robot_id,
+                limit: limit + 1,
+            })
+            .await?;
+        let keep = usize::try_from(limit).unwrap_or(usize::MAX);
+        let more = rows.len() > keep;
+        rows.truncate(keep);
+        let next = if more {
+            rows.last().map(|r| r.robot_id.clone())
+        } else {
+            None
+        };
+        Ok((rows, next))
     }
 
     /// The standing of one class (`object_class`, IRI or unique local
-    /// name), or of every class with outcomes or P_t for (action, mode).
+    /// name), or of every class with outcomes or P_t for (action, mode);
+    /// with `include_untried`, also every class with its own active model
+    /// of the group and no experience yet.
     pub async fn suitability(
         &self,
         action: String,
         mode: String,
         object_class: Option<&str>,
+        include_untried: bool,
     ) -> Result<SuitabilityView, ServiceError> {
         let catalog = self.knowledge.snapshot();
         let only = object_class
             .map(|c| resolve(&catalog, "object_class", c))
             .transpose()?;
-        let group = GroupKey {
-            action: action.clone(),
-            mode: mode.clone(),
-        };
-        let snapshot = self.one_snapshot(group).await?;
-        let t = catalog.taxonomy();
-        let (objects, unresolved) = match only {
-            Some(o) => (vec![o], Vec::new()),
-            None => {
-                let iris: BTreeSet<&str> = snapshot
-                    .counts
-                    .keys()
-                    .map(|(o, _)| o.as_str())
-                    .chain(snapshot.states.keys().map(String::as_str))
-                    .collect();
-                let mut objects = Vec::new();
-                let mut unresolved = Vec::new();
-                for iri in iris {
-                    match t.find(iri) {
-                        Some(c) => objects.push(c),
-                        None => unresolved.push(iri.to_string()),
-                    }
-                }
-                (objects, unresolved)
-            }
-        };
-        let objects = objects
-            .into_iter()
-            .map(|o| {
-                standing(
-                    &catalog,
-                    &action,
-                    &mode,
-                    o,
-                    &snapshot.counts,
-                    snapshot.states.get(t.iri(o)),
-                )
+        let group = GroupKey { action, mode };
+        let snapshot = self.one_snapshot(group.clone()).await?;
+        Ok(suitability_view(
+            catalog,
+            group,
+            &snapshot,
+            only,
+            include_untried,
+        ))
+    }
+
+    /// [`Service::suitability`] for every (action, mode) with active models
+    /// (of one mode if given), by action and mode, all from one snapshot of
+    /// the store, so the groups agree with each other.
+    pub async fn suitability_of_every_group(
+        &self,
+        mode: Option<String>,
+        object_class: Option<&str>,
+        include_untried: bool,
+    ) -> Result<Vec<SuitabilityView>, ServiceError> {
+        let catalog = self.knowledge.snapshot();
+        let only = object_class
+            .map(|c| resolve(&catalog, "object_class", c))
+            .transpose()?;
+        let mut groups: Vec<GroupKey> = catalog
+            .groups()
+            .filter(|(_, m, g)| !g.is_empty() && mode.as_deref().is_none_or(|x| x == *m))
+            .map(|(a, m, _)| GroupKey {
+                action: a.to_string(),
+                mode: m.to_string(),
             })
             .collect();
-        Ok(SuitabilityView {
-            tau: catalog.hyper(&action).tau(),
-            catalog,
-            action,
-            mode,
-            objects,
-            unresolved,
-        })
+        groups.sort_unstable();
+        let snapshots = self.store.group_snapshots(groups.clone()).await?;
+        Ok(groups
+            .into_iter()
+            .zip(snapshots)
+            .map(|(g, s)| suitability_view(Arc::clone(&catalog), g, &s, only, include_untried))
+            .collect())
     }
 
     /// The standing of one class for every (action, mode) with active

@@ -142,6 +142,14 @@ pub struct RobotActivity {
     pub last_seen: Option<String>,
 }
 
+/// Which page of the robot list to read: robots after `after_robot_id` in
+/// byte order, at most `limit`.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RobotPage {
+    pub after_robot_id: Option<String>,
+    pub limit: i64,
+}
+
 /// An (action, mode) whose experience a view reads.
 #[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct GroupKey {
@@ -213,9 +221,13 @@ pub trait ReadStore: Send + Sync {
         query: HistogramQuery,
     ) -> BoxFuture<'_, Result<Vec<BucketCounts>, StoreError>>;
 
-    /// Every robot that made a selection or reported an outcome, by id.
-    /// Requests without a robot id are not attributed to anyone.
-    fn robot_activity(&self) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>>;
+    /// Robots that made a selection or reported an outcome, by id in byte
+    /// order, after `page.after_robot_id`, at most `page.limit`. Requests
+    /// without a robot id are not attributed to anyone.
+    fn robot_activity(
+        &self,
+        page: RobotPage,
+    ) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>>;
 
     /// Stored selections per action (every mode and decision), by action.
     fn selections_per_action(&self) -> BoxFuture<'_, Result<Vec<(String, i64)>, StoreError>>;

@@ -26,7 +26,7 @@ async fn unknown_actions_have_the_paper_defaults() {
     assert_eq!(a["stored"], false);
     assert!(a["updated_at"].is_null());
     let list = json(app.get("/v1/actions").await, StatusCode::OK).await;
-    assert_eq!(list, json!([]));
+    assert_eq!(list, json!({"items": [], "next_cursor": null}));
 }
 
 #[tokio::test]
@@ -68,7 +68,7 @@ async fn put_then_get_round_trips_and_missing_fields_take_defaults() {
     assert_eq!(reset["alpha0"], 3.0);
     assert_eq!(reset["posterior"], "paper");
 
-    let list = json(app.get("/v1/actions").await, StatusCode::OK).await;
+    let list = json(app.get("/v1/actions").await, StatusCode::OK).await["items"].clone();
     let names: Vec<&str> = list
         .as_array()
         .unwrap()
@@ -220,7 +220,7 @@ async fn invalid_hyperparameters_are_rejected_and_nothing_changes() {
 
     let after = json(app.get("/v1/actions/grasp").await, StatusCode::OK).await;
     assert_eq!(after, before);
-    let list = json(app.get("/v1/actions").await, StatusCode::OK).await;
+    let list = json(app.get("/v1/actions").await, StatusCode::OK).await["items"].clone();
     assert_eq!(list.as_array().unwrap().len(), 1);
 }
 
@@ -296,7 +296,7 @@ async fn actions_in_use_are_listed_with_their_model_counts() {
         StatusCode::OK,
     )
     .await;
-    let list = json(app.get("/v1/actions").await, StatusCode::OK).await;
+    let list = json(app.get("/v1/actions").await, StatusCode::OK).await["items"].clone();
     let rows: Vec<(&str, bool, u64)> = list
         .as_array()
         .unwrap()

@@ -201,12 +201,9 @@ async fn best_is_the_highest_mean_at_or_above_tau() {
     assert_eq!(s["objects"][0]["best"], Value::Null);
     assert_eq!(s["objects"][0]["generalises"], false);
 
-    problem(
-        app.get("/v1/suitability").await,
-        StatusCode::BAD_REQUEST,
-        "action",
-    )
-    .await;
+    // Without an action: every group (brief E point 2; this was a 400).
+    let every = json(app.get("/v1/suitability").await, StatusCode::OK).await;
+    assert_eq!(every["items"][0]["objects"], s["objects"]);
     problem(
         app.get("/v1/suitability?action=grasp&object_class=Aple")
             .await,
@@ -279,7 +276,7 @@ async fn robots_are_counted_from_the_audit_log() {
     let app = spawn().await;
     assert_eq!(
         json(app.get("/v1/robots").await, StatusCode::OK).await,
-        json!([])
+        json!({"items": [], "next_cursor": null})
     );
     register(&app, "grasp", "Apple").await;
     let a1 = select(&app, "Banana", "robot-a", 1).await;
@@ -312,7 +309,7 @@ async fn robots_are_counted_from_the_audit_log() {
     )
     .await;
 
-    let r = json(app.get("/v1/robots").await, StatusCode::OK).await;
+    let r = json(app.get("/v1/robots").await, StatusCode::OK).await["items"].clone();
     let ids: Vec<&str> = r
         .as_array()
         .unwrap()
@@ -367,4 +364,189 @@ async fn robots_are_counted_from_the_audit_log() {
     }
     // robot-b's last activity is its outcome, after robot-a's selections.
     assert!(b["last_seen"].as_str().unwrap() >= a2["created_at"].as_str().unwrap());
+}
+
+#[tokio::test]
+async fn robots_are_paged_by_cursor_without_counting_a_robot_twice() {
+    let app = spawn().await;
+    register(&app, "grasp", "Apple").await;
+    for (i, robot) in ["r-e", "r-a", "r-d", "r-b", "r-c", "r-a"]
+        .iter()
+        .enumerate()
+    {
+        select(&app, "Banana", robot, i as u64).await;
+    }
+    let mut seen = Vec::new();
+    let mut cursor: Option<String> = None;
+    let mut pages = 0;
+    loop {
+        let url = match &cursor {
+            None => "/v1/robots?limit=2".to_string(),
+            Some(c) => format!("/v1/robots?limit=2&cursor={c}"),
+        };
+        let page = json(app.get(&url).await, StatusCode::OK).await;
+        pages += 1;
+        let items = page["items"].as_array().unwrap();
+        assert!(items.len() <= 2, "{page}");
+        for x in items {
+            seen.push((
+                x["robot_id"].as_str().unwrap().to_string(),
+                x["selections"].as_i64().unwrap(),
+            ));
+        }
+        match page["next_cursor"].as_str() {
+            Some(c) => cursor = Some(c.to_string()),
+            None => break,
+        }
+    }
+    assert_eq!(pages, 3);
+    assert_eq!(
+        seen,
+        [("r-a", 2), ("r-b", 1), ("r-c", 1), ("r-d", 1), ("r-e", 1)]
+            .map(|(r, n)| (r.to_string(), n))
+    );
+    problem(
+        app.get("/v1/robots?limit=0").await,
+        StatusCode::BAD_REQUEST,
+        "limit",
+    )
+    .await;
+}
+
+fn names(s: &Value) -> Vec<String> {
+    s["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o["object_class"]["name"].as_str().unwrap().to_string())
+        .collect()
+}
+
+#[tokio::test]
+async fn suitability_without_an_action_covers_every_action_and_mode_with_models() {
+    let app = spawn().await;
+    register(&app, "grasp", "Apple").await;
+    register(&app, "stow", "Banana").await;
+    let careful = json!({"action": "grasp", "mode": "careful", "object_class": "Apple",
+                         "name": "careful-apple", "parameters": {}});
+    json(
+        app.post_json("/v1/models", &careful).await,
+        StatusCode::CREATED,
+    )
+    .await;
+    let r = app.put_json("/v1/actions/stow", &json!({"tau": 0.7})).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    report_many(&app, "grasp", "Orange", "Apple", 2, 1).await;
+
+    let all = json(app.get("/v1/suitability").await, StatusCode::OK).await;
+    assert!(all["next_cursor"].is_null(), "{all}");
+    let items = all["items"].as_array().unwrap();
+    let groups: Vec<(&str, &str, f64)> = items
+        .iter()
+        .map(|g| {
+            (
+                g["action"].as_str().unwrap(),
+                g["mode"].as_str().unwrap(),
+                g["tau"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        groups,
+        [
+            ("grasp", "careful", 0.6),
+            ("grasp", "default", 0.6),
+            ("stow", "default", 0.7)
+        ]
+    );
+    // Each group is what the one-action view answers.
+    let one = json(
+        app.get("/v1/suitability?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(items[1], one);
+    assert_eq!(names(&items[1]), ["Orange"]);
+    assert!(names(&items[0]).is_empty() && names(&items[2]).is_empty());
+
+    // One mode, and one object over every group.
+    let default = json(
+        app.get("/v1/suitability?mode=default").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(default["items"].as_array().unwrap().len(), 2);
+    let orange = json(
+        app.get("/v1/suitability?object_class=orange").await,
+        StatusCode::OK,
+    )
+    .await;
+    for g in orange["items"].as_array().unwrap() {
+        assert_eq!(names(g), ["Orange"], "{g}");
+    }
+    assert_eq!(
+        object(&orange["items"][1], "Orange")["candidates"][0]["successes"],
+        2
+    );
+    problem(
+        app.get("/v1/suitability?mode=%20x").await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "mode",
+    )
+    .await;
+    problem(
+        app.get("/v1/suitability?object_class=Nothing").await,
+        StatusCode::NOT_FOUND,
+        "Nothing",
+    )
+    .await;
+}
+
+#[tokio::test]
+async fn untried_classes_with_their_own_model_are_listed_on_request() {
+    let app = spawn().await;
+    register(&app, "grasp", "Apple").await;
+    register(&app, "grasp", "SugarBox").await;
+    report_many(&app, "grasp", "Orange", "Apple", 1, 0).await;
+    // Banana has a P_t (a selection) and no outcome: listed either way.
+    select(&app, "Banana", "robot-a", 1).await;
+
+    let plain = json(
+        app.get("/v1/suitability?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(names(&plain), ["Banana", "Orange"]);
+    let all = json(
+        app.get("/v1/suitability?action=grasp&include_untried=true")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(names(&all), ["Apple", "Banana", "Orange", "SugarBox"]);
+    let sugar = object(&all, "SugarBox");
+    assert!(sugar["own_model"].as_i64().is_some(), "{sugar}");
+    assert_eq!(sugar["t"], 0);
+    assert_eq!(sugar["new_model_reason"], "own_model");
+    assert_eq!(object(&all, "Orange"), object(&plain, "Orange"));
+    let every = json(
+        app.get("/v1/suitability?include_untried=true").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(every["items"][0], all);
+    let off = json(
+        app.get("/v1/suitability?action=grasp&include_untried=false")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(off, plain);
+    problem(
+        app.get("/v1/suitability?action=grasp&include_untried=maybe")
+            .await,
+        StatusCode::BAD_REQUEST,
+        "include_untried",
+    )
+    .await;
 }

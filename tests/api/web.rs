@@ -614,7 +614,7 @@ async fn the_openapi_document_declares_the_etag_and_the_304() {
 async fn the_actions_list_counts_each_actions_selections() {
     let app = spawn().await;
     model(&app, "Apple").await;
-    let list = json(app.get("/v1/actions").await, StatusCode::OK).await;
+    let list = json(app.get("/v1/actions").await, StatusCode::OK).await["items"].clone();
     assert_eq!(list[0]["selections"], 0);
     experience(&app, "Orange", true).await;
     experience(&app, "Orange", false).await;
@@ -632,7 +632,7 @@ async fn the_actions_list_counts_each_actions_selections() {
     }
     let r = app.put_json("/v1/actions/stow", &json!({"tau": 0.7})).await;
     assert_eq!(r.status(), StatusCode::OK);
-    let list = json(app.get("/v1/actions").await, StatusCode::OK).await;
+    let list = json(app.get("/v1/actions").await, StatusCode::OK).await["items"].clone();
     let counts: Vec<(String, i64)> = list
         .as_array()
         .unwrap()

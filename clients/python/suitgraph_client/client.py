@@ -299,7 +299,8 @@ class Client:
         return (OutcomeRecord.from_json(o) for o in self._paged("/v1/outcomes", **filters))
 
     def robots(self) -> List[RobotStats]:
-        return [RobotStats.from_json(r) for r in _items(self._get("/v1/robots"))]
+        """Every robot, following ``next_cursor`` through all pages."""
+        return [RobotStats.from_json(r) for r in self._paged("/v1/robots", limit=1000)]
 
     def _paged(self, path: str, **params: Any) -> Iterator[Dict[str, Any]]:
         cursor = None

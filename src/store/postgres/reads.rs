@@ -14,8 +14,8 @@ use sqlx::FromRow;
 use super::{PgStore, classify};
 use crate::store::{
     BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery, ObjectKey,
-    OutcomeFilter, OutcomeRecord, ReadStore, RobotActivity, SelectionFilter, SelectionRecord,
-    StoreError,
+    OutcomeFilter, OutcomeRecord, ReadStore, RobotActivity, RobotPage, SelectionFilter,
+    SelectionRecord, StoreError,
 };
 use crate::suitability::{Counts, SuitabilityState};
 
@@ -253,15 +253,23 @@ impl ReadStore for PgStore {
         })
     }
 
-    fn robot_activity(&self) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>> {
+    fn robot_activity(
+        &self,
+        page: RobotPage,
+    ) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>> {
         Box::pin(async move {
+            // Byte order for the cursor too, as SQLite compares.
             let rows: Vec<RobotRow> = sqlx::query_as(
                 "WITH s AS (SELECT robot_id, COUNT(*) AS n, MAX(created_at COLLATE \"C\") AS last \
-                            FROM selections WHERE robot_id IS NOT NULL GROUP BY robot_id), \
+                            FROM selections WHERE robot_id IS NOT NULL \
+                              AND ($1::text IS NULL OR robot_id COLLATE \"C\" > $1) \
+                            GROUP BY robot_id), \
                       o AS (SELECT robot_id, COUNT(*) AS n, \
                                    SUM(CASE WHEN success THEN 1 ELSE 0 END) AS ok, \
                                    MAX(created_at COLLATE \"C\") AS last \
-                            FROM outcomes WHERE robot_id IS NOT NULL GROUP BY robot_id), \
+                            FROM outcomes WHERE robot_id IS NOT NULL \
+                              AND ($1::text IS NULL OR robot_id COLLATE \"C\" > $1) \
+                            GROUP BY robot_id), \
                       r AS (SELECT robot_id FROM s UNION SELECT robot_id FROM o) \
                  SELECT r.robot_id AS robot_id, COALESCE(s.n, 0)::bigint AS selections, \
                         COALESCE(o.n, 0)::bigint AS outcomes, \
@@ -270,8 +278,10 @@ impl ReadStore for PgStore {
                           AS last_seen \
                  FROM r LEFT JOIN s ON s.robot_id = r.robot_id \
                  LEFT JOIN o ON o.robot_id = r.robot_id \
-                 ORDER BY r.robot_id COLLATE \"C\"",
+                 ORDER BY r.robot_id COLLATE \"C\" LIMIT $2",
             )
+            .bind(page.after_robot_id.as_deref())
+            .bind(page.limit)
             .fetch_all(&self.pool)
             .await
             .map_err(classify)?;

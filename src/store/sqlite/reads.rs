@@ -12,7 +12,8 @@ use super::{
 };
 use crate::store::{
     BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery, ObjectKey,
-    OutcomeFilter, OutcomeRecord, ReadStore, RobotActivity, SelectionFilter, SelectionRecord,
+    OutcomeFilter, OutcomeRecord, ReadStore, RobotActivity, RobotPage, SelectionFilter,
+    SelectionRecord,
 };
 use crate::suitability::Counts;
 
@@ -61,10 +62,13 @@ impl ReadStore for SqliteStore {
         })
     }
 
-    fn robot_activity(&self) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>> {
+    fn robot_activity(
+        &self,
+        page: RobotPage,
+    ) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>> {
         Box::pin(async move {
             let mut conn = self.read().await?;
-            robot_activity(&mut conn).await
+            robot_activity(&mut conn, &page).await
         })
     }
 

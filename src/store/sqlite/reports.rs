@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use sqlx::{FromRow, Sqlite, SqliteConnection, Transaction};
 
 use super::{StoreError, json_column};
-use crate::store::{ExportFilter, ExportRow, RobotActivity};
+use crate::store::{ExportFilter, ExportRow, RobotActivity, RobotPage};
 use crate::suitability::{Counts, SuitabilityState};
 
 /// Starts a read transaction, so that several queries answer from one
@@ -83,19 +83,26 @@ struct RobotRow {
 #[tracing::instrument(skip_all)]
 pub(super) async fn robot_activity(
     conn: &mut SqliteConnection,
+    page: &RobotPage,
 ) -> Result<Vec<RobotActivity>, StoreError> {
+    // The cursor bounds both aggregates, so a later page does not count
+    // the robots of the earlier ones again. SQLite compares text bytewise.
     let rows: Vec<RobotRow> = sqlx::query_as(
         "WITH s AS (SELECT robot_id, COUNT(*) AS n, MAX(created_at) AS last FROM selections \
-                    WHERE robot_id IS NOT NULL GROUP BY robot_id), \
+                    WHERE robot_id IS NOT NULL AND (?1 IS NULL OR robot_id > ?1) \
+                    GROUP BY robot_id), \
               o AS (SELECT robot_id, COUNT(*) AS n, SUM(success) AS ok, MAX(created_at) AS last \
-                    FROM outcomes WHERE robot_id IS NOT NULL GROUP BY robot_id), \
+                    FROM outcomes WHERE robot_id IS NOT NULL AND (?1 IS NULL OR robot_id > ?1) \
+                    GROUP BY robot_id), \
               r AS (SELECT robot_id FROM s UNION SELECT robot_id FROM o) \
          SELECT r.robot_id AS robot_id, COALESCE(s.n, 0) AS selections, \
                 COALESCE(o.n, 0) AS outcomes, COALESCE(o.ok, 0) AS successes, \
                 NULLIF(MAX(COALESCE(s.last, ''), COALESCE(o.last, '')), '') AS last_seen \
          FROM r LEFT JOIN s ON s.robot_id = r.robot_id LEFT JOIN o ON o.robot_id = r.robot_id \
-         ORDER BY r.robot_id",
+         ORDER BY r.robot_id LIMIT ?2",
     )
+    .bind(page.after_robot_id.as_deref())
+    .bind(page.limit)
     .fetch_all(&mut *conn)
     .await?;
     Ok(rows
