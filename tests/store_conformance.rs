@@ -664,8 +664,8 @@ mod reads {
     use super::*;
     use sqlx::Connection;
     use suitgraph::store::{
-        Bucket, BucketCounts, ExportFilter, GroupKey, HistogramQuery, OutcomeFilter, RobotActivity,
-        RobotPage, SelectionFilter,
+        Bucket, BucketCounts, ExportFilter, GroupKey, HistogramQuery, OutcomeFilter, PairCounts,
+        PairFilter, PairKey, RobotActivity, RobotPage, SelectionFilter,
     };
 
     /// Where the test writes its own rows.
@@ -1431,6 +1431,103 @@ mod reads {
         );
     }
 
+    async fn tell_in(store: &dyn Store, mode: &str, object: &str, model: &str, success: bool) {
+        let plan = Tell {
+            selection: None,
+            mode: mode.into(),
+            object: object.into(),
+            model_class: format!("urn:test#{model}"),
+            success,
+            robot: None,
+        };
+        let op = OutcomeOp {
+            claim: None,
+            plan: Box::new(plan),
+        };
+        assert!(matches!(
+            store.report(op).await.unwrap(),
+            Reported::Recorded(_)
+        ));
+    }
+
+    async fn pair_counts_page_by_key_in_byte_order(e: &ReadEngine) {
+        let store = &*e.store;
+        let page = |mode: Option<&str>, after: Option<PairKey>, limit| PairFilter {
+            action: Some("grasp".into()),
+            mode: mode.map(str::to_string),
+            after,
+            limit,
+        };
+        assert!(
+            store
+                .pair_counts_page(page(None, None, 10))
+                .await
+                .unwrap()
+                .is_empty()
+        );
+        // Byte order: 'C' < 'c', '-' < '_', "default" < "side".
+        for (mode, object, model, success) in [
+            ("side", "Cup", "Model", true),
+            ("default", "cup", "Model", false),
+            ("default", "Cup_b", "Model", true),
+            ("default", "Cup-b", "Model", true),
+            ("default", "Cup", "Bowl", false),
+            ("default", "Cup", "Model", true),
+            ("default", "Cup", "Model", true),
+        ] {
+            tell_in(store, mode, object, model, success).await;
+        }
+        let k = |mode: &str, object: &str, model: &str| PairKey {
+            action: "grasp".into(),
+            mode: mode.into(),
+            object_class: format!("urn:test#{object}"),
+            model_class: format!("urn:test#{model}"),
+        };
+        let expected = vec![
+            (k("default", "Cup", "Bowl"), Counts::new(0, 1)),
+            (k("default", "Cup", "Model"), Counts::new(2, 0)),
+            (k("default", "Cup-b", "Model"), Counts::new(1, 0)),
+            (k("default", "Cup_b", "Model"), Counts::new(1, 0)),
+            (k("default", "cup", "Model"), Counts::new(0, 1)),
+            (k("side", "Cup", "Model"), Counts::new(1, 0)),
+        ];
+        let got = |rows: Vec<PairCounts>| -> Vec<(PairKey, Counts)> {
+            rows.into_iter().map(|r| (r.key, r.counts)).collect()
+        };
+        assert_eq!(
+            got(store.pair_counts_page(page(None, None, 10)).await.unwrap()),
+            expected
+        );
+        // Pages of two, each after the last key of the one before.
+        let mut paged = Vec::new();
+        let mut after = None;
+        loop {
+            let rows = got(store
+                .pair_counts_page(page(None, after.clone(), 2))
+                .await
+                .unwrap());
+            if rows.is_empty() {
+                break;
+            }
+            assert!(rows.len() <= 2);
+            after = rows.last().map(|r| r.0.clone());
+            paged.extend(rows);
+        }
+        assert_eq!(paged, expected);
+        assert_eq!(
+            got(store
+                .pair_counts_page(page(Some("side"), None, 10))
+                .await
+                .unwrap()),
+            expected[5..].to_vec()
+        );
+        let other = PairFilter {
+            action: Some("push".into()),
+            ..page(None, None, 10)
+        };
+        assert!(store.pair_counts_page(other).await.unwrap().is_empty());
+    }
+
     async fn export_pages_join_the_selection_up_to_a_fixed_id(e: &ReadEngine) {
         let store = &*e.store;
         assert_eq!(store.last_outcome_id().await.unwrap(), 0);
@@ -1826,6 +1923,7 @@ mod reads {
                     a_group_snapshot_is_one_snapshot,
                     counts_and_objects_with_experience,
                     export_pages_join_the_selection_up_to_a_fixed_id,
+                    pair_counts_page_by_key_in_byte_order,
                 );
             )*
         };

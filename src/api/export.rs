@@ -13,11 +13,13 @@ use utoipa_axum::routes;
 
 use super::{ApiError, ApiQuery, Name, SharedState};
 use crate::service::ServiceError;
-use crate::service::views::ExportCursor;
+use crate::service::views::{ExportCursor, PairPosterior, PosteriorCursor};
 use crate::store::{ExportRow, StoreError};
 
 pub fn router() -> OpenApiRouter<SharedState> {
-    OpenApiRouter::new().routes(routes!(export))
+    OpenApiRouter::new()
+        .routes(routes!(export))
+        .routes(routes!(export_posteriors))
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, ToSchema)]
@@ -262,6 +264,168 @@ async fn export(
     let (content_type, file) = match format {
         ExportFormat::Csv => ("text/csv", "outcomes.csv"),
         ExportFormat::Jsonl => ("application/x-ndjson", "outcomes.jsonl"),
+    };
+    let mut response = Body::from_stream(stream).into_response();
+    let headers = response.headers_mut();
+    headers.insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
+    if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{file}\"")) {
+        headers.insert(header::CONTENT_DISPOSITION, v);
+    }
+    Ok(response)
+}
+
+/// Probability mass of the exported posterior intervals (equal-tailed).
+const POSTERIOR_LEVEL: f64 = 0.90;
+
+const POSTERIOR_CSV_HEADER: &str = "action,mode,object_class,model_class,successes,failures,\
+alpha,beta,mean,interval_90_low,interval_90_high\r\n";
+
+/// One exported pair posterior; the JSON line has the CSV's columns.
+#[derive(Debug, Serialize)]
+struct PosteriorLine<'a> {
+    action: &'a str,
+    mode: &'a str,
+    object_class: &'a str,
+    model_class: &'a str,
+    successes: u64,
+    failures: u64,
+    alpha: f64,
+    beta: f64,
+    mean: f64,
+    interval_90_low: f64,
+    interval_90_high: f64,
+}
+
+impl<'a> From<&'a PairPosterior> for PosteriorLine<'a> {
+    fn from(p: &'a PairPosterior) -> Self {
+        let [low, high] = p.beta.interval(POSTERIOR_LEVEL);
+        PosteriorLine {
+            action: &p.key.action,
+            mode: &p.key.mode,
+            object_class: &p.key.object_class,
+            model_class: &p.key.model_class,
+            successes: p.counts.successes,
+            failures: p.counts.failures,
+            alpha: p.beta.alpha(),
+            beta: p.beta.beta(),
+            mean: p.beta.mean(),
+            interval_90_low: low,
+            interval_90_high: high,
+        }
+    }
+}
+
+fn posterior_csv_row(out: &mut String, p: &PairPosterior) {
+    let l = PosteriorLine::from(p);
+    // The same guard as the outcome export: text cells only.
+    for (i, text) in [l.action, l.mode, l.object_class, l.model_class]
+        .into_iter()
+        .enumerate()
+    {
+        if i > 0 {
+            out.push(',');
+        }
+        csv_text(out, text);
+    }
+    for n in [l.successes.to_string(), l.failures.to_string()] {
+        out.push(',');
+        csv_field(out, &n);
+    }
+    for x in [
+        l.alpha,
+        l.beta,
+        l.mean,
+        l.interval_90_low,
+        l.interval_90_high,
+    ] {
+        out.push(',');
+        csv_field(out, &x.to_string());
+    }
+    out.push_str("\r\n");
+}
+
+fn render_posteriors(
+    rows: &[PairPosterior],
+    format: ExportFormat,
+    first: bool,
+) -> Result<Bytes, StoreError> {
+    let mut out = String::new();
+    if first && format == ExportFormat::Csv {
+        out.push_str(POSTERIOR_CSV_HEADER);
+    }
+    for p in rows {
+        match format {
+            ExportFormat::Csv => posterior_csv_row(&mut out, p),
+            ExportFormat::Jsonl => {
+                let line = serde_json::to_string(&PosteriorLine::from(p))
+                    .map_err(|e| StoreError::Corrupt(format!("pair {:?}: {e}", p.key)))?;
+                out.push_str(&line);
+                out.push('\n');
+            }
+        }
+    }
+    Ok(Bytes::from(out))
+}
+
+/// The learned pair posteriors: one line per (action, mode, object class,
+/// model class) with outcomes, by those keys in byte order.
+///
+/// `alpha` and `beta` are the posterior Beta of the pair under its action's
+/// hyperparameters (`/v1/actions`) when the export starts, `mean` its exact
+/// mean, `interval_90_low`/`interval_90_high` its equal-tailed 90% interval.
+/// Streamed by pages of pairs, so a pair that gets an outcome during the
+/// export is exported as it stands when its page is read. CSV has a header
+/// row and the outcome export's guard against formula injection on its text
+/// cells (action, mode, classes); JSON lines carry the same fields verbatim.
+#[utoipa::path(
+    get,
+    path = "/v1/export/posteriors",
+    tag = "audit",
+    params(ExportQuery),
+    responses(
+        (status = 200, description = "The pair posteriors, streamed", content((String = "text/csv"), (String = "application/x-ndjson"))),
+        (status = 400, description = "Unknown format or bad filter", body = super::Problem),
+        (status = 422, body = super::Problem),
+    )
+)]
+#[tracing::instrument(skip(state))]
+async fn export_posteriors(
+    State(state): State<SharedState>,
+    ApiQuery(q): ApiQuery<ExportQuery>,
+) -> Result<Response, ApiError> {
+    let action = Name::optional("action", q.action.as_deref())?;
+    let mode = Name::optional("mode", q.mode.as_deref())?;
+    let format = q.format.unwrap_or_default();
+    let mut cursor: PosteriorCursor = state.service.export_posteriors(
+        action.map(|a| a.as_str().to_string()),
+        mode.map(|m| m.as_str().to_string()),
+    );
+    // The first page before the headers, so a database failure is a
+    // problem answer rather than a cut body.
+    let first = cursor.next_page().await?.unwrap_or_default();
+    let head = render_posteriors(&first, format, true)?;
+    let rest = futures_util::stream::unfold((cursor, false), move |(mut c, failed)| async move {
+        if failed {
+            return None;
+        }
+        let chunk = match c.next_page().await {
+            Ok(None) => return None,
+            Ok(Some(rows)) => render_posteriors(&rows, format, false).map_err(ServiceError::from),
+            Err(e) => Err(e),
+        };
+        let failed = chunk.is_err();
+        if let Err(e) = &chunk {
+            tracing::error!(error = %e, "posterior export failed mid-stream");
+        }
+        Some((chunk, (c, failed)))
+    });
+    let stream = futures_util::StreamExt::chain(
+        futures_util::stream::once(async move { Ok::<_, ServiceError>(head) }),
+        rest,
+    );
+    let (content_type, file) = match format {
+        ExportFormat::Csv => ("text/csv", "posteriors.csv"),
+        ExportFormat::Jsonl => ("application/x-ndjson", "posteriors.jsonl"),
     };
     let mut response = Body::from_stream(stream).into_response();
     let headers = response.headers_mut();

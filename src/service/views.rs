@@ -15,8 +15,8 @@ use crate::catalog::{Catalog, ModelGroup};
 use crate::ontology::{ClassId, LookupError};
 use crate::store::{
     Bucket, BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery,
-    ObjectKey, OutcomeFilter, OutcomeRecord, RobotActivity, RobotPage, SelectionFilter,
-    SelectionRecord, Store,
+    ObjectKey, OutcomeFilter, OutcomeRecord, PairFilter, PairKey, RobotActivity, RobotPage,
+    SelectionFilter, SelectionRecord, Store,
 };
 use crate::suitability::{
     BetaParams, Counts, Hyperparameters, SpecificationReason, SuitabilityState, best_generalising,
@@ -428,7 +428,88 @@ fn suitability_view(
     }
 }
 
+/// One pair's posterior as exported.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairPosterior {
+    pub key: PairKey,
+    pub counts: Counts,
+    /// The posterior of the action's hyperparameters at the export's start.
+    pub beta: BetaParams,
+}
+
+/// An export of the pair posteriors in progress, by key, page by page; it
+/// holds no connection between pages, so a pair updated meanwhile is
+/// exported as it stands when its page is read.
+#[derive(Debug)]
+pub struct PosteriorCursor {
+    store: Arc<dyn Store>,
+    catalog: Arc<Catalog>,
+    filter: PairFilter,
+    done: bool,
+}
+
+impl PosteriorCursor {
+    /// The next page; `None` after the last. The first call always answers
+    /// a page, possibly empty.
+    pub async fn next_page(&mut self) -> Result<Option<Vec<PairPosterior>>, ServiceError> {
+        if self.done {
+            return Ok(None);
+        }
+        let rows = match self.store.pair_counts_page(self.filter.clone()).await {
+            Ok(rows) => rows,
+            Err(e) => {
+                self.done = true;
+                return Err(e.into());
+            }
+        };
+        if rows.len() < EXPORT_PAGE as usize {
+            self.done = true;
+        }
+        self.filter.after = rows.last().map(|r| r.key.clone());
+        let mut hyper: Option<(String, Hyperparameters)> = None;
+        let page = rows
+            .into_iter()
+            .map(|r| {
+                let h = match &hyper {
+                    Some((a, h)) if *a == r.key.action => *h,
+                    _ => {
+                        let h = self.catalog.hyper(&r.key.action);
+                        hyper = Some((r.key.action.clone(), h));
+                        h
+                    }
+                };
+                PairPosterior {
+                    beta: h.posterior(r.counts),
+                    counts: r.counts,
+                    key: r.key,
+                }
+            })
+            .collect();
+        Ok(Some(page))
+    }
+}
+
 impl Service {
+    /// Starts an export of the pair posteriors (every action and mode, or
+    /// one), with the hyperparameters of the catalog at this moment.
+    pub fn export_posteriors(
+        &self,
+        action: Option<String>,
+        mode: Option<String>,
+    ) -> PosteriorCursor {
+        PosteriorCursor {
+            store: Arc::clone(&self.store),
+            catalog: self.knowledge.snapshot(),
+            filter: PairFilter {
+                action,
+                mode,
+                after: None,
+                limit: EXPORT_PAGE,
+            },
+            done: false,
+        }
+    }
+
     /// Selections matching the filters, oldest first.
     pub async fn list_selections(
         &self,

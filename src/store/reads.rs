@@ -195,6 +195,35 @@ pub struct ExportRow {
     pub details: serde_json::Value,
 }
 
+/// The key of one pair's counts: the export's keyset position.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct PairKey {
+    pub action: String,
+    pub mode: String,
+    /// An IRI.
+    pub object_class: String,
+    /// An IRI.
+    pub model_class: String,
+}
+
+/// Filters of [`ReadStore::pair_counts_page`]; `None` matches anything.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PairFilter {
+    pub action: Option<String>,
+    pub mode: Option<String>,
+    /// Only keys after this one, in byte order of (action, mode, object
+    /// class, model class).
+    pub after: Option<PairKey>,
+    pub limit: i64,
+}
+
+/// The outcome counts of one (action, mode, object class, model class).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairCounts {
+    pub key: PairKey,
+    pub counts: Counts,
+}
+
 /// The queries of the read views. Every list is ordered by id (or by the
 /// text of its key), so that equal writes give equal answers on every
 /// engine.
@@ -261,6 +290,13 @@ pub trait ReadStore: Send + Sync {
         after_id: i64,
         limit: i64,
     ) -> BoxFuture<'_, Result<Vec<ExportRow>, StoreError>>;
+
+    /// Pair counts matching the filter, by key in byte order, at most
+    /// `filter.limit`.
+    fn pair_counts_page(
+        &self,
+        filter: PairFilter,
+    ) -> BoxFuture<'_, Result<Vec<PairCounts>, StoreError>>;
 
     /// The id of the newest outcome (0 when there is none).
     fn last_outcome_id(&self) -> BoxFuture<'_, Result<i64, StoreError>>;

@@ -280,3 +280,158 @@ async fn csv_neutralises_formulas_and_jsonl_keeps_them() {
     assert_eq!(verbatim, robots);
     assert_eq!(lines[0]["details"], "=1+1");
 }
+
+/// The Beta posterior `/v1/suitability` shows for a pair, to compare the
+/// export against.
+async fn shown_pair(app: &TestApp, action: &str, object: &str, model: &str) -> Value {
+    let s = json(
+        app.get(&format!(
+            "/v1/suitability?action={action}&object_class={object}"
+        ))
+        .await,
+        StatusCode::OK,
+    )
+    .await;
+    s["objects"][0]["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["object_class"]["name"] == model)
+        .unwrap_or_else(|| panic!("{model} in {s}"))
+        .clone()
+}
+
+#[tokio::test]
+async fn posteriors_export_one_row_per_pair_in_csv_and_jsonl() {
+    let app = spawn().await;
+    let sel = seed(&app).await;
+    // stow's hyperparameters change its posterior; the export follows them.
+    let r = app
+        .put_json(
+            "/v1/actions/stow",
+            &json!({"posterior": "conjugate", "alpha0": 2.0}),
+        )
+        .await;
+    assert_eq!(r.status(), StatusCode::OK);
+    let banana_model = sel["model"]["object_class"]["iri"]
+        .as_str()
+        .unwrap_or(&format!("{HH}Apple"))
+        .to_string();
+
+    let r = app.get("/v1/export/posteriors?format=csv").await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()["content-type"], "text/csv");
+    let rows = parse_csv(&r.text().await.unwrap());
+    assert_eq!(
+        rows[0],
+        [
+            "action",
+            "mode",
+            "object_class",
+            "model_class",
+            "successes",
+            "failures",
+            "alpha",
+            "beta",
+            "mean",
+            "interval_90_low",
+            "interval_90_high"
+        ]
+    );
+    let keys: Vec<(&str, &str, &str)> = rows[1..]
+        .iter()
+        .map(|r| (r[0].as_str(), r[2].as_str(), r[3].as_str()))
+        .collect();
+    let banana = format!("{HH}Banana");
+    let orange = format!("{HH}Orange");
+    let apple = format!("{HH}Apple");
+    assert_eq!(
+        keys,
+        [
+            ("grasp", banana.as_str(), banana_model.as_str()),
+            ("grasp", orange.as_str(), apple.as_str()),
+            ("stow", orange.as_str(), apple.as_str()),
+        ]
+    );
+    let num = |s: &str| s.parse::<f64>().unwrap();
+    for (row, (action, object, successes, failures)) in rows[1..]
+        .iter()
+        .skip(1)
+        .zip([("grasp", "Orange", 2, 1), ("stow", "Orange", 1, 0)])
+    {
+        assert_eq!(row[1], "default");
+        assert_eq!(
+            (row[4].as_str(), row[5].as_str()),
+            (&*successes.to_string(), &*failures.to_string())
+        );
+        let shown = shown_pair(&app, action, object, "Apple").await;
+        assert_eq!(num(&row[6]), shown["alpha"].as_f64().unwrap(), "{row:?}");
+        assert_eq!(num(&row[7]), shown["beta"].as_f64().unwrap(), "{row:?}");
+        assert_eq!(num(&row[8]), shown["mean"].as_f64().unwrap(), "{row:?}");
+        // The views' `interval` is the same equal-tailed 90% interval.
+        let (low, high) = (num(&row[9]), num(&row[10]));
+        let close = |a: f64, b: &Value| (a - b.as_f64().unwrap()).abs() < 1e-12;
+        assert!(close(low, &shown["interval"][0]), "{row:?} {shown}");
+        assert!(close(high, &shown["interval"][1]), "{row:?} {shown}");
+        assert!(low < num(&row[8]) && num(&row[8]) < high, "{row:?}");
+    }
+    // conjugate with alpha0 = 2, beta0 = 3 after 1 success: Beta(3, 3).
+    assert_eq!((num(&rows[3][6]), num(&rows[3][7])), (3.0, 3.0));
+
+    let r = app
+        .get("/v1/export/posteriors?format=jsonl&action=grasp")
+        .await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()["content-type"], "application/x-ndjson");
+    let text = r.text().await.unwrap();
+    let lines: Vec<Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 2, "{text}");
+    for (line, csv) in lines.iter().zip(&rows[1..]) {
+        assert_eq!(line["action"], "grasp");
+        assert_eq!(line["object_class"], csv[2].as_str());
+        assert_eq!(line["model_class"], csv[3].as_str());
+        assert_eq!(line["successes"].as_u64().unwrap().to_string(), csv[4]);
+        assert_eq!(line["alpha"].as_f64().unwrap(), num(&csv[6]));
+        assert_eq!(line["interval_90_high"].as_f64().unwrap(), num(&csv[10]));
+    }
+
+    let empty = app.get("/v1/export/posteriors?action=push").await;
+    assert_eq!(
+        parse_csv(&empty.text().await.unwrap()).len(),
+        1,
+        "a header only"
+    );
+    problem(
+        app.get("/v1/export/posteriors?format=xml").await,
+        StatusCode::BAD_REQUEST,
+        "format",
+    )
+    .await;
+}
+
+#[tokio::test]
+async fn posterior_csv_guards_text_cells_against_formulas() {
+    let app = spawn().await;
+    register(&app, "grasp", "Apple").await;
+    let body = json!({"action": "grasp", "mode": "=cmd|x", "object_class": "Orange",
+                      "model_class": "Apple", "success": true});
+    json(
+        app.post_json("/v1/outcomes", &body).await,
+        StatusCode::CREATED,
+    )
+    .await;
+    let csv = parse_csv(&app.get("/v1/export/posteriors").await.text().await.unwrap());
+    assert_eq!(csv[1][1], "'=cmd|x");
+    assert_eq!(csv[1][4], "1");
+    let jsonl = app
+        .get("/v1/export/posteriors?format=jsonl")
+        .await
+        .text()
+        .await
+        .unwrap();
+    let line: Value = serde_json::from_str(jsonl.trim_end()).unwrap();
+    assert_eq!(line["mode"], "=cmd|x");
+}

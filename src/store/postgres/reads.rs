@@ -14,8 +14,8 @@ use sqlx::FromRow;
 use super::{PgStore, classify};
 use crate::store::{
     BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery, ObjectKey,
-    OutcomeFilter, OutcomeRecord, ReadStore, RobotActivity, RobotPage, SelectionFilter,
-    SelectionRecord, StoreError,
+    OutcomeFilter, OutcomeRecord, PairCounts, PairFilter, PairKey, ReadStore, RobotActivity,
+    RobotPage, SelectionFilter, SelectionRecord, StoreError,
 };
 use crate::suitability::{Counts, SuitabilityState};
 
@@ -395,6 +395,50 @@ impl ReadStore for PgStore {
             .fetch_all(&self.pool)
             .await
             .map_err(classify)
+        })
+    }
+
+    fn pair_counts_page(
+        &self,
+        filter: PairFilter,
+    ) -> BoxFuture<'_, Result<Vec<PairCounts>, StoreError>> {
+        Box::pin(async move {
+            let after = filter.after.as_ref();
+            // Byte order, as SQLite compares, for the order and the keyset.
+            let rows: Vec<(String, String, String, String, i64, i64)> = sqlx::query_as(
+                "SELECT action, mode, object_class, model_class, successes, failures \
+                 FROM pair_counts \
+                 WHERE ($1::text IS NULL OR action = $1) AND ($2::text IS NULL OR mode = $2) \
+                   AND ($3::text IS NULL OR \
+                        (action COLLATE \"C\", mode COLLATE \"C\", object_class COLLATE \"C\", \
+                         model_class COLLATE \"C\") > ($3, $4::text, $5::text, $6::text)) \
+                 ORDER BY action COLLATE \"C\", mode COLLATE \"C\", \
+                          object_class COLLATE \"C\", model_class COLLATE \"C\" LIMIT $7",
+            )
+            .bind(filter.action.as_deref())
+            .bind(filter.mode.as_deref())
+            .bind(after.map(|k| k.action.as_str()))
+            .bind(after.map(|k| k.mode.as_str()))
+            .bind(after.map(|k| k.object_class.as_str()))
+            .bind(after.map(|k| k.model_class.as_str()))
+            .bind(filter.limit)
+            .fetch_all(&self.pool)
+            .await
+            .map_err(classify)?;
+            Ok(rows
+                .into_iter()
+                .map(
+                    |(action, mode, object_class, model_class, s, f)| PairCounts {
+                        key: PairKey {
+                            action,
+                            mode,
+                            object_class,
+                            model_class,
+                        },
+                        counts: counts(s, f),
+                    },
+                )
+                .collect())
         })
     }
 

@@ -12,8 +12,8 @@ use super::{
 };
 use crate::store::{
     BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery, ObjectKey,
-    OutcomeFilter, OutcomeRecord, ReadStore, RobotActivity, RobotPage, SelectionFilter,
-    SelectionRecord,
+    OutcomeFilter, OutcomeRecord, PairCounts, PairFilter, ReadStore, RobotActivity, RobotPage,
+    SelectionFilter, SelectionRecord,
 };
 use crate::suitability::Counts;
 
@@ -120,6 +120,16 @@ impl ReadStore for SqliteStore {
         Box::pin(async move {
             let mut conn = self.read().await?;
             export_page(&mut conn, &filter, after_id, limit).await
+        })
+    }
+
+    fn pair_counts_page(
+        &self,
+        filter: PairFilter,
+    ) -> BoxFuture<'_, Result<Vec<PairCounts>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read().await?;
+            super::reports::pair_counts_page(&mut conn, &filter).await
         })
     }
 

@@ -7,7 +7,9 @@ use std::collections::HashMap;
 use sqlx::{FromRow, Sqlite, SqliteConnection, Transaction};
 
 use super::{StoreError, json_column};
-use crate::store::{ExportFilter, ExportRow, RobotActivity, RobotPage};
+use crate::store::{
+    ExportFilter, ExportRow, PairCounts, PairFilter, PairKey, RobotActivity, RobotPage,
+};
 use crate::suitability::{Counts, SuitabilityState};
 
 /// Starts a read transaction, so that several queries answer from one
@@ -202,4 +204,52 @@ pub(super) async fn export_page(
             })
         })
         .collect()
+}
+
+#[derive(FromRow)]
+struct PairDbRow {
+    action: String,
+    mode: String,
+    object_class: String,
+    model_class: String,
+    successes: i64,
+    failures: i64,
+}
+
+/// One page of the pair counts, by key; the primary key serves the order
+/// and the keyset condition.
+#[tracing::instrument(skip_all)]
+pub(super) async fn pair_counts_page(
+    conn: &mut SqliteConnection,
+    filter: &PairFilter,
+) -> Result<Vec<PairCounts>, StoreError> {
+    let after = filter.after.as_ref();
+    let rows: Vec<PairDbRow> = sqlx::query_as(
+        "SELECT action, mode, object_class, model_class, successes, failures FROM pair_counts \
+         WHERE (?1 IS NULL OR action = ?1) AND (?2 IS NULL OR mode = ?2) \
+           AND (?3 IS NULL OR (action, mode, object_class, model_class) > (?3, ?4, ?5, ?6)) \
+         ORDER BY action, mode, object_class, model_class LIMIT ?7",
+    )
+    .bind(filter.action.as_deref())
+    .bind(filter.mode.as_deref())
+    .bind(after.map(|k| k.action.as_str()))
+    .bind(after.map(|k| k.mode.as_str()))
+    .bind(after.map(|k| k.object_class.as_str()))
+    .bind(after.map(|k| k.model_class.as_str()))
+    .bind(filter.limit)
+    .fetch_all(&mut *conn)
+    .await?;
+    Ok(rows
+        .into_iter()
+        .map(|r| PairCounts {
+            // CHECK constraints keep both >= 0.
+            counts: Counts::new(r.successes.max(0) as u64, r.failures.max(0) as u64),
+            key: PairKey {
+                action: r.action,
+                mode: r.mode,
+                object_class: r.object_class,
+                model_class: r.model_class,
+            },
+        })
+        .collect())
 }
