@@ -1528,6 +1528,27 @@ mod reads {
         assert!(store.pair_counts_page(other).await.unwrap().is_empty());
     }
 
+    async fn p_t_rows_are_counted_per_object(e: &ReadEngine) {
+        let store = &*e.store;
+        assert!(store.states_per_object().await.unwrap().is_empty());
+        for (mode, object) in [
+            ("default", "cup"),
+            ("side", "Cup"),
+            ("default", "Cup"),
+            ("default", "Cup"),
+        ] {
+            pick(store, mode, object, None, None, T0).await;
+        }
+        // One row per (action, mode, object), however many selections.
+        assert_eq!(
+            store.states_per_object().await.unwrap(),
+            vec![
+                ("urn:test#Cup".to_string(), 2),
+                ("urn:test#cup".to_string(), 1)
+            ]
+        );
+    }
+
     async fn export_pages_join_the_selection_up_to_a_fixed_id(e: &ReadEngine) {
         let store = &*e.store;
         assert_eq!(store.last_outcome_id().await.unwrap(), 0);
@@ -1924,6 +1945,7 @@ mod reads {
                     counts_and_objects_with_experience,
                     export_pages_join_the_selection_up_to_a_fixed_id,
                     pair_counts_page_by_key_in_byte_order,
+                    p_t_rows_are_counted_per_object,
                 );
             )*
         };
@@ -2207,6 +2229,70 @@ mod catalog {
         assert_eq!(active.source, b"@prefix : <urn:b#> . # v2".to_vec());
     }
 
+    pub async fn an_earlier_ontology_can_be_activated_again(store: &dyn Store) {
+        let mut tx = store.begin_change().await.unwrap();
+        let first = tx
+            .insert_active_ontology(&new_ontology("@prefix : <urn:a#> .", &[]))
+            .await
+            .unwrap();
+        let second = tx
+            .insert_active_ontology(&new_ontology("@prefix : <urn:b#> . # v2", &[]))
+            .await
+            .unwrap();
+        commit(tx).await;
+        let v0 = store.catalog_version().await.unwrap();
+
+        // An unknown id changes nothing, not even the version.
+        let mut tx = store.begin_change().await.unwrap();
+        assert_eq!(tx.activate_ontology(second.id + 100).await.unwrap(), None);
+        commit(tx).await;
+        assert_eq!(store.catalog_version().await.unwrap(), v0);
+
+        let mut tx = store.begin_change().await.unwrap();
+        let back = tx.activate_ontology(first.id).await.unwrap().unwrap();
+        assert_eq!(back.record.id, first.id);
+        assert!(back.record.active);
+        assert_eq!(back.source, b"@prefix : <urn:a#> .".to_vec());
+        assert_eq!(tx.active_ontology().await.unwrap().unwrap(), back);
+        commit(tx).await;
+        assert_eq!(store.catalog_version().await.unwrap(), v0 + 1);
+        let flags: Vec<(i64, bool)> = store
+            .list_ontologies()
+            .await
+            .unwrap()
+            .iter()
+            .map(|o| (o.id, o.active))
+            .collect();
+        assert_eq!(flags, vec![(second.id, false), (first.id, true)]);
+        assert_eq!(
+            store
+                .catalog_source()
+                .await
+                .unwrap()
+                .ontology
+                .unwrap()
+                .record
+                .id,
+            first.id
+        );
+
+        // A dropped change leaves the active version as it was.
+        let mut tx = store.begin_change().await.unwrap();
+        tx.activate_ontology(second.id).await.unwrap().unwrap();
+        drop(tx);
+        assert_eq!(
+            store
+                .catalog_source()
+                .await
+                .unwrap()
+                .ontology
+                .unwrap()
+                .record
+                .id,
+            first.id
+        );
+    }
+
     pub async fn putting_an_action_replaces_its_hyperparameters(store: &dyn Store) {
         let first = Hyperparameters::new(2.0, 4.0, 0.7, 50, PosteriorForm::Paper).unwrap();
         let second = Hyperparameters::new(0.5, 0.5, 0.3, 10, PosteriorForm::Conjugate).unwrap();
@@ -2424,6 +2510,12 @@ mod catalog {
                 async fn the_last_ontology_is_the_active_one() {
                     let Some(e) = engine().await else { return };
                     super::the_last_ontology_is_the_active_one(&*e.store).await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn an_earlier_ontology_can_be_activated_again() {
+                    let Some(e) = engine().await else { return };
+                    super::an_earlier_ontology_can_be_activated_again(&*e.store).await;
                 }
 
                 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -5,13 +5,14 @@ use std::sync::Arc;
 
 use sha2::{Digest, Sha256};
 
+use super::views::EXPORT_PAGE;
 use super::{Service, ServiceError};
 use crate::catalog::{ActiveOntology, Catalog};
 use crate::ontology::{self, Format, Taxonomy};
-use crate::store::{NewOntology, OntologyRecord};
+use crate::store::{NewOntology, OntologyRecord, PairFilter};
 
 /// How a format is stored in `ontologies.format`.
-fn format_slug(f: Format) -> &'static str {
+pub fn format_slug(f: Format) -> &'static str {
     match f {
         Format::RdfXml => "rdfxml",
         Format::Turtle => "turtle",
@@ -47,7 +48,178 @@ pub(crate) fn new_ontology(
     }
 }
 
+/// How many examples each list of a dry run holds at most.
+pub const DRY_RUN_SAMPLES: usize = 20;
+
+/// What an upload would change, computed without storing anything.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UploadPreview {
+    /// The parsed document's statistics and warnings, as they would be stored.
+    pub classes: i64,
+    pub subclass_edges: i64,
+    pub max_depth: i64,
+    pub multi_parent_classes: i64,
+    pub sha256: String,
+    pub warnings: Vec<String>,
+    /// Classes of the new version that the active one lacks: the count and
+    /// the first [`DRY_RUN_SAMPLES`] IRIs in byte order.
+    pub classes_added: usize,
+    pub added_sample: Vec<String>,
+    /// Classes of the active version that the new one lacks.
+    pub classes_removed: usize,
+    pub removed_sample: Vec<String>,
+    /// Active models whose class the new version lacks (kept, not selectable).
+    pub orphaned_models: Vec<i64>,
+    /// Pair-count rows whose object or model class the new version lacks,
+    /// and the outcomes they hold.
+    pub orphaned_pairs: u64,
+    pub orphaned_outcomes: u64,
+    /// P_t rows whose object class the new version lacks.
+    pub orphaned_states: u64,
+}
+
 impl Service {
+    /// What [`Service::upload_ontology`] would change, storing nothing: the
+    /// classes added and removed against the active version, and the
+    /// models and experience whose classes the new version lacks.
+    pub async fn preview_ontology(
+        &self,
+        bytes: Vec<u8>,
+        format: Format,
+        limits: &ontology::Limits,
+    ) -> Result<UploadPreview, ServiceError> {
+        let limits = limits.clone();
+        let (loaded, bytes) = tokio::task::spawn_blocking(move || {
+            let loaded = ontology::load(&bytes, format, &limits);
+            (loaded, bytes)
+        })
+        .await
+        .map_err(|e| ServiceError::Internal(format!("ontology parser task failed: {e}")))?;
+        let loaded = loaded?;
+        let new = loaded.taxonomy;
+        let catalog = self.knowledge.snapshot();
+        let old = catalog.taxonomy();
+        let knows = |t: &Taxonomy, iri: &str| t.find(iri).is_some();
+        let mut added: Vec<&str> = new
+            .classes()
+            .map(|c| new.iri(c))
+            .filter(|iri| !knows(old, iri))
+            .collect();
+        added.sort_unstable();
+        let mut removed: Vec<&str> = old
+            .classes()
+            .map(|c| old.iri(c))
+            .filter(|iri| !knows(&new, iri))
+            .collect();
+        removed.sort_unstable();
+        let mut orphaned_models: Vec<i64> = catalog
+            .groups()
+            .flat_map(|(_, _, g)| {
+                g.classes
+                    .iter()
+                    .filter_map(|c| g.model(c))
+                    .chain(g.unresolved.iter())
+                    .filter(|m| !knows(&new, &m.object_class))
+                    .map(|m| m.id)
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        orphaned_models.sort_unstable();
+        let (mut orphaned_pairs, mut orphaned_outcomes) = (0u64, 0u64);
+        let mut filter = PairFilter {
+            limit: EXPORT_PAGE,
+            ..PairFilter::default()
+        };
+        loop {
+            let page = self.store.pair_counts_page(filter.clone()).await?;
+            for p in &page {
+                if !knows(&new, &p.key.object_class) || !knows(&new, &p.key.model_class) {
+                    orphaned_pairs += 1;
+                    orphaned_outcomes += p.counts.executions();
+                }
+            }
+            if page.len() < EXPORT_PAGE as usize {
+                break;
+            }
+            filter.after = page.last().map(|p| p.key.clone());
+        }
+        let orphaned_states = self
+            .store
+            .states_per_object()
+            .await?
+            .into_iter()
+            .filter(|(iri, _)| !knows(&new, iri))
+            .map(|(_, n)| n.max(0) as u64)
+            .sum();
+        let stored = new_ontology(bytes, format, &new, loaded.warnings);
+        Ok(UploadPreview {
+            classes: stored.classes,
+            subclass_edges: stored.subclass_edges,
+            max_depth: stored.max_depth,
+            multi_parent_classes: stored.multi_parent_classes,
+            sha256: stored.sha256,
+            warnings: stored.warnings,
+            classes_added: added.len(),
+            added_sample: added
+                .iter()
+                .take(DRY_RUN_SAMPLES)
+                .map(|s| s.to_string())
+                .collect(),
+            classes_removed: removed.len(),
+            removed_sample: removed
+                .iter()
+                .take(DRY_RUN_SAMPLES)
+                .map(|s| s.to_string())
+                .collect(),
+            orphaned_models,
+            orphaned_pairs,
+            orphaned_outcomes,
+            orphaned_states,
+        })
+    }
+
+    /// Makes the stored version `id` the active one again, through the one
+    /// catalog change: its stored source is parsed again (with today's
+    /// limits) inside the change, so a version that no longer loads is
+    /// refused and nothing changes.
+    pub async fn activate_ontology(
+        &self,
+        id: i64,
+        limits: &ontology::Limits,
+    ) -> Result<OntologyRecord, ServiceError> {
+        let limits = limits.clone();
+        let record = self
+            .change(async |tx, _current| -> Result<_, ServiceError> {
+                let stored = tx
+                    .activate_ontology(id)
+                    .await?
+                    .ok_or_else(|| ServiceError::NotFound(format!("no ontology version {id}")))?;
+                let format = stored_format(&stored.record.format);
+                let source = stored.source;
+                let loaded =
+                    tokio::task::spawn_blocking(move || ontology::load(&source, format, &limits))
+                        .await
+                        .map_err(|e| {
+                            ServiceError::Internal(format!("ontology parser task failed: {e}"))
+                        })??;
+                let models = tx.active_models().await?;
+                let actions = tx.actions().await?;
+                let record = stored.record;
+                let catalog = Catalog::new(
+                    Arc::new(ActiveOntology {
+                        record: record.clone(),
+                        taxonomy: loaded.taxonomy,
+                    }),
+                    models,
+                    actions,
+                );
+                Ok((record, catalog))
+            })
+            .await?;
+        tracing::info!(id = record.id, sha256 = %record.sha256, "ontology version activated");
+        Ok(record)
+    }
+
     /// Parses, checks and stores an ontology, and makes it the active one.
     ///
     /// Returns the stored record with the upload's warnings, which also name

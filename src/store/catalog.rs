@@ -188,6 +188,13 @@ pub trait CatalogTx: Send {
         new: &'a NewOntology,
     ) -> BoxFuture<'a, Result<OntologyRecord, StoreError>>;
 
+    /// Makes the stored version `id` the only active one and returns it with
+    /// its source, or `None` (nothing changed) when there is no such version.
+    fn activate_ontology(
+        &mut self,
+        id: i64,
+    ) -> BoxFuture<'_, Result<Option<StoredOntology>, StoreError>>;
+
     /// Creates or replaces an action's hyperparameters.
     fn put_action<'a>(
         &'a mut self,

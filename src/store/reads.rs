@@ -298,6 +298,10 @@ pub trait ReadStore: Send + Sync {
         filter: PairFilter,
     ) -> BoxFuture<'_, Result<Vec<PairCounts>, StoreError>>;
 
+    /// Stored P_t rows per object class IRI (over every action and mode),
+    /// by IRI in byte order.
+    fn states_per_object(&self) -> BoxFuture<'_, Result<Vec<(String, i64)>, StoreError>>;
+
     /// The id of the newest outcome (0 when there is none).
     fn last_outcome_id(&self) -> BoxFuture<'_, Result<i64, StoreError>>;
 }

@@ -273,3 +273,211 @@ async fn an_ontology_file_over_the_ancestor_budget_is_a_start_up_error() {
         .await
         .expect("starts within the budget");
 }
+
+/// Everything an upload could change, as the API shows it.
+async fn catalog_dump(app: &crate::helpers::TestApp) -> Vec<serde_json::Value> {
+    let mut out = Vec::new();
+    for path in [
+        "/v1/ontologies",
+        "/v1/ontologies/active",
+        "/v1/models",
+        "/v1/actions",
+        "/v1/classes?limit=1000",
+        "/v1/suitability?include_untried=true",
+    ] {
+        out.push(json(app.get(path).await, StatusCode::OK).await);
+    }
+    let posteriors = app.get("/v1/export/posteriors?format=jsonl").await;
+    out.push(serde_json::Value::String(posteriors.text().await.unwrap()));
+    out
+}
+
+#[tokio::test]
+async fn a_dry_run_says_what_an_upload_would_change_and_stores_nothing() {
+    use crate::helpers::{HH, register, report_many};
+    let app = spawn().await;
+    let apple = register(&app, "grasp", "Apple").await;
+    report_many(&app, "grasp", "Orange", "Apple", 2, 1).await;
+    json(
+        app.post_json(
+            "/v1/selections",
+            &serde_json::json!({"action": "grasp", "object_class": "Banana", "seed": 1}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    let before = catalog_dump(&app).await;
+    let household = before[1]["classes"].as_i64().unwrap();
+
+    let d = json(
+        app.post_raw(
+            "/v1/ontologies?dry_run=true",
+            "text/turtle",
+            TINY.as_bytes().to_vec(),
+        )
+        .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(d["dry_run"], true);
+    assert_eq!(d["classes"], 3);
+    assert_eq!(d["sha256"].as_str().unwrap().len(), 64);
+    // owl:Thing is in both; every other class differs.
+    assert_eq!(d["classes_added"], 2);
+    assert_eq!(
+        d["classes_added_sample"],
+        serde_json::json!([
+            "http://example.org/tiny#Apple",
+            "http://example.org/tiny#Fruit"
+        ])
+    );
+    assert_eq!(d["classes_removed"].as_i64().unwrap(), household - 1);
+    let removed = d["classes_removed_sample"].as_array().unwrap();
+    assert_eq!(removed.len(), 20);
+    assert!(removed.windows(2).all(|w| w[0].as_str() < w[1].as_str()));
+    assert!(removed.iter().all(|r| r.as_str().unwrap().starts_with(HH)));
+    assert_eq!(d["orphaned_models"], serde_json::json!([apple]));
+    assert_eq!(d["orphaned_pairs"], 1);
+    assert_eq!(d["orphaned_outcomes"], 3);
+    assert_eq!(d["orphaned_states"], 1, "Banana's P_t");
+    assert_eq!(catalog_dump(&app).await, before, "a dry run stores nothing");
+
+    // The active version itself changes nothing and orphans nothing.
+    let source = std::fs::read(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("ontologies/household.owl"),
+    )
+    .unwrap();
+    let same = json(
+        app.post_raw("/v1/ontologies?dry_run=true", "application/rdf+xml", source)
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(same["sha256"], before[1]["sha256"]);
+    assert_eq!(
+        (
+            same["classes_added"].as_i64(),
+            same["classes_removed"].as_i64(),
+            same["orphaned_pairs"].as_i64(),
+            same["orphaned_states"].as_i64()
+        ),
+        (Some(0), Some(0), Some(0), Some(0))
+    );
+    assert_eq!(same["orphaned_models"], serde_json::json!([]));
+
+    // A bad document is refused like an upload; dry_run=false uploads.
+    problem(
+        app.post_raw(
+            "/v1/ontologies?dry_run=true",
+            "text/turtle",
+            b"@prefix".to_vec(),
+        )
+        .await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "",
+    )
+    .await;
+    problem(
+        app.post_raw(
+            "/v1/ontologies?dry_run=perhaps",
+            "text/turtle",
+            TINY.as_bytes().to_vec(),
+        )
+        .await,
+        StatusCode::BAD_REQUEST,
+        "dry_run",
+    )
+    .await;
+    assert_eq!(catalog_dump(&app).await, before);
+    let up = json(
+        app.post_raw(
+            "/v1/ontologies?dry_run=false",
+            "text/turtle",
+            TINY.as_bytes().to_vec(),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    assert_eq!(up["active"], true);
+    assert!(up.get("dry_run").is_none());
+}
+
+#[tokio::test]
+async fn an_earlier_version_can_be_made_active_again() {
+    use crate::helpers::{register, report_many};
+    let app = spawn().await;
+    register(&app, "grasp", "Apple").await;
+    report_many(&app, "grasp", "Orange", "Apple", 2, 0).await;
+    let household = json(app.get("/v1/ontologies/active").await, StatusCode::OK).await;
+    let suit = "/v1/suitability?action=grasp&object_class=Orange";
+    let standing = json(app.get(suit).await, StatusCode::OK).await;
+    let tiny = json(
+        app.post_raw("/v1/ontologies", "text/turtle", TINY.as_bytes().to_vec())
+            .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    problem(app.get(suit).await, StatusCode::NOT_FOUND, "Orange").await;
+
+    let back = json(
+        app.post_json(
+            &format!("/v1/ontologies/{}/activate", household["id"]),
+            &serde_json::json!({}),
+        )
+        .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(back["id"], household["id"]);
+    assert_eq!(back["active"], true);
+    assert_eq!(back["sha256"], household["sha256"]);
+    let active = json(app.get("/v1/ontologies/active").await, StatusCode::OK).await;
+    assert_eq!(active["id"], household["id"]);
+    // Experience is keyed by IRI: Orange stands as before the switch.
+    assert_eq!(json(app.get(suit).await, StatusCode::OK).await, standing);
+    problem(
+        app.get("/v1/classes/http%3A%2F%2Fexample.org%2Ftiny%23Fruit")
+            .await,
+        StatusCode::NOT_FOUND,
+        "",
+    )
+    .await;
+    let list = json(app.get("/v1/ontologies").await, StatusCode::OK).await;
+    let flags: Vec<(i64, bool)> = list
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| (o["id"].as_i64().unwrap(), o["active"].as_bool().unwrap()))
+        .collect();
+    assert_eq!(
+        flags,
+        [
+            (tiny["id"].as_i64().unwrap(), false),
+            (household["id"].as_i64().unwrap(), true)
+        ]
+    );
+
+    problem(
+        app.post_json("/v1/ontologies/999/activate", &serde_json::json!({}))
+            .await,
+        StatusCode::NOT_FOUND,
+        "999",
+    )
+    .await;
+    let still = json(app.get("/v1/ontologies/active").await, StatusCode::OK).await;
+    assert_eq!(still["id"], household["id"]);
+    // And forward again.
+    let again = json(
+        app.post_json(
+            &format!("/v1/ontologies/{}/activate", tiny["id"]),
+            &serde_json::json!({}),
+        )
+        .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(again["id"], tiny["id"]);
+    json(app.get("/v1/classes/Fruit").await, StatusCode::OK).await;
+}

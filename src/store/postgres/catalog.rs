@@ -410,6 +410,34 @@ impl CatalogTx for Change {
         })
     }
 
+    fn activate_ontology(
+        &mut self,
+        id: i64,
+    ) -> BoxFuture<'_, Result<Option<StoredOntology>, StoreError>> {
+        Box::pin(async move {
+            let exists: Option<i64> = sqlx::query_scalar("SELECT id FROM ontologies WHERE id = $1")
+                .bind(id)
+                .fetch_optional(&mut *self.tx)
+                .await
+                .map_err(classify)?;
+            if exists.is_none() {
+                return Ok(None);
+            }
+            // Off first: the partial unique index allows one active row.
+            sqlx::query("UPDATE ontologies SET active = FALSE WHERE active")
+                .execute(&mut *self.tx)
+                .await
+                .map_err(classify)?;
+            sqlx::query("UPDATE ontologies SET active = TRUE WHERE id = $1")
+                .bind(id)
+                .execute(&mut *self.tx)
+                .await
+                .map_err(classify)?;
+            self.dirty = true;
+            active_ontology(&mut self.tx).await
+        })
+    }
+
     fn put_action<'a>(
         &'a mut self,
         action: &'a str,

@@ -442,6 +442,18 @@ impl ReadStore for PgStore {
         })
     }
 
+    fn states_per_object(&self) -> BoxFuture<'_, Result<Vec<(String, i64)>, StoreError>> {
+        Box::pin(async move {
+            sqlx::query_as(
+                "SELECT object_class, COUNT(*)::bigint FROM suitability_state \
+                 GROUP BY object_class ORDER BY object_class COLLATE \"C\"",
+            )
+            .fetch_all(&self.pool)
+            .await
+            .map_err(classify)
+        })
+    }
+
     fn export_page(
         &self,
         filter: ExportFilter,

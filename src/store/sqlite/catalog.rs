@@ -167,6 +167,19 @@ impl CatalogTx for Change {
         })
     }
 
+    fn activate_ontology(
+        &mut self,
+        id: i64,
+    ) -> BoxFuture<'_, Result<Option<StoredOntology>, StoreError>> {
+        Box::pin(async move {
+            let stored = super::activate_ontology(self.conn()?, id).await?;
+            if stored.is_some() {
+                self.dirty = true;
+            }
+            Ok(stored)
+        })
+    }
+
     fn put_action<'a>(
         &'a mut self,
         action: &'a str,

@@ -68,6 +68,30 @@ pub async fn insert_active_ontology(
     row.try_into()
 }
 
+/// Makes version `id` the only active one; `None` when there is none.
+#[tracing::instrument(skip(conn))]
+pub async fn activate_ontology(
+    conn: &mut SqliteConnection,
+    id: i64,
+) -> Result<Option<StoredOntology>, StoreError> {
+    let exists: Option<i64> = sqlx::query_scalar("SELECT id FROM ontologies WHERE id = ?")
+        .bind(id)
+        .fetch_optional(&mut *conn)
+        .await?;
+    if exists.is_none() {
+        return Ok(None);
+    }
+    // Off first: the partial unique index allows one active row at a time.
+    sqlx::query("UPDATE ontologies SET active = 0 WHERE active = 1")
+        .execute(&mut *conn)
+        .await?;
+    sqlx::query("UPDATE ontologies SET active = 1 WHERE id = ?")
+        .bind(id)
+        .execute(&mut *conn)
+        .await?;
+    active_ontology(conn).await
+}
+
 /// The active version with its source bytes, if any version is stored.
 #[tracing::instrument(skip_all)]
 pub async fn active_ontology(

@@ -133,6 +133,18 @@ impl ReadStore for SqliteStore {
         })
     }
 
+    fn states_per_object(&self) -> BoxFuture<'_, Result<Vec<(String, i64)>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read().await?;
+            Ok(sqlx::query_as(
+                "SELECT object_class, COUNT(*) FROM suitability_state \
+                 GROUP BY object_class ORDER BY object_class",
+            )
+            .fetch_all(&mut *conn)
+            .await?)
+        })
+    }
+
     fn last_outcome_id(&self) -> BoxFuture<'_, Result<i64, StoreError>> {
         Box::pin(async move {
             let mut conn = self.read().await?;
