@@ -925,6 +925,49 @@ mod reads {
 
     const T0: &str = "2026-12-14T17:51:43.123Z";
 
+    async fn lists_page_newest_first_in_both_directions(e: &ReadEngine) {
+        let store = &*e.store;
+        let mut sel = Vec::new();
+        let mut out = Vec::new();
+        for object in ["Cup", "Plate", "Cup", "Cup", "Cup"] {
+            sel.push(pick(store, "default", object, None, None, T0).await);
+            out.push(tell(store, None, object, "Model", true, None).await);
+        }
+        let cups = |newest_first, after_id, limit| SelectionFilter {
+            object_class: Some("urn:test#Cup".into()),
+            newest_first,
+            after_id,
+            limit,
+            ..SelectionFilter::default()
+        };
+        let page = |f| async move { ids(&store.list_selections(f).await.unwrap(), |r| r.id) };
+        assert_eq!(page(cups(true, 0, 2)).await, vec![sel[4], sel[3]]);
+        assert_eq!(page(cups(true, sel[3], 2)).await, vec![sel[2], sel[0]]);
+        assert!(page(cups(true, sel[0], 2)).await.is_empty());
+        assert_eq!(page(cups(false, sel[2], 10)).await, vec![sel[3], sel[4]]);
+        let outs = |newest_first, after_id, limit| OutcomeFilter {
+            newest_first,
+            after_id,
+            limit,
+            ..OutcomeFilter::default()
+        };
+        let opage = |f| async move { ids(&store.list_outcomes(f).await.unwrap(), |r| r.id) };
+        let mut all_desc = Vec::new();
+        let mut after = 0;
+        loop {
+            let p = opage(outs(true, after, 2)).await;
+            if p.is_empty() {
+                break;
+            }
+            after = *p.last().unwrap();
+            all_desc.extend(p);
+        }
+        let mut expected = out.clone();
+        expected.reverse();
+        assert_eq!(all_desc, expected);
+        assert_eq!(opage(outs(false, 0, 10)).await, out);
+    }
+
     async fn selection_lists_filter_and_page_by_id(e: &ReadEngine) {
         let store = &*e.store;
         let model = add_model(&e.raw).await;
@@ -1946,6 +1989,7 @@ mod reads {
                     export_pages_join_the_selection_up_to_a_fixed_id,
                     pair_counts_page_by_key_in_byte_order,
                     p_t_rows_are_counted_per_object,
+                    lists_page_newest_first_in_both_directions,
                 );
             )*
         };

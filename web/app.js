@@ -384,30 +384,11 @@ function why(o, detail, tau) {
   return `${c.object_class.name}'s model: ${rel}, Wu-Palmer ${fmt(c.similarity, 2)}, ${c.successes} of ${c.successes + c.failures} successes, mean ${fmt(c.mean, 2)} ≥ τ ${tau}.`;
 }
 
-// The latest `n` items of a list, newest first. The lists go oldest first
-// with an id cursor and have no 'newest first', so the cursor is bisected:
-// the smallest id after which at most n items follow. One request when
-// everything fits in a page, about 2·log2(newest id / n) small pages
-// otherwise (every probe is a page of at most n).
-async function latestPage(path, filter, idOf, n = 100) {
-  const page = (after) => api(`${path}?${qs({ ...filter, limit: n, cursor: after ? cursorAfter(after) : undefined })}`);
-  const first = await page(0);
-  if (!first.next_cursor) return { items: [...first.items].reverse(), more: false };
-  // Invariant: more than n items follow lo; at most n follow hi (once
-  // found), whose page is `last`. Gallop up from the first page's last id.
-  let lo = 0;
-  let hi = null;
-  let last = null;
-  for (let step = Math.max(idOf(first.items[first.items.length - 1]), 1); hi === null; step *= 2) {
-    const probe = await page(lo + step);
-    if (probe.next_cursor) lo += step; else { hi = lo + step; last = probe; }
-  }
-  while (hi - lo > 1) {
-    const mid = Math.floor((lo + hi) / 2);
-    const probe = await page(mid);
-    if (probe.next_cursor) lo = mid; else { hi = mid; last = probe; }
-  }
-  return { items: [...last.items].reverse(), more: true };
+// The latest `n` items of a list, newest first: one request with
+// `order=desc`; `more` says that older ones exist.
+async function latestPage(path, filter, n = 100) {
+  const page = await api(`${path}?${qs({ ...filter, limit: n, order: 'desc' })}`);
+  return { items: page.items, more: Boolean(page.next_cursor) };
 }
 
 async function renderObject(route) {
@@ -422,8 +403,8 @@ async function renderObject(route) {
   const [detail, suit, sels, outs, every] = await Promise.all([
     api(`/v1/classes/${encodeURIComponent(name)}`),
     api(`/v1/suitability?${qs({ action: S.action, mode: S.mode, object_class: name })}`),
-    latestPage('/v1/selections', filter, (x) => x.selection_id),
-    latestPage('/v1/outcomes', filter, (x) => x.outcome_id),
+    latestPage('/v1/selections', filter),
+    latestPage('/v1/outcomes', filter),
     api(`/v1/suitability/actions?${qs({ object_class: name })}`),
   ]);
   const o = suit.objects[0];
@@ -497,19 +478,9 @@ async function drain(path, last, idOf) {
 }
 
 async function latestId(path) {
-  // The list is ordered by id and has no 'newest first', so the last id is
-  // found by galloping then bisecting with one-item pages: about 2·log2(n)
-  // tiny requests instead of reading every page.
-  const exists = async (after) => (await api(`${path}?${qs({ limit: 1, cursor: cursorAfter(after) })}`)).items.length > 0;
-  let hi = 1;
-  while (hi < 2 ** 52 && await exists(hi)) hi *= 2;
-  let lo = 0;
-  // Invariant: something comes after lo (or lo = 0), nothing after hi.
-  while (hi - lo > 1) {
-    const mid = Math.floor((lo + hi) / 2);
-    if (await exists(mid)) lo = mid; else hi = mid;
-  }
-  return (await exists(lo)) ? hi : lo;
+  // The newest id: the first item of the list newest first.
+  const page = await api(`${path}?${qs({ limit: 1, order: 'desc' })}`);
+  return page.items.length ? page.items[0].selection_id : 0;
 }
 
 async function poll() {

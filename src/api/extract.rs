@@ -5,8 +5,8 @@ use axum::extract::rejection::{JsonRejection, PathRejection, QueryRejection};
 use axum::extract::{FromRequest, FromRequestParts, Request};
 use axum::http::request::Parts;
 use base64::Engine;
-use serde::Serialize;
 use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::ApiError;
@@ -201,6 +201,26 @@ pub fn page_limit(limit: Option<i64>) -> Result<i64, ApiError> {
 pub fn id_paging(limit: Option<i64>, cursor: Option<&str>) -> Result<Paging, ApiError> {
     let limit = page_limit(limit)?;
     Ok(Paging::new(Some(limit), decode_id_cursor(cursor)?)?)
+}
+
+/// The direction of an id-ordered list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum ListOrder {
+    /// Oldest first.
+    #[default]
+    Asc,
+    /// Newest first.
+    Desc,
+}
+
+/// [`id_paging`] in the given direction.
+pub fn ordered_id_paging(
+    limit: Option<i64>,
+    cursor: Option<&str>,
+    order: Option<ListOrder>,
+) -> Result<Paging, ApiError> {
+    Ok(id_paging(limit, cursor)?.newest_first(order == Some(ListOrder::Desc)))
 }
 
 /// A page of an id-ordered list as answered, its cursor encoded.

@@ -8,7 +8,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::dto::PairStats;
-use super::extract::{Page, id_page, id_paging};
+use super::extract::{ListOrder, Page, id_page, ordered_id_paging};
 use super::selections::raw_json;
 use super::{ApiError, ApiJson, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
@@ -276,12 +276,16 @@ pub struct ListOutcomesQuery {
     /// Page size, 1 to 1000 (default 100).
     #[param(minimum = 1, maximum = 1000)]
     pub limit: Option<i64>,
-    /// The `next_cursor` of the previous page.
+    /// The `next_cursor` of the previous page (of the same `order`).
     #[param(value_type = Option<super::contract::IdCursorSchema>)]
     pub cursor: Option<String>,
+    /// `asc` (default): oldest first; `desc`: newest first, the cursor
+    /// continuing to older ones.
+    #[param(value_type = Option<ListOrder>)]
+    pub order: Option<ListOrder>,
 }
 
-/// The outcome history, oldest first.
+/// The outcome history, oldest first (`order=desc`: newest first).
 #[utoipa::path(
     get,
     path = "/v1/outcomes",
@@ -298,7 +302,7 @@ async fn list_outcomes(
     State(state): State<SharedState>,
     ApiQuery(q): ApiQuery<ListOutcomesQuery>,
 ) -> Result<ApiJson<Page<OutcomeDto>>, ApiError> {
-    let paging = id_paging(q.limit, q.cursor.as_deref())?;
+    let paging = ordered_id_paging(q.limit, q.cursor.as_deref(), q.order)?;
     let action = Name::optional("action", q.action.as_deref())?;
     let mode = Name::optional("mode", q.mode.as_deref())?;
     let robot_id = Name::optional("robot_id", q.robot_id.as_deref())?;

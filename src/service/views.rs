@@ -34,6 +34,7 @@ pub const MAX_LIMIT: i64 = 1000;
 pub struct Paging {
     after_id: i64,
     limit: i64,
+    newest_first: bool,
 }
 
 impl Paging {
@@ -43,7 +44,17 @@ impl Paging {
         Ok(Paging {
             after_id,
             limit: Paging::limit_of(limit)?,
+            newest_first: false,
         })
+    }
+
+    /// The same page counted from the newest id down: the cursor's id is
+    /// then the one to continue below.
+    pub fn newest_first(self, newest_first: bool) -> Paging {
+        Paging {
+            newest_first,
+            ..self
+        }
     }
 
     /// Checks a page size, for lists that are not ordered by id.
@@ -510,7 +521,8 @@ impl Service {
         }
     }
 
-    /// Selections matching the filters, oldest first.
+    /// Selections matching the filters, oldest first (newest first if the
+    /// paging says so).
     pub async fn list_selections(
         &self,
         q: SelectionQuery,
@@ -527,6 +539,7 @@ impl Service {
                 robot_id: q.robot_id,
                 pending: q.pending,
                 after_id: paging.after_id,
+                newest_first: paging.newest_first,
                 limit: paging.fetch(),
             })
             .await?;
@@ -545,7 +558,8 @@ impl Service {
             .ok_or_else(|| ServiceError::NotFound(format!("no selection with id {id}")))
     }
 
-    /// Outcomes matching the filters, oldest first.
+    /// Outcomes matching the filters, oldest first (newest first if the
+    /// paging says so).
     pub async fn list_outcomes(
         &self,
         q: OutcomeQuery,
@@ -564,6 +578,7 @@ impl Service {
                 robot_id: q.robot_id,
                 since: q.since,
                 after_id: paging.after_id,
+                newest_first: paging.newest_first,
                 limit: paging.fetch(),
             })
             .await?;
@@ -916,6 +931,7 @@ mod tests {
         let p = Paging::new(Some(2), 0).ok().unwrap_or(Paging {
             after_id: 0,
             limit: 2,
+            newest_first: false,
         });
         assert_eq!(p.fetch(), 3);
         let full = p.cut(vec![4, 7, 9], |&x| x);

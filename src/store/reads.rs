@@ -43,8 +43,11 @@ pub struct SelectionFilter {
     /// `Some(true)`: selections with a model and no outcome yet;
     /// `Some(false)`: the others.
     pub pending: Option<bool>,
-    /// Only ids greater than this (keyset pagination).
+    /// Only ids greater than this (keyset pagination); newest first, only
+    /// ids smaller than this, 0 meaning from the newest.
     pub after_id: i64,
+    /// Order by id descending.
+    pub newest_first: bool,
     pub limit: i64,
 }
 
@@ -77,8 +80,11 @@ pub struct OutcomeFilter {
     /// Only outcomes created at or after this RFC 3339 UTC timestamp in the
     /// stored format (milliseconds, `Z`), so that text order is time order.
     pub since: Option<String>,
-    /// Only ids greater than this (keyset pagination).
+    /// Only ids greater than this (keyset pagination); newest first, only
+    /// ids smaller than this, 0 meaning from the newest.
     pub after_id: i64,
+    /// Order by id descending.
+    pub newest_first: bool,
     pub limit: i64,
 }
 
@@ -228,7 +234,8 @@ pub struct PairCounts {
 /// text of its key), so that equal writes give equal answers on every
 /// engine.
 pub trait ReadStore: Send + Sync {
-    /// Selections matching the filter, by id, at most `filter.limit`.
+    /// Selections matching the filter, by id (descending with
+    /// `newest_first`), at most `filter.limit`.
     fn list_selections(
         &self,
         filter: SelectionFilter,
@@ -237,7 +244,8 @@ pub trait ReadStore: Send + Sync {
     /// One selection with its outcome id.
     fn get_selection(&self, id: i64) -> BoxFuture<'_, Result<Option<SelectionRecord>, StoreError>>;
 
-    /// Outcomes matching the filter, by id, at most `filter.limit`.
+    /// Outcomes matching the filter, by id (descending with
+    /// `newest_first`), at most `filter.limit`.
     fn list_outcomes(
         &self,
         filter: OutcomeFilter,

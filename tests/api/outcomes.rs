@@ -617,3 +617,68 @@ async fn an_outcome_for_another_robots_selection_is_refused() {
     .await;
     assert_eq!(o["robot_id"], "hsr-1");
 }
+
+#[tokio::test]
+async fn lists_go_newest_first_with_order_desc_and_page_on_down() {
+    let app = crate::helpers::spawn().await;
+    crate::helpers::register(&app, "grasp", "Apple").await;
+    crate::helpers::report_many(&app, "grasp", "Orange", "Apple", 3, 2).await;
+    for seed in 0..5u64 {
+        json(
+            app.post_json(
+                "/v1/selections",
+                &serde_json::json!({"action": "grasp", "object_class": "Banana", "seed": seed}),
+            )
+            .await,
+            StatusCode::CREATED,
+        )
+        .await;
+    }
+    for (path, key) in [
+        ("/v1/outcomes", "outcome_id"),
+        ("/v1/selections", "selection_id"),
+    ] {
+        let asc = json(app.get(&format!("{path}?limit=1000")).await, StatusCode::OK).await;
+        let mut expected: Vec<i64> = asc["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x[key].as_i64().unwrap())
+            .collect();
+        expected.reverse();
+        assert_eq!(expected.len(), 5);
+        let mut got = Vec::new();
+        let mut cursor: Option<String> = None;
+        loop {
+            let url = match &cursor {
+                None => format!("{path}?order=desc&limit=2"),
+                Some(c) => format!("{path}?order=desc&limit=2&cursor={c}"),
+            };
+            let page = json(app.get(&url).await, StatusCode::OK).await;
+            got.extend(
+                page["items"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x[key].as_i64().unwrap()),
+            );
+            match page["next_cursor"].as_str() {
+                Some(c) => cursor = Some(c.to_string()),
+                None => break,
+            }
+        }
+        assert_eq!(got, expected, "{path}");
+        let default = json(
+            app.get(&format!("{path}?order=asc&limit=1000")).await,
+            StatusCode::OK,
+        )
+        .await;
+        assert_eq!(default, asc);
+        problem(
+            app.get(&format!("{path}?order=sideways")).await,
+            StatusCode::BAD_REQUEST,
+            "order",
+        )
+        .await;
+    }
+}

@@ -141,20 +141,32 @@ impl ReadStore for PgStore {
         f: SelectionFilter,
     ) -> BoxFuture<'_, Result<Vec<SelectionRecord>, StoreError>> {
         Box::pin(async move {
-            const SQL: &str = select_sql!(
+            const ASC: &str = select_sql!(
                 "WHERE ($1::text IS NULL OR s.action = $1) AND ($2::text IS NULL OR s.mode = $2) \
                  AND ($3::text IS NULL OR s.object_class = $3) \
                  AND ($4::text IS NULL OR s.robot_id = $4) \
                  AND ($5::boolean IS NULL OR $5 = (s.model_id IS NOT NULL AND o.id IS NULL)) \
                  AND s.id > $6 ORDER BY s.id LIMIT $7",
             );
-            let rows = sqlx::query_as::<_, SelectionDbRow>(SQL)
+            const DESC: &str = select_sql!(
+                "WHERE ($1::text IS NULL OR s.action = $1) AND ($2::text IS NULL OR s.mode = $2) \
+                 AND ($3::text IS NULL OR s.object_class = $3) \
+                 AND ($4::text IS NULL OR s.robot_id = $4) \
+                 AND ($5::boolean IS NULL OR $5 = (s.model_id IS NOT NULL AND o.id IS NULL)) \
+                 AND s.id < $6 ORDER BY s.id DESC LIMIT $7",
+            );
+            let (sql, after) = if f.newest_first {
+                (DESC, if f.after_id > 0 { f.after_id } else { i64::MAX })
+            } else {
+                (ASC, f.after_id)
+            };
+            let rows = sqlx::query_as::<_, SelectionDbRow>(sql)
                 .bind(f.action)
                 .bind(f.mode)
                 .bind(f.object_class)
                 .bind(f.robot_id)
                 .bind(f.pending)
-                .bind(f.after_id)
+                .bind(after)
                 .bind(f.limit)
                 .fetch_all(&self.pool)
                 .await
@@ -180,27 +192,41 @@ impl ReadStore for PgStore {
         f: OutcomeFilter,
     ) -> BoxFuture<'_, Result<Vec<OutcomeRecord>, StoreError>> {
         Box::pin(async move {
-            let rows: Vec<OutcomeDbRow> = sqlx::query_as(
-                "SELECT id, selection_id, action, mode, object_class, model_class, model_id, \
-                 success, robot_id, details, created_at FROM outcomes \
-                 WHERE ($1::text IS NULL OR action = $1) AND ($2::text IS NULL OR mode = $2) \
-                 AND ($3::text IS NULL OR object_class = $3) \
-                 AND ($4::text IS NULL OR model_class = $4) \
-                 AND ($5::text IS NULL OR robot_id = $5) \
-                 AND ($6::text IS NULL OR created_at COLLATE \"C\" >= $6) AND id > $7 \
-                 ORDER BY id LIMIT $8",
-            )
-            .bind(f.action)
-            .bind(f.mode)
-            .bind(f.object_class)
-            .bind(f.model_class)
-            .bind(f.robot_id)
-            .bind(f.since)
-            .bind(f.after_id)
-            .bind(f.limit)
-            .fetch_all(&self.pool)
-            .await
-            .map_err(classify)?;
+            macro_rules! sql {
+                ($order:literal) => {
+                    concat!(
+                        "SELECT id, selection_id, action, mode, object_class, model_class, \
+                         model_id, success, robot_id, details, created_at FROM outcomes \
+                         WHERE ($1::text IS NULL OR action = $1) \
+                         AND ($2::text IS NULL OR mode = $2) \
+                         AND ($3::text IS NULL OR object_class = $3) \
+                         AND ($4::text IS NULL OR model_class = $4) \
+                         AND ($5::text IS NULL OR robot_id = $5) \
+                         AND ($6::text IS NULL OR created_at COLLATE \"C\" >= $6) ",
+                        $order
+                    )
+                };
+            }
+            let (query, after) = if f.newest_first {
+                (
+                    sql!("AND id < $7 ORDER BY id DESC LIMIT $8"),
+                    if f.after_id > 0 { f.after_id } else { i64::MAX },
+                )
+            } else {
+                (sql!("AND id > $7 ORDER BY id LIMIT $8"), f.after_id)
+            };
+            let rows: Vec<OutcomeDbRow> = sqlx::query_as(query)
+                .bind(f.action)
+                .bind(f.mode)
+                .bind(f.object_class)
+                .bind(f.model_class)
+                .bind(f.robot_id)
+                .bind(f.since)
+                .bind(after)
+                .bind(f.limit)
+                .fetch_all(&self.pool)
+                .await
+                .map_err(classify)?;
             rows.into_iter().map(OutcomeRecord::try_from).collect()
         })
     }

@@ -104,24 +104,39 @@ pub(super) async fn list_outcomes(
     conn: &mut SqliteConnection,
     f: &OutcomeFilter,
 ) -> Result<Vec<OutcomeRecord>, StoreError> {
-    let rows: Vec<OutcomeRow> = sqlx::query_as(
-        "SELECT id, selection_id, action, mode, object_class, model_class, model_id, \
-         success, robot_id, details, created_at FROM outcomes \
-         WHERE (?1 IS NULL OR action = ?1) AND (?2 IS NULL OR mode = ?2) \
-         AND (?3 IS NULL OR object_class = ?3) AND (?4 IS NULL OR model_class = ?4) \
-         AND (?5 IS NULL OR robot_id = ?5) AND (?6 IS NULL OR created_at >= ?6) AND id > ?7 \
-         ORDER BY id LIMIT ?8",
-    )
-    .bind(f.action.as_deref())
-    .bind(f.mode.as_deref())
-    .bind(f.object_class.as_deref())
-    .bind(f.model_class.as_deref())
-    .bind(f.robot_id.as_deref())
-    .bind(f.since.as_deref())
-    .bind(f.after_id)
-    .bind(f.limit)
-    .fetch_all(&mut *conn)
-    .await?;
+    macro_rules! sql {
+        ($order:literal) => {
+            concat!(
+                "SELECT id, selection_id, action, mode, object_class, model_class, model_id, \
+                 success, robot_id, details, created_at FROM outcomes \
+                 WHERE (?1 IS NULL OR action = ?1) AND (?2 IS NULL OR mode = ?2) \
+                 AND (?3 IS NULL OR object_class = ?3) AND (?4 IS NULL OR model_class = ?4) \
+                 AND (?5 IS NULL OR robot_id = ?5) AND (?6 IS NULL OR created_at >= ?6) ",
+                $order
+            )
+        };
+    }
+    // Two statements rather than a CASE, so that each is a plain range
+    // scan of the primary key in its direction.
+    let (query, after) = if f.newest_first {
+        (
+            sql!("AND id < ?7 ORDER BY id DESC LIMIT ?8"),
+            if f.after_id > 0 { f.after_id } else { i64::MAX },
+        )
+    } else {
+        (sql!("AND id > ?7 ORDER BY id LIMIT ?8"), f.after_id)
+    };
+    let rows: Vec<OutcomeRow> = sqlx::query_as(query)
+        .bind(f.action.as_deref())
+        .bind(f.mode.as_deref())
+        .bind(f.object_class.as_deref())
+        .bind(f.model_class.as_deref())
+        .bind(f.robot_id.as_deref())
+        .bind(f.since.as_deref())
+        .bind(after)
+        .bind(f.limit)
+        .fetch_all(&mut *conn)
+        .await?;
     rows.into_iter().map(OutcomeRecord::try_from).collect()
 }
 

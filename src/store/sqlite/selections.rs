@@ -129,19 +129,32 @@ pub(super) async fn list_selections(
     conn: &mut SqliteConnection,
     f: &SelectionFilter,
 ) -> Result<Vec<SelectionRecord>, StoreError> {
-    const SQL: &str = select_sql!(
+    // Two statements rather than a CASE, so that each is a plain range
+    // scan of the primary key in its direction.
+    const ASC: &str = select_sql!(
         "WHERE (?1 IS NULL OR s.action = ?1) AND (?2 IS NULL OR s.mode = ?2) \
          AND (?3 IS NULL OR s.object_class = ?3) AND (?4 IS NULL OR s.robot_id = ?4) \
          AND (?5 IS NULL OR ?5 = (s.model_id IS NOT NULL AND o.id IS NULL)) AND s.id > ?6 \
          ORDER BY s.id LIMIT ?7",
     );
-    let rows = sqlx::query_as::<_, SelectionDbRow>(SQL)
+    const DESC: &str = select_sql!(
+        "WHERE (?1 IS NULL OR s.action = ?1) AND (?2 IS NULL OR s.mode = ?2) \
+         AND (?3 IS NULL OR s.object_class = ?3) AND (?4 IS NULL OR s.robot_id = ?4) \
+         AND (?5 IS NULL OR ?5 = (s.model_id IS NOT NULL AND o.id IS NULL)) AND s.id < ?6 \
+         ORDER BY s.id DESC LIMIT ?7",
+    );
+    let (sql, after) = if f.newest_first {
+        (DESC, if f.after_id > 0 { f.after_id } else { i64::MAX })
+    } else {
+        (ASC, f.after_id)
+    };
+    let rows = sqlx::query_as::<_, SelectionDbRow>(sql)
         .bind(f.action.as_deref())
         .bind(f.mode.as_deref())
         .bind(f.object_class.as_deref())
         .bind(f.robot_id.as_deref())
         .bind(f.pending)
-        .bind(f.after_id)
+        .bind(after)
         .bind(f.limit)
         .fetch_all(&mut *conn)
         .await?;
