@@ -118,6 +118,7 @@ pub type SharedState = Arc<AppState>;
     components(schemas(
         Problem,
         export::ExportFormat,
+        extract::ListOrder,
         contract::NameSchema,
         contract::ClassRefSchema,
         contract::CursorSchema,
