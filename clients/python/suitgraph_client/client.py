@@ -279,6 +279,20 @@ class Client:
             self._get("/v1/suitability", action=action, object_class=object_class, mode=mode)
         )
 
+    def suitability_of_every_action(self, mode: Optional[str] = None,
+                                    object_class: Optional[str] = None,
+                                    include_untried: bool = False) -> List[Suitability]:
+        """``/v1/suitability`` without an action: one entry per (action, mode) with models."""
+        body = self._get("/v1/suitability", mode=mode, object_class=object_class,
+                         include_untried="true" if include_untried else None)
+        return [Suitability.from_json(s) for s in _items(body)]
+
+    def export_posteriors(self, format: str = "csv", action: Optional[str] = None,
+                          mode: Optional[str] = None) -> str:
+        """The pair posteriors as CSV or JSON lines text (``/v1/export/posteriors``)."""
+        params = {k: v for k, v in {"format": format, "action": action, "mode": mode}.items() if v is not None}
+        return self._request("GET", "/v1/export/posteriors", params=params).text
+
     def generalisation(self, action: str, model_class: str, mode: Optional[str] = None) -> Generalisation:
         return Generalisation.from_json(
             self._get("/v1/heuristics/generalisation", action=action, model_class=model_class, mode=mode)

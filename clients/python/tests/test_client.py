@@ -242,5 +242,15 @@ def test_every_call_returns_a_typed_result(client):
     robots = client.robots()
     assert [(r.robot_id, r.selections, r.outcomes) for r in robots] == [("hsr-1", 3, 1)]
     assert isinstance(robots[0], RobotStats)
+    every = client.suitability_of_every_action(include_untried=True)
+    assert [(x.action, x.mode) for x in every] == [("grasp", "default")]
+    assert isinstance(every[0], Suitability)
+    assert "TennisBall" in [o.object_class.name for o in every[0].objects]
+    csv_text = client.export_posteriors()
+    header, *rows = csv_text.strip().splitlines()
+    assert header.startswith("action,mode,object_class,model_class,successes,failures,alpha,beta")
+    assert len(rows) >= 1 and all(r.startswith("grasp,default,") for r in rows)
+    jsonl = client.export_posteriors(format="jsonl")
+    assert len(jsonl.strip().splitlines()) == len(rows)
     retired = client.retire_model(m.id)
     assert isinstance(retired, Model) and not retired.active and retired.retired_at
