@@ -664,8 +664,8 @@ mod reads {
     use super::*;
     use sqlx::Connection;
     use suitgraph::store::{
-        Bucket, BucketCounts, ExportFilter, GroupKey, HistogramQuery, OutcomeFilter, RobotActivity,
-        SelectionFilter,
+        Bucket, BucketCounts, ExportFilter, GroupKey, HistogramQuery, OutcomeFilter, PairCounts,
+        PairFilter, PairKey, RobotActivity, RobotPage, SelectionFilter,
     };
 
     /// Where the test writes its own rows.
@@ -924,6 +924,49 @@ mod reads {
     }
 
     const T0: &str = "2026-12-14T17:51:43.123Z";
+
+    async fn lists_page_newest_first_in_both_directions(e: &ReadEngine) {
+        let store = &*e.store;
+        let mut sel = Vec::new();
+        let mut out = Vec::new();
+        for object in ["Cup", "Plate", "Cup", "Cup", "Cup"] {
+            sel.push(pick(store, "default", object, None, None, T0).await);
+            out.push(tell(store, None, object, "Model", true, None).await);
+        }
+        let cups = |newest_first, after_id, limit| SelectionFilter {
+            object_class: Some("urn:test#Cup".into()),
+            newest_first,
+            after_id,
+            limit,
+            ..SelectionFilter::default()
+        };
+        let page = |f| async move { ids(&store.list_selections(f).await.unwrap(), |r| r.id) };
+        assert_eq!(page(cups(true, 0, 2)).await, vec![sel[4], sel[3]]);
+        assert_eq!(page(cups(true, sel[3], 2)).await, vec![sel[2], sel[0]]);
+        assert!(page(cups(true, sel[0], 2)).await.is_empty());
+        assert_eq!(page(cups(false, sel[2], 10)).await, vec![sel[3], sel[4]]);
+        let outs = |newest_first, after_id, limit| OutcomeFilter {
+            newest_first,
+            after_id,
+            limit,
+            ..OutcomeFilter::default()
+        };
+        let opage = |f| async move { ids(&store.list_outcomes(f).await.unwrap(), |r| r.id) };
+        let mut all_desc = Vec::new();
+        let mut after = 0;
+        loop {
+            let p = opage(outs(true, after, 2)).await;
+            if p.is_empty() {
+                break;
+            }
+            after = *p.last().unwrap();
+            all_desc.extend(p);
+        }
+        let mut expected = out.clone();
+        expected.reverse();
+        assert_eq!(all_desc, expected);
+        assert_eq!(opage(outs(false, 0, 10)).await, out);
+    }
 
     async fn selection_lists_filter_and_page_by_id(e: &ReadEngine) {
         let store = &*e.store;
@@ -1211,7 +1254,11 @@ mod reads {
 
     async fn robots_are_ordered_by_byte_order_with_their_counts(e: &ReadEngine) {
         let store = &*e.store;
-        assert!(store.robot_activity().await.unwrap().is_empty());
+        let all = || RobotPage {
+            after_robot_id: None,
+            limit: 100,
+        };
+        assert!(store.robot_activity(all()).await.unwrap().is_empty());
         // Byte order: 'R' < 'r', '-' < '_'; a locale collation would differ.
         pick(
             store,
@@ -1276,12 +1323,43 @@ mod reads {
             last_seen: Some(last.into()),
         };
         assert_eq!(
-            store.robot_activity().await.unwrap(),
+            store.robot_activity(all()).await.unwrap(),
             vec![
                 r("Robot-b", 1, 1, 0, "2026-12-14T13:00:00.000Z"),
                 r("robot-a", 2, 1, 1, "2026-12-14T12:00:00.000Z"),
                 r("robot_c", 0, 2, 1, "2026-12-14T15:00:00.000Z"),
             ]
+        );
+        // A page starts after its cursor in byte order and counts whole
+        // robots: robot-a's selections and outcome are all on its page.
+        let page = |after: Option<&str>, limit| RobotPage {
+            after_robot_id: after.map(str::to_string),
+            limit,
+        };
+        assert_eq!(
+            store.robot_activity(page(None, 1)).await.unwrap(),
+            vec![r("Robot-b", 1, 1, 0, "2026-12-14T13:00:00.000Z")]
+        );
+        assert_eq!(
+            store
+                .robot_activity(page(Some("Robot-b"), 1))
+                .await
+                .unwrap(),
+            vec![r("robot-a", 2, 1, 1, "2026-12-14T12:00:00.000Z")]
+        );
+        assert_eq!(
+            store
+                .robot_activity(page(Some("robot-a"), 5))
+                .await
+                .unwrap(),
+            vec![r("robot_c", 0, 2, 1, "2026-12-14T15:00:00.000Z")]
+        );
+        assert!(
+            store
+                .robot_activity(page(Some("robot_c"), 5))
+                .await
+                .unwrap()
+                .is_empty()
         );
     }
 
@@ -1393,6 +1471,124 @@ mod reads {
                 .await
                 .unwrap(),
             vec!["urn:test#Zucchini".to_string()]
+        );
+    }
+
+    async fn tell_in(store: &dyn Store, mode: &str, object: &str, model: &str, success: bool) {
+        let plan = Tell {
+            selection: None,
+            mode: mode.into(),
+            object: object.into(),
+            model_class: format!("urn:test#{model}"),
+            success,
+            robot: None,
+        };
+        let op = OutcomeOp {
+            claim: None,
+            plan: Box::new(plan),
+        };
+        assert!(matches!(
+            store.report(op).await.unwrap(),
+            Reported::Recorded(_)
+        ));
+    }
+
+    async fn pair_counts_page_by_key_in_byte_order(e: &ReadEngine) {
+        let store = &*e.store;
+        let page = |mode: Option<&str>, after: Option<PairKey>, limit| PairFilter {
+            action: Some("grasp".into()),
+            mode: mode.map(str::to_string),
+            after,
+            limit,
+        };
+        assert!(
+            store
+                .pair_counts_page(page(None, None, 10))
+                .await
+                .unwrap()
+                .is_empty()
+        );
+        // Byte order: 'C' < 'c', '-' < '_', "default" < "side".
+        for (mode, object, model, success) in [
+            ("side", "Cup", "Model", true),
+            ("default", "cup", "Model", false),
+            ("default", "Cup_b", "Model", true),
+            ("default", "Cup-b", "Model", true),
+            ("default", "Cup", "Bowl", false),
+            ("default", "Cup", "Model", true),
+            ("default", "Cup", "Model", true),
+        ] {
+            tell_in(store, mode, object, model, success).await;
+        }
+        let k = |mode: &str, object: &str, model: &str| PairKey {
+            action: "grasp".into(),
+            mode: mode.into(),
+            object_class: format!("urn:test#{object}"),
+            model_class: format!("urn:test#{model}"),
+        };
+        let expected = vec![
+            (k("default", "Cup", "Bowl"), Counts::new(0, 1)),
+            (k("default", "Cup", "Model"), Counts::new(2, 0)),
+            (k("default", "Cup-b", "Model"), Counts::new(1, 0)),
+            (k("default", "Cup_b", "Model"), Counts::new(1, 0)),
+            (k("default", "cup", "Model"), Counts::new(0, 1)),
+            (k("side", "Cup", "Model"), Counts::new(1, 0)),
+        ];
+        let got = |rows: Vec<PairCounts>| -> Vec<(PairKey, Counts)> {
+            rows.into_iter().map(|r| (r.key, r.counts)).collect()
+        };
+        assert_eq!(
+            got(store.pair_counts_page(page(None, None, 10)).await.unwrap()),
+            expected
+        );
+        // Pages of two, each after the last key of the one before.
+        let mut paged = Vec::new();
+        let mut after = None;
+        loop {
+            let rows = got(store
+                .pair_counts_page(page(None, after.clone(), 2))
+                .await
+                .unwrap());
+            if rows.is_empty() {
+                break;
+            }
+            assert!(rows.len() <= 2);
+            after = rows.last().map(|r| r.0.clone());
+            paged.extend(rows);
+        }
+        assert_eq!(paged, expected);
+        assert_eq!(
+            got(store
+                .pair_counts_page(page(Some("side"), None, 10))
+                .await
+                .unwrap()),
+            expected[5..].to_vec()
+        );
+        let other = PairFilter {
+            action: Some("push".into()),
+            ..page(None, None, 10)
+        };
+        assert!(store.pair_counts_page(other).await.unwrap().is_empty());
+    }
+
+    async fn p_t_rows_are_counted_per_object(e: &ReadEngine) {
+        let store = &*e.store;
+        assert!(store.states_per_object().await.unwrap().is_empty());
+        for (mode, object) in [
+            ("default", "cup"),
+            ("side", "Cup"),
+            ("default", "Cup"),
+            ("default", "Cup"),
+        ] {
+            pick(store, mode, object, None, None, T0).await;
+        }
+        // One row per (action, mode, object), however many selections.
+        assert_eq!(
+            store.states_per_object().await.unwrap(),
+            vec![
+                ("urn:test#Cup".to_string(), 2),
+                ("urn:test#cup".to_string(), 1)
+            ]
         );
     }
 
@@ -1613,7 +1809,7 @@ mod reads {
         async fn answers(svc: &Service) -> Vec<String> {
             let mut out = Vec::new();
             let v = svc
-                .suitability("grasp".into(), "default".into(), None)
+                .suitability("grasp".into(), "default".into(), None, false)
                 .await
                 .unwrap();
             out.push(format!(
@@ -1621,7 +1817,7 @@ mod reads {
                 v.action, v.tau, v.objects, v.unresolved
             ));
             let v = svc
-                .suitability("grasp".into(), "default".into(), Some("Orange"))
+                .suitability("grasp".into(), "default".into(), Some("Orange"), false)
                 .await
                 .unwrap();
             out.push(format!("suitability Orange {:?}", v.objects));
@@ -1689,9 +1885,10 @@ mod reads {
                 .collect();
             out.push(format!("outcomes {rows:?}"));
             let robots: Vec<_> = svc
-                .robots()
+                .robots(None, None)
                 .await
                 .unwrap()
+                .0
                 .into_iter()
                 .map(|r| {
                     (
@@ -1790,6 +1987,9 @@ mod reads {
                     a_group_snapshot_is_one_snapshot,
                     counts_and_objects_with_experience,
                     export_pages_join_the_selection_up_to_a_fixed_id,
+                    pair_counts_page_by_key_in_byte_order,
+                    p_t_rows_are_counted_per_object,
+                    lists_page_newest_first_in_both_directions,
                 );
             )*
         };
@@ -2073,6 +2273,70 @@ mod catalog {
         assert_eq!(active.source, b"@prefix : <urn:b#> . # v2".to_vec());
     }
 
+    pub async fn an_earlier_ontology_can_be_activated_again(store: &dyn Store) {
+        let mut tx = store.begin_change().await.unwrap();
+        let first = tx
+            .insert_active_ontology(&new_ontology("@prefix : <urn:a#> .", &[]))
+            .await
+            .unwrap();
+        let second = tx
+            .insert_active_ontology(&new_ontology("@prefix : <urn:b#> . # v2", &[]))
+            .await
+            .unwrap();
+        commit(tx).await;
+        let v0 = store.catalog_version().await.unwrap();
+
+        // An unknown id changes nothing, not even the version.
+        let mut tx = store.begin_change().await.unwrap();
+        assert_eq!(tx.activate_ontology(second.id + 100).await.unwrap(), None);
+        commit(tx).await;
+        assert_eq!(store.catalog_version().await.unwrap(), v0);
+
+        let mut tx = store.begin_change().await.unwrap();
+        let back = tx.activate_ontology(first.id).await.unwrap().unwrap();
+        assert_eq!(back.record.id, first.id);
+        assert!(back.record.active);
+        assert_eq!(back.source, b"@prefix : <urn:a#> .".to_vec());
+        assert_eq!(tx.active_ontology().await.unwrap().unwrap(), back);
+        commit(tx).await;
+        assert_eq!(store.catalog_version().await.unwrap(), v0 + 1);
+        let flags: Vec<(i64, bool)> = store
+            .list_ontologies()
+            .await
+            .unwrap()
+            .iter()
+            .map(|o| (o.id, o.active))
+            .collect();
+        assert_eq!(flags, vec![(second.id, false), (first.id, true)]);
+        assert_eq!(
+            store
+                .catalog_source()
+                .await
+                .unwrap()
+                .ontology
+                .unwrap()
+                .record
+                .id,
+            first.id
+        );
+
+        // A dropped change leaves the active version as it was.
+        let mut tx = store.begin_change().await.unwrap();
+        tx.activate_ontology(second.id).await.unwrap().unwrap();
+        drop(tx);
+        assert_eq!(
+            store
+                .catalog_source()
+                .await
+                .unwrap()
+                .ontology
+                .unwrap()
+                .record
+                .id,
+            first.id
+        );
+    }
+
     pub async fn putting_an_action_replaces_its_hyperparameters(store: &dyn Store) {
         let first = Hyperparameters::new(2.0, 4.0, 0.7, 50, PosteriorForm::Paper).unwrap();
         let second = Hyperparameters::new(0.5, 0.5, 0.3, 10, PosteriorForm::Conjugate).unwrap();
@@ -2290,6 +2554,12 @@ mod catalog {
                 async fn the_last_ontology_is_the_active_one() {
                     let Some(e) = engine().await else { return };
                     super::the_last_ontology_is_the_active_one(&*e.store).await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn an_earlier_ontology_can_be_activated_again() {
+                    let Some(e) = engine().await else { return };
+                    super::an_earlier_ontology_can_be_activated_again(&*e.store).await;
                 }
 
                 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -17,8 +17,8 @@ use crate::catalog::{Catalog, ModelGroup};
 use crate::ontology::{ClassId, LookupError};
 use crate::store::{
     Bucket, BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery,
-    ObjectKey, OutcomeFilter, OutcomeRecord, RobotActivity, SelectionFilter, SelectionRecord,
-    Store,
+    ObjectKey, OutcomeFilter, OutcomeRecord, PairFilter, PairKey, RobotActivity, RobotPage,
+    SelectionFilter, SelectionRecord, Store,
 };
 use crate::suitability::{
     BetaParams, Counts, Hyperparameters, SpecificationReason, SuitabilityState, best_generalising,
@@ -36,6 +36,7 @@ pub const MAX_LIMIT: i64 = 1000;
 pub struct Paging {
     after_id: i64,
     limit: i64,
+    newest_first: bool,
 }
 
 impl Paging {
@@ -45,7 +46,17 @@ impl Paging {
         Ok(Paging {
             after_id,
             limit: Paging::limit_of(limit)?,
+            newest_first: false,
         })
+    }
+
+    /// The same page counted from the newest id down: the cursor's id is
+    /// then the one to continue below.
+    pub fn newest_first(self, newest_first: bool) -> Paging {
+        Paging {
+            newest_first,
+            ..self
+        }
     }
 
     /// Checks a page size, for lists that are not ordered by id.
@@ -376,8 +387,153 @@ impl ExportCursor {
     }
 }
 
+/// The standing of `only`, or of every class with experience in the
+/// snapshot (and, with `include_untried`, every class with its own model of
+/// the group), for one group.
+fn suitability_view(
+    catalog: Arc<Catalog>,
+    group: GroupKey,
+    snapshot: &GroupSnapshot,
+    only: Option<ClassId>,
+    include_untried: bool,
+) -> SuitabilityView {
+    let t = catalog.taxonomy();
+    let (objects, unresolved) = match only {
+        Some(o) => (vec![o], Vec::new()),
+        None => {
+            let iris: BTreeSet<&str> = snapshot
+                .counts
+                .keys()
+                .map(|(o, _)| o.as_str())
+                .chain(snapshot.states.keys().map(String::as_str))
+                .collect();
+            let mut objects = BTreeSet::new();
+            let mut unresolved = Vec::new();
+            for iri in iris {
+                match t.find(iri) {
+                    Some(c) => {
+                        objects.insert((t.iri(c), c));
+                    }
+                    None => unresolved.push(iri.to_string()),
+                }
+            }
+            if include_untried {
+                // A class with a model of its own stands without any
+                // outcome: selections use that model directly.
+                for c in catalog.group(&group.action, &group.mode).classes.iter() {
+                    objects.insert((t.iri(c), c));
+                }
+            }
+            (objects.into_iter().map(|(_, c)| c).collect(), unresolved)
+        }
+    };
+    let objects = objects
+        .into_iter()
+        .map(|o| {
+            standing(
+                &catalog,
+                &group.action,
+                &group.mode,
+                o,
+                &snapshot.counts,
+                snapshot.states.get(t.iri(o)),
+            )
+        })
+        .collect();
+    SuitabilityView {
+        tau: catalog.hyper(&group.action).tau(),
+        action: group.action,
+        mode: group.mode,
+        objects,
+        unresolved,
+        catalog,
+    }
+}
+
+/// One pair's posterior as exported.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairPosterior {
+    pub key: PairKey,
+    pub counts: Counts,
+    /// The posterior of the action's hyperparameters at the export's start.
+    pub beta: BetaParams,
+}
+
+/// An export of the pair posteriors in progress, by key, page by page; it
+/// holds no connection between pages, so a pair updated meanwhile is
+/// exported as it stands when its page is read.
+#[derive(Debug)]
+pub struct PosteriorCursor {
+    store: Arc<dyn Store>,
+    catalog: Arc<Catalog>,
+    filter: PairFilter,
+    done: bool,
+}
+
+impl PosteriorCursor {
+    /// The next page; `None` after the last. The first call always answers
+    /// a page, possibly empty.
+    pub async fn next_page(&mut self) -> Result<Option<Vec<PairPosterior>>, ServiceError> {
+        if self.done {
+            return Ok(None);
+        }
+        let rows = match self.store.pair_counts_page(self.filter.clone()).await {
+            Ok(rows) => rows,
+            Err(e) => {
+                self.done = true;
+                return Err(e.into());
+            }
+        };
+        if rows.len() < EXPORT_PAGE as usize {
+            self.done = true;
+        }
+        self.filter.after = rows.last().map(|r| r.key.clone());
+        let mut hyper: Option<(String, Hyperparameters)> = None;
+        let page = rows
+            .into_iter()
+            .map(|r| {
+                let h = match &hyper {
+                    Some((a, h)) if *a == r.key.action => *h,
+                    _ => {
+                        let h = self.catalog.hyper(&r.key.action);
+                        hyper = Some((r.key.action.clone(), h));
+                        h
+                    }
+                };
+                PairPosterior {
+                    beta: h.posterior(r.counts),
+                    counts: r.counts,
+                    key: r.key,
+                }
+            })
+            .collect();
+        Ok(Some(page))
+    }
+}
+
 impl Service {
-    /// Selections matching the filters, oldest first.
+    /// Starts an export of the pair posteriors (every action and mode, or
+    /// one), with the hyperparameters of the catalog at this moment.
+    pub fn export_posteriors(
+        &self,
+        action: Option<String>,
+        mode: Option<String>,
+    ) -> PosteriorCursor {
+        PosteriorCursor {
+            store: Arc::clone(&self.store),
+            catalog: self.knowledge.snapshot(),
+            filter: PairFilter {
+                action,
+                mode,
+                after: None,
+                limit: EXPORT_PAGE,
+            },
+            done: false,
+        }
+    }
+
+    /// Selections matching the filters, oldest first (newest first if the
+    /// paging says so).
     pub async fn list_selections(
         &self,
         q: SelectionQuery,
@@ -394,6 +550,7 @@ impl Service {
                 robot_id: q.robot_id,
                 pending: q.pending,
                 after_id: paging.after_id,
+                newest_first: paging.newest_first,
                 limit: paging.fetch(),
             })
             .await?;
@@ -412,7 +569,8 @@ impl Service {
             .ok_or_else(|| ServiceError::NotFound(format!("no selection with id {id}")))
     }
 
-    /// Outcomes matching the filters, oldest first.
+    /// Outcomes matching the filters, oldest first (newest first if the
+    /// paging says so).
     pub async fn list_outcomes(
         &self,
         q: OutcomeQuery,
@@ -431,6 +589,7 @@ impl Service {
                 robot_id: q.robot_id,
                 since: q.since,
                 after_id: paging.after_id,
+                newest_first: paging.newest_first,
                 limit: paging.fetch(),
             })
             .await?;
@@ -479,70 +638,89 @@ impl Service {
             .collect())
     }
 
-    pub async fn robots(&self) -> Result<Vec<RobotActivity>, ServiceError> {
-        Ok(self.store.robot_activity().await?)
+    /// Robots by id (byte order) after the robot id a cursor named, one
+    /// page of at most `limit` (1 to [`MAX_LIMIT`], default
+    /// [`DEFAULT_LIMIT`]); with the robot id to continue after, when
+    /// another page follows.
+    pub async fn robots(
+        &self,
+        after_robot_id: Option<String>,
+        limit: Option<i64>,
+    ) -> Result<(Vec<RobotActivity>, Option<String>), ServiceError> {
+        let limit = Paging::limit_of(limit)?;
+        let mut rows = self
+            .store
+            .robot_activity(RobotPage {
+                after_robot_id,
+                limit: limit + 1,
+            })
+            .await?;
+        let keep = usize::try_from(limit).unwrap_or(usize::MAX);
+        let more = rows.len() > keep;
+        rows.truncate(keep);
+        let next = if more {
+            rows.last().map(|r| r.robot_id.clone())
+        } else {
+            None
+        };
+        Ok((rows, next))
     }
 
     /// The standing of one class (`object_class`, IRI or unique local
-    /// name), or of every class with outcomes or P_t for (action, mode).
+    /// name), or of every class with outcomes or P_t for (action, mode);
+    /// with `include_untried`, also every class with its own active model
+    /// of the group and no experience yet.
     pub async fn suitability(
         &self,
         action: String,
         mode: String,
         object_class: Option<&str>,
+        include_untried: bool,
     ) -> Result<SuitabilityView, ServiceError> {
         let catalog = self.knowledge.snapshot();
         require_action(&catalog, &action)?;
         let only = object_class
             .map(|c| resolve(&catalog, "object_class", c))
             .transpose()?;
-        let group = GroupKey {
-            action: action.clone(),
-            mode: mode.clone(),
-        };
-        let snapshot = self.one_snapshot(group).await?;
-        let t = catalog.taxonomy();
-        let (objects, unresolved) = match only {
-            Some(o) => (vec![o], Vec::new()),
-            None => {
-                let iris: BTreeSet<&str> = snapshot
-                    .counts
-                    .keys()
-                    .map(|(o, _)| o.as_str())
-                    .chain(snapshot.states.keys().map(String::as_str))
-                    .collect();
-                let mut objects = Vec::new();
-                let mut unresolved = Vec::new();
-                for iri in iris {
-                    match t.find(iri) {
-                        Some(c) => objects.push(c),
-                        None => unresolved.push(iri.to_string()),
-                    }
-                }
-                (objects, unresolved)
-            }
-        };
-        let objects = objects
-            .into_iter()
-            .map(|o| {
-                standing(
-                    &catalog,
-                    &action,
-                    &mode,
-                    o,
-                    &snapshot.counts,
-                    snapshot.states.get(t.iri(o)),
-                )
+        let group = GroupKey { action, mode };
+        let snapshot = self.one_snapshot(group.clone()).await?;
+        Ok(suitability_view(
+            catalog,
+            group,
+            &snapshot,
+            only,
+            include_untried,
+        ))
+    }
+
+    /// [`Service::suitability`] for every (action, mode) with active models
+    /// (of one mode if given), by action and mode, all from one snapshot of
+    /// the store, so the groups agree with each other.
+    pub async fn suitability_of_every_group(
+        &self,
+        mode: Option<String>,
+        object_class: Option<&str>,
+        include_untried: bool,
+    ) -> Result<Vec<SuitabilityView>, ServiceError> {
+        let catalog = self.knowledge.snapshot();
+        let only = object_class
+            .map(|c| resolve(&catalog, "object_class", c))
+            .transpose()?;
+        let mut groups: Vec<GroupKey> = catalog
+            .groups()
+            .filter(|(_, m, g)| !g.is_empty() && mode.as_deref().is_none_or(|x| x == *m))
+            .map(|(a, m, _)| GroupKey {
+                action: a.to_string(),
+                mode: m.to_string(),
             })
             .collect();
-        Ok(SuitabilityView {
-            tau: catalog.hyper(&action).tau(),
-            catalog,
-            action,
-            mode,
-            objects,
-            unresolved,
-        })
+        groups.sort_unstable();
+        let snapshots = self.store.group_snapshots(groups.clone()).await?;
+        Ok(groups
+            .into_iter()
+            .zip(snapshots)
+            .map(|(g, s)| suitability_view(Arc::clone(&catalog), g, &s, only, include_untried))
+            .collect())
     }
 
     /// The standing of one class for every (action, mode) with active
@@ -769,6 +947,7 @@ mod tests {
         let p = Paging::new(Some(2), 0).ok().unwrap_or(Paging {
             after_id: 0,
             limit: 2,
+            newest_first: false,
         });
         assert_eq!(p.fetch(), 3);
         let full = p.cut(vec![4, 7, 9], |&x| x);

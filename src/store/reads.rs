@@ -43,8 +43,11 @@ pub struct SelectionFilter {
     /// `Some(true)`: selections with a model and no outcome yet;
     /// `Some(false)`: the others.
     pub pending: Option<bool>,
-    /// Only ids greater than this (keyset pagination).
+    /// Only ids greater than this (keyset pagination); newest first, only
+    /// ids smaller than this, 0 meaning from the newest.
     pub after_id: i64,
+    /// Order by id descending.
+    pub newest_first: bool,
     pub limit: i64,
 }
 
@@ -77,8 +80,11 @@ pub struct OutcomeFilter {
     /// Only outcomes created at or after this RFC 3339 UTC timestamp in the
     /// stored format (milliseconds, `Z`), so that text order is time order.
     pub since: Option<String>,
-    /// Only ids greater than this (keyset pagination).
+    /// Only ids greater than this (keyset pagination); newest first, only
+    /// ids smaller than this, 0 meaning from the newest.
     pub after_id: i64,
+    /// Order by id descending.
+    pub newest_first: bool,
     pub limit: i64,
 }
 
@@ -142,6 +148,14 @@ pub struct RobotActivity {
     pub last_seen: Option<String>,
 }
 
+/// Which page of the robot list to read: robots after `after_robot_id` in
+/// byte order, at most `limit`.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RobotPage {
+    pub after_robot_id: Option<String>,
+    pub limit: i64,
+}
+
 /// An (action, mode) whose experience a view reads.
 #[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct GroupKey {
@@ -187,11 +201,41 @@ pub struct ExportRow {
     pub details: serde_json::Value,
 }
 
+/// The key of one pair's counts: the export's keyset position.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct PairKey {
+    pub action: String,
+    pub mode: String,
+    /// An IRI.
+    pub object_class: String,
+    /// An IRI.
+    pub model_class: String,
+}
+
+/// Filters of [`ReadStore::pair_counts_page`]; `None` matches anything.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PairFilter {
+    pub action: Option<String>,
+    pub mode: Option<String>,
+    /// Only keys after this one, in byte order of (action, mode, object
+    /// class, model class).
+    pub after: Option<PairKey>,
+    pub limit: i64,
+}
+
+/// The outcome counts of one (action, mode, object class, model class).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairCounts {
+    pub key: PairKey,
+    pub counts: Counts,
+}
+
 /// The queries of the read views. Every list is ordered by id (or by the
 /// text of its key), so that equal writes give equal answers on every
 /// engine.
 pub trait ReadStore: Send + Sync {
-    /// Selections matching the filter, by id, at most `filter.limit`.
+    /// Selections matching the filter, by id (descending with
+    /// `newest_first`), at most `filter.limit`.
     fn list_selections(
         &self,
         filter: SelectionFilter,
@@ -200,7 +244,8 @@ pub trait ReadStore: Send + Sync {
     /// One selection with its outcome id.
     fn get_selection(&self, id: i64) -> BoxFuture<'_, Result<Option<SelectionRecord>, StoreError>>;
 
-    /// Outcomes matching the filter, by id, at most `filter.limit`.
+    /// Outcomes matching the filter, by id (descending with
+    /// `newest_first`), at most `filter.limit`.
     fn list_outcomes(
         &self,
         filter: OutcomeFilter,
@@ -213,9 +258,13 @@ pub trait ReadStore: Send + Sync {
         query: HistogramQuery,
     ) -> BoxFuture<'_, Result<Vec<BucketCounts>, StoreError>>;
 
-    /// Every robot that made a selection or reported an outcome, by id.
-    /// Requests without a robot id are not attributed to anyone.
-    fn robot_activity(&self) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>>;
+    /// Robots that made a selection or reported an outcome, by id in byte
+    /// order, after `page.after_robot_id`, at most `page.limit`. Requests
+    /// without a robot id are not attributed to anyone.
+    fn robot_activity(
+        &self,
+        page: RobotPage,
+    ) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>>;
 
     /// Stored selections per action (every mode and decision), by action.
     fn selections_per_action(&self) -> BoxFuture<'_, Result<Vec<(String, i64)>, StoreError>>;
@@ -249,6 +298,17 @@ pub trait ReadStore: Send + Sync {
         after_id: i64,
         limit: i64,
     ) -> BoxFuture<'_, Result<Vec<ExportRow>, StoreError>>;
+
+    /// Pair counts matching the filter, by key in byte order, at most
+    /// `filter.limit`.
+    fn pair_counts_page(
+        &self,
+        filter: PairFilter,
+    ) -> BoxFuture<'_, Result<Vec<PairCounts>, StoreError>>;
+
+    /// Stored P_t rows per object class IRI (over every action and mode),
+    /// by IRI in byte order.
+    fn states_per_object(&self) -> BoxFuture<'_, Result<Vec<(String, i64)>, StoreError>>;
 
     /// The id of the newest outcome (0 when there is none).
     fn last_outcome_id(&self) -> BoxFuture<'_, Result<i64, StoreError>>;

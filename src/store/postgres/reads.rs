@@ -14,8 +14,8 @@ use sqlx::FromRow;
 use super::{PgStore, classify};
 use crate::store::{
     BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery, ObjectKey,
-    OutcomeFilter, OutcomeRecord, ReadStore, RobotActivity, SelectionFilter, SelectionRecord,
-    StoreError,
+    OutcomeFilter, OutcomeRecord, PairCounts, PairFilter, PairKey, ReadStore, RobotActivity,
+    RobotPage, SelectionFilter, SelectionRecord, StoreError,
 };
 use crate::suitability::{Counts, SuitabilityState};
 
@@ -141,20 +141,32 @@ impl ReadStore for PgStore {
         f: SelectionFilter,
     ) -> BoxFuture<'_, Result<Vec<SelectionRecord>, StoreError>> {
         Box::pin(async move {
-            const SQL: &str = select_sql!(
+            const ASC: &str = select_sql!(
                 "WHERE ($1::text IS NULL OR s.action = $1) AND ($2::text IS NULL OR s.mode = $2) \
                  AND ($3::text IS NULL OR s.object_class = $3) \
                  AND ($4::text IS NULL OR s.robot_id = $4) \
                  AND ($5::boolean IS NULL OR $5 = (s.model_id IS NOT NULL AND o.id IS NULL)) \
                  AND s.id > $6 ORDER BY s.id LIMIT $7",
             );
-            let rows = sqlx::query_as::<_, SelectionDbRow>(SQL)
+            const DESC: &str = select_sql!(
+                "WHERE ($1::text IS NULL OR s.action = $1) AND ($2::text IS NULL OR s.mode = $2) \
+                 AND ($3::text IS NULL OR s.object_class = $3) \
+                 AND ($4::text IS NULL OR s.robot_id = $4) \
+                 AND ($5::boolean IS NULL OR $5 = (s.model_id IS NOT NULL AND o.id IS NULL)) \
+                 AND s.id < $6 ORDER BY s.id DESC LIMIT $7",
+            );
+            let (sql, after) = if f.newest_first {
+                (DESC, if f.after_id > 0 { f.after_id } else { i64::MAX })
+            } else {
+                (ASC, f.after_id)
+            };
+            let rows = sqlx::query_as::<_, SelectionDbRow>(sql)
                 .bind(f.action)
                 .bind(f.mode)
                 .bind(f.object_class)
                 .bind(f.robot_id)
                 .bind(f.pending)
-                .bind(f.after_id)
+                .bind(after)
                 .bind(f.limit)
                 .fetch_all(&self.pool)
                 .await
@@ -180,27 +192,41 @@ impl ReadStore for PgStore {
         f: OutcomeFilter,
     ) -> BoxFuture<'_, Result<Vec<OutcomeRecord>, StoreError>> {
         Box::pin(async move {
-            let rows: Vec<OutcomeDbRow> = sqlx::query_as(
-                "SELECT id, selection_id, action, mode, object_class, model_class, model_id, \
-                 success, robot_id, details, created_at FROM outcomes \
-                 WHERE ($1::text IS NULL OR action = $1) AND ($2::text IS NULL OR mode = $2) \
-                 AND ($3::text IS NULL OR object_class = $3) \
-                 AND ($4::text IS NULL OR model_class = $4) \
-                 AND ($5::text IS NULL OR robot_id = $5) \
-                 AND ($6::text IS NULL OR created_at COLLATE \"C\" >= $6) AND id > $7 \
-                 ORDER BY id LIMIT $8",
-            )
-            .bind(f.action)
-            .bind(f.mode)
-            .bind(f.object_class)
-            .bind(f.model_class)
-            .bind(f.robot_id)
-            .bind(f.since)
-            .bind(f.after_id)
-            .bind(f.limit)
-            .fetch_all(&self.pool)
-            .await
-            .map_err(classify)?;
+            macro_rules! sql {
+                ($order:literal) => {
+                    concat!(
+                        "SELECT id, selection_id, action, mode, object_class, model_class, \
+                         model_id, success, robot_id, details, created_at FROM outcomes \
+                         WHERE ($1::text IS NULL OR action = $1) \
+                         AND ($2::text IS NULL OR mode = $2) \
+                         AND ($3::text IS NULL OR object_class = $3) \
+                         AND ($4::text IS NULL OR model_class = $4) \
+                         AND ($5::text IS NULL OR robot_id = $5) \
+                         AND ($6::text IS NULL OR created_at COLLATE \"C\" >= $6) ",
+                        $order
+                    )
+                };
+            }
+            let (query, after) = if f.newest_first {
+                (
+                    sql!("AND id < $7 ORDER BY id DESC LIMIT $8"),
+                    if f.after_id > 0 { f.after_id } else { i64::MAX },
+                )
+            } else {
+                (sql!("AND id > $7 ORDER BY id LIMIT $8"), f.after_id)
+            };
+            let rows: Vec<OutcomeDbRow> = sqlx::query_as(query)
+                .bind(f.action)
+                .bind(f.mode)
+                .bind(f.object_class)
+                .bind(f.model_class)
+                .bind(f.robot_id)
+                .bind(f.since)
+                .bind(after)
+                .bind(f.limit)
+                .fetch_all(&self.pool)
+                .await
+                .map_err(classify)?;
             rows.into_iter().map(OutcomeRecord::try_from).collect()
         })
     }
@@ -253,15 +279,23 @@ impl ReadStore for PgStore {
         })
     }
 
-    fn robot_activity(&self) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>> {
+    fn robot_activity(
+        &self,
+        page: RobotPage,
+    ) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>> {
         Box::pin(async move {
+            // Byte order for the cursor too, as SQLite compares.
             let rows: Vec<RobotRow> = sqlx::query_as(
                 "WITH s AS (SELECT robot_id, COUNT(*) AS n, MAX(created_at COLLATE \"C\") AS last \
-                            FROM selections WHERE robot_id IS NOT NULL GROUP BY robot_id), \
+                            FROM selections WHERE robot_id IS NOT NULL \
+                              AND ($1::text IS NULL OR robot_id COLLATE \"C\" > $1) \
+                            GROUP BY robot_id), \
                       o AS (SELECT robot_id, COUNT(*) AS n, \
                                    SUM(CASE WHEN success THEN 1 ELSE 0 END) AS ok, \
                                    MAX(created_at COLLATE \"C\") AS last \
-                            FROM outcomes WHERE robot_id IS NOT NULL GROUP BY robot_id), \
+                            FROM outcomes WHERE robot_id IS NOT NULL \
+                              AND ($1::text IS NULL OR robot_id COLLATE \"C\" > $1) \
+                            GROUP BY robot_id), \
                       r AS (SELECT robot_id FROM s UNION SELECT robot_id FROM o) \
                  SELECT r.robot_id AS robot_id, COALESCE(s.n, 0)::bigint AS selections, \
                         COALESCE(o.n, 0)::bigint AS outcomes, \
@@ -270,8 +304,10 @@ impl ReadStore for PgStore {
                           AS last_seen \
                  FROM r LEFT JOIN s ON s.robot_id = r.robot_id \
                  LEFT JOIN o ON o.robot_id = r.robot_id \
-                 ORDER BY r.robot_id COLLATE \"C\"",
+                 ORDER BY r.robot_id COLLATE \"C\" LIMIT $2",
             )
+            .bind(page.after_robot_id.as_deref())
+            .bind(page.limit)
             .fetch_all(&self.pool)
             .await
             .map_err(classify)?;
@@ -382,6 +418,62 @@ impl ReadStore for PgStore {
             )
             .bind(&group.action)
             .bind(&group.mode)
+            .fetch_all(&self.pool)
+            .await
+            .map_err(classify)
+        })
+    }
+
+    fn pair_counts_page(
+        &self,
+        filter: PairFilter,
+    ) -> BoxFuture<'_, Result<Vec<PairCounts>, StoreError>> {
+        Box::pin(async move {
+            let after = filter.after.as_ref();
+            // Byte order, as SQLite compares, for the order and the keyset.
+            let rows: Vec<(String, String, String, String, i64, i64)> = sqlx::query_as(
+                "SELECT action, mode, object_class, model_class, successes, failures \
+                 FROM pair_counts \
+                 WHERE ($1::text IS NULL OR action = $1) AND ($2::text IS NULL OR mode = $2) \
+                   AND ($3::text IS NULL OR \
+                        (action COLLATE \"C\", mode COLLATE \"C\", object_class COLLATE \"C\", \
+                         model_class COLLATE \"C\") > ($3, $4::text, $5::text, $6::text)) \
+                 ORDER BY action COLLATE \"C\", mode COLLATE \"C\", \
+                          object_class COLLATE \"C\", model_class COLLATE \"C\" LIMIT $7",
+            )
+            .bind(filter.action.as_deref())
+            .bind(filter.mode.as_deref())
+            .bind(after.map(|k| k.action.as_str()))
+            .bind(after.map(|k| k.mode.as_str()))
+            .bind(after.map(|k| k.object_class.as_str()))
+            .bind(after.map(|k| k.model_class.as_str()))
+            .bind(filter.limit)
+            .fetch_all(&self.pool)
+            .await
+            .map_err(classify)?;
+            Ok(rows
+                .into_iter()
+                .map(
+                    |(action, mode, object_class, model_class, s, f)| PairCounts {
+                        key: PairKey {
+                            action,
+                            mode,
+                            object_class,
+                            model_class,
+                        },
+                        counts: counts(s, f),
+                    },
+                )
+                .collect())
+        })
+    }
+
+    fn states_per_object(&self) -> BoxFuture<'_, Result<Vec<(String, i64)>, StoreError>> {
+        Box::pin(async move {
+            sqlx::query_as(
+                "SELECT object_class, COUNT(*)::bigint FROM suitability_state \
+                 GROUP BY object_class ORDER BY object_class COLLATE \"C\"",
+            )
             .fetch_all(&self.pool)
             .await
             .map_err(classify)

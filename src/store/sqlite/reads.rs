@@ -12,7 +12,8 @@ use super::{
 };
 use crate::store::{
     BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery, ObjectKey,
-    OutcomeFilter, OutcomeRecord, ReadStore, RobotActivity, SelectionFilter, SelectionRecord,
+    OutcomeFilter, OutcomeRecord, PairCounts, PairFilter, ReadStore, RobotActivity, RobotPage,
+    SelectionFilter, SelectionRecord,
 };
 use crate::suitability::Counts;
 
@@ -61,10 +62,13 @@ impl ReadStore for SqliteStore {
         })
     }
 
-    fn robot_activity(&self) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>> {
+    fn robot_activity(
+        &self,
+        page: RobotPage,
+    ) -> BoxFuture<'_, Result<Vec<RobotActivity>, StoreError>> {
         Box::pin(async move {
             let mut conn = self.read().await?;
-            robot_activity(&mut conn).await
+            robot_activity(&mut conn, &page).await
         })
     }
 
@@ -116,6 +120,28 @@ impl ReadStore for SqliteStore {
         Box::pin(async move {
             let mut conn = self.read().await?;
             export_page(&mut conn, &filter, after_id, limit).await
+        })
+    }
+
+    fn pair_counts_page(
+        &self,
+        filter: PairFilter,
+    ) -> BoxFuture<'_, Result<Vec<PairCounts>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read().await?;
+            super::reports::pair_counts_page(&mut conn, &filter).await
+        })
+    }
+
+    fn states_per_object(&self) -> BoxFuture<'_, Result<Vec<(String, i64)>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read().await?;
+            Ok(sqlx::query_as(
+                "SELECT object_class, COUNT(*) FROM suitability_state \
+                 GROUP BY object_class ORDER BY object_class",
+            )
+            .fetch_all(&mut *conn)
+            .await?)
         })
     }
 

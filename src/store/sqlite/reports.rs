@@ -7,7 +7,9 @@ use std::collections::HashMap;
 use sqlx::{FromRow, Sqlite, SqliteConnection, Transaction};
 
 use super::{StoreError, json_column};
-use crate::store::{ExportFilter, ExportRow, RobotActivity};
+use crate::store::{
+    ExportFilter, ExportRow, PairCounts, PairFilter, PairKey, RobotActivity, RobotPage,
+};
 use crate::suitability::{Counts, SuitabilityState};
 
 /// Starts a read transaction, so that several queries answer from one
@@ -83,19 +85,26 @@ struct RobotRow {
 #[tracing::instrument(skip_all)]
 pub(super) async fn robot_activity(
     conn: &mut SqliteConnection,
+    page: &RobotPage,
 ) -> Result<Vec<RobotActivity>, StoreError> {
+    // The cursor bounds both aggregates, so a later page does not count
+    // the robots of the earlier ones again. SQLite compares text bytewise.
     let rows: Vec<RobotRow> = sqlx::query_as(
         "WITH s AS (SELECT robot_id, COUNT(*) AS n, MAX(created_at) AS last FROM selections \
-                    WHERE robot_id IS NOT NULL GROUP BY robot_id), \
+                    WHERE robot_id IS NOT NULL AND (?1 IS NULL OR robot_id > ?1) \
+                    GROUP BY robot_id), \
               o AS (SELECT robot_id, COUNT(*) AS n, SUM(success) AS ok, MAX(created_at) AS last \
-                    FROM outcomes WHERE robot_id IS NOT NULL GROUP BY robot_id), \
+                    FROM outcomes WHERE robot_id IS NOT NULL AND (?1 IS NULL OR robot_id > ?1) \
+                    GROUP BY robot_id), \
               r AS (SELECT robot_id FROM s UNION SELECT robot_id FROM o) \
          SELECT r.robot_id AS robot_id, COALESCE(s.n, 0) AS selections, \
                 COALESCE(o.n, 0) AS outcomes, COALESCE(o.ok, 0) AS successes, \
                 NULLIF(MAX(COALESCE(s.last, ''), COALESCE(o.last, '')), '') AS last_seen \
          FROM r LEFT JOIN s ON s.robot_id = r.robot_id LEFT JOIN o ON o.robot_id = r.robot_id \
-         ORDER BY r.robot_id",
+         ORDER BY r.robot_id LIMIT ?2",
     )
+    .bind(page.after_robot_id.as_deref())
+    .bind(page.limit)
     .fetch_all(&mut *conn)
     .await?;
     Ok(rows
@@ -195,4 +204,52 @@ pub(super) async fn export_page(
             })
         })
         .collect()
+}
+
+#[derive(FromRow)]
+struct PairDbRow {
+    action: String,
+    mode: String,
+    object_class: String,
+    model_class: String,
+    successes: i64,
+    failures: i64,
+}
+
+/// One page of the pair counts, by key; the primary key serves the order
+/// and the keyset condition.
+#[tracing::instrument(skip_all)]
+pub(super) async fn pair_counts_page(
+    conn: &mut SqliteConnection,
+    filter: &PairFilter,
+) -> Result<Vec<PairCounts>, StoreError> {
+    let after = filter.after.as_ref();
+    let rows: Vec<PairDbRow> = sqlx::query_as(
+        "SELECT action, mode, object_class, model_class, successes, failures FROM pair_counts \
+         WHERE (?1 IS NULL OR action = ?1) AND (?2 IS NULL OR mode = ?2) \
+           AND (?3 IS NULL OR (action, mode, object_class, model_class) > (?3, ?4, ?5, ?6)) \
+         ORDER BY action, mode, object_class, model_class LIMIT ?7",
+    )
+    .bind(filter.action.as_deref())
+    .bind(filter.mode.as_deref())
+    .bind(after.map(|k| k.action.as_str()))
+    .bind(after.map(|k| k.mode.as_str()))
+    .bind(after.map(|k| k.object_class.as_str()))
+    .bind(after.map(|k| k.model_class.as_str()))
+    .bind(filter.limit)
+    .fetch_all(&mut *conn)
+    .await?;
+    Ok(rows
+        .into_iter()
+        .map(|r| PairCounts {
+            // CHECK constraints keep both >= 0.
+            counts: Counts::new(r.successes.max(0) as u64, r.failures.max(0) as u64),
+            key: PairKey {
+                action: r.action,
+                mode: r.mode,
+                object_class: r.object_class,
+                model_class: r.model_class,
+            },
+        })
+        .collect())
 }
