@@ -172,16 +172,16 @@ pub async fn build(config: ServeConfig) -> Result<App, AppError> {
              upload the file with POST /v1/ontologies to replace it"
         );
     }
-    let catalog = loaded.catalog;
+    let (catalog, version) = (loaded.catalog, loaded.version);
     let listener = TcpListener::bind(config.listen)
         .await
         .map_err(|source| AppError::Bind {
             addr: config.listen,
             source,
         })?;
-    let knowledge = Arc::new(Knowledge::new(catalog));
+    let knowledge = Arc::new(Knowledge::at(catalog, version));
     let state = Arc::new(AppState {
-        service: Service::new(store, Arc::clone(&knowledge)),
+        service: Service::new(store, Arc::clone(&knowledge)).with_ontology_limits(file_limits),
         knowledge,
         auth,
         metrics: api::metrics::Metrics::default(),

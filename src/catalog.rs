@@ -3,7 +3,7 @@
 //! hyperparameters.
 //!
 //! A [`Catalog`] is immutable; changes build a new one and swap it in
-//! atomically ([`Knowledge::replace`]), so a selection never queries the
+//! atomically ([`Knowledge::publish`]), so a selection never queries the
 //! hierarchy in SQL and never sees a half-applied change.
 
 use std::collections::HashMap;
@@ -239,46 +239,104 @@ impl Catalog {
     }
 }
 
-/// The swappable current [`Catalog`].
+/// The swappable current [`Catalog`] and the catalog version it was built
+/// at.
 ///
 /// A change to what the catalog holds (ontology, models, actions) runs
 /// through [`crate::service::catalog::change`] and nowhere else: lock,
-/// write, build the next catalog, commit, [`Knowledge::replace`], unlock.
+/// write, build the next catalog, commit, [`Knowledge::publish`], unlock.
+/// On a database shared by replicas, a change made by another replica is
+/// picked up by [`crate::service::Service::refresh_catalog`], which
+/// publishes a catalog rebuilt from the stored rows.
 #[derive(Debug)]
 pub struct Knowledge {
-    current: RwLock<Arc<Catalog>>,
+    current: RwLock<Current>,
     changes: tokio::sync::Mutex<()>,
+    /// One rebuild from the database at a time: requests that find the
+    /// catalog stale wait for it rather than each reading the rows.
+    reloads: tokio::sync::Mutex<()>,
+}
+
+#[derive(Debug)]
+struct Current {
+    catalog: Arc<Catalog>,
+    version: u64,
 }
 
 impl Knowledge {
+    /// A catalog at version 0 (the version only matters on a shared
+    /// database, where [`Knowledge::at`] is used).
     pub fn new(catalog: Catalog) -> Self {
+        Self::at(catalog, 0)
+    }
+
+    /// A catalog built from the rows of catalog version `version`.
+    pub fn at(catalog: Catalog, version: u64) -> Self {
         Self {
-            current: RwLock::new(Arc::new(catalog)),
+            current: RwLock::new(Current {
+                catalog: Arc::new(catalog),
+                version,
+            }),
             changes: tokio::sync::Mutex::new(()),
+            reloads: tokio::sync::Mutex::new(()),
         }
     }
 
     /// Serialises catalog changes; take it before the write transaction and
-    /// keep it until after [`Knowledge::replace`].
+    /// keep it until after [`Knowledge::publish`].
     pub async fn lock_changes(&self) -> tokio::sync::MutexGuard<'_, ()> {
         self.changes.lock().await
     }
 
+    /// Serialises rebuilds from the database.
+    pub async fn lock_reloads(&self) -> tokio::sync::MutexGuard<'_, ()> {
+        self.reloads.lock().await
+    }
+
     /// The current catalog; holding it never blocks a swap.
     pub fn snapshot(&self) -> Arc<Catalog> {
+        Arc::clone(&self.read().catalog)
+    }
+
+    /// The catalog version the current catalog was built at.
+    pub fn version(&self) -> u64 {
+        self.read().version
+    }
+
+    fn read(&self) -> std::sync::RwLockReadGuard<'_, Current> {
+        // A panic while swapping cannot leave a half-written value.
         match self.current.read() {
-            Ok(g) => Arc::clone(&g),
-            // A panic while swapping cannot leave a half-written Arc.
-            Err(poisoned) => Arc::clone(&poisoned.into_inner()),
+            Ok(g) => g,
+            Err(poisoned) => poisoned.into_inner(),
         }
     }
 
+    /// Swaps in `catalog`, keeping the version.
     pub fn replace(&self, catalog: Catalog) {
         let new = Arc::new(catalog);
         match self.current.write() {
-            Ok(mut g) => *g = new,
-            Err(poisoned) => *poisoned.into_inner() = new,
+            Ok(mut g) => g.catalog = new,
+            Err(poisoned) => poisoned.into_inner().catalog = new,
         }
+    }
+
+    /// Swaps in `catalog`, built at `version`, unless the current one is
+    /// newer: a rebuild from the database and a local change may finish in
+    /// either order, and the catalog must never go back. Returns whether it
+    /// was swapped in.
+    pub fn publish(&self, catalog: Catalog, version: u64) -> bool {
+        let mut g = match self.current.write() {
+            Ok(g) => g,
+            Err(poisoned) => poisoned.into_inner(),
+        };
+        if version < g.version {
+            return false;
+        }
+        *g = Current {
+            catalog: Arc::new(catalog),
+            version,
+        };
+        true
     }
 }
 
@@ -412,5 +470,19 @@ mod tests {
         assert!(Arc::ptr_eq(&c.actions, &next.actions));
         assert_eq!(c.group("grasp", "default").classes.len(), 1);
         assert_eq!(next.group("grasp", "default").classes.len(), 2);
+    }
+
+    #[test]
+    fn a_catalog_never_goes_back_to_an_older_version() {
+        let o = ontology();
+        let one = vec![model(1, "grasp", "default", "Apple")];
+        let k = Knowledge::at(Catalog::new(Arc::clone(&o), Vec::new(), Vec::new()), 3);
+        assert!(k.publish(Catalog::new(Arc::clone(&o), one.clone(), Vec::new()), 5));
+        // A rebuild that read version 4 finishing after the change at 5.
+        assert!(!k.publish(Catalog::new(Arc::clone(&o), Vec::new(), Vec::new()), 4));
+        assert_eq!(k.version(), 5);
+        assert_eq!(k.snapshot().group("grasp", "default").len(), 1);
+        assert!(k.publish(Catalog::new(o, Vec::new(), Vec::new()), 5));
+        assert!(k.snapshot().group("grasp", "default").is_empty());
     }
 }

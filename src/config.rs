@@ -45,7 +45,7 @@ pub struct ServeConfig {
     #[arg(long, env = "SUITGRAPH_LISTEN", default_value = "127.0.0.1:8080")]
     pub listen: SocketAddr,
     /// Database: a file path or an `sqlite:` URL (SQLite, created if missing), or a
-    /// `postgres://` URL (PostgreSQL; the HTTP API does not run on it yet).
+    /// `postgres://` URL (PostgreSQL, shared by any number of replicas).
     #[arg(long, env = "SUITGRAPH_DATABASE", default_value = "data/suitgraph.db")]
     pub database: String,
     /// Ontology (RDF/XML or Turtle) loaded when the database has none yet;

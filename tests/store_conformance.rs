@@ -2331,3 +2331,139 @@ mod catalog {
     catalog_engine!(sqlite);
     catalog_engine!(postgres);
 }
+
+/// Catalog coherence: two replicas (store, catalog, service each) on one
+/// database. A change committed by one is used by the other once it has
+/// checked the version, and a change made on a stale replica starts from
+/// the rows in the database, not from its stale catalog.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgres_catalog_changes_reach_the_other_replica() {
+    use suitgraph::catalog::Knowledge;
+    use suitgraph::ontology::{Format, Limits};
+    use suitgraph::service::catalog::{BadOntology, InitialOntology, load};
+    use suitgraph::service::models::Registration;
+    use suitgraph::service::{Service, ServiceError};
+
+    #[derive(Debug)]
+    struct LoadFailed;
+    impl From<StoreError> for LoadFailed {
+        fn from(_: StoreError) -> Self {
+            LoadFailed
+        }
+    }
+    impl From<BadOntology> for LoadFailed {
+        fn from(_: BadOntology) -> Self {
+            LoadFailed
+        }
+    }
+    const HOUSEHOLD: &[u8] = include_bytes!("../ontologies/household.owl");
+    const NS: &str = "https://suitgraph.dev/ontologies/household#";
+
+    async fn replica(url: &str) -> Service {
+        let store: Arc<dyn Store> =
+            Arc::new(PgStore::connect(url, PgConfig::default()).await.unwrap());
+        let loaded = load(&*store, &Limits::default(), || {
+            Ok::<_, LoadFailed>(InitialOntology {
+                bytes: HOUSEHOLD.to_vec(),
+                format: Format::RdfXml,
+                origin: "household".into(),
+            })
+        })
+        .await
+        .unwrap();
+        Service::new(
+            store,
+            Arc::new(Knowledge::at(loaded.catalog, loaded.version)),
+        )
+    }
+    fn model(class: &str) -> Registration {
+        Registration {
+            action: "grasp".into(),
+            mode: "default".into(),
+            object_class: class.into(),
+            name: format!("grasp-{class}"),
+            parameters: serde_json::Value::Null,
+            uri: None,
+            training_executions: 0,
+            training_successes: 0,
+            replace: false,
+        }
+    }
+    /// The classes among Apple, Banana, Orange that have a model.
+    fn classes(svc: &Service) -> Vec<String> {
+        let catalog = svc.catalog();
+        let group = catalog.group("grasp", "default");
+        ["Apple", "Banana", "Orange"]
+            .iter()
+            .filter_map(|c| {
+                let id = catalog.taxonomy().lookup(c).ok()?;
+                group.model(id).map(|m| m.object_class.clone())
+            })
+            .collect()
+    }
+
+    let Some(db) = pg::TestDb::create().await else {
+        return;
+    };
+    let a = replica(&db.url).await;
+    let b = replica(&db.url).await;
+    assert_eq!(
+        a.catalog().ontology.record.id,
+        b.catalog().ontology.record.id
+    );
+
+    let apple = a.register_model(model("Apple")).await.unwrap().model;
+    b.refresh_catalog().await.unwrap();
+    assert_eq!(classes(&b), vec![format!("{NS}Apple")]);
+    assert_eq!(b.knowledge().version(), a.knowledge().version());
+
+    // b is stale when it registers: its change still sees Orange.
+    a.register_model(model("Orange")).await.unwrap();
+    b.register_model(model("Banana")).await.unwrap();
+    let all: Vec<String> = ["Apple", "Banana", "Orange"]
+        .iter()
+        .map(|c| format!("{NS}{c}"))
+        .collect();
+    assert_eq!(classes(&b), all);
+    // a's slot check runs on the rows: Banana is taken although a's
+    // catalog has not seen it.
+    assert!(matches!(
+        a.register_model(model("Banana")).await,
+        Err(ServiceError::Conflict(_))
+    ));
+    a.refresh_catalog().await.unwrap();
+    assert_eq!(classes(&a), all);
+
+    // A retirement, from replicas refreshing all at once.
+    b.retire_model(apple.id).await.unwrap();
+    let refreshes: Vec<_> = (0..16)
+        .map(|_| {
+            let a = a.clone();
+            tokio::spawn(async move { a.refresh_catalog().await.map(|()| classes(&a)) })
+        })
+        .collect();
+    for r in refreshes {
+        assert_eq!(r.await.unwrap().unwrap(), all[1..].to_vec());
+    }
+
+    // An ontology upload: the other replica parses the new version.
+    let text = String::from_utf8(HOUSEHOLD.to_vec()).unwrap();
+    let extended = text.replace(
+        "</rdf:RDF>",
+        &format!(
+            "<owl:Class rdf:about=\"{NS}Quince\"><rdfs:subClassOf rdf:resource=\"{NS}Fruit\"/>\
+             </owl:Class>\n</rdf:RDF>"
+        ),
+    );
+    assert!(b.catalog().taxonomy().lookup("Quince").is_err());
+    a.upload_ontology(extended.into_bytes(), Format::RdfXml, &Limits::default())
+        .await
+        .unwrap();
+    b.refresh_catalog().await.unwrap();
+    assert!(b.catalog().taxonomy().lookup("Quince").is_ok());
+    assert_eq!(
+        b.catalog().ontology.record.id,
+        a.catalog().ontology.record.id
+    );
+    assert_eq!(classes(&b), all[1..].to_vec(), "models survive the rebuild");
+}

@@ -156,6 +156,26 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     api_router(&BodyLimits::default()).split_for_parts().1
 }
 
+/// Paths that never read the catalog: probes, metrics, the contract and
+/// the dashboard's static files. The probes in particular must answer
+/// without waiting for a rebuild.
+fn uses_catalog(path: &str) -> bool {
+    path.starts_with("/v1/")
+}
+
+/// Catalog coherence across replicas: before the handler runs, the catalog
+/// is made at least as new as the database's (see
+/// [`Service::refresh_catalog`]), so a change another replica answered
+/// before this request began is used by it.
+async fn fresh_catalog(State(state): State<SharedState>, req: Request, next: Next) -> Response {
+    if uses_catalog(req.uri().path())
+        && let Err(e) = state.service.refresh_catalog().await
+    {
+        return ApiError::from(e).into_response();
+    }
+    next.run(req).await
+}
+
 /// The complete application router.
 pub fn router(state: SharedState) -> Router {
     let (routes, mut spec) = api_router(&state.limits).split_for_parts();
@@ -175,6 +195,10 @@ pub fn router(state: SharedState) -> Router {
         .merge(web::router())
         .fallback(|| async { ApiError::not_found("no such route") })
         .method_not_allowed_fallback(|| async { ApiError::MethodNotAllowed })
+        .layer(axum::middleware::from_fn_with_state(
+            Arc::clone(&state),
+            fresh_catalog,
+        ))
         .layer(axum::middleware::from_fn(etag::conditional_get))
         .layer(axum::middleware::from_fn_with_state(
             Arc::clone(&state),

@@ -17,11 +17,11 @@ use std::sync::Arc;
 
 use thiserror::Error;
 
-use super::Service;
 use super::ontology::{new_ontology, stored_format};
+use super::{Service, ServiceError};
 use crate::catalog::{ActiveOntology, Catalog, Knowledge};
 use crate::ontology::{self, Format, OntologyError};
-use crate::store::{CatalogStore, CatalogTx, StoreError};
+use crate::store::{CatalogSource, CatalogStore, CatalogTx, StoreError};
 
 /// The open change a catalog write works in: the store's [`CatalogTx`].
 ///
@@ -65,7 +65,7 @@ impl Service {
     where
         E: From<StoreError>,
     {
-        change(&*self.store, &self.knowledge, write).await
+        change(&*self.store, &self.knowledge, &self.ontology_limits, write).await
     }
 }
 
@@ -73,6 +73,7 @@ impl Service {
 pub async fn change<T, E>(
     store: &dyn CatalogStore,
     knowledge: &Arc<Knowledge>,
+    limits: &ontology::Limits,
     write: impl AsyncFnOnce(&mut ChangeTx, Arc<Catalog>) -> Result<(T, Catalog), E>,
 ) -> Result<T, E>
 where
@@ -80,16 +81,98 @@ where
 {
     let _changing = knowledge.lock_changes().await;
     let mut tx = ChangeTx(store.begin_change().await?);
+    if store.shared() {
+        // The next catalog is this one plus the change, so this one must
+        // hold every change another replica committed before ours began.
+        let started = tx.version().await?;
+        if knowledge.version() < started {
+            let source = CatalogSource {
+                ontology: tx.active_ontology().await?,
+                models: tx.active_models().await?,
+                actions: tx.actions().await?,
+                version: started,
+            };
+            let rebuilt = rebuild(source, &knowledge.snapshot(), limits)?;
+            knowledge.publish(rebuilt, started);
+        }
+    }
     let current = knowledge.snapshot();
     let (value, next) = write(&mut tx, current).await?;
     let swap = Arc::clone(knowledge);
     // A task of its own, so that a request dropped while the commit runs
     // (the client went away, its deadline passed) cannot leave a committed
     // change without its swap.
-    tokio::spawn(tx.0.commit(Box::new(move |_version| swap.replace(next))))
-        .await
-        .map_err(|e| StoreError::Database(format!("the catalog commit task failed: {e}")))??;
+    tokio::spawn(tx.0.commit(Box::new(move |version| {
+        swap.publish(next, version);
+    })))
+    .await
+    .map_err(|e| StoreError::Database(format!("the catalog commit task failed: {e}")))??;
     Ok(value)
+}
+
+impl Service {
+    /// Makes the catalog of this process at least as new as the one in the
+    /// database when the call starts, so that a request which calls it first
+    /// uses every catalog change another replica answered before it began.
+    ///
+    /// A no-op on a database only this process uses. Otherwise one
+    /// single-row read; only when that version is newer, the rows are read
+    /// and the catalog rebuilt, one rebuild at a time: callers that find it
+    /// stale meanwhile wait for it and then use the new catalog.
+    pub async fn refresh_catalog(&self) -> Result<(), ServiceError> {
+        if !self.store.shared() {
+            return Ok(());
+        }
+        let stored = self.store.catalog_version().await?;
+        if self.knowledge.version() >= stored {
+            return Ok(());
+        }
+        let _one = self.knowledge.lock_reloads().await;
+        // Another caller may have rebuilt it while this one waited.
+        if self.knowledge.version() >= stored {
+            return Ok(());
+        }
+        let source = self.store.catalog_source().await?;
+        let version = source.version;
+        let rebuilt = rebuild(source, &self.knowledge.snapshot(), &self.ontology_limits)?;
+        if self.knowledge.publish(rebuilt, version) {
+            tracing::info!(version, "catalog reloaded: changed by another replica");
+        }
+        Ok(())
+    }
+}
+
+/// The catalog `source` describes. The taxonomy of `current` is kept when
+/// the active ontology version is the same one, so that a model change made
+/// elsewhere costs a read of the rows, not a parse of the ontology.
+fn rebuild(
+    source: CatalogSource,
+    current: &Catalog,
+    limits: &ontology::Limits,
+) -> Result<Catalog, StoreError> {
+    let Some(stored) = source.ontology else {
+        return Err(StoreError::Corrupt(
+            "the database has no active ontology version".into(),
+        ));
+    };
+    let active = if stored.record.id == current.ontology.record.id
+        && stored.record.sha256 == current.ontology.record.sha256
+    {
+        Arc::clone(&current.ontology)
+    } else {
+        let format = stored_format(&stored.record.format);
+        let loaded = ontology::load(&stored.source, format, limits).map_err(|e| {
+            StoreError::Corrupt(format!(
+                "ontology version {} stored in the database: {e}",
+                stored.record.id
+            ))
+        })?;
+        Arc::new(ActiveOntology {
+            record: stored.record,
+            taxonomy: loaded.taxonomy,
+        })
+    };
+    Ok(Catalog::new(active, source.models, source.actions))
 }
 
 /// The ontology to install when the database has none yet.
@@ -115,6 +198,8 @@ pub struct Loaded {
     pub catalog: Catalog,
     /// The initial ontology was installed now (the database had none).
     pub installed: bool,
+    /// The catalog version it was built at (see [`Knowledge::at`]).
+    pub version: u64,
 }
 
 /// Loads the catalog from the store, installing the ontology `initial`
@@ -164,9 +249,10 @@ where
     };
     let models = tx.active_models().await?;
     let actions = tx.actions().await?;
-    tx.commit(Box::new(|_| {})).await?;
+    let version = tx.commit(Box::new(|_| {})).await?;
     Ok(Loaded {
         catalog: Catalog::new(Arc::new(active), models, actions),
         installed,
+        version,
     })
 }

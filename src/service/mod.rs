@@ -92,11 +92,24 @@ impl From<ServiceError> for Rejection {
 pub struct Service {
     store: Arc<dyn Store>,
     knowledge: Arc<Knowledge>,
+    /// Parser bounds for an ontology version another replica stored.
+    ontology_limits: crate::ontology::Limits,
 }
 
 impl Service {
     pub fn new(store: Arc<dyn Store>, knowledge: Arc<Knowledge>) -> Self {
-        Service { store, knowledge }
+        Service {
+            store,
+            knowledge,
+            ontology_limits: crate::ontology::Limits::default(),
+        }
+    }
+
+    /// The parser bounds a rebuild after another replica's ontology upload
+    /// uses (those the process reads its own files with).
+    pub fn with_ontology_limits(mut self, limits: crate::ontology::Limits) -> Self {
+        self.ontology_limits = limits;
+        self
     }
 
     pub fn store(&self) -> &Arc<dyn Store> {

@@ -140,6 +140,10 @@ pub type Publish = Box<dyn FnOnce(u64) + Send>;
 /// An open catalog change. Dropping it without [`CatalogTx::commit`] rolls
 /// everything back.
 pub trait CatalogTx: Send {
+    /// The catalog version the change started from: every change committed
+    /// before it, and none after, is in what it reads.
+    fn version(&mut self) -> BoxFuture<'_, Result<u64, StoreError>>;
+
     /// The active ontology version and its source, if any.
     fn active_ontology(&mut self) -> BoxFuture<'_, Result<Option<StoredOntology>, StoreError>>;
 
@@ -203,6 +207,11 @@ pub trait CatalogTx: Send {
 
 /// The catalog part of the storage interface.
 pub trait CatalogStore: Send + Sync {
+    /// Whether other processes may change the catalog in this database
+    /// (replicas on one server), so that each request must first check the
+    /// version. An embedded engine owned by one process says no.
+    fn shared(&self) -> bool;
+
     /// Opens a catalog change: one at a time per database (changes from
     /// several replicas serialise), and no selection of this process runs
     /// until it is committed and published or dropped.

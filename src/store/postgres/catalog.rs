@@ -275,6 +275,11 @@ struct Change {
 }
 
 impl CatalogTx for Change {
+    fn version(&mut self) -> BoxFuture<'_, Result<u64, StoreError>> {
+        let v = version(self.version);
+        Box::pin(async move { Ok(v) })
+    }
+
     fn active_ontology(&mut self) -> BoxFuture<'_, Result<Option<StoredOntology>, StoreError>> {
         Box::pin(async move { active_ontology(&mut self.tx).await })
     }
@@ -464,6 +469,10 @@ impl CatalogTx for Change {
 }
 
 impl CatalogStore for PgStore {
+    fn shared(&self) -> bool {
+        true
+    }
+
     fn begin_change(&self) -> BoxFuture<'_, Result<Box<dyn CatalogTx>, StoreError>> {
         Box::pin(async move {
             let mut tx = self.begin().await?;

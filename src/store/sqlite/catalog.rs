@@ -92,6 +92,10 @@ impl Drop for Change {
 }
 
 impl CatalogTx for Change {
+    fn version(&mut self) -> BoxFuture<'_, Result<u64, StoreError>> {
+        Box::pin(async move { user_version(self.conn()?).await })
+    }
+
     fn active_ontology(&mut self) -> BoxFuture<'_, Result<Option<StoredOntology>, StoreError>> {
         Box::pin(async move { super::active_ontology(self.conn()?).await })
     }
@@ -208,6 +212,11 @@ impl CatalogTx for Change {
 }
 
 impl CatalogStore for SqliteStore {
+    fn shared(&self) -> bool {
+        // One suitgraph process serves an SQLite file (see the README).
+        false
+    }
+
     fn begin_change(&self) -> BoxFuture<'_, Result<Box<dyn CatalogTx>, StoreError>> {
         Box::pin(async move {
             let mut conn = self.write.acquire().await?;
