@@ -1,6 +1,7 @@
 //! Spawning the app and calling it.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use reqwest::{Client, Response, StatusCode};
 use serde_json::{Value, json};
@@ -10,7 +11,25 @@ use tempfile::TempDir;
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 
-/// A running server on a temporary database.
+use crate::pg::TestDb;
+
+/// Whether this run is on PostgreSQL (`SUITGRAPH_TEST_ENGINE=postgres`).
+pub fn on_postgres() -> bool {
+    std::env::var("SUITGRAPH_TEST_ENGINE").as_deref() == Ok("postgres")
+}
+
+/// Returns true, with a message, when a test that only makes sense on
+/// SQLite runs on PostgreSQL (the caller returns).
+pub fn sqlite_only(reason: &str) -> bool {
+    if on_postgres() {
+        eprintln!("skipped on PostgreSQL: {reason}");
+    }
+    on_postgres()
+}
+
+/// A running server on a temporary database: an SQLite file, or with
+/// `SUITGRAPH_TEST_ENGINE=postgres` a fresh database on the server
+/// `SUITGRAPH_TEST_POSTGRES` names (dropped with the app).
 pub struct TestApp {
     pub base: String,
     pub client: Client,
@@ -18,6 +37,8 @@ pub struct TestApp {
     pub token: Option<String>,
     pub dir: TempDir,
     pub config: ServeConfig,
+    /// The PostgreSQL database, kept across [`TestApp::restart`].
+    pg: Option<Arc<TestDb>>,
     stop: Option<oneshot::Sender<()>>,
     task: Option<JoinHandle<std::io::Result<()>>>,
 }
@@ -34,12 +55,24 @@ pub async fn spawn() -> TestApp {
 /// Spawns the app after `configure` adjusts the settings.
 pub async fn spawn_with(configure: impl FnOnce(&mut ServeConfig)) -> TestApp {
     let dir = tempfile::tempdir().expect("temp dir");
-    let mut config = ServeConfig::for_database(db_path(&dir));
+    let pg = if on_postgres() {
+        let db = TestDb::create()
+            .await
+            .expect("SUITGRAPH_TEST_ENGINE=postgres needs SUITGRAPH_TEST_POSTGRES");
+        Some(Arc::new(db))
+    } else {
+        None
+    };
+    let database = match &pg {
+        Some(db) => db.url.clone(),
+        None => db_path(&dir),
+    };
+    let mut config = ServeConfig::for_database(database);
     configure(&mut config);
-    start(dir, config).await
+    start(dir, config, pg).await
 }
 
-async fn start(dir: TempDir, config: ServeConfig) -> TestApp {
+async fn start(dir: TempDir, config: ServeConfig, pg: Option<Arc<TestDb>>) -> TestApp {
     let app = app::build(config.clone()).await.expect("app builds");
     let base = format!("http://{}", app.local_addr());
     let (tx, rx) = oneshot::channel::<()>();
@@ -52,6 +85,7 @@ async fn start(dir: TempDir, config: ServeConfig) -> TestApp {
         token: None,
         dir,
         config,
+        pg,
         stop: Some(tx),
         task: Some(task),
     }
@@ -65,7 +99,7 @@ impl TestApp {
         // Keep the original folder alive: move it into the new app.
         let original = std::mem::replace(&mut self.dir, dir);
         let config = self.config.clone();
-        start(original, config).await
+        start(original, config, self.pg.clone()).await
     }
 
     pub async fn stop_gracefully(&mut self) {

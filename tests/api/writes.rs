@@ -11,7 +11,7 @@ use reqwest::StatusCode;
 use serde_json::{Value, json};
 use sqlx::{Connection, SqliteConnection};
 
-use crate::helpers::{TestApp, add_model, db_path, json, select, spawn, spawn_with};
+use crate::helpers::{TestApp, add_model, db_path, json, select, spawn, spawn_with, sqlite_only};
 
 /// Long enough for spawned requests to reach the writer's queue.
 const SETTLE: Duration = Duration::from_millis(300);
@@ -95,6 +95,9 @@ fn pair_counts(selection: &Value) -> (u64, u64) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn one_batch_keeps_order_isolates_failures_and_counts_retries_once() {
+    if sqlite_only("it holds the SQLite write lock to make the group-commit writer batch") {
+        return;
+    }
     let app = spawn().await;
     add_model(&app, "grasp", "Apple").await;
     let sel = |object: &str| json!({"action": "grasp", "object_class": object, "seed": 1});
@@ -181,6 +184,9 @@ async fn one_batch_keeps_order_isolates_failures_and_counts_retries_once() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_full_write_queue_answers_503_with_retry_after() {
+    if sqlite_only("it fills the SQLite writer's queue behind its write lock") {
+        return;
+    }
     let app = spawn_with(|c| c.write_queue = 2).await;
     add_model(&app, "grasp", "Apple").await;
     let sel = json!({"action": "grasp", "object_class": "Orange"});
@@ -225,6 +231,9 @@ async fn a_full_write_queue_answers_503_with_retry_after() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn without_batching_every_write_is_its_own_transaction() {
+    if sqlite_only("it counts the SQLite writer's batches") {
+        return;
+    }
     let app = spawn_with(|c| c.write_batch_max = 1).await;
     add_model(&app, "grasp", "Apple").await;
     let (before, _) = batches(&app).await;
@@ -248,6 +257,11 @@ async fn without_batching_every_write_is_its_own_transaction() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_commit_by_another_connection_is_seen_by_the_next_selection() {
+    if sqlite_only(
+        "it writes to the SQLite file from a second connection (tests/fleet.rs covers other replicas' writes on PostgreSQL)",
+    ) {
+        return;
+    }
     let app = spawn().await;
     add_model(&app, "grasp", "Apple").await;
     let sel = json!({"action": "grasp", "object_class": "Orange"});
@@ -289,6 +303,11 @@ async fn a_commit_by_another_connection_is_seen_by_the_next_selection() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_selection_queued_behind_a_catalog_change_sees_the_change() {
+    if sqlite_only(
+        "it queues behind the SQLite write lock (catalog coherence on PostgreSQL: tests/fleet.rs, store_conformance)",
+    ) {
+        return;
+    }
     let app = spawn().await;
     add_model(&app, "grasp", "Apple").await;
     let stall = Stall::hold(&app).await;
