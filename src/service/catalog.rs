@@ -9,6 +9,11 @@
 //! it. The lock makes the next change start from the catalog the database
 //! now describes and keeps swaps in commit order.
 //!
+//! On a database shared by replicas, a change commits a new catalog
+//! version; every request first compares it with its own
+//! ([`Service::refresh_catalog`]) and rebuilds from the rows when it is
+//! behind, and a change that starts behind rebuilds before it writes.
+//!
 //! The start-up load ([`load`]) reads the same rows in a change, so that of
 //! several processes starting on an empty database one installs the initial
 //! ontology and the others load it.
@@ -92,7 +97,7 @@ where
                 actions: tx.actions().await?,
                 version: started,
             };
-            let rebuilt = rebuild(source, &knowledge.snapshot(), limits)?;
+            let rebuilt = rebuild(source, knowledge.snapshot(), limits.clone()).await?;
             knowledge.publish(rebuilt, started);
         }
     }
@@ -134,7 +139,12 @@ impl Service {
         }
         let source = self.store.catalog_source().await?;
         let version = source.version;
-        let rebuilt = rebuild(source, &self.knowledge.snapshot(), &self.ontology_limits)?;
+        let rebuilt = rebuild(
+            source,
+            self.knowledge.snapshot(),
+            self.ontology_limits.clone(),
+        )
+        .await?;
         if self.knowledge.publish(rebuilt, version) {
             tracing::info!(version, "catalog reloaded: changed by another replica");
         }
@@ -142,10 +152,23 @@ impl Service {
     }
 }
 
+/// The catalog `source` describes, built on a blocking thread: parsing a
+/// large ontology and resolving every model take CPU time the async workers
+/// must not spend.
+async fn rebuild(
+    source: CatalogSource,
+    current: Arc<Catalog>,
+    limits: ontology::Limits,
+) -> Result<Catalog, StoreError> {
+    tokio::task::spawn_blocking(move || build(source, &current, &limits))
+        .await
+        .map_err(|e| StoreError::Database(format!("the catalog rebuild failed: {e}")))?
+}
+
 /// The catalog `source` describes. The taxonomy of `current` is kept when
 /// the active ontology version is the same one, so that a model change made
 /// elsewhere costs a read of the rows, not a parse of the ontology.
-fn rebuild(
+fn build(
     source: CatalogSource,
     current: &Catalog,
     limits: &ontology::Limits,
