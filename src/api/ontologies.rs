@@ -6,6 +6,7 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::extract::Page;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, SharedState};
 use crate::ontology::Format;
 use crate::store::OntologyRecord;
@@ -200,19 +201,24 @@ async fn activate_ontology(
     Ok(ApiJson(OntologyDto::from(&record)))
 }
 
-/// Every stored ontology version, newest first.
+/// Every stored ontology version, newest first, in the `{items, next_cursor}`
+/// envelope of every list. Versions are few (one per upload) and carry no
+/// source, so they come in one page: `next_cursor` is always null.
 #[utoipa::path(
     get,
     path = "/v1/ontologies",
     tag = "ontologies",
-    responses((status = 200, body = Vec<OntologyDto>))
+    responses((status = 200, body = Page<OntologyDto>))
 )]
 #[tracing::instrument(skip_all)]
 async fn list_ontologies(
     State(state): State<SharedState>,
-) -> Result<ApiJson<Vec<OntologyDto>>, ApiError> {
+) -> Result<ApiJson<Page<OntologyDto>>, ApiError> {
     let list = state.service.ontologies().await?;
-    Ok(ApiJson(list.iter().map(OntologyDto::from).collect()))
+    Ok(ApiJson(Page {
+        items: list.iter().map(OntologyDto::from).collect(),
+        next_cursor: None,
+    }))
 }
 
 /// The active ontology version.

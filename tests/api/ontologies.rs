@@ -27,7 +27,7 @@ async fn upload_makes_a_new_active_version() {
     assert_eq!(active["id"], up["id"]);
     assert_ne!(active["id"], first["id"]);
     let list = json(app.get("/v1/ontologies").await, StatusCode::OK).await;
-    assert_eq!(list.as_array().unwrap().len(), 2);
+    assert_eq!(list["items"].as_array().unwrap().len(), 2);
     json(app.get("/v1/classes/Apple").await, StatusCode::OK).await;
     problem(
         app.get("/v1/classes/Mug").await,
@@ -75,7 +75,7 @@ async fn bad_ontologies_are_rejected_without_a_change() {
     let after = json(app.get("/v1/ontologies/active").await, StatusCode::OK).await;
     assert_eq!(before, after);
     let list = json(app.get("/v1/ontologies").await, StatusCode::OK).await;
-    assert_eq!(list.as_array().unwrap().len(), 1);
+    assert_eq!(list["items"].as_array().unwrap().len(), 1);
 }
 
 #[tokio::test]
@@ -86,7 +86,7 @@ async fn oversized_upload_is_413() {
     // The body limit is the framework's rejection: still a problem document.
     crate::helpers::problem(r, StatusCode::PAYLOAD_TOO_LARGE, "request body too large").await;
     let list = json(app.get("/v1/ontologies").await, StatusCode::OK).await;
-    assert_eq!(list.as_array().unwrap().len(), 1);
+    assert_eq!(list["items"].as_array().unwrap().len(), 1);
 }
 
 /// The household classes under another hierarchy: Apple and Orange directly
@@ -445,7 +445,7 @@ async fn an_earlier_version_can_be_made_active_again() {
     )
     .await;
     let list = json(app.get("/v1/ontologies").await, StatusCode::OK).await;
-    let flags: Vec<(i64, bool)> = list
+    let flags: Vec<(i64, bool)> = list["items"]
         .as_array()
         .unwrap()
         .iter()

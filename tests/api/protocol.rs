@@ -75,7 +75,7 @@ async fn a_request_past_its_deadline_is_answered_503_problem() {
     );
     // Nothing was stored.
     let list = crate::helpers::json(app.get("/v1/ontologies").await, reqwest::StatusCode::OK).await;
-    assert_eq!(list.as_array().unwrap().len(), 1);
+    assert_eq!(list["items"].as_array().unwrap().len(), 1);
 }
 
 #[tokio::test]
