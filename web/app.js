@@ -409,7 +409,7 @@ async function renderObject(route) {
   ]);
   const o = suit.objects[0];
   const standing = (x) => x.own_model !== null ? 'own model' : x.best ? `generalised: ${x.best.name}` : x.new_model_needed ? 'needs a new model' : 'no o* yet';
-  const cands = [...o.candidates].sort((x, y) => y.p_success - x.p_success);
+  const cands = [...o.candidates].sort((x, y) => y.mean - x.mean);
   $('#view').innerHTML = `
   <section class="wide" id="object-view"><h2>${esc(detail.name)} <span class="muted">for ${esc(S.action)} / ${esc(S.mode)}, t = ${o.t}</span></h2>
     <p class="sentence" id="why">${esc(why(o, detail, suit.tau))}</p>
@@ -438,15 +438,15 @@ async function renderModel(route) {
   const m = await api(`/v1/models/${encodeURIComponent(route.arg)}`);
   const g = await api(`/v1/heuristics/generalisation?${qs({ action: m.action, mode: m.mode, model_class: m.object_class.iri })}`);
   const admin = S.role === 'admin';
-  const refusal = !m.active ? 'the model is retired' : !g.general ? ({ siblings_below_tau: 'some siblings are below τ', no_siblings: 'the class has no siblings' }[g.reason] || g.reason) : '';
+  const refusal = !m.active ? 'the model is retired' : !g.meets_tau ? ({ siblings_below_tau: 'some siblings are below τ', no_siblings: 'the class has no siblings' }[g.reason] || g.reason) : '';
   $('#view').innerHTML = `
   <section class="wide" id="model-view"><h2>Model ${m.id}: ${esc(m.name)}</h2>
     <p>${esc(m.action)} / ${esc(m.mode)} for ${classLink(m.object_class)} · ${m.active ? 'active' : 'retired ' + esc(m.retired_at)} · created ${esc(m.created_at)}${m.promoted_from ? ` · promoted from <a href="#/model/${m.promoted_from}">${m.promoted_from}</a>` : ''}</p>
-    <p>Generalisation heuristic (τ ${g.tau}): <strong>${g.general ? 'every sibling meets τ: the model may move up to ' + g.parents.map((p) => esc(p.name)).join(', ') : esc(refusal)}</strong></p>
+    <p>Generalisation heuristic (τ ${g.tau}): <strong>${g.meets_tau ? 'every sibling meets τ: the model may move up to ' + g.parents.map((p) => esc(p.name)).join(', ') : esc(refusal)}</strong></p>
     ${admin ? `<p><button id="promote"${refusal ? ' disabled' : ''}>Promote to ${g.parents.map((p) => esc(p.name)).join(', ') || 'parent'}</button> <span id="promote-result" class="muted">${refusal ? 'Not allowed: ' + esc(refusal) + '.' : ''}</span></p>` : '<p class="muted">Promotion needs an admin token.</p>'}
   </section>
   <section class="wide"><h2>Siblings of ${esc(m.object_class.name)}</h2><div class="scroll"><table id="siblings"><thead><tr><th>sibling</th><th class="num">successes</th><th class="num">failures</th><th class="num">mean</th><th class="num">90% interval</th><th>≥ τ ${g.tau}</th></tr></thead><tbody>
-    ${g.siblings.map((s) => `<tr><td>${classLink(s.object_class)}</td><td class="num">${s.successes}</td><td class="num">${s.failures}</td><td class="num">${fmt(s.p_success)}</td><td class="num">[${fmt(s.interval[0])}, ${fmt(s.interval[1])}]</td><td>${s.meets ? '<span class="ok">yes</span>' : '<span class="fail">no</span>'}</td></tr>`).join('') || '<tr><td colspan="6" class="muted">no siblings</td></tr>'}
+    ${g.siblings.map((s) => `<tr><td>${classLink(s.object_class)}</td><td class="num">${s.successes}</td><td class="num">${s.failures}</td><td class="num">${fmt(s.mean)}</td><td class="num">[${fmt(s.interval[0])}, ${fmt(s.interval[1])}]</td><td>${s.meets_tau ? '<span class="ok">yes</span>' : '<span class="fail">no</span>'}</td></tr>`).join('') || '<tr><td colspan="6" class="muted">no siblings</td></tr>'}
     </tbody></table></div></section>`;
   const b = $('#promote');
   if (b) b.addEventListener('click', async () => {
