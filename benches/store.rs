@@ -59,6 +59,7 @@ impl SelectionPlan for Select {
                 model_id: None,
                 model_class: Some("urn:bench#Model".into()),
                 t: next.t,
+                policy: suitgraph::suitability::Policy::Paper,
                 response: format!("{{\"selection_id\":{id}}}"),
                 created_at: suitgraph::store::now(),
             },

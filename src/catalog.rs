@@ -11,7 +11,7 @@ use std::sync::{Arc, RwLock};
 
 use crate::ontology::{ClassId, ClassSet, Taxonomy};
 use crate::store::{ActionRecord, ModelRecord, OntologyRecord};
-use crate::suitability::Hyperparameters;
+use crate::suitability::{Hyperparameters, Policy};
 
 /// The active ontology version and its taxonomy.
 #[derive(Debug)]
@@ -226,6 +226,14 @@ impl Catalog {
         self.actions
             .get(action)
             .map(|a| a.hyper)
+            .unwrap_or_default()
+    }
+
+    /// The stored selection policy of an action, or `paper`.
+    pub fn policy(&self, action: &str) -> Policy {
+        self.actions
+            .get(action)
+            .map(|a| a.policy)
             .unwrap_or_default()
     }
 

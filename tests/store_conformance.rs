@@ -13,7 +13,7 @@ use suitgraph::store::{
     Reported, SelectionDecided, SelectionPlan, SelectionRef, SelectionRow, SelectionTarget,
     SqliteStore, Store, StoreError, WriterConfig,
 };
-use suitgraph::suitability::{Counts, SuitabilityState};
+use suitgraph::suitability::{Counts, Policy, SuitabilityState};
 
 /// An engine under test, with whatever must live as long as it.
 struct Engine {
@@ -120,6 +120,7 @@ impl SelectionPlan for Select {
                 model_id: None,
                 model_class: Some("urn:test#Model".into()),
                 t: next.t,
+                policy: Policy::Paper,
                 response: format!("{{\"selection_id\":{id},\"t\":{}}}", next.t),
                 created_at: suitgraph::store::now(),
             },
@@ -767,6 +768,7 @@ mod reads {
         robot: Option<String>,
         model_id: Option<i64>,
         created_at: String,
+        policy: Policy,
     }
 
     impl SelectionPlan for Pick {
@@ -798,6 +800,7 @@ mod reads {
                     model_id: self.model_id,
                     model_class: self.model_id.map(|_| "urn:test#Model".to_string()),
                     t: next.t,
+                    policy: self.policy,
                     response: format!("{{\"selection_id\":{id}}}"),
                     created_at: self.created_at,
                 },
@@ -814,6 +817,27 @@ mod reads {
         model_id: Option<i64>,
         created_at: &str,
     ) -> i64 {
+        pick_with(
+            store,
+            mode,
+            object,
+            robot,
+            model_id,
+            created_at,
+            Policy::Paper,
+        )
+        .await
+    }
+
+    async fn pick_with(
+        store: &dyn Store,
+        mode: &str,
+        object: &str,
+        robot: Option<&str>,
+        model_id: Option<i64>,
+        created_at: &str,
+        policy: Policy,
+    ) -> i64 {
         let mut key = key(object);
         key.mode = mode.into();
         let row = store
@@ -822,6 +846,7 @@ mod reads {
                 robot: robot.map(str::to_string),
                 model_id,
                 created_at: created_at.into(),
+                policy,
             }))
             .await
             .unwrap();
@@ -1017,6 +1042,24 @@ mod reads {
         let got = store.get_selection(s1).await.unwrap();
         assert_eq!(got.as_ref(), Some(first), "get equals the listed record");
         assert_eq!(store.get_selection(s4 + 100).await.unwrap(), None);
+    }
+
+    async fn a_selection_keeps_the_policy_that_made_it(e: &ReadEngine) {
+        let store = &*e.store;
+        let model = add_model(&e.raw).await;
+        let thompson = Policy::thompson(0.25).unwrap();
+        let s1 = pick(store, "default", "Cup", None, Some(model), T0).await;
+        let s2 = pick_with(store, "default", "Cup", None, Some(model), T0, thompson).await;
+        let s3 = pick_with(store, "default", "Plate", None, None, T0, Policy::Paper).await;
+        let all = store.list_selections(selections(10)).await.unwrap();
+        let policies: Vec<(i64, &str)> = all.iter().map(|r| (r.id, r.policy.as_str())).collect();
+        assert_eq!(
+            policies,
+            vec![(s1, "paper"), (s2, "thompson:w=0.25"), (s3, "paper")]
+        );
+        let got = store.get_selection(s2).await.unwrap().unwrap();
+        assert_eq!(got.policy, "thompson:w=0.25");
+        assert_eq!(got.policy.parse::<Policy>().unwrap(), thompson);
     }
 
     async fn outcome_lists_filter_by_every_field_and_since(e: &ReadEngine) {
@@ -1782,6 +1825,7 @@ mod reads {
             $(
                 read_engine!($engine:
                     selection_lists_filter_and_page_by_id,
+                    a_selection_keeps_the_policy_that_made_it,
                     outcome_lists_filter_by_every_field_and_since,
                     histogram_buckets_are_timestamp_prefixes,
                     robots_are_ordered_by_byte_order_with_their_counts,
@@ -1810,7 +1854,7 @@ mod catalog {
     use suitgraph::store::{
         CatalogTx, Inserted, ModelFilter, ModelRecord, NewModel, NewOntology, OutcomeOp, Store,
     };
-    use suitgraph::suitability::{Hyperparameters, PosteriorForm};
+    use suitgraph::suitability::{Hyperparameters, Policy, PosteriorForm};
 
     use super::report;
 
@@ -2021,7 +2065,7 @@ mod catalog {
         tx.insert_model(&new_model(CUP, "dropped"), false)
             .await
             .unwrap();
-        tx.put_action("grasp", &Hyperparameters::default())
+        tx.put_action("grasp", &Hyperparameters::default(), Policy::default())
             .await
             .unwrap();
         drop(tx);
@@ -2073,19 +2117,66 @@ mod catalog {
         assert_eq!(active.source, b"@prefix : <urn:b#> . # v2".to_vec());
     }
 
+    pub async fn putting_an_action_stores_its_policy(store: &dyn Store) {
+        let hyper = Hyperparameters::default();
+        let thompson = Policy::thompson(2.5).unwrap();
+        let mut tx = store.begin_change().await.unwrap();
+        let a = tx.put_action("grasp", &hyper, thompson).await.unwrap();
+        assert_eq!(a.policy, thompson);
+        tx.put_action("pour", &hyper, Policy::thompson(0.0).unwrap())
+            .await
+            .unwrap();
+        let read: Vec<(String, Policy)> = tx
+            .actions()
+            .await
+            .unwrap()
+            .into_iter()
+            .map(|r| (r.action, r.policy))
+            .collect();
+        assert_eq!(
+            read,
+            vec![
+                ("grasp".to_string(), thompson),
+                ("pour".to_string(), Policy::thompson(0.0).unwrap())
+            ],
+            "inside the change"
+        );
+        commit(tx).await;
+        let source = store.catalog_source().await.unwrap();
+        assert_eq!(source.actions[0].policy, thompson, "after the commit");
+
+        // Back to the paper's rule: the weight goes with it.
+        let mut tx = store.begin_change().await.unwrap();
+        let b = tx.put_action("grasp", &hyper, Policy::Paper).await.unwrap();
+        assert_eq!((b.policy, b.hyper), (Policy::Paper, hyper));
+        commit(tx).await;
+        let source = store.catalog_source().await.unwrap();
+        let policies: Vec<Policy> = source.actions.iter().map(|a| a.policy).collect();
+        assert_eq!(
+            policies,
+            vec![Policy::Paper, Policy::thompson(0.0).unwrap()]
+        );
+    }
+
     pub async fn putting_an_action_replaces_its_hyperparameters(store: &dyn Store) {
         let first = Hyperparameters::new(2.0, 4.0, 0.7, 50, PosteriorForm::Paper).unwrap();
         let second = Hyperparameters::new(0.5, 0.5, 0.3, 10, PosteriorForm::Conjugate).unwrap();
         let mut tx = store.begin_change().await.unwrap();
-        let a = tx.put_action("grasp", &first).await.unwrap();
-        tx.put_action("pour", &Hyperparameters::default())
+        let a = tx
+            .put_action("grasp", &first, Policy::default())
+            .await
+            .unwrap();
+        tx.put_action("pour", &Hyperparameters::default(), Policy::default())
             .await
             .unwrap();
         commit(tx).await;
         assert_eq!((a.action.as_str(), a.hyper), ("grasp", first));
 
         let mut tx = store.begin_change().await.unwrap();
-        let b = tx.put_action("grasp", &second).await.unwrap();
+        let b = tx
+            .put_action("grasp", &second, Policy::default())
+            .await
+            .unwrap();
         assert_eq!(b.hyper, second);
         let names: Vec<String> = tx
             .actions()
@@ -2125,7 +2216,7 @@ mod catalog {
         assert_eq!(published.load(Ordering::SeqCst), v2);
 
         let mut tx = store.begin_change().await.unwrap();
-        tx.put_action("grasp", &Hyperparameters::default())
+        tx.put_action("grasp", &Hyperparameters::default(), Policy::default())
             .await
             .unwrap();
         tx.insert_active_ontology(&new_ontology("@prefix : <urn:c#> .", &[]))
@@ -2296,6 +2387,12 @@ mod catalog {
                 async fn putting_an_action_replaces_its_hyperparameters() {
                     let Some(e) = engine().await else { return };
                     super::putting_an_action_replaces_its_hyperparameters(&*e.store).await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn putting_an_action_stores_its_policy() {
+                    let Some(e) = engine().await else { return };
+                    super::putting_an_action_stores_its_policy(&*e.store).await;
                 }
 
                 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

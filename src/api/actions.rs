@@ -6,7 +6,7 @@ use utoipa_axum::routes;
 
 use super::{ApiError, ApiJson, ApiPath, Name, SharedState};
 use crate::store::ActionRecord;
-use crate::suitability::{Hyperparameters, PosteriorForm};
+use crate::suitability::{Hyperparameters, Policy, PolicyKind, PosteriorForm};
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
@@ -14,9 +14,9 @@ pub fn router() -> OpenApiRouter<SharedState> {
         .routes(routes!(get_action, put_action))
 }
 
-/// An action's hyperparameters: the Beta prior, the threshold tau of both
-/// heuristics, the sample count |B| of the selection estimate and the
-/// posterior form.
+/// An action's settings: the Beta prior, the threshold tau of both
+/// heuristics, the sample count |B| of the selection estimate, the
+/// posterior form and the selection policy.
 #[derive(Debug, Serialize, ToSchema, PartialEq)]
 pub struct ActionDto {
     pub action: String,
@@ -27,6 +27,13 @@ pub struct ActionDto {
     pub samples: u32,
     /// `paper`: Beta(alpha0 + N+ - 1, beta0 + N- - 1); `conjugate`: Beta(alpha0 + N+, beta0 + N-).
     pub posterior: String,
+    /// How selections choose among C_o: `paper` (Algorithm 1) or `thompson`.
+    #[schema(value_type = super::contract::PolicySchema)]
+    pub policy: String,
+    /// w in θ · s^w; only with the `thompson` policy.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 10.0)]
+    pub similarity_weight: Option<f64>,
     /// False when nothing is stored and these are the defaults.
     pub stored: bool,
     pub updated_at: Option<String>,
@@ -39,7 +46,12 @@ pub struct ActionDto {
 }
 
 impl ActionDto {
-    fn new(action: &str, hyper: &Hyperparameters, updated_at: Option<&str>) -> Self {
+    fn new(
+        action: &str,
+        hyper: &Hyperparameters,
+        policy: Policy,
+        updated_at: Option<&str>,
+    ) -> Self {
         ActionDto {
             action: action.to_string(),
             alpha0: hyper.alpha0(),
@@ -47,6 +59,8 @@ impl ActionDto {
             tau: hyper.tau(),
             samples: hyper.samples(),
             posterior: hyper.posterior_form().as_str().to_string(),
+            policy: policy.kind().as_str().to_string(),
+            similarity_weight: policy.similarity_weight(),
             stored: updated_at.is_some(),
             updated_at: updated_at.map(str::to_string),
             models: 0,
@@ -57,12 +71,13 @@ impl ActionDto {
 
 impl From<&ActionRecord> for ActionDto {
     fn from(r: &ActionRecord) -> Self {
-        ActionDto::new(&r.action, &r.hyper, Some(&r.updated_at))
+        ActionDto::new(&r.action, &r.hyper, r.policy, Some(&r.updated_at))
     }
 }
 
-/// New hyperparameters; a missing field takes its default (the paper's
-/// alpha0 = beta0 = 3, tau = 0.6, |B| = 100, `paper` posterior).
+/// New settings; a missing field takes its default (the paper's
+/// alpha0 = beta0 = 3, tau = 0.6, |B| = 100, `paper` posterior, `paper`
+/// policy).
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PutAction {
@@ -83,6 +98,14 @@ pub struct PutAction {
     /// `paper` or `conjugate`.
     #[schema(default = "paper", value_type = Option<super::contract::PosteriorSchema>)]
     pub posterior: Option<String>,
+    /// `paper` (Algorithm 1; reproduces the paper) or `thompson` (does not
+    /// lock in on the candidate that led first; README, "Policies").
+    #[schema(default = "paper", value_type = Option<super::contract::PolicySchema>)]
+    pub policy: Option<String>,
+    /// w in θ · s(o, õ)^w, between 0 and 10: 0 ignores the ontology, 1
+    /// weighs by similarity as Eq. 1 does. Only with `thompson`.
+    #[schema(default = 0.5, minimum = 0.0, maximum = 10.0)]
+    pub similarity_weight: Option<f64>,
 }
 
 impl PutAction {
@@ -99,6 +122,22 @@ impl PutAction {
             self.samples.unwrap_or(u64::from(d.samples())),
             posterior,
         )?)
+    }
+
+    fn policy(&self) -> Result<Policy, ApiError> {
+        let kind = match self.policy.as_deref() {
+            None => PolicyKind::Paper,
+            // The text form `thompson:w=W` is the command line's; here the
+            // weight has a field of its own.
+            Some(p) => p.parse::<PolicyKind>().map_err(|_| {
+                ApiError::unprocessable(format!(
+                    "unknown policy '{p}': use 'paper' or 'thompson' (with an optional \
+                     'similarity_weight' between 0 and {})",
+                    Policy::MAX_SIMILARITY_WEIGHT
+                ))
+            })?,
+        };
+        Ok(Policy::from_parts(kind, self.similarity_weight)?)
     }
 }
 
@@ -133,7 +172,9 @@ async fn list_actions(
     for (action, _, group) in catalog.groups() {
         by_name
             .entry(action)
-            .or_insert_with(|| ActionDto::new(action, &Hyperparameters::default(), None))
+            .or_insert_with(|| {
+                ActionDto::new(action, &Hyperparameters::default(), Policy::default(), None)
+            })
             .models += group.len();
     }
     let counts = state.service.selections_per_action().await?;
@@ -161,13 +202,19 @@ async fn get_action(
     let catalog = state.service.catalog();
     let mut dto = match catalog.action(action.as_str()) {
         Some(record) => ActionDto::from(record),
-        None => ActionDto::new(action.as_str(), &Hyperparameters::default(), None),
+        None => ActionDto::new(
+            action.as_str(),
+            &Hyperparameters::default(),
+            Policy::default(),
+            None,
+        ),
     };
     dto.models = model_count(&catalog, action.as_str());
     Ok(ApiJson(dto))
 }
 
-/// Stores an action's hyperparameters; later selections and read endpoints use them.
+/// Stores an action's hyperparameters and selection policy; later selections
+/// and read endpoints use them.
 #[utoipa::path(
     put,
     path = "/v1/actions/{action}",
@@ -177,7 +224,7 @@ async fn get_action(
     responses(
         (status = 200, description = "Stored", body = ActionDto),
         (status = 400, description = "Malformed JSON", body = super::Problem),
-        (status = 422, description = "Invalid hyperparameters", body = super::Problem),
+        (status = 422, description = "Invalid hyperparameters or policy", body = super::Problem),
     )
 )]
 #[tracing::instrument(skip(state, body))]
@@ -188,7 +235,11 @@ async fn put_action(
 ) -> Result<ApiJson<ActionDto>, ApiError> {
     let action = Name::parse("action", &action)?;
     let hyper = body.hyperparameters()?;
-    let record = state.service.put_action(action.as_str(), hyper).await?;
+    let policy = body.policy()?;
+    let record = state
+        .service
+        .put_action(action.as_str(), hyper, policy)
+        .await?;
     let mut dto = ActionDto::from(&record);
     dto.models = model_count(&state.service.catalog(), &record.action);
     Ok(ApiJson(dto))

@@ -329,6 +329,28 @@ impl ToSchema for PosteriorSchema {
     }
 }
 
+/// Schema of a selection policy's name (`paper` or `thompson`).
+#[derive(Debug)]
+pub struct PolicySchema;
+
+impl PartialSchema for PolicySchema {
+    fn schema() -> RefOr<Schema> {
+        string_schema(
+            "`paper`: Algorithm 1, the argmax of the recursive P_{t+1} (Eq. 1), which it stores; \
+             `thompson`: one θ drawn from each candidate's Beta posterior, the argmax of \
+             θ · s(o, õ)^w with w = `similarity_weight`; P_t is left as stored.",
+        )
+        .enum_values(Some(["paper", "thompson"]))
+        .into()
+    }
+}
+
+impl ToSchema for PolicySchema {
+    fn name() -> Cow<'static, str> {
+        "Policy".into()
+    }
+}
+
 /// The least prior the `paper` posterior accepts.
 const PAPER_MIN_PRIOR: f64 = 1.0 + crate::suitability::Hyperparameters::MIN_PRIOR;
 
@@ -358,6 +380,16 @@ impl Modify for BodyRules {
                 ObjectBuilder::new()
                     .property("alpha0", any().minimum(Some(PAPER_MIN_PRIOR)))
                     .property("beta0", any().minimum(Some(PAPER_MIN_PRIOR))),
+            )
+            .build();
+        // A similarity weight only with `thompson` (the default policy is
+        // `paper`, so a weight alone is refused too).
+        let weight_with_thompson = AnyOfBuilder::new()
+            .item(ObjectBuilder::new().property("similarity_weight", null()))
+            .item(
+                ObjectBuilder::new()
+                    .property("policy", any().enum_values(Some(["thompson"])))
+                    .required("policy"),
             )
             .build();
         // Either a selection, or the pair given directly; never both.
@@ -391,14 +423,16 @@ impl Modify for BodyRules {
                     .required("model_class"),
             )
             .build();
-        for (name, rule) in [
-            ("PutAction", paper_prior),
-            ("CreateOutcome", outcome_target),
+        for (name, rules) in [
+            ("PutAction", vec![paper_prior, weight_with_thompson]),
+            ("CreateOutcome", vec![outcome_target]),
         ] {
             if let Some(schema) = components.schemas.remove(name) {
-                let both = AllOfBuilder::new()
-                    .item(schema)
-                    .item(Schema::AnyOf(rule))
+                let both = rules
+                    .into_iter()
+                    .fold(AllOfBuilder::new().item(schema), |all, rule| {
+                        all.item(Schema::AnyOf(rule))
+                    })
                     .build();
                 components
                     .schemas
@@ -483,6 +517,8 @@ mod tests {
             assert_eq!(all[0]["type"], "object", "{name}");
             assert!(all[1]["anyOf"].is_array(), "{name}");
         }
+        let weight = &spec["components"]["schemas"]["PutAction"]["allOf"][2]["anyOf"];
+        assert_eq!(weight[1]["properties"]["policy"]["enum"][0], "thompson");
         let paper = &spec["components"]["schemas"]["PutAction"]["allOf"][1]["anyOf"][1];
         // A constraint alone must not restrict the field's type.
         assert!(

@@ -122,7 +122,8 @@ pub type SharedState = Arc<AppState>;
         contract::ClassRefSchema,
         contract::CursorSchema,
         contract::IdCursorSchema,
-        contract::PosteriorSchema
+        contract::PosteriorSchema,
+        contract::PolicySchema
     ))
 )]
 struct ApiDoc;

@@ -70,12 +70,24 @@ pub struct SelectionCandidate {
     #[serde(flatten)]
     pub stats: PairStats,
     /// The |B|-draw estimate of P(S=1 | õ, o) used in this update (the exact
-    /// mean for an excluded candidate, which is not updated).
+    /// mean for an excluded candidate, which is not updated, and under the
+    /// `thompson` policy, which draws `theta` instead).
     pub p_success: f64,
     /// P_t(õ | o).
     pub prior: f64,
-    /// P_{t+1}(õ | o).
+    /// P_{t+1}(õ | o); equal to `prior` under `thompson`, which leaves P_t
+    /// as stored.
     pub posterior: f64,
+    /// `thompson` only: the θ drawn from this candidate's Beta posterior.
+    /// Absent under `paper` and for an excluded candidate.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1.0)]
+    pub theta: Option<f64>,
+    /// `thompson` only: θ · s(o, õ)^w, the value the argmax compared.
+    /// Absent under `paper` and for an excluded candidate.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1.0)]
+    pub score: Option<f64>,
     pub chosen: bool,
     /// Listed in the request's `exclude`.
     pub excluded: bool,
@@ -90,9 +102,18 @@ pub struct SelectionDto {
     pub object_class: ClassDto,
     pub robot_id: Option<String>,
     pub decision: Decision,
+    /// The action's policy when this selection was made, which chose the
+    /// model when `decision` is `generalised`.
+    #[schema(value_type = super::contract::PolicySchema)]
+    pub policy: String,
+    /// w in θ · s^w; only with the `thompson` policy.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 10.0)]
+    pub similarity_weight: Option<f64>,
     /// The model to execute; null when `decision` is `none`.
     pub model: Option<ModelDto>,
-    /// Updates applied to the object's P_t, this one included.
+    /// Updates applied to the object's P_t, this one included (`thompson`
+    /// applies none).
     pub t: u64,
     /// C_o with each member's scores; empty for `own_model`.
     pub candidates: Vec<SelectionCandidate>,
@@ -119,6 +140,8 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
             p_success: c.p_success,
             prior: c.prior,
             posterior: c.posterior,
+            theta: c.theta,
+            score: c.score,
             chosen: c.chosen,
             excluded: c.excluded,
         })
@@ -130,6 +153,8 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
         object_class: ClassDto::new(t, s.object),
         robot_id: s.robot_id.map(str::to_string),
         decision: s.decision,
+        policy: s.policy.kind().as_str().to_string(),
+        similarity_weight: s.policy.similarity_weight(),
         model: s.model.map(|m| ModelDto::new(t, m)),
         t: s.t,
         candidates,
@@ -144,11 +169,15 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
 /// Selects an execution model for an object class (paper Algorithm 1).
 ///
 /// If the class has its own active model it is returned directly. Otherwise
-/// the recursive posterior P_{t+1} over its cluster C_o is computed from the
-/// stored P_t, the similarities and a |B|-sample estimate of each
-/// candidate's success probability; the argmax is returned and P_{t+1} is
-/// stored with the selection, atomically. With no candidate the decision is
-/// `none`. The answer is stored and can be read again by id.
+/// the action's `policy` chooses among its cluster C_o. Under `paper` the
+/// recursive posterior P_{t+1} is computed from the stored P_t, the
+/// similarities and a |B|-sample estimate of each candidate's success
+/// probability; the argmax is returned and P_{t+1} is stored with the
+/// selection, atomically. Under `thompson` one θ is drawn from each
+/// candidate's Beta posterior, the argmax of θ · s^w is returned, and each
+/// candidate shows its `theta` and `score`; P_t is left as stored. With no
+/// candidate the decision is `none`. The answer, with the policy that made
+/// it, is stored and can be read again by id.
 #[utoipa::path(
     post,
     path = "/v1/selections",
@@ -200,6 +229,8 @@ pub struct SelectionSummary {
     /// The class whose model was selected.
     pub model_class: Option<ClassDto>,
     pub t: i64,
+    /// The policy that made it: `paper` or `thompson:w=W`.
+    pub policy: String,
     pub created_at: String,
     /// The outcome reported for it, if any.
     pub outcome_id: Option<i64>,
@@ -220,6 +251,7 @@ impl SelectionSummary {
             decision: r.decision,
             model_id: r.model_id,
             t: r.t,
+            policy: r.policy,
             created_at: r.created_at,
             outcome_id: r.outcome_id,
         }

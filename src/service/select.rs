@@ -1,4 +1,5 @@
-//! Selecting an execution model for an object class (paper Algorithm 1).
+//! Selecting an execution model for an object class (paper Algorithm 1, or
+//! Thompson sampling when the action's policy says so).
 //!
 //! The request is resolved and Algorithm 1 computed inside the store's
 //! transaction ([`SelectionPlan`]), on the catalog current at that moment
@@ -21,7 +22,8 @@ use crate::store::{
     SelectionTarget, now,
 };
 use crate::suitability::{
-    self, BetaParams, Candidate, Counts, Hyperparameters, SpecificationReason, SuitabilityState,
+    self, BetaParams, Candidate, Counts, Hyperparameters, Policy, PolicySelection,
+    SpecificationReason, SuitabilityState,
 };
 
 /// Upper bound on `exclude`, so a request cannot make the writer resolve an
@@ -76,10 +78,16 @@ pub struct ScoredCandidate {
     pub counts: Counts,
     pub beta: BetaParams,
     /// The |B|-draw estimate of P(S=1 | õ, o) (the exact mean for an
-    /// excluded candidate, which is not updated).
+    /// excluded candidate, which is not updated, and under `thompson`,
+    /// which draws no such estimate).
     pub p_success: f64,
     pub prior: f64,
+    /// P_{t+1}; equal to `prior` under `thompson`, which leaves P_t alone.
     pub posterior: f64,
+    /// Thompson's draw θ from the Beta posterior and θ · s^w; `None` under
+    /// `paper` and for an excluded candidate.
+    pub theta: Option<f64>,
+    pub score: Option<f64>,
     pub chosen: bool,
     pub excluded: bool,
 }
@@ -93,6 +101,8 @@ pub struct Selected<'a> {
     pub object: ClassId,
     pub robot_id: Option<&'a str>,
     pub decision: Decision,
+    /// The action's policy, which made this selection.
+    pub policy: Policy,
     pub model: Option<&'a ModelRecord>,
     /// Updates applied to the object's P_t, this one included.
     pub t: u64,
@@ -197,6 +207,9 @@ impl SelectionPlan for Plan {
         let r = &self.request;
         let catalog = &resolved.catalog;
         let t = catalog.taxonomy();
+        // From the same in-memory catalog as the models: no query, and never
+        // a policy newer or older than the hyperparameters beside it.
+        let policy = catalog.policy(&r.action);
         let answer = match own_model(catalog, r, resolved.object, &resolved.excluded) {
             Some(model) => Answer {
                 decision: Decision::OwnModel,
@@ -211,6 +224,7 @@ impl SelectionPlan for Plan {
                     taxonomy: t,
                     group: catalog.group(&r.action, &r.mode),
                     hyper: catalog.hyper(&r.action),
+                    policy,
                     object: resolved.object,
                     excluded: &resolved.excluded,
                     seed: r.seed,
@@ -226,6 +240,7 @@ impl SelectionPlan for Plan {
             object: resolved.object,
             robot_id: r.robot_id.as_deref(),
             decision: answer.decision,
+            policy,
             model: answer.model.map(AsRef::as_ref),
             t: answer.t,
             candidates: answer.candidates,
@@ -240,6 +255,7 @@ impl SelectionPlan for Plan {
             model_id: answer.model.map(|m| m.id),
             model_class: answer.model.map(|m| m.object_class.clone()),
             t: answer.t,
+            policy,
             response,
             created_at,
         };
@@ -274,6 +290,7 @@ struct Inputs<'a> {
     taxonomy: &'a Taxonomy,
     group: &'a ModelGroup,
     hyper: Hyperparameters,
+    policy: Policy,
     object: ClassId,
     excluded: &'a [ClassId],
     seed: u64,
@@ -289,8 +306,9 @@ struct Answer<'c> {
     next: Option<SuitabilityState>,
 }
 
-/// Algorithm 1 after `getModel(o)` found nothing. Runs with no I/O on the
-/// P_t and pair counts the store read in its transaction.
+/// Algorithm 1 after `getModel(o)` found nothing, with the action's policy
+/// choosing among C_o. Runs with no I/O on the P_t and pair counts the
+/// store read in its transaction.
 fn generalise<'c>(
     inputs: &Inputs<'c>,
     state: &SuitabilityState,
@@ -331,6 +349,8 @@ fn generalise<'c>(
                 p_success,
                 prior,
                 posterior,
+                theta: None,
+                score: None,
                 chosen,
                 excluded: !cand.eligible,
             }
@@ -357,27 +377,51 @@ fn generalise<'c>(
         }
 
         let mut rng = ChaCha8Rng::seed_from_u64(inputs.seed);
-        let selection = suitability::select(state, &cands, &inputs.hyper, &mut rng)?;
+        let selection = inputs
+            .policy
+            .select(state, &cands, &inputs.hyper, &mut rng)?;
         let betas: Vec<BetaParams> = cands.iter().map(|c| c.beta).collect();
         let spec = suitability::specification(&betas, inputs.hyper.tau());
-        let chosen = selection.chosen;
+        let chosen = selection.chosen();
         let model = extra
             .get(chosen)
             .map(|e| e.1)
             .ok_or_else(|| ServiceError::Internal("chosen candidate has no model".into()))?;
-        let candidates = selection
-            .scored
-            .iter()
-            .enumerate()
-            .map(|(i, s)| scored(i, s.p_success, s.prior, s.posterior, i == chosen))
-            .collect();
+        let (candidates, next) = match selection {
+            PolicySelection::Paper(s) => {
+                let candidates = s
+                    .scored
+                    .iter()
+                    .enumerate()
+                    .map(|(i, x)| scored(i, x.p_success, x.prior, x.posterior, i == chosen))
+                    .collect();
+                (candidates, Some(s.next))
+            }
+            PolicySelection::Thompson(s) => {
+                // P_t is shown as the next `paper` selection would start from
+                // it, and stays as stored: Thompson neither reads nor moves it.
+                let keys: Vec<&str> = cands.iter().map(|c| c.key).collect();
+                let candidates = state
+                    .carried_over(&keys)
+                    .into_iter()
+                    .zip(&s.scored)
+                    .enumerate()
+                    .map(|(i, (p, x))| ScoredCandidate {
+                        theta: x.theta,
+                        score: x.score,
+                        ..scored(i, cands[i].beta.mean(), p, p, i == chosen)
+                    })
+                    .collect();
+                (candidates, None)
+            }
+        };
         Ok(Answer {
             decision: Decision::Generalised,
             model: Some(model),
-            t: selection.next.t,
+            t: next.as_ref().map_or(state.t, |n| n.t),
             candidates,
             reason: spec.reason,
-            next: Some(selection.next),
+            next,
         })
     })
 }

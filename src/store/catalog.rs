@@ -14,7 +14,7 @@ use std::collections::HashMap;
 use futures_util::future::BoxFuture;
 
 use super::StoreError;
-use crate::suitability::{Counts, Hyperparameters};
+use crate::suitability::{Counts, Hyperparameters, Policy};
 
 /// A stored execution model.
 #[derive(Debug, Clone, PartialEq)]
@@ -104,11 +104,13 @@ pub struct NewOntology {
     pub warnings: Vec<String>,
 }
 
-/// Stored hyperparameters of one action.
+/// Stored settings of one action: its hyperparameters and the policy its
+/// selections use.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ActionRecord {
     pub action: String,
     pub hyper: Hyperparameters,
+    pub policy: Policy,
     pub updated_at: String,
 }
 
@@ -188,11 +190,12 @@ pub trait CatalogTx: Send {
         new: &'a NewOntology,
     ) -> BoxFuture<'a, Result<OntologyRecord, StoreError>>;
 
-    /// Creates or replaces an action's hyperparameters.
+    /// Creates or replaces an action's hyperparameters and policy.
     fn put_action<'a>(
         &'a mut self,
         action: &'a str,
         hyper: &'a Hyperparameters,
+        policy: Policy,
     ) -> BoxFuture<'a, Result<ActionRecord, StoreError>>;
 
     /// Commits (bumping the catalog version if anything was written), runs

@@ -22,7 +22,7 @@ use std::fmt;
 use futures_util::future::BoxFuture;
 use thiserror::Error;
 
-use crate::suitability::{Counts, SuitabilityState};
+use crate::suitability::{Counts, Policy, SuitabilityState};
 
 pub use catalog::*;
 pub use postgres::{PgConfig, PgStore};
@@ -151,6 +151,8 @@ pub struct SelectionRow {
     pub model_id: Option<i64>,
     pub model_class: Option<String>,
     pub t: u64,
+    /// The policy that made the selection (the action's at that moment).
+    pub policy: Policy,
     /// The response document, JSON text; it contains the selection's id.
     pub response: String,
     pub created_at: String,

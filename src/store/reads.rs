@@ -26,6 +26,8 @@ pub struct SelectionRecord {
     pub model_id: Option<i64>,
     pub model_class: Option<String>,
     pub t: i64,
+    /// The policy that made it, in its text form (`paper`, `thompson:w=W`).
+    pub policy: String,
     /// The response document as answered, JSON text.
     pub response: String,
     pub created_at: String,

@@ -69,6 +69,23 @@ impl Policy {
         }
     }
 
+    /// The policy from its two fields, as the JSON form and the store hold
+    /// them: `paper` takes no weight (one given is refused rather than
+    /// silently dropped), `thompson` without one gets
+    /// [`Policy::DEFAULT_SIMILARITY_WEIGHT`].
+    pub fn from_parts(
+        kind: PolicyKind,
+        similarity_weight: Option<f64>,
+    ) -> Result<Policy, SuitabilityError> {
+        match (kind, similarity_weight) {
+            (PolicyKind::Paper, None) => Ok(Policy::Paper),
+            (PolicyKind::Paper, Some(_)) => Err(SuitabilityError::WeightWithoutThompson),
+            (PolicyKind::Thompson, w) => {
+                Policy::thompson(w.unwrap_or(Self::DEFAULT_SIMILARITY_WEIGHT))
+            }
+        }
+    }
+
     pub fn kind(&self) -> PolicyKind {
         match self {
             Policy::Paper => PolicyKind::Paper,
@@ -180,13 +197,7 @@ impl TryFrom<PolicySpec> for Policy {
     type Error = SuitabilityError;
 
     fn try_from(spec: PolicySpec) -> Result<Self, Self::Error> {
-        match (spec.policy, spec.similarity_weight) {
-            (PolicyKind::Paper, None) => Ok(Policy::Paper),
-            (PolicyKind::Paper, Some(_)) => Err(SuitabilityError::WeightWithoutThompson),
-            (PolicyKind::Thompson, w) => {
-                Policy::thompson(w.unwrap_or(Policy::DEFAULT_SIMILARITY_WEIGHT))
-            }
-        }
+        Policy::from_parts(spec.policy, spec.similarity_weight)
     }
 }
 

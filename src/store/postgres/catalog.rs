@@ -17,7 +17,7 @@ use crate::store::catalog::{
     NewModel, NewOntology, OntologyRecord, Publish, StoredOntology,
 };
 use crate::store::{StoreError, now};
-use crate::suitability::{Counts, Hyperparameters, PosteriorForm};
+use crate::suitability::{Counts, Hyperparameters, Policy, PolicyKind, PosteriorForm};
 
 const MODEL_COLUMNS: &str = "id, action, mode, object_class, name, parameters, uri, \
      training_executions, training_successes, promoted_from, created_at, retired_at";
@@ -103,6 +103,8 @@ struct ActionRow {
     tau: f64,
     samples: i64,
     posterior: String,
+    policy: String,
+    similarity_weight: Option<f64>,
     updated_at: String,
 }
 
@@ -116,9 +118,12 @@ impl TryFrom<ActionRow> for ActionRecord {
         let samples = u64::try_from(r.samples).unwrap_or(0);
         let hyper =
             Hyperparameters::new(r.alpha0, r.beta0, r.tau, samples, form).map_err(corrupt)?;
+        let kind: PolicyKind = r.policy.parse().map_err(corrupt)?;
+        let policy = Policy::from_parts(kind, r.similarity_weight).map_err(corrupt)?;
         Ok(ActionRecord {
             action: r.action,
             hyper,
+            policy,
             updated_at: r.updated_at,
         })
     }
@@ -194,8 +199,8 @@ async fn active_models(conn: &mut PgConnection) -> Result<Vec<ModelRecord>, Stor
 
 async fn list_actions(conn: &mut PgConnection) -> Result<Vec<ActionRecord>, StoreError> {
     let rows: Vec<ActionRow> = sqlx::query_as(
-        "SELECT action, alpha0, beta0, tau, samples, posterior, updated_at FROM actions \
-         ORDER BY action",
+        "SELECT action, alpha0, beta0, tau, samples, posterior, policy, similarity_weight, \
+         updated_at FROM actions ORDER BY action",
     )
     .fetch_all(&mut *conn)
     .await
@@ -414,15 +419,18 @@ impl CatalogTx for Change {
         &'a mut self,
         action: &'a str,
         hyper: &'a Hyperparameters,
+        policy: Policy,
     ) -> BoxFuture<'a, Result<ActionRecord, StoreError>> {
         Box::pin(async move {
             let row: ActionRow = sqlx::query_as(
-                "INSERT INTO actions (action, alpha0, beta0, tau, samples, posterior, updated_at) \
-                 VALUES ($1, $2, $3, $4, $5, $6, $7) \
+                "INSERT INTO actions (action, alpha0, beta0, tau, samples, posterior, policy, \
+                 similarity_weight, updated_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) \
                  ON CONFLICT (action) DO UPDATE SET alpha0 = excluded.alpha0, \
                  beta0 = excluded.beta0, tau = excluded.tau, samples = excluded.samples, \
-                 posterior = excluded.posterior, updated_at = excluded.updated_at \
-                 RETURNING action, alpha0, beta0, tau, samples, posterior, updated_at",
+                 posterior = excluded.posterior, policy = excluded.policy, \
+                 similarity_weight = excluded.similarity_weight, updated_at = excluded.updated_at \
+                 RETURNING action, alpha0, beta0, tau, samples, posterior, policy, \
+                 similarity_weight, updated_at",
             )
             .bind(action)
             .bind(hyper.alpha0())
@@ -430,6 +438,8 @@ impl CatalogTx for Change {
             .bind(hyper.tau())
             .bind(i64::from(hyper.samples()))
             .bind(hyper.posterior_form().as_str())
+            .bind(policy.kind().as_str())
+            .bind(policy.similarity_weight())
             .bind(now())
             .fetch_one(&mut *self.tx)
             .await

@@ -404,8 +404,8 @@ async fn insert_selection(
 ) -> Result<(), StoreError> {
     sqlx::query(
         "INSERT INTO selections (id, action, mode, object_class, robot_id, decision, model_id, \
-         model_class, t, response, created_at) \
-         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)",
+         model_class, t, policy, response, created_at) \
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12)",
     )
     .bind(id)
     .bind(&key.action)
@@ -416,6 +416,7 @@ async fn insert_selection(
     .bind(row.model_id)
     .bind(&row.model_class)
     .bind(i64::try_from(row.t).unwrap_or(i64::MAX))
+    .bind(row.policy.to_string())
     .bind(&row.response)
     .bind(&row.created_at)
     .execute(&mut *conn)

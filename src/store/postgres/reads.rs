@@ -39,6 +39,7 @@ struct SelectionDbRow {
     model_id: Option<i64>,
     model_class: Option<String>,
     t: i64,
+    policy: String,
     response: String,
     created_at: String,
     outcome_id: Option<i64>,
@@ -56,6 +57,7 @@ impl From<SelectionDbRow> for SelectionRecord {
             model_id: r.model_id,
             model_class: r.model_class,
             t: r.t,
+            policy: r.policy,
             response: r.response,
             created_at: r.created_at,
             outcome_id: r.outcome_id,
@@ -68,7 +70,7 @@ macro_rules! select_sql {
     ($tail:literal $(,)?) => {
         concat!(
             "SELECT s.id, s.action, s.mode, s.object_class, s.robot_id, s.decision, s.model_id, \
-             s.model_class, s.t, s.response, s.created_at, o.id AS outcome_id \
+             s.model_class, s.t, s.policy, s.response, s.created_at, o.id AS outcome_id \
              FROM selections s LEFT JOIN outcomes o ON o.selection_id = s.id ",
             $tail
         )

@@ -22,7 +22,7 @@ use crate::store::catalog::{
     ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, ModelFilter, ModelRecord,
     NewModel, NewOntology, OntologyRecord, Publish, StoredOntology,
 };
-use crate::suitability::{Counts, Hyperparameters};
+use crate::suitability::{Counts, Hyperparameters, Policy};
 
 /// The active model of a slot, if any.
 async fn active_in_slot(
@@ -171,9 +171,10 @@ impl CatalogTx for Change {
         &'a mut self,
         action: &'a str,
         hyper: &'a Hyperparameters,
+        policy: Policy,
     ) -> BoxFuture<'a, Result<ActionRecord, StoreError>> {
         Box::pin(async move {
-            let record = super::put_action(self.conn()?, action, hyper).await?;
+            let record = super::put_action(self.conn()?, action, hyper, policy).await?;
             self.dirty = true;
             Ok(record)
         })

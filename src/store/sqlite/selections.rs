@@ -19,6 +19,8 @@ pub struct NewSelection<'a> {
     pub model_id: Option<i64>,
     pub model_class: Option<&'a str>,
     pub t: i64,
+    /// The policy's text form (`paper`, `thompson:w=W`).
+    pub policy: &'a str,
     /// The response document, JSON text.
     pub response: &'a str,
     pub created_at: &'a str,
@@ -36,6 +38,7 @@ struct SelectionDbRow {
     model_id: Option<i64>,
     model_class: Option<String>,
     t: i64,
+    policy: String,
     response: String,
     created_at: String,
     outcome_id: Option<i64>,
@@ -53,6 +56,7 @@ impl From<SelectionDbRow> for SelectionRecord {
             model_id: r.model_id,
             model_class: r.model_class,
             t: r.t,
+            policy: r.policy,
             response: r.response,
             created_at: r.created_at,
             outcome_id: r.outcome_id,
@@ -80,7 +84,7 @@ pub async fn insert_selection(
 ) -> Result<(), StoreError> {
     sqlx::query(
         "INSERT INTO selections (id, action, mode, object_class, robot_id, decision, model_id, \
-         model_class, t, response, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+         model_class, t, policy, response, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
     )
     .bind(new.id)
     .bind(new.action)
@@ -91,6 +95,7 @@ pub async fn insert_selection(
     .bind(new.model_id)
     .bind(new.model_class)
     .bind(new.t)
+    .bind(new.policy)
     .bind(new.response)
     .bind(new.created_at)
     .execute(&mut *conn)
@@ -103,7 +108,7 @@ macro_rules! select_sql {
     ($tail:literal $(,)?) => {
         concat!(
             "SELECT s.id, s.action, s.mode, s.object_class, s.robot_id, s.decision, s.model_id, \
-             s.model_class, s.t, s.response, s.created_at, o.id AS outcome_id \
+             s.model_class, s.t, s.policy, s.response, s.created_at, o.id AS outcome_id \
              FROM selections s LEFT JOIN outcomes o ON o.selection_id = s.id ",
             $tail
         )

@@ -576,7 +576,7 @@ impl Writer {
         for chunk in rows.selections.chunks(ROWS_PER_STATEMENT) {
             let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
                 "INSERT INTO selections (id, action, mode, object_class, robot_id, decision, \
-                 model_id, model_class, t, response, created_at) ",
+                 model_id, model_class, t, policy, response, created_at) ",
             );
             q.push_values(chunk, |mut b, (id, key, row)| {
                 b.push_bind(*id)
@@ -588,6 +588,7 @@ impl Writer {
                     .push_bind(row.model_id)
                     .push_bind(row.model_class.as_deref())
                     .push_bind(i64::try_from(row.t).unwrap_or(i64::MAX))
+                    .push_bind(row.policy.to_string())
                     .push_bind(row.response.as_str())
                     .push_bind(row.created_at.as_str());
             });
@@ -917,6 +918,7 @@ mod tests {
                     model_id: None,
                     model_class: None,
                     t,
+                    policy: crate::suitability::Policy::Paper,
                     response: format!("{{\"selection_id\":{id}}}"),
                     created_at: now(),
                 },
