@@ -17,6 +17,7 @@ mod ontologies;
 mod ops;
 mod outcomes;
 mod paper;
+mod policy;
 mod protocol;
 mod selections;
 mod web;
