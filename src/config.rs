@@ -211,6 +211,7 @@ pub struct SimulateArgs {
 }
 
 #[derive(Debug, Clone, Args)]
+#[command(group(clap::ArgGroup::new("fleet").args(["url", "database"])))]
 pub struct EvaluateArgs {
     /// Scenario JSON (the `simulate` format, optionally with explicit
     /// clusters); default: examples/paper-scenario.json (bundled).
@@ -223,16 +224,21 @@ pub struct EvaluateArgs {
     /// Evaluate on a fleet's own data instead of a scenario: read the
     /// clusters and learned posteriors from this service (read-only GETs;
     /// each run draws every pair's true success probability from its posterior).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "database")]
     pub url: Option<String>,
+    /// Like --url, from a fleet's SQLite database file instead of a running
+    /// service (pending migrations are applied, nothing else is written).
+    #[arg(long, conflicts_with_all = ["scenario", "ontology"])]
+    pub database: Option<PathBuf>,
     /// Bearer token for --url (the read role suffices).
     #[arg(long, env = "SUITGRAPH_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
-    /// With --url: only these actions (comma-separated); default every action.
-    #[arg(long, value_delimiter = ',', requires = "url")]
+    /// With --url or --database: only these actions (comma-separated);
+    /// default every action.
+    #[arg(long, value_delimiter = ',', requires = "fleet")]
     pub actions: Vec<String>,
-    /// With --url: the qualitative mode whose experience to use.
-    #[arg(long, default_value = "default", requires = "url")]
+    /// With --url or --database: the qualitative mode whose experience to use.
+    #[arg(long, default_value = "default", requires = "fleet")]
     pub mode: String,
     /// Policies to compare, comma-separated: `paper`, `thompson` or
     /// `thompson:w=W` (similarity weight W in [0, 10]).

@@ -60,6 +60,17 @@ async fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
         }
         let objects: Vec<String> = cases.iter().map(|c| c.object.clone()).collect();
         (cases, objects)
+    } else if let Some(path) = &args.database {
+        let cases = eval::cases_from_database(path, &args.actions, &args.mode).await?;
+        if cases.is_empty() {
+            anyhow::bail!(
+                "{} has no object class with experience under mode '{}' that reuses other classes' models",
+                path.display(),
+                args.mode
+            );
+        }
+        let objects: Vec<String> = cases.iter().map(|c| c.object.clone()).collect();
+        (cases, objects)
     } else {
         let text = match &args.scenario {
             Some(p) => std::fs::read_to_string(p)

@@ -325,3 +325,150 @@ async fn the_fleets_own_data_is_read_over_http_and_replayed() {
         assert!(m.regret.lo >= 0.0);
     }
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_database_file_gives_the_same_cases_and_report_as_its_service() {
+    use serde_json::json;
+    use suitgraph::config::ServeConfig;
+    use suitgraph::simulate::Api;
+    use suitgraph::tools::evaluate::{cases_from_database, cases_from_service};
+
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("fleet.db");
+    let app = suitgraph::app::build(ServeConfig::for_database(db.display().to_string()))
+        .await
+        .unwrap();
+    let base = format!("http://{}", app.local_addr());
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let task = tokio::spawn(app.run(async {
+        let _ = stopped.await;
+    }));
+    let api = Api::new(&base, None).unwrap();
+    // Stored hyperparameters, so that they have to be read too.
+    let put = reqwest::Client::new()
+        .put(format!("{base}/v1/actions/grasp"))
+        .json(&json!({"alpha0": 2, "beta0": 2, "tau": 0.7}))
+        .send()
+        .await
+        .unwrap();
+    assert!(put.status().is_success());
+    for (action, class) in [
+        ("grasp", "SugarBox"),
+        ("grasp", "ChipsCan"),
+        ("grasp", "Apple"),
+        ("stow", "Apple"),
+    ] {
+        api.post(
+            "/v1/models",
+            &json!({"action": action, "object_class": class, "name": format!("{action}-{class}")}),
+        )
+        .await
+        .unwrap();
+    }
+    for (action, object, model, successes, failures) in [
+        ("grasp", "CrackerBox", "SugarBox", 9, 3),
+        ("grasp", "CrackerBox", "ChipsCan", 2, 7),
+        ("grasp", "Orange", "Apple", 4, 1),
+        ("stow", "Pear", "Apple", 1, 5),
+        ("grasp", "Apple", "Apple", 3, 0),
+    ] {
+        for k in 0..successes + failures {
+            api.post(
+                "/v1/outcomes",
+                &json!({"action": action, "object_class": object, "model_class": model, "success": k < successes}),
+            )
+            .await
+            .unwrap();
+        }
+    }
+    let over_http = cases_from_service(&api, &[], "default").await.unwrap();
+    let run = |target: Vec<String>| async move {
+        tokio::task::spawn_blocking(move || {
+            let mut args: Vec<&str> = target.iter().map(String::as_str).collect();
+            args.extend([
+                "--trials", "30", "--runs", "5", "--seed", "9", "--json", "--quiet",
+            ]);
+            suitgraph(&args)
+        })
+        .await
+        .unwrap()
+    };
+    let url_out = run(vec!["evaluate".into(), "--url".into(), base.clone()]).await;
+    let _ = stop.send(());
+    task.await.unwrap().unwrap();
+
+    // With the service stopped, from the file alone.
+    let from_file = cases_from_database(&db, &[], "default").await.unwrap();
+    assert_eq!(from_file, over_http);
+    let objects: Vec<(&str, &str, usize)> = from_file
+        .iter()
+        .map(|c| (c.action.as_str(), c.object.as_str(), c.arms.len()))
+        .collect();
+    assert_eq!(
+        objects,
+        [
+            ("grasp", "CrackerBox", 2),
+            ("grasp", "Orange", 1),
+            ("stow", "Pear", 1)
+        ],
+        "Apple has a model of its own and is left out"
+    );
+    assert_eq!(from_file[0].hyper.tau(), 0.7);
+    let only_stow = cases_from_database(&db, &["stow".into()], "default")
+        .await
+        .unwrap();
+    assert_eq!(only_stow.len(), 1);
+    assert!(
+        cases_from_database(&db, &[], "elsewhere")
+            .await
+            .unwrap()
+            .is_empty()
+    );
+
+    let file_out = run(vec![
+        "evaluate".into(),
+        "--database".into(),
+        db.display().to_string(),
+    ])
+    .await;
+    for out in [&url_out, &file_out] {
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    assert_eq!(
+        String::from_utf8_lossy(&file_out.stdout),
+        String::from_utf8_lossy(&url_out.stdout),
+        "--database reports what --url reports"
+    );
+
+    // A missing file is refused (not created), and so is one with no ontology.
+    let missing = dir.path().join("missing.db");
+    let out = suitgraph(&["evaluate", "--database", &missing.display().to_string()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no such file"));
+    assert!(!missing.exists());
+    let bare = dir.path().join("bare.db");
+    suitgraph::store::SqliteStore::connect(
+        &bare.display().to_string(),
+        suitgraph::store::WriterConfig::default(),
+    )
+    .await
+    .unwrap()
+    .close()
+    .await;
+    let err = cases_from_database(&bare, &[], "default")
+        .await
+        .expect_err("no ontology");
+    assert!(err.to_string().contains("holds no ontology"), "{err}");
+    let out = suitgraph(&[
+        "evaluate",
+        "--database",
+        &db.display().to_string(),
+        "--url",
+        &base,
+    ]);
+    assert!(!out.status.success(), "--url and --database together");
+}

@@ -33,6 +33,8 @@ pub enum EvaluateError {
     Input(String),
     #[error("{0}")]
     Service(#[from] SimError),
+    #[error("database {path}: {detail}")]
+    Database { path: String, detail: String },
 }
 
 /// The true success probability of a candidate on the case's object.
@@ -262,6 +264,123 @@ pub async fn cases_from_service(
         }
     }
     Ok(out)
+}
+
+/// The fleet's own cases from an SQLite database file, read through the
+/// store's interface and the service's read-only suitability view: the same
+/// cases as [`cases_from_service`] on a service serving that file (every
+/// object class with experience under `mode`, without a model of its own,
+/// with a non-empty C_o; each candidate's truth its learned posterior).
+///
+/// The file must exist (a new empty database would only say "no cases").
+/// It is opened as `serve` opens it, so a database from an older version
+/// gets its pending migrations; nothing else is written, and without a
+/// stored ontology nothing is installed: that is an error.
+pub async fn cases_from_database(
+    path: &std::path::Path,
+    actions: &[String],
+    mode: &str,
+) -> Result<Vec<Case>, EvaluateError> {
+    use std::sync::Arc;
+
+    use crate::catalog::{ActiveOntology, Catalog, Knowledge};
+    use crate::service::Service;
+    use crate::service::ontology::stored_format;
+    use crate::store::{CatalogStore, SqliteStore, Store, WriterConfig};
+
+    let shown = path.display().to_string();
+    let fail = |detail: String| EvaluateError::Database {
+        path: shown.clone(),
+        detail,
+    };
+    if !path.is_file() {
+        return Err(fail("no such file".into()));
+    }
+    let store = SqliteStore::connect(&shown, WriterConfig::default())
+        .await
+        .map_err(|e| fail(e.to_string()))?;
+    let source = store
+        .catalog_source()
+        .await
+        .map_err(|e| fail(e.to_string()))?;
+    let Some(stored) = source.ontology else {
+        store.close().await;
+        return Err(fail(
+            "it holds no ontology, so no cluster can be formed".into(),
+        ));
+    };
+    let format = stored_format(&stored.record.format);
+    let loaded = crate::ontology::load(&stored.source, format, &crate::ontology::Limits::default())
+        .map_err(|e| fail(format!("its active ontology does not load: {e}")))?;
+    let catalog = Catalog::new(
+        Arc::new(ActiveOntology {
+            record: stored.record,
+            taxonomy: loaded.taxonomy,
+        }),
+        source.models,
+        source.actions,
+    );
+    let actions: Vec<String> = if actions.is_empty() {
+        let every: std::collections::BTreeSet<&str> = catalog
+            .groups()
+            .filter(|(_, m, _)| *m == mode)
+            .map(|(a, _, _)| a)
+            .collect();
+        every.into_iter().map(str::to_string).collect()
+    } else {
+        actions.to_vec()
+    };
+    let store: Arc<dyn Store> = Arc::new(store);
+    let service = Service::new(Arc::clone(&store), Arc::new(Knowledge::new(catalog)));
+    let mut out = Vec::new();
+    let mut result = Ok(());
+    for action in &actions {
+        let view = match service
+            .suitability(action.clone(), mode.to_string(), None)
+            .await
+        {
+            Ok(v) => v,
+            Err(e) => {
+                result = Err(fail(e.to_string()));
+                break;
+            }
+        };
+        let t = view.catalog.taxonomy();
+        let hyper = view.catalog.hyper(action);
+        for standing in &view.objects {
+            if standing.own_model.is_some() || standing.candidates.is_empty() {
+                // A class with its own model never consults a policy.
+                continue;
+            }
+            let mut arms: Vec<Arm> = standing
+                .candidates
+                .iter()
+                .map(|c| Arm {
+                    class: t.name(c.assessed.member.class).to_string(),
+                    similarity: c.assessed.member.similarity,
+                    truth: Truth::Posterior(c.assessed.beta),
+                })
+                .collect();
+            // Local names key the candidates; two equal ones fall back to
+            // IRIs, as in `cases_from_service`.
+            let mut names: Vec<&str> = arms.iter().map(|a| a.class.as_str()).collect();
+            names.sort_unstable();
+            if names.windows(2).any(|w| w[0] == w[1]) {
+                for (arm, c) in arms.iter_mut().zip(&standing.candidates) {
+                    arm.class = t.iri(c.assessed.member.class).to_string();
+                }
+            }
+            out.push(Case {
+                action: action.clone(),
+                object: t.name(standing.object).to_string(),
+                arms,
+                hyper,
+                paper_o_star: None,
+            });
+        }
+    }
+    store.close().await;
+    result.map(|()| out)
 }
 
 /// What an evaluation needs besides its cases.
