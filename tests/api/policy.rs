@@ -298,17 +298,19 @@ async fn an_own_model_selection_records_the_actions_policy() {
 /// Issue 12's lock-in case over HTTP: the better model (Food, p = 0.8) is
 /// less similar to Orange than the worse one (Fruit, p = 0.5). A robot
 /// reports outcomes drawn from those probabilities; under `thompson` (the
-/// default weight 0.5) it ends up choosing Food in at least 45 of its last
-/// 50 of 300 trials.
+/// default weight 0.5) it ends up choosing Food in at least 90 of its last
+/// 100 of 1000 trials.
 ///
-/// Deterministic: the test's RNG is seeded, and so is every selection (the
-/// seed is drawn from the test's RNG), so one run is one fixed trajectory.
-/// The trial counts were chosen so that the criterion holds for essentially
-/// every trajectory, not only this one: simulating the same process (the
-/// same Beta posteriors, weight and similarities) 20,000 times with other
-/// seeds, no run fell below 45 of 50 (README, "Policies", has the figures),
-/// so the chance that a change of seed alone breaks this test is below
-/// 3 / 20,000 (the 95% bound for zero failures).
+/// Deterministic: the test's RNG is seeded, and so is every selection (its
+/// seed is drawn from the test's RNG), so a run is one fixed trajectory and
+/// cannot flake. The counts were chosen so that the criterion holds for
+/// nearly every trajectory, not only this one. Simulating the same process
+/// (the library's `thompson` on the same posteriors, weight and
+/// similarities) with other seeds, 7 of 10,000 trajectories of 1000 trials
+/// fell below 90 of the last 100 (0.07%); with 300 trials, 345 of 20,000
+/// fell below 45 of the last 50 (1.7%), too many to call negligible: a
+/// trajectory on which Food starts with bad luck needs hundreds of trials
+/// to recover. README, "Policies", has the figures.
 #[tokio::test]
 async fn under_thompson_a_robot_ends_up_choosing_the_better_model() {
     let app = spawn().await;
@@ -333,7 +335,7 @@ async fn under_thompson_a_robot_ends_up_choosing_the_better_model() {
 
     let truth = |model: i64| if model == food { 0.8 } else { 0.5 };
     let mut rng = ChaCha8Rng::seed_from_u64(12);
-    let (trials, last) = (300, 50);
+    let (trials, last) = (1000, 100);
     let (mut better_late, mut failures) = (0, 0);
     for trial in 0..trials {
         let s = select(
@@ -360,9 +362,9 @@ async fn under_thompson_a_robot_ends_up_choosing_the_better_model() {
         }
     }
     assert!(
-        better_late >= 45,
+        better_late >= 90,
         "the better model in only {better_late} of the last {last} trials"
     );
-    // The oracle fails 60 times in 300 trials, always-Fruit 150.
-    assert!(failures < 105, "{failures} failures");
+    // The oracle fails 200 times in 1000 trials, always-Fruit 500.
+    assert!(failures < 350, "{failures} failures");
 }
