@@ -130,6 +130,10 @@ class Candidate(_Typed):
     p_success: Optional[float] = None
     prior: Optional[float] = None
     posterior: Optional[float] = None
+    #: Under the ``thompson`` policy: the draw from the Beta posterior and
+    #: theta * similarity ** w, the value the choice compared (else None).
+    theta: Optional[float] = None
+    score: Optional[float] = None
     chosen: bool = False
     excluded: bool = False
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
@@ -165,6 +169,10 @@ class Selection(_Typed):
     robot_id: Optional[str] = None
     seed: Optional[int] = None
     created_at: Optional[str] = None
+    #: The action's policy that made this selection (``paper`` or
+    #: ``thompson``) and, with ``thompson``, its similarity weight.
+    policy: Optional[str] = None
+    similarity_weight: Optional[float] = None
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
 
     _nested = {"object_class": _class, "model": Model.from_json, "candidates": _list(Candidate.from_json)}
@@ -322,6 +330,9 @@ class ActionSettings(_Typed):
     tau: float
     samples: int
     posterior: str
+    #: ``paper`` or ``thompson``; ``similarity_weight`` only with ``thompson``.
+    policy: str = "paper"
+    similarity_weight: Optional[float] = None
     stored: bool = False
     updated_at: Optional[str] = None
     #: Active models registered for the action, over every mode.

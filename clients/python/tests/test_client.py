@@ -35,6 +35,23 @@ def test_select_execute_report_loop(client):
     assert again.t == sel.t + 1
 
 
+def test_a_thompson_action_reports_its_draws(client):
+    register_training_models(client)
+    paper = client.select("grasp", "Orange", seed=1)
+    assert paper.policy == "paper" and paper.candidates[0].theta is None
+    st = client.set_action("grasp", policy="thompson", similarity_weight=1)
+    assert (st.policy, st.similarity_weight) == ("thompson", 1.0)
+    sel = client.select("grasp", "Orange", seed=2)
+    assert (sel.policy, sel.similarity_weight) == ("thompson", 1.0)
+    c = sel.candidates[0]
+    assert c.chosen and c.score == pytest.approx(c.theta * c.similarity)
+    assert sel.t == paper.t, "thompson leaves P_t alone"
+    with pytest.raises(ProblemError) as bad:
+        client.set_action("grasp", policy="paper", similarity_weight=1)
+    assert bad.value.status == 422 and "similarity_weight" in str(bad.value)
+    assert client.get_action("grasp").policy == "thompson"
+
+
 def test_own_model_and_none(client):
     register_training_models(client)
     own = client.select("grasp", "Apple")
