@@ -42,9 +42,13 @@ pub struct SiblingDto {
     pub object_class: ClassDto,
     #[serde(flatten)]
     pub stats: PairStats,
-    /// Exact posterior mean of P(S=1 | M_o used on õ).
+    /// Deprecated (0.x only): the exact posterior `mean` under its old name.
+    #[schema(deprecated)]
     pub p_success: f64,
-    /// Whether p_success >= tau.
+    /// The exact posterior `mean` of P(S=1 | M_o used on õ) is ≥ τ.
+    pub meets_tau: bool,
+    /// Deprecated (0.x only): the old name of `meets_tau`.
+    #[schema(deprecated)]
     pub meets: bool,
 }
 
@@ -58,11 +62,17 @@ pub struct GeneralisationDto {
     /// The classes M_o would be transferred to.
     pub parents: Vec<ClassDto>,
     pub tau: f64,
-    /// Every sibling meets tau (and there is at least one).
+    /// The heuristic holds: every sibling meets τ (and there is at least one).
+    pub meets_tau: bool,
+    /// Deprecated (0.x only): the old name of `meets_tau`.
+    #[schema(deprecated)]
     pub general: bool,
     pub reason: GeneralisationReasonDto,
     /// Every sibling of o in the taxonomy, tried or not, by IRI.
     pub siblings: Vec<SiblingDto>,
+    /// One sentence for a person: the verdict and the sibling with the
+    /// lowest mean, which decides it (do not parse it).
+    pub explanation: String,
 }
 
 impl From<&GeneralisationCheck> for GeneralisationDto {
@@ -75,8 +85,10 @@ impl From<&GeneralisationCheck> for GeneralisationDto {
             model_id: c.model_id,
             parents: c.parents.iter().map(|&p| ClassDto::new(t, p)).collect(),
             tau: c.tau,
+            meets_tau: c.verdict.general,
             general: c.verdict.general,
             reason: c.verdict.reason.into(),
+            explanation: c.explanation.clone(),
             siblings: c
                 .siblings
                 .iter()
@@ -84,6 +96,7 @@ impl From<&GeneralisationCheck> for GeneralisationDto {
                     object_class: ClassDto::new(t, s.class),
                     stats: PairStats::from_beta(s.counts, s.beta),
                     p_success: s.beta.mean(),
+                    meets_tau: s.meets,
                     meets: s.meets,
                 })
                 .collect(),
@@ -105,7 +118,7 @@ impl From<&GeneralisationCheck> for GeneralisationDto {
     responses(
         (status = 200, body = GeneralisationDto),
         (status = 400, body = super::Problem),
-        (status = 404, description = "Unknown class, or the class has no active model for the action and mode", body = super::Problem),
+        (status = 404, description = "Unknown class, the class has no active model for the action and mode, or unknown action (not in use: no stored hyperparameters, no active model; `suggestions` lists close names)", body = super::Problem),
         (status = 422, body = super::Problem),
     )
 )]
@@ -168,6 +181,9 @@ pub struct SpecificationDto {
     pub reason: Option<NewModelReason>,
     /// The members of C_o, as in `/v1/clusters`.
     pub candidates: Vec<SpecificationCandidate>,
+    /// One sentence for a person: the verdict and the candidate least
+    /// likely to fail, which decides it (do not parse it).
+    pub explanation: String,
 }
 
 /// Specification heuristic: does o need a model of its own?
@@ -183,7 +199,7 @@ pub struct SpecificationDto {
     responses(
         (status = 200, body = SpecificationDto),
         (status = 400, body = super::Problem),
-        (status = 404, body = super::Problem),
+        (status = 404, description = "Unknown class, or unknown action (not in use: no stored hyperparameters, no active model; `suggestions` lists close names)", body = super::Problem),
         (status = 422, body = super::Problem),
     )
 )]
@@ -215,6 +231,7 @@ async fn specification_check(
         tau,
         new_model_needed,
         reason,
+        explanation: check.explanation.clone(),
         candidates: check
             .candidates
             .iter()

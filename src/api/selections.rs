@@ -12,7 +12,7 @@ use super::models::ModelDto;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::ontology::Taxonomy;
 use crate::service::ServiceError;
-pub use crate::service::select::Decision;
+pub use crate::service::select::{Decision, NextStep};
 use crate::service::select::{SelectRequest, Selected};
 use crate::service::views::SelectionQuery;
 use crate::store::SelectionRecord;
@@ -71,8 +71,15 @@ pub struct SelectionCandidate {
     pub stats: PairStats,
     /// The |B|-draw estimate of P(S=1 | õ, o) used in this update (the exact
     /// mean for an excluded candidate, which is not updated, and under the
-    /// `thompson` policy, which draws `theta` instead).
+    /// `thompson` policy, which draws `theta` instead). `mean` is the exact
+    /// posterior mean.
+    pub sampled_mean: f64,
+    /// Deprecated (0.x only): the old name of `sampled_mean`, which other
+    /// endpoints used for the exact mean.
+    #[schema(deprecated)]
     pub p_success: f64,
+    /// The exact posterior `mean` is ≥ τ.
+    pub meets_tau: bool,
     /// P_t(õ | o).
     pub prior: f64,
     /// P_{t+1}(õ | o); equal to `prior` under `thompson`, which leaves P_t
@@ -110,6 +117,18 @@ pub struct SelectionDto {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 0.0, maximum = 10.0)]
     pub similarity_weight: Option<f64>,
+    /// What to do now, from the paper's rules: `execute` the model (a model
+    /// was selected and `new_model_needed` is false), `execute_and_learn`
+    /// (a model was selected but every candidate's failure mean is ≥ τ:
+    /// execute it, it is still the best there is, and also learn a model for
+    /// the object class), or `learn` (no model: C_o is empty or every member
+    /// was excluded; learn one and register it).
+    pub next_step: NextStep,
+    /// One sentence for a person, built from the numbers of this answer
+    /// (relation, LCS, Wu-Palmer similarity, successes of trials, mean
+    /// against τ, P_t); its wording may change between releases, so do not
+    /// parse it.
+    pub explanation: String,
     /// The model to execute; null when `decision` is `none`.
     pub model: Option<ModelDto>,
     /// Updates applied to the object's P_t, this one included (`thompson`
@@ -128,6 +147,7 @@ pub struct SelectionDto {
 
 /// The stored response document of a selection.
 fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceError> {
+    let tau = s.tau;
     let candidates = s
         .candidates
         .iter()
@@ -137,7 +157,9 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
             similarity: c.similarity,
             model_id: c.model_id,
             stats: PairStats::from_beta(c.counts, c.beta),
+            sampled_mean: c.p_success,
             p_success: c.p_success,
+            meets_tau: c.beta.mean() >= tau,
             prior: c.prior,
             posterior: c.posterior,
             theta: c.theta,
@@ -155,6 +177,8 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
         decision: s.decision,
         policy: s.policy.kind().as_str().to_string(),
         similarity_weight: s.policy.similarity_weight(),
+        next_step: s.next_step(),
+        explanation: s.explanation.clone(),
         model: s.model.map(|m| ModelDto::new(t, m)),
         t: s.t,
         candidates,
@@ -186,7 +210,7 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
     responses(
         (status = 201, description = "Selected (the decision may be `none`)", body = SelectionDto),
         (status = 400, description = "Malformed JSON", body = super::Problem),
-        (status = 404, description = "Unknown class", body = super::Problem),
+        (status = 404, description = "Unknown class, or unknown action (not in use: no stored hyperparameters, no active model; `suggestions` lists close names)", body = super::Problem),
         (status = 422, description = "Invalid field or ambiguous class name", body = super::Problem),
         (status = 503, description = "Too many writes are waiting; retry after `Retry-After` seconds", body = super::Problem,
             headers(("Retry-After" = u32, description = "Seconds to wait before retrying"))),

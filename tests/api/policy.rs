@@ -210,6 +210,9 @@ async fn a_thompson_selection_shows_its_draws_and_leaves_p_t_alone() {
         assert_eq!(s["policy"], "thompson");
         assert_eq!(s["similarity_weight"], 2.0);
         assert_eq!(s["t"], 2, "thompson applies no update: {s}");
+        let why = s["explanation"].as_str().unwrap();
+        assert!(why.contains("Thompson draw θ"), "{why}");
+        assert!(!why.contains("P_t"), "{why}");
         let mut best = (f64::NEG_INFINITY, -1);
         for (name, id) in [("Fruit", fruit), ("Food", food)] {
             let c = candidate(&s, name);
