@@ -86,8 +86,16 @@ pub fn selection(
             };
             let mean = chosen.beta.mean();
             let eligible = candidates.iter().filter(|c| !c.excluded).count();
+            // Under `thompson` the choice was the largest θ · s^w, and P_t
+            // did not move: saying "P_t a → a, the highest" would be false.
+            let why = match (chosen.theta, chosen.score) {
+                (Some(theta), Some(score)) => {
+                    format!("Thompson draw θ {theta:.2}, score θ·s^w {score:.2}")
+                }
+                _ => format!("P_t {:.2} → {:.2}", chosen.prior, chosen.posterior),
+            };
             let mut text = format!(
-                "{}, mean {mean:.2} {} τ {tau}; P_t {:.2} → {:.2}, the highest of {eligible} candidate{}: execute it",
+                "{}, mean {mean:.2} {} τ {tau}; {why}, the highest of {eligible} candidate{}: execute it",
                 pair(
                     t,
                     o,
@@ -97,8 +105,6 @@ pub fn selection(
                     chosen.counts
                 ),
                 meets(mean, tau),
-                chosen.prior,
-                chosen.posterior,
                 if eligible == 1 { "" } else { "s" },
             );
             if reason == Some(SpecificationReason::AllUnsuitable) {
@@ -299,6 +305,8 @@ mod tests {
             p_success: beta.mean(),
             prior: 0.5,
             posterior: 0.62,
+            theta: None,
+            score: None,
             chosen,
             excluded: false,
         }
