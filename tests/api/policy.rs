@@ -69,7 +69,7 @@ async fn the_policy_is_stored_with_the_action_and_defaults_to_paper() {
     assert_eq!(zero["similarity_weight"], 0.0);
 
     let list = json(app.get("/v1/actions").await, StatusCode::OK).await;
-    let policies: Vec<(&str, &str, Option<f64>)> = list
+    let policies: Vec<(&str, &str, Option<f64>)> = list["items"]
         .as_array()
         .unwrap()
         .iter()
