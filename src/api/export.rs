@@ -261,17 +261,22 @@ async fn export(
         }
         Some((chunk, s))
     });
-    let (content_type, file) = match format {
-        ExportFormat::Csv => ("text/csv", "outcomes.csv"),
-        ExportFormat::Jsonl => ("application/x-ndjson", "outcomes.jsonl"),
+    Ok(attachment(Body::from_stream(stream), format, "outcomes"))
+}
+
+/// A streamed export as a download named `{stem}.csv` or `{stem}.jsonl`.
+fn attachment(body: Body, format: ExportFormat, stem: &'static str) -> Response {
+    let (content_type, extension) = match format {
+        ExportFormat::Csv => ("text/csv", "csv"),
+        ExportFormat::Jsonl => ("application/x-ndjson", "jsonl"),
     };
-    let mut response = Body::from_stream(stream).into_response();
+    let mut response = body.into_response();
     let headers = response.headers_mut();
     headers.insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
-    if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{file}\"")) {
+    if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{stem}.{extension}\"")) {
         headers.insert(header::CONTENT_DISPOSITION, v);
     }
-    Ok(response)
+    response
 }
 
 /// Probability mass of the exported posterior intervals (equal-tailed).
@@ -423,17 +428,7 @@ async fn export_posteriors(
         futures_util::stream::once(async move { Ok::<_, ServiceError>(head) }),
         rest,
     );
-    let (content_type, file) = match format {
-        ExportFormat::Csv => ("text/csv", "posteriors.csv"),
-        ExportFormat::Jsonl => ("application/x-ndjson", "posteriors.jsonl"),
-    };
-    let mut response = Body::from_stream(stream).into_response();
-    let headers = response.headers_mut();
-    headers.insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
-    if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{file}\"")) {
-        headers.insert(header::CONTENT_DISPOSITION, v);
-    }
-    Ok(response)
+    Ok(attachment(Body::from_stream(stream), format, "posteriors"))
 }
 
 #[cfg(test)]
