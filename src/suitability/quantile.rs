@@ -9,6 +9,9 @@
 //! terms. When both parameters are large, where the Beta is nearly normal,
 //! a Cornish-Fisher expansion is used instead.
 
+use std::cell::RefCell;
+use std::collections::HashMap;
+
 use statrs::function::{erf::erfc_inv, gamma::ln_gamma};
 
 /// Terms of the continued fraction before it counts as not converged.
@@ -177,6 +180,38 @@ pub(super) fn equal_tailed(a: f64, b: f64, tail: f64) -> [f64; 2] {
         return [0.0, 1.0];
     }
     let tail = tail.min(0.5);
+    let key = (a.to_bits(), b.to_bits(), tail.to_bits());
+    if let Some(hit) = MEMO.with(|m| m.borrow().get(&key).copied()) {
+        return hit;
+    }
+    let interval = solve_interval(a, b, tail);
+    MEMO.with(|m| {
+        let mut m = m.borrow_mut();
+        if m.len() >= MEMO_ENTRIES {
+            m.clear();
+        }
+        m.insert(key, interval);
+    });
+    interval
+}
+
+/// Intervals remembered per thread; past this many the memo starts over,
+/// so it costs at most a few hundred KiB per thread.
+const MEMO_ENTRIES: usize = 4096;
+
+/// (a, b, tail) as bits -> the interval.
+type Memo = HashMap<(u64, u64, u64), [f64; 2], foldhash::fast::RandomState>;
+
+thread_local! {
+    /// Every response shows the interval of each candidate's posterior, and
+    /// a pair's counts change only when an outcome for it arrives, so most
+    /// intervals are asked for again and again with the same parameters.
+    /// A solve costs several continued fractions of O(sqrt(a + b)) terms:
+    /// it was the largest single cost of the selection write path.
+    static MEMO: RefCell<Memo> = RefCell::new(HashMap::default());
+}
+
+fn solve_interval(a: f64, b: f64, tail: f64) -> [f64; 2] {
     let lo = lower_quantile(a, b, tail);
     let hi = 1.0 - lower_quantile(b, a, tail);
     // Rounding can cross the two ends of a very narrow interval at 0.5.
@@ -204,6 +239,22 @@ mod tests {
     /// Reference quantiles computed with mpmath at 60 digits (bisection on
     /// its `betainc`, and on the closed form x^a (1 + a (1 - x)) of
     /// I_x(a, 2) for the lopsided cases).
+    #[test]
+    fn remembered_intervals_equal_solved_ones_past_the_memo_bound() {
+        // Fill the memo past its bound twice, then ask for early entries
+        // again: each answer must be the solver's, bit for bit.
+        let params = |i: usize| (1.0 + i as f64, 2.0 + (i % 7) as f64);
+        for round in 0..2 {
+            for i in 0..(MEMO_ENTRIES + 10) {
+                let (a, b) = params(i);
+                let got = equal_tailed(a, b, 0.05);
+                assert_eq!(got, solve_interval(a, b, 0.05), "round {round}, {a}, {b}");
+            }
+        }
+        let len = MEMO.with(|m| m.borrow().len());
+        assert!(len <= MEMO_ENTRIES, "memo holds {len}");
+    }
+
     #[test]
     fn interval_matches_reference_quantiles() {
         let cases: &[(f64, f64, [f64; 2], f64)] = &[

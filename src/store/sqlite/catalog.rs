@@ -56,6 +56,12 @@ async fn user_version(conn: &mut SqliteConnection) -> Result<u64, StoreError> {
 struct Change {
     /// `None` once committed.
     conn: Option<PoolConnection<Sqlite>>,
+    /// Keeps the writer's batches out from before the write until after
+    /// the swap; held longest, so dropped last.
+    gate: (
+        std::sync::Arc<super::writer::Gate>,
+        tokio::sync::OwnedRwLockWriteGuard<()>,
+    ),
     /// Something was written: the commit bumps the version.
     dirty: bool,
 }
@@ -217,6 +223,9 @@ impl CatalogTx for Change {
             }
             // On failure the change is dropped, which rolls back.
             sqlx::query("COMMIT").execute(&mut *conn).await?;
+            if dirty {
+                self.gate.0.committed();
+            }
             let held = self.conn.take();
             publish(version);
             drop(held);
@@ -233,10 +242,14 @@ impl CatalogStore for SqliteStore {
 
     fn begin_change(&self) -> BoxFuture<'_, Result<Box<dyn CatalogTx>, StoreError>> {
         Box::pin(async move {
+            // The gate first: a batch holds it while it waits for the
+            // connection, so the other order could deadlock.
+            let guard = self.gate.exclusive().await;
             let mut conn = self.write.acquire().await?;
             sqlx::query("BEGIN IMMEDIATE").execute(&mut *conn).await?;
             Ok(Box::new(Change {
                 conn: Some(conn),
+                gate: (std::sync::Arc::clone(&self.gate), guard),
                 dirty: false,
             }) as Box<dyn CatalogTx>)
         })

@@ -3,8 +3,8 @@
 //! Two pools share one database file in WAL mode: a reader pool for queries
 //! and a single-connection writer pool. Selections and outcomes go through
 //! the group-commit writer (`writer`), catalog changes through
-//! [`super::CatalogStore::begin_change`] on the same connection, so in-process writers
-//! are serialised (no 'database is locked', no lost update) while readers
+//! [`super::CatalogStore::begin_change`] on the same connection, behind a
+//! gate the writer's batches share, so in-process writers are serialised (no 'database is locked', no lost update) while readers
 //! never wait for them. Commits are `synchronous = FULL`: an answered write
 //! survives a crash or kill -9.
 
@@ -79,6 +79,7 @@ pub struct SqliteStore {
     read: SqlitePool,
     write: SqlitePool,
     writer: writer::Handle,
+    gate: std::sync::Arc<writer::Gate>,
 }
 
 impl SqliteStore {
@@ -127,11 +128,13 @@ impl SqliteStore {
             .acquire_timeout(Duration::from_secs(30))
             .connect_with(options.read_only(true))
             .await?;
-        let writer = writer::Handle::spawn(write.clone(), writes)?;
+        let gate = std::sync::Arc::new(writer::Gate::default());
+        let writer = writer::Handle::spawn(write.clone(), std::sync::Arc::clone(&gate), writes)?;
         Ok(SqliteStore {
             read,
             write,
             writer,
+            gate,
         })
     }
 

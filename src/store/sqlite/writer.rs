@@ -1,6 +1,5 @@
-//! Group commit: one task owns the write connection and commits queued
-//! selections and outcomes in batches, one transaction and one fsync per
-//! batch.
+//! Group commit: one thread plans queued selections and outcomes in
+//! batches, another commits them, one transaction and one fsync per batch.
 //!
 //! Inside a batch the operations run in arrival order against state the
 //! writer keeps in memory (P_t and pair counts per object, loaded on a miss;
@@ -8,16 +7,27 @@
 //! an operation that fails is refused before it writes anything: it does
 //! not undo the others. The rows of the whole batch are then written with
 //! one multi-row statement per table, and each request is answered once
-//! the commit is durable. The memory is only a cache of committed rows plus
-//! this batch: a failed commit drops it and the next batch reloads, and so
-//! does a commit by another connection (seen in `data_version`, read with
-//! the next ids in the one query that starts each batch).
+//! the commit is durable.
 //!
-//! The writer takes the connection from the one-connection write pool for
-//! each batch, so catalog changes (which hold that connection from their
-//! write until their catalog swap) and batches exclude each other, and a
-//! plan that takes its catalog snapshot inside the batch sees every
-//! committed change.
+//! The two stages overlap: while the committer writes and fsyncs batch N,
+//! the planner already runs batch N + 1 on the state batch N left in
+//! memory. Its lookups (selections being reported, idempotency keys,
+//! objects not cached) go to a read connection of its own, which cannot see
+//! batch N yet; what batch N claimed (a selection's outcome, a key) stays in
+//! an overlay until N is durable. Batches commit in order, and a batch that
+//! fails to commit fails every later batch planned on it (a generation);
+//! the planner then forgets its memory and reloads. The memory is only a
+//! cache of committed rows plus the batches in flight. A commit by another
+//! process (seen in `data_version`) fails the batch planned on stale state,
+//! which is then retried by its caller.
+//!
+//! Catalog changes and batches exclude each other through a gate: a batch
+//! holds it shared from before its plans take their catalog snapshot until
+//! its commit, a change holds it exclusively from before its write until
+//! its catalog swap. A plan therefore sees every committed change, and no
+//! change commits between a batch's plans and its commit. A waiting change
+//! is let in before the next batch (the gate is fair), so load does not
+//! starve it.
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -26,7 +36,7 @@ use std::time::Duration;
 
 use sqlx::sqlite::SqliteConnectOptions;
 use sqlx::{QueryBuilder, Sqlite, SqliteConnection, SqlitePool};
-use tokio::sync::{Notify, mpsc, oneshot};
+use tokio::sync::{Notify, OwnedRwLockReadGuard, RwLock, mpsc, oneshot};
 
 use super::super::{
     IdempotencyClaim, ObjectKey, OutcomeOp, OutcomeRow, Reported, SelectionPlan, SelectionRef,
@@ -132,41 +142,72 @@ pub(super) struct Handle {
 }
 
 impl Handle {
-    /// Starts the writer on a thread of its own.
+    /// Starts the planner and the committer, each on a thread of its own.
     ///
-    /// Every batch is a chain of round trips to the connection's worker
-    /// thread, and the writer is the only one doing them: on a shared
-    /// runtime each wake-up of the writer would wait behind the request
-    /// tasks queued on the same workers, which made batches take several
-    /// times their own work under load. With its own current-thread runtime
-    /// it runs as soon as a statement is done. The thread ends when the last
-    /// [`Handle`] is dropped.
-    pub(super) fn spawn(pool: SqlitePool, config: WriterConfig) -> Result<Handle, StoreError> {
+    /// Every batch is a chain of round trips to a connection's worker
+    /// thread: on a shared runtime each wake-up would wait behind the
+    /// request tasks queued on the same workers, which made batches take
+    /// several times their own work under load. With current-thread
+    /// runtimes of their own both stages run as soon as a statement is done,
+    /// and the planner's CPU work overlaps the committer's fsync. Both
+    /// threads end when the last [`Handle`] is dropped.
+    pub(super) fn spawn(
+        pool: SqlitePool,
+        gate: Arc<Gate>,
+        config: WriterConfig,
+    ) -> Result<Handle, StoreError> {
         let (tx, rx) = mpsc::channel(config.queue.max(1));
         let stats = Arc::new(Stats::default());
+        let options = (*pool.connect_options()).clone();
+        // The planner plans a batch only once the one before it has begun
+        // its transaction, so one message at a time is enough.
+        let (to_commit, commits) = mpsc::channel(1);
+        let (done, results) = mpsc::unbounded_channel();
         let writer = Writer {
-            pool,
+            lookup_options: options.clone().read_only(true),
+            lookups: None,
             config,
             stats: Arc::clone(&stats),
             cache: Cache::default(),
+            next: None,
+            overlay: Overlay::default(),
+            generation: 0,
+            seq: 0,
+            in_flight: 0,
+            changes_seen: gate.changes(),
+            gate,
+            to_commit,
+            results,
+        };
+        let committer = Committer {
+            pool,
+            done,
+            poisoned: None,
+            data_version: None,
         };
         let unavailable = |e: std::io::Error| {
-            StoreError::Unavailable(format!("cannot start the writer thread: {e}"))
+            StoreError::Unavailable(format!("cannot start the writer threads: {e}"))
         };
-        let options = (*writer.pool.connect_options()).clone();
-        let runtime = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
+        let runtime = || {
+            tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .map_err(unavailable)
+        };
+        let (planner_rt, committer_rt) = (runtime()?, runtime()?);
+        std::thread::Builder::new()
+            .name("suitgraph-commit".into())
+            .spawn(move || {
+                committer_rt.block_on(async move {
+                    let checkpoints = Arc::new(Notify::new());
+                    tokio::spawn(checkpointer(options, Arc::clone(&checkpoints)));
+                    committer.run(commits, &checkpoints).await;
+                })
+            })
             .map_err(unavailable)?;
         std::thread::Builder::new()
             .name("suitgraph-writer".into())
-            .spawn(move || {
-                runtime.block_on(async move {
-                    let checkpoints = Arc::new(Notify::new());
-                    tokio::spawn(checkpointer(options, Arc::clone(&checkpoints)));
-                    writer.run(rx, &checkpoints).await;
-                })
-            })
+            .spawn(move || planner_rt.block_on(writer.run(rx)))
             .map_err(unavailable)?;
         Ok(Handle { tx, stats })
     }
@@ -190,7 +231,37 @@ impl Handle {
     }
 }
 
-/// P_t and pair counts of one object, as committed plus this batch.
+/// What a catalog change and the writer's batches exclude each other with.
+#[derive(Debug, Default)]
+pub(super) struct Gate {
+    lock: Arc<RwLock<()>>,
+    /// Catalog changes committed: a change may rewrite stored experience
+    /// (an ontology upload's IRI mapping), so the writer forgets its memory
+    /// when this moves.
+    changes: AtomicU64,
+}
+
+impl Gate {
+    /// Held by a catalog change from before its write until after its swap.
+    pub(super) async fn exclusive(&self) -> tokio::sync::OwnedRwLockWriteGuard<()> {
+        Arc::clone(&self.lock).write_owned().await
+    }
+
+    async fn shared(&self) -> OwnedRwLockReadGuard<()> {
+        Arc::clone(&self.lock).read_owned().await
+    }
+
+    /// Called by a change after its commit, while it holds the gate.
+    pub(super) fn committed(&self) {
+        self.changes.fetch_add(1, Ordering::AcqRel);
+    }
+
+    fn changes(&self) -> u64 {
+        self.changes.load(Ordering::Acquire)
+    }
+}
+
+/// P_t and pair counts of one object, as committed plus the batches in flight.
 #[derive(Debug, Default)]
 struct ObjectState {
     state: SuitabilityState,
@@ -201,17 +272,73 @@ struct ObjectState {
 #[derive(Debug, Default)]
 struct Cache {
     objects: HashMap<ObjectKey, ObjectState>,
-    /// SQLite's `data_version` when the cache was last known to be current:
-    /// it changes only when another connection (another process) commits,
-    /// and then the cache is dropped.
-    data_version: Option<i64>,
 }
 
+/// What batches not yet durable claimed, which the lookup connection
+/// cannot see yet; each entry carries its batch's number.
+#[derive(Debug, Default)]
+struct Overlay {
+    /// Selection id -> the outcome reported for it.
+    outcomes: HashMap<i64, (i64, u64)>,
+    keys: HashMap<String, (IdempotencyRecord, u64)>,
+}
+
+impl Overlay {
+    /// Batch `seq` is durable: its rows are visible to lookups now.
+    fn durable(&mut self, seq: u64) {
+        self.outcomes.retain(|_, (_, s)| *s > seq);
+        self.keys.retain(|_, (_, s)| *s > seq);
+    }
+}
+
+/// The planning stage: runs on the writer thread.
 struct Writer {
-    pool: SqlitePool,
+    lookup_options: SqliteConnectOptions,
+    /// Reads of committed rows, beside the committer's connection.
+    lookups: Option<SqliteConnection>,
     config: WriterConfig,
     stats: Arc<Stats>,
     cache: Cache,
+    /// The ids the next selection and outcome get; `None` until read from
+    /// the database with nothing in flight.
+    next: Option<(i64, i64)>,
+    overlay: Overlay,
+    /// Bumped when a batch fails to commit: batches of an older generation
+    /// were planned on state that never became durable.
+    generation: u64,
+    /// Number of the next batch.
+    seq: u64,
+    /// Batches sent to the committer and not yet reported back.
+    in_flight: usize,
+    gate: Arc<Gate>,
+    changes_seen: u64,
+    to_commit: mpsc::Sender<ToCommitter>,
+    results: mpsc::UnboundedReceiver<Committed>,
+}
+
+enum ToCommitter {
+    Commit(Box<Commit>),
+    /// Whether another process committed since the committer last looked.
+    Check(oneshot::Sender<Result<bool, StoreError>>),
+}
+
+/// A planned batch on its way to be committed.
+struct Commit {
+    generation: u64,
+    seq: u64,
+    rows: Rows,
+    pending: Vec<Pending>,
+    /// Keeps catalog changes out until this batch is durable.
+    gate: OwnedRwLockReadGuard<()>,
+    /// Told when the batch's transaction has begun (dropped if it cannot).
+    began: oneshot::Sender<()>,
+}
+
+/// What became of a [`Commit`].
+struct Committed {
+    generation: u64,
+    seq: u64,
+    durable: bool,
 }
 
 /// An answer held back until the batch is durable; indexes point into
@@ -233,6 +360,8 @@ type NewOutcome = (i64, String, OutcomeRow, String);
 struct Rows {
     selections: Vec<(i64, ObjectKey, SelectionRow)>,
     dirty_states: Vec<ObjectKey>,
+    /// The dirty states, serialised: (key, log_p JSON, t).
+    states: Vec<(ObjectKey, String, i64)>,
     outcomes: Vec<NewOutcome>,
     /// (key, model class) -> (successes, failures) added by this batch.
     count_deltas: HashMap<(ObjectKey, String), (i64, i64)>,
@@ -241,6 +370,10 @@ struct Rows {
 }
 
 impl Rows {
+    fn is_empty(&self) -> bool {
+        self.selections.is_empty() && self.outcomes.is_empty() && self.states.is_empty()
+    }
+
     /// About how many bytes the rows add to the database: the documents,
     /// which are most of it (an outcome's is stored twice with a key).
     fn bytes(&self) -> usize {
@@ -295,12 +428,19 @@ fn lost() -> StoreError {
 }
 
 impl Writer {
-    async fn run(mut self, mut rx: mpsc::Receiver<Op>, checkpoints: &Notify) {
+    async fn run(mut self, mut rx: mpsc::Receiver<Op>) {
         let max = self.config.batch_max.max(1);
         let mut batch = Vec::with_capacity(max);
-        // Bytes committed since the last background checkpoint was asked.
-        let mut written = 0;
-        while let Some(first) = rx.recv().await {
+        loop {
+            // Idle: wait for work, taking in what the committer reports.
+            let first = loop {
+                tokio::select! {
+                    biased;
+                    r = self.results.recv(), if self.in_flight > 0 => self.settle(r),
+                    op = rx.recv() => break op,
+                }
+            };
+            let Some(first) = first else { break };
             batch.push(first);
             while batch.len() < max {
                 match rx.try_recv() {
@@ -318,73 +458,170 @@ impl Writer {
                 }
             }
             self.stats.observe(batch.len());
-            written += self.run_batch(&mut batch).await;
+            self.run_batch(&mut batch).await;
             batch.clear();
-            if written >= CHECKPOINT_BYTES {
-                written = 0;
-                checkpoints.notify_one();
-            }
         }
     }
 
-    /// Runs one batch; returns about how many bytes it committed.
-    async fn run_batch(&mut self, batch: &mut Vec<Op>) -> usize {
-        let mut conn = match self.pool.acquire().await {
-            Ok(c) => c,
-            Err(e) => {
-                fail_all(batch.drain(..), &StoreError::from(e));
-                return 0;
+    /// Takes in one report of the committer.
+    fn settle(&mut self, result: Option<Committed>) {
+        let Some(r) = result else {
+            // The committer is gone; sending to it fails from now on.
+            self.in_flight = 0;
+            return;
+        };
+        self.in_flight = self.in_flight.saturating_sub(1);
+        if r.durable {
+            self.overlay.durable(r.seq);
+        } else if r.generation == self.generation {
+            self.forget();
+        }
+    }
+
+    /// Drops everything planned on state that may not be durable.
+    fn forget(&mut self) {
+        self.generation += 1;
+        self.cache = Cache::default();
+        self.next = None;
+        self.overlay = Overlay::default();
+    }
+
+    /// Waits until every batch sent is durable or failed.
+    async fn drain(&mut self) {
+        while self.in_flight > 0 {
+            let r = self.results.recv().await;
+            self.settle(r);
+        }
+    }
+
+    /// Plans one batch and hands it to the committer.
+    async fn run_batch(&mut self, batch: &mut Vec<Op>) {
+        let gate = self.gate.shared().await;
+        while let Ok(r) = self.results.try_recv() {
+            self.settle(Some(r));
+        }
+        let changes = self.gate.changes();
+        if changes != self.changes_seen {
+            // A catalog change may have rewritten stored experience; the
+            // gate is held, so none commits while this batch reloads.
+            self.drain().await;
+            self.forget();
+            self.changes_seen = changes;
+        }
+        if self.cache.objects.len() > MAX_CACHED_OBJECTS {
+            // Batches in flight keep their objects' state only here.
+            self.drain().await;
+            self.cache.objects.clear();
+        }
+        if self.next.is_none() {
+            // The ids come from committed rows: only with nothing in flight.
+            self.drain().await;
+        }
+        if self.in_flight == 0 {
+            // Nothing of ours is uncommitted, so a commit the write
+            // connection has not seen is another process's: what is
+            // remembered may be behind the file. Under load, batches in
+            // flight, the committer finds it at its next transaction.
+            let (reply, answer) = oneshot::channel();
+            let changed = match self.to_commit.send(ToCommitter::Check(reply)).await {
+                Ok(()) => answer.await.unwrap_or_else(|_| {
+                    Err(StoreError::Unavailable("the committer has stopped".into()))
+                }),
+                Err(_) => Err(StoreError::Unavailable("the committer has stopped".into())),
+            };
+            match changed {
+                Ok(false) => {}
+                Ok(true) => self.forget(),
+                Err(e) => {
+                    fail_all(batch.drain(..), &e);
+                    return;
+                }
+            }
+        }
+        let mut conn = match self.lookups.take() {
+            Some(c) => c,
+            None => {
+                match <SqliteConnection as sqlx::Connection>::connect_with(&self.lookup_options)
+                    .await
+                {
+                    Ok(c) => c,
+                    Err(e) => {
+                        fail_all(batch.drain(..), &StoreError::from(e));
+                        return;
+                    }
+                }
             }
         };
-        let mut tx = match sqlx::Connection::begin_with(&mut *conn, "BEGIN IMMEDIATE").await {
-            Ok(tx) => tx,
-            Err(e) => {
-                fail_all(batch.drain(..), &StoreError::from(e));
-                return 0;
+        if self.next.is_none() {
+            match next_ids(&mut conn).await {
+                Ok(ids) => self.next = Some(ids),
+                Err(e) => {
+                    fail_all(batch.drain(..), &e);
+                    return;
+                }
             }
-        };
+        }
+        let seq = self.seq;
+        self.seq += 1;
         let mut rows = Rows::default();
         let mut pending = Vec::with_capacity(batch.len());
-        let result = match self.apply(&mut tx, batch, &mut rows, &mut pending).await {
-            Ok(()) => tx.commit().await.map_err(StoreError::from),
-            Err(e) => Err(e),
+        let planned = self
+            .apply(&mut conn, seq, batch, &mut rows, &mut pending)
+            .await;
+        self.lookups = Some(conn);
+        if let Err(e) = planned {
+            // Part of the batch may have changed the memory.
+            self.forget();
+            self.lookups = None;
+            fail_pending(pending, &e);
+            return;
+        }
+        let (began, begun) = oneshot::channel();
+        let commit = Commit {
+            generation: self.generation,
+            seq,
+            rows,
+            pending,
+            gate,
+            began,
         };
-        match result {
+        match self
+            .to_commit
+            .send(ToCommitter::Commit(Box::new(commit)))
+            .await
+        {
             Ok(()) => {
-                let bytes = rows.bytes();
-                rows.answer(pending);
-                if self.cache.objects.len() > MAX_CACHED_OBJECTS {
-                    self.cache.objects.clear();
-                }
-                bytes
+                self.in_flight += 1;
+                // The next batch is planned while this one writes and
+                // fsyncs, not while it waits for the write lock: what queues
+                // meanwhile forms one batch, and the queue's bound holds.
+                let _ = begun.await;
             }
-            Err(e) => {
-                // The transaction rolled back when dropped; forget what the
-                // batch changed in memory, the next batch reloads.
-                self.cache = Cache::default();
-                fail_pending(pending, &e);
-                0
+            Err(mpsc::error::SendError(ToCommitter::Commit(c))) => {
+                fail_pending(
+                    c.pending,
+                    &StoreError::Unavailable("the committer has stopped".into()),
+                );
+                self.forget();
             }
+            Err(mpsc::error::SendError(ToCommitter::Check(_))) => self.forget(),
         }
     }
 
-    /// Runs every operation of the batch in order and writes the rows.
+    /// Runs every operation of the batch in order and collects its rows.
     /// Operations refused on their own are answered at once; the others
     /// come back to be answered after the commit.
     async fn apply(
         &mut self,
         conn: &mut SqliteConnection,
+        seq: u64,
         batch: &mut Vec<Op>,
         rows: &mut Rows,
         pending: &mut Vec<Pending>,
     ) -> Result<(), StoreError> {
-        // One query per batch; the write lock is held, so nothing else
-        // commits until this batch does.
-        let (version, mut next_selection, mut next_outcome) = batch_start(conn).await?;
-        if self.cache.data_version != Some(version) {
-            self.cache.objects.clear();
-            self.cache.data_version = Some(version);
-        }
+        let (mut next_selection, mut next_outcome) = self
+            .next
+            .ok_or_else(|| StoreError::Database("the writer lost its next ids".into()))?;
 
         // Everything the reports of this batch look up, in two queries.
         let wanted: Vec<i64> = batch
@@ -403,6 +640,19 @@ impl Writer {
             })
             .collect();
         let mut keys = idempotency_records(conn, &claimed).await?;
+        // What the batches in flight claimed, not yet visible to `conn`.
+        for (id, s) in selections.iter_mut() {
+            if let Some((outcome, _)) = self.overlay.outcomes.get(id) {
+                s.outcome_id = Some(*outcome);
+            }
+        }
+        for key in claimed {
+            if !keys.contains_key(key)
+                && let Some((record, _)) = self.overlay.keys.get(key)
+            {
+                keys.insert(key.to_string(), record.clone());
+            }
+        }
 
         for op in batch.drain(..) {
             // A caller that has gone (its request timed out or was dropped
@@ -528,20 +778,24 @@ impl Writer {
                     } else {
                         delta.1 += 1;
                     }
-                    if let Some(s) = row.selection_id.and_then(|id| selections.get_mut(&id)) {
-                        s.outcome_id = Some(id);
+                    if let Some(selection) = row.selection_id {
+                        if let Some(s) = selections.get_mut(&selection) {
+                            s.outcome_id = Some(id);
+                        }
+                        self.overlay.outcomes.insert(selection, (id, seq));
                     }
                     if let Some(c) = claim {
-                        keys.insert(
-                            c.key.clone(),
-                            IdempotencyRecord {
-                                key: c.key.clone(),
-                                request_hash: c.request_hash.clone(),
-                                outcome_id: id,
-                                response: response.clone(),
-                                created_at: created_at.clone(),
-                            },
-                        );
+                        let record = IdempotencyRecord {
+                            key: c.key.clone(),
+                            request_hash: c.request_hash.clone(),
+                            outcome_id: id,
+                            response: response.clone(),
+                            created_at: created_at.clone(),
+                        };
+                        self.overlay
+                            .keys
+                            .insert(c.key.clone(), (record.clone(), seq));
+                        keys.insert(c.key.clone(), record);
                         rows.keys.push((c, rows.outcomes.len()));
                     }
                     pending.push(Pending::Recorded(reply, rows.outcomes.len()));
@@ -549,7 +803,31 @@ impl Writer {
                 }
             }
         }
-        self.write(conn, rows).await
+        self.next = Some((next_selection, next_outcome));
+        self.serialise_states(rows)
+    }
+
+    /// The P_t rows of the batch, from the memory as the batch left it.
+    fn serialise_states(&self, rows: &mut Rows) -> Result<(), StoreError> {
+        let mut seen = std::collections::HashSet::new();
+        for key in &rows.dirty_states {
+            if !seen.insert(key) {
+                continue;
+            }
+            let Some(object) = self.cache.objects.get(key) else {
+                return Err(StoreError::Database(
+                    "the writer cache lost an entry".into(),
+                ));
+            };
+            let log_p = serde_json::to_string(&object.state.log_p)
+                .map_err(|e| StoreError::Corrupt(format!("log_p: {e}")))?;
+            rows.states.push((
+                key.clone(),
+                log_p,
+                i64::try_from(object.state.t).unwrap_or(i64::MAX),
+            ));
+        }
+        Ok(())
     }
 
     /// The object's cached state, loaded from the database on a miss.
@@ -571,149 +849,237 @@ impl Writer {
             .get_mut(key)
             .ok_or_else(|| StoreError::Database("the writer cache lost an entry".into()))
     }
+}
 
-    async fn write(&self, conn: &mut SqliteConnection, rows: &Rows) -> Result<(), StoreError> {
-        for chunk in rows.selections.chunks(ROWS_PER_STATEMENT) {
-            let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
-                "INSERT INTO selections (id, action, mode, object_class, robot_id, decision, \
-                 model_id, model_class, t, policy, response, created_at) ",
-            );
-            q.push_values(chunk, |mut b, (id, key, row)| {
-                b.push_bind(*id)
-                    .push_bind(key.action.as_str())
-                    .push_bind(key.mode.as_str())
-                    .push_bind(key.object_class.as_str())
-                    .push_bind(row.robot_id.as_deref())
-                    .push_bind(row.decision)
-                    .push_bind(row.model_id)
-                    .push_bind(row.model_class.as_deref())
-                    .push_bind(i64::try_from(row.t).unwrap_or(i64::MAX))
-                    .push_bind(row.policy.to_string())
-                    .push_bind(row.response.as_str())
-                    .push_bind(row.created_at.as_str());
-            });
-            q.build().execute(&mut *conn).await?;
-        }
+/// The commit stage: runs on the committer thread, batches in order.
+struct Committer {
+    pool: SqlitePool,
+    done: mpsc::UnboundedSender<Committed>,
+    /// A generation whose batch failed: its later batches fail unrun.
+    poisoned: Option<u64>,
+    /// The write connection's `data_version` at its last batch: it changes
+    /// only when another connection (another process) commits.
+    data_version: Option<i64>,
+}
 
-        let mut states: Vec<(&ObjectKey, String, i64)> = Vec::new();
-        let mut seen = std::collections::HashSet::new();
-        for key in &rows.dirty_states {
-            if !seen.insert(key) {
-                continue;
-            }
-            let Some(object) = self.cache.objects.get(key) else {
-                return Err(StoreError::Database(
-                    "the writer cache lost an entry".into(),
-                ));
+impl Committer {
+    async fn run(mut self, mut rx: mpsc::Receiver<ToCommitter>, checkpoints: &Notify) {
+        // Bytes committed since the last background checkpoint was asked.
+        let mut written = 0;
+        while let Some(message) = rx.recv().await {
+            let c = match message {
+                ToCommitter::Commit(c) => c,
+                ToCommitter::Check(reply) => {
+                    let _ = reply.send(self.check().await);
+                    continue;
+                }
             };
-            let log_p = serde_json::to_string(&object.state.log_p)
-                .map_err(|e| StoreError::Corrupt(format!("log_p: {e}")))?;
-            states.push((
-                key,
-                log_p,
-                i64::try_from(object.state.t).unwrap_or(i64::MAX),
+            let Commit {
+                generation,
+                seq,
+                rows,
+                pending,
+                gate,
+                began,
+            } = *c;
+            let durable = if self.poisoned == Some(generation) {
+                drop(began);
+                fail_pending(
+                    pending,
+                    &StoreError::Unavailable(
+                        "an earlier write this one was planned on failed to commit".into(),
+                    ),
+                );
+                false
+            } else if rows.is_empty() {
+                // Only refusals and repeated keys: nothing to write, and
+                // batches before it are durable, so it can be answered.
+                let _ = began.send(());
+                rows.answer(pending);
+                true
+            } else {
+                match self.commit(&rows, began).await {
+                    Ok(()) => {
+                        written += rows.bytes();
+                        rows.answer(pending);
+                        true
+                    }
+                    Err(e) => {
+                        self.poisoned = Some(generation);
+                        fail_pending(pending, &e);
+                        false
+                    }
+                }
+            };
+            drop(gate);
+            let _ = self.done.send(Committed {
+                generation,
+                seq,
+                durable,
+            });
+            if written >= CHECKPOINT_BYTES {
+                written = 0;
+                checkpoints.notify_one();
+            }
+        }
+    }
+
+    /// Reads the write connection's `data_version`; whether it moved.
+    async fn data_version_moved(
+        &mut self,
+        conn: &mut SqliteConnection,
+    ) -> Result<bool, StoreError> {
+        let version: i64 = sqlx::query_scalar("SELECT data_version FROM pragma_data_version")
+            .fetch_one(&mut *conn)
+            .await?;
+        let previous = self.data_version.replace(version);
+        Ok(previous.is_some_and(|v| v != version))
+    }
+
+    async fn check(&mut self) -> Result<bool, StoreError> {
+        let mut conn = self.pool.acquire().await?;
+        self.data_version_moved(&mut conn).await
+    }
+
+    async fn commit(&mut self, rows: &Rows, began: oneshot::Sender<()>) -> Result<(), StoreError> {
+        let mut conn = self.pool.acquire().await?;
+        let mut tx = sqlx::Connection::begin_with(&mut *conn, "BEGIN IMMEDIATE").await?;
+        if self.data_version_moved(&mut tx).await? {
+            return Err(StoreError::Unavailable(
+                "another process wrote to the database file while this write was planned \
+                 (one suitgraph process per SQLite file); retry it"
+                    .into(),
             ));
         }
-        let stamp = now();
-        for chunk in states.chunks(ROWS_PER_STATEMENT) {
-            let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
-                "INSERT INTO suitability_state (action, mode, object_class, t, log_p, updated_at) ",
-            );
-            q.push_values(chunk, |mut b, (key, log_p, t)| {
-                b.push_bind(key.action.as_str())
-                    .push_bind(key.mode.as_str())
-                    .push_bind(key.object_class.as_str())
-                    .push_bind(*t)
-                    .push_bind(log_p.as_str())
-                    .push_bind(stamp.as_str());
-            });
-            q.push(
-                " ON CONFLICT (action, mode, object_class) DO UPDATE SET t = excluded.t, \
-                 log_p = excluded.log_p, updated_at = excluded.updated_at",
-            );
-            q.build().execute(&mut *conn).await?;
-        }
-
-        let mut details = Vec::with_capacity(rows.outcomes.len());
-        for (_, _, row, _) in &rows.outcomes {
-            details.push(
-                serde_json::to_string(&row.details)
-                    .map_err(|e| StoreError::Corrupt(format!("details: {e}")))?,
-            );
-        }
-        let outcomes: Vec<_> = rows.outcomes.iter().zip(&details).collect();
-        for chunk in outcomes.chunks(ROWS_PER_STATEMENT) {
-            let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
-                "INSERT INTO outcomes (id, selection_id, action, mode, object_class, model_class, \
-                 model_id, success, robot_id, details, created_at) ",
-            );
-            q.push_values(chunk, |mut b, ((id, created_at, row, _), details)| {
-                b.push_bind(*id)
-                    .push_bind(row.selection_id)
-                    .push_bind(row.action.as_str())
-                    .push_bind(row.mode.as_str())
-                    .push_bind(row.object_class.as_str())
-                    .push_bind(row.model_class.as_str())
-                    .push_bind(row.model_id)
-                    .push_bind(i64::from(row.success))
-                    .push_bind(row.robot_id.as_deref())
-                    .push_bind(details.as_str())
-                    .push_bind(created_at.as_str());
-            });
-            q.build().execute(&mut *conn).await?;
-        }
-
-        // Increments, not absolute values: the statement stays right even
-        // if the cache were ever behind the table.
-        let deltas: Vec<_> = rows.count_deltas.iter().collect();
-        for chunk in deltas.chunks(ROWS_PER_STATEMENT) {
-            let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
-                "INSERT INTO pair_counts (action, mode, object_class, model_class, successes, \
-                 failures) ",
-            );
-            q.push_values(chunk, |mut b, ((key, model), (s, f))| {
-                b.push_bind(key.action.as_str())
-                    .push_bind(key.mode.as_str())
-                    .push_bind(key.object_class.as_str())
-                    .push_bind(model.as_str())
-                    .push_bind(*s)
-                    .push_bind(*f);
-            });
-            q.push(
-                " ON CONFLICT (action, mode, object_class, model_class) DO UPDATE SET \
-                 successes = successes + excluded.successes, \
-                 failures = failures + excluded.failures",
-            );
-            q.build().execute(&mut *conn).await?;
-        }
-
-        for chunk in rows.keys.chunks(ROWS_PER_STATEMENT) {
-            let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
-                "INSERT INTO idempotency_keys (key, request_hash, outcome_id, response, \
-                 created_at) ",
-            );
-            let mut missing = false;
-            q.push_values(chunk, |mut b, (claim, at)| {
-                let (id, response) = match rows.outcomes.get(*at) {
-                    Some((id, _, _, response)) => (*id, response.as_str()),
-                    None => {
-                        missing = true;
-                        (0, "")
-                    }
-                };
-                b.push_bind(claim.key.as_str())
-                    .push_bind(claim.request_hash.as_str())
-                    .push_bind(id)
-                    .push_bind(response)
-                    .push_bind(stamp.as_str());
-            });
-            if missing {
-                return Err(lost());
-            }
-            q.build().execute(&mut *conn).await?;
-        }
+        let _ = began.send(());
+        write(&mut tx, rows).await?;
+        tx.commit().await?;
         Ok(())
     }
+}
+
+async fn write(conn: &mut SqliteConnection, rows: &Rows) -> Result<(), StoreError> {
+    for chunk in rows.selections.chunks(ROWS_PER_STATEMENT) {
+        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
+            "INSERT INTO selections (id, action, mode, object_class, robot_id, decision, \
+                 model_id, model_class, t, policy, response, created_at) ",
+        );
+        q.push_values(chunk, |mut b, (id, key, row)| {
+            b.push_bind(*id)
+                .push_bind(key.action.as_str())
+                .push_bind(key.mode.as_str())
+                .push_bind(key.object_class.as_str())
+                .push_bind(row.robot_id.as_deref())
+                .push_bind(row.decision)
+                .push_bind(row.model_id)
+                .push_bind(row.model_class.as_deref())
+                .push_bind(i64::try_from(row.t).unwrap_or(i64::MAX))
+                .push_bind(row.policy.to_string())
+                .push_bind(row.response.as_str())
+                .push_bind(row.created_at.as_str());
+        });
+        q.build().execute(&mut *conn).await?;
+    }
+
+    let stamp = now();
+    for chunk in rows.states.chunks(ROWS_PER_STATEMENT) {
+        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
+            "INSERT INTO suitability_state (action, mode, object_class, t, log_p, updated_at) ",
+        );
+        q.push_values(chunk, |mut b, (key, log_p, t)| {
+            b.push_bind(key.action.as_str())
+                .push_bind(key.mode.as_str())
+                .push_bind(key.object_class.as_str())
+                .push_bind(*t)
+                .push_bind(log_p.as_str())
+                .push_bind(stamp.as_str());
+        });
+        q.push(
+            " ON CONFLICT (action, mode, object_class) DO UPDATE SET t = excluded.t, \
+                 log_p = excluded.log_p, updated_at = excluded.updated_at",
+        );
+        q.build().execute(&mut *conn).await?;
+    }
+
+    let mut details = Vec::with_capacity(rows.outcomes.len());
+    for (_, _, row, _) in &rows.outcomes {
+        details.push(
+            serde_json::to_string(&row.details)
+                .map_err(|e| StoreError::Corrupt(format!("details: {e}")))?,
+        );
+    }
+    let outcomes: Vec<_> = rows.outcomes.iter().zip(&details).collect();
+    for chunk in outcomes.chunks(ROWS_PER_STATEMENT) {
+        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
+            "INSERT INTO outcomes (id, selection_id, action, mode, object_class, model_class, \
+                 model_id, success, robot_id, details, created_at) ",
+        );
+        q.push_values(chunk, |mut b, ((id, created_at, row, _), details)| {
+            b.push_bind(*id)
+                .push_bind(row.selection_id)
+                .push_bind(row.action.as_str())
+                .push_bind(row.mode.as_str())
+                .push_bind(row.object_class.as_str())
+                .push_bind(row.model_class.as_str())
+                .push_bind(row.model_id)
+                .push_bind(i64::from(row.success))
+                .push_bind(row.robot_id.as_deref())
+                .push_bind(details.as_str())
+                .push_bind(created_at.as_str());
+        });
+        q.build().execute(&mut *conn).await?;
+    }
+
+    // Increments, not absolute values: the statement stays right even
+    // if the cache were ever behind the table.
+    let deltas: Vec<_> = rows.count_deltas.iter().collect();
+    for chunk in deltas.chunks(ROWS_PER_STATEMENT) {
+        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
+            "INSERT INTO pair_counts (action, mode, object_class, model_class, successes, \
+                 failures) ",
+        );
+        q.push_values(chunk, |mut b, ((key, model), (s, f))| {
+            b.push_bind(key.action.as_str())
+                .push_bind(key.mode.as_str())
+                .push_bind(key.object_class.as_str())
+                .push_bind(model.as_str())
+                .push_bind(*s)
+                .push_bind(*f);
+        });
+        q.push(
+            " ON CONFLICT (action, mode, object_class, model_class) DO UPDATE SET \
+                 successes = successes + excluded.successes, \
+                 failures = failures + excluded.failures",
+        );
+        q.build().execute(&mut *conn).await?;
+    }
+
+    for chunk in rows.keys.chunks(ROWS_PER_STATEMENT) {
+        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
+            "INSERT INTO idempotency_keys (key, request_hash, outcome_id, response, \
+                 created_at) ",
+        );
+        let mut missing = false;
+        q.push_values(chunk, |mut b, (claim, at)| {
+            let (id, response) = match rows.outcomes.get(*at) {
+                Some((id, _, _, response)) => (*id, response.as_str()),
+                None => {
+                    missing = true;
+                    (0, "")
+                }
+            };
+            b.push_bind(claim.key.as_str())
+                .push_bind(claim.request_hash.as_str())
+                .push_bind(id)
+                .push_bind(response)
+                .push_bind(stamp.as_str());
+        });
+        if missing {
+            return Err(lost());
+        }
+        q.build().execute(&mut *conn).await?;
+    }
+    Ok(())
 }
 
 /// Shortest pause between two background checkpoints.
@@ -799,13 +1165,12 @@ fn copy_error(e: &StoreError) -> StoreError {
     }
 }
 
-/// `data_version` and the ids the next selection and outcome get. The ids
+/// The ids the next selection and outcome get. The ids
 /// are allocated here rather than by INSERT because the stored response
 /// contains its own id; MAX on a rowid is a b-tree edge, not a scan.
-async fn batch_start(conn: &mut SqliteConnection) -> Result<(i64, i64, i64), StoreError> {
+async fn next_ids(conn: &mut SqliteConnection) -> Result<(i64, i64), StoreError> {
     Ok(sqlx::query_as(
-        "SELECT (SELECT data_version FROM pragma_data_version), \
-         (SELECT COALESCE(MAX(id), 0) + 1 FROM selections), \
+        "SELECT (SELECT COALESCE(MAX(id), 0) + 1 FROM selections), \
          (SELECT COALESCE(MAX(id), 0) + 1 FROM outcomes)",
     )
     .fetch_one(&mut *conn)
