@@ -122,3 +122,70 @@ async fn mixed_traffic_keeps_state_consistent() {
     assert_eq!(orange["t"], 9);
     assert_eq!(orange["candidates"][0]["successes"], 8);
 }
+
+/// POSTs an outcome, with an `Idempotency-Key` when given one.
+async fn post_keyed(base: String, key: Option<String>, body: Value) -> (StatusCode, String) {
+    let mut rb = reqwest::Client::new()
+        .post(format!("{base}/v1/outcomes"))
+        .json(&body);
+    if let Some(k) = key {
+        rb = rb.header("Idempotency-Key", k);
+    }
+    let r = rb.send().await.unwrap();
+    (r.status(), r.text().await.unwrap())
+}
+
+/// Retries and second reports race each other across batches that are
+/// still committing while the next is planned: what a batch in flight
+/// claimed (a selection's outcome, a key) must be seen by the next one.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn retries_and_second_reports_count_once_across_batches_in_flight() {
+    let app = spawn().await;
+    add_model(&app, "grasp", "Apple").await;
+    for round in 0..4 {
+        let mut ids = Vec::new();
+        for _ in 0..32 {
+            let s = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+            ids.push(s["selection_id"].as_i64().unwrap());
+        }
+        let mut tasks = Vec::new();
+        for id in &ids {
+            let body = json!({"selection_id": id, "success": true});
+            let key = format!("round-{round}-selection-{id}");
+            for k in [Some(key.clone()), Some(key), None] {
+                tasks.push((
+                    *id,
+                    k.is_some(),
+                    tokio::spawn(post_keyed(app.base.clone(), k, body.clone())),
+                ));
+            }
+        }
+        let mut created = std::collections::HashMap::new();
+        let mut keyed_bodies: std::collections::HashMap<i64, Vec<String>> = Default::default();
+        for (id, keyed, t) in tasks {
+            let (status, text) = t.await.unwrap();
+            match status {
+                StatusCode::CREATED => *created.entry(id).or_insert(0) += 1,
+                StatusCode::OK => assert!(keyed, "only a keyed retry replays: {text}"),
+                StatusCode::CONFLICT => {}
+                other => panic!("selection {id}: {other} {text}"),
+            }
+            if keyed && status != StatusCode::CONFLICT {
+                keyed_bodies.entry(id).or_default().push(text);
+            }
+        }
+        for id in &ids {
+            assert_eq!(created.get(id), Some(&1), "selection {id}: one outcome");
+            if let Some(bodies) = keyed_bodies.get(id) {
+                assert!(
+                    bodies.windows(2).all(|w| w[0] == w[1]),
+                    "a replay answers the first response: {bodies:?}"
+                );
+            }
+        }
+    }
+    let page = json(app.get("/v1/outcomes?limit=1000").await, StatusCode::OK).await;
+    assert_eq!(page["items"].as_array().unwrap().len(), 128);
+    let s = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    assert_eq!(s["candidates"][0]["successes"], 128);
+}
