@@ -8,6 +8,12 @@ use suitgraph::config::{
 };
 use suitgraph::ontology::{self, ClassSet, Format};
 
+/// Requests allocate and free many small buffers on many threads (bodies,
+/// JSON, statement arguments); glibc's allocator spent a tenth of the
+/// service's CPU under load in them, mimalloc's thread-local heaps far less.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
