@@ -16,9 +16,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use axum::body::Bytes;
+use http_body_util::{BodyExt, Full};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use reqwest::header::{AUTHORIZATION, CONTENT_TYPE, HeaderValue};
+use reqwest::header::{AUTHORIZATION, CONTENT_TYPE, HOST, HeaderValue};
 use reqwest::{Client, Url};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -284,26 +285,33 @@ fn json_str(s: &str) -> String {
 #[derive(Debug, Clone)]
 struct Endpoint {
     base: String,
-    selections: Url,
-    outcomes: Url,
+    /// host:port to connect to, also sent as `Host`.
+    authority: String,
+    /// Request paths, under the URL's own path if it has one.
+    selections: String,
+    outcomes: String,
 }
 
 impl Endpoint {
     fn parse(base: &str) -> Result<Endpoint, LoadError> {
         let base = base.trim().trim_end_matches('/').to_string();
-        let join = |path: &str| {
-            Url::parse(&format!("{base}{path}"))
-                .map_err(|e| LoadError::Options(format!("invalid --url '{base}': {e}")))
-        };
-        let selections = join("/v1/selections")?;
-        if !matches!(selections.scheme(), "http" | "https") {
+        let url = Url::parse(&base)
+            .map_err(|e| LoadError::Options(format!("invalid --url '{base}': {e}")))?;
+        if url.scheme() != "http" {
             return Err(LoadError::Options(format!(
-                "--url '{base}' is not an http(s) URL"
+                "--url '{base}' is not an http:// URL (the load clients speak plain HTTP/1.1, \
+                 for a service on this machine or one you run yourself)"
             )));
         }
+        let host = url
+            .host_str()
+            .ok_or_else(|| LoadError::Options(format!("--url '{base}' has no host")))?;
+        let port = url.port_or_known_default().unwrap_or(80);
+        let prefix = url.path().trim_end_matches('/');
         Ok(Endpoint {
-            outcomes: join("/v1/outcomes")?,
-            selections,
+            authority: format!("{host}:{port}"),
+            selections: format!("{prefix}/v1/selections"),
+            outcomes: format!("{prefix}/v1/outcomes"),
             base,
         })
     }
@@ -320,16 +328,6 @@ enum Failure {
 }
 
 impl Failure {
-    fn from_reqwest(e: &reqwest::Error) -> Failure {
-        if e.is_timeout() {
-            Failure::Timeout
-        } else if e.is_connect() {
-            Failure::Connect
-        } else {
-            Failure::Transport
-        }
-    }
-
     fn label(self) -> String {
         match self {
             Failure::Status(s) => format!("HTTP {s}"),
@@ -363,7 +361,6 @@ struct Acknowledged {
 /// What every client shares.
 #[derive(Debug)]
 struct Shared {
-    http: Client,
     auth: Option<HeaderValue>,
     endpoints: Vec<Endpoint>,
     objects: Vec<&'static str>,
@@ -408,37 +405,116 @@ fn micros(d: Duration) -> u64 {
     u64::try_from(d.as_micros()).unwrap_or(u64::MAX)
 }
 
-impl Shared {
-    async fn post(
+/// One client's keep-alive HTTP/1.1 connection, opened on first use and
+/// again after a failure.
+///
+/// The clients share the CPU with the service they load (on one machine),
+/// so they speak HTTP/1.1 on a bare hyper connection: a general client's
+/// pool, URL and redirect handling cost each request several times the
+/// bytes it writes, which the service's own figures would then lack.
+struct Conn {
+    authority: String,
+    host: HeaderValue,
+    sender: Option<hyper::client::conn::http1::SendRequest<Full<Bytes>>>,
+}
+
+impl Conn {
+    fn new(endpoint: &Endpoint) -> Conn {
+        let host = HeaderValue::from_str(&endpoint.authority)
+            .unwrap_or_else(|_| HeaderValue::from_static("localhost"));
+        Conn {
+            authority: endpoint.authority.clone(),
+            host,
+            sender: None,
+        }
+    }
+
+    async fn connect(
         &self,
-        url: &Url,
+    ) -> Result<hyper::client::conn::http1::SendRequest<Full<Bytes>>, Failure> {
+        let stream = tokio::time::timeout(
+            REQUEST_TIMEOUT,
+            tokio::net::TcpStream::connect(&self.authority),
+        )
+        .await
+        .map_err(|_| Failure::Timeout)?
+        .map_err(|_| Failure::Connect)?;
+        // A request is one small write; Nagle would hold it for the ack of
+        // the one before.
+        let _ = stream.set_nodelay(true);
+        let (sender, connection) =
+            hyper::client::conn::http1::handshake(hyper_util::rt::TokioIo::new(stream))
+                .await
+                .map_err(|_| Failure::Connect)?;
+        tokio::spawn(async move {
+            let _ = connection.await;
+        });
+        Ok(sender)
+    }
+
+    /// POSTs a JSON body; the response body on a 2xx.
+    async fn post(
+        &mut self,
+        path: &str,
         body: String,
+        auth: Option<&HeaderValue>,
         key: Option<HeaderValue>,
     ) -> Result<Bytes, Failure> {
-        let mut rb = self
-            .http
-            .post(url.clone())
-            .header(CONTENT_TYPE, HeaderValue::from_static("application/json"))
-            .body(body);
-        if let Some(auth) = &self.auth {
-            rb = rb.header(AUTHORIZATION, auth.clone());
+        let answer = tokio::time::timeout(REQUEST_TIMEOUT, self.exchange(path, body, auth, key))
+            .await
+            .unwrap_or(Err(Failure::Timeout));
+        if answer.is_err() {
+            // Whatever state the connection is in, the next request starts
+            // on a fresh one.
+            self.sender = None;
+        }
+        answer
+    }
+
+    async fn exchange(
+        &mut self,
+        path: &str,
+        body: String,
+        auth: Option<&HeaderValue>,
+        key: Option<HeaderValue>,
+    ) -> Result<Bytes, Failure> {
+        let sender = match &mut self.sender {
+            Some(s) if !s.is_closed() => s,
+            _ => self.sender.insert(self.connect().await?),
+        };
+        sender.ready().await.map_err(|_| Failure::Transport)?;
+        let mut request = hyper::Request::post(path)
+            .header(HOST, self.host.clone())
+            .header(CONTENT_TYPE, HeaderValue::from_static("application/json"));
+        if let Some(auth) = auth {
+            request = request.header(AUTHORIZATION, auth.clone());
         }
         if let Some(key) = key {
-            rb = rb.header("idempotency-key", key);
+            request = request.header("idempotency-key", key);
         }
-        let response = rb.send().await.map_err(|e| Failure::from_reqwest(&e))?;
+        let request = request
+            .body(Full::new(Bytes::from(body)))
+            .map_err(|_| Failure::Transport)?;
+        let response = sender
+            .send_request(request)
+            .await
+            .map_err(|_| Failure::Transport)?;
         let status = response.status();
         let bytes = response
-            .bytes()
+            .into_body()
+            .collect()
             .await
-            .map_err(|e| Failure::from_reqwest(&e))?;
+            .map_err(|_| Failure::Transport)?
+            .to_bytes();
         if status.is_success() {
             Ok(bytes)
         } else {
             Err(Failure::Status(status.as_u16()))
         }
     }
+}
 
+impl Shared {
     /// Pauses after a failure, but never past the deadline.
     async fn pause(&self) {
         let left = self.until.saturating_duration_since(Instant::now());
@@ -450,6 +526,8 @@ impl Shared {
 async fn client(shared: Arc<Shared>, index: u32) -> Tally {
     let mut rng = ChaCha8Rng::seed_from_u64(shared.seed.wrapping_add(u64::from(index)));
     let endpoint = &shared.endpoints[index as usize % shared.endpoints.len()];
+    let mut conn = Conn::new(endpoint);
+    let auth = shared.auth.as_ref();
     let robot = json_str(&format!("load-{index}"));
     // The selection bodies differ only in the seed: build the rest once.
     let prefixes: Vec<String> = shared
@@ -477,7 +555,7 @@ async fn client(shared: Arc<Shared>, index: u32) -> Tally {
         let mut body = String::with_capacity(prefix.len() + 21);
         body.push_str(prefix);
         let _ = write!(body, "{seed}}}");
-        let selected = match shared.post(&endpoint.selections, body, None).await {
+        let selected = match conn.post(&endpoint.selections, body, auth, None).await {
             Ok(bytes) => serde_json::from_slice::<Selected>(&bytes).map_err(|_| Failure::BadBody),
             Err(f) => Err(f),
         };
@@ -507,7 +585,7 @@ async fn client(shared: Arc<Shared>, index: u32) -> Tally {
         );
         n += 1;
         let key = HeaderValue::from_str(&format!("{}-{index}-{n}", shared.run_tag)).ok();
-        let reported = match shared.post(&endpoint.outcomes, body, key).await {
+        let reported = match conn.post(&endpoint.outcomes, body, auth, key).await {
             Ok(bytes) => {
                 serde_json::from_slice::<Acknowledged>(&bytes).map_err(|_| Failure::BadBody)
             }
@@ -569,13 +647,6 @@ async fn drive(
     label: String,
     write_batch_max: Option<u32>,
 ) -> Result<RunReport, LoadError> {
-    let clients = args.clients as usize;
-    let http = Client::builder()
-        .pool_max_idle_per_host(clients)
-        .tcp_nodelay(true)
-        .timeout(REQUEST_TIMEOUT)
-        .connect_timeout(REQUEST_TIMEOUT)
-        .build()?;
     let auth = args
         .token
         .as_deref()
@@ -593,7 +664,6 @@ async fn drive(
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos());
     let shared = Arc::new(Shared {
-        http,
         auth,
         endpoints,
         objects: classes.objects.clone(),
@@ -1166,8 +1236,15 @@ mod tests {
     #[test]
     fn urls_are_checked_and_joined() {
         let e = Endpoint::parse("http://127.0.0.1:8080/").expect("valid");
-        assert_eq!(e.selections.as_str(), "http://127.0.0.1:8080/v1/selections");
+        assert_eq!(e.selections, "/v1/selections");
+        assert_eq!(e.authority, "127.0.0.1:8080");
         assert_eq!(e.base, "http://127.0.0.1:8080");
+        let e = Endpoint::parse("http://localhost/suitgraph/").expect("valid");
+        assert_eq!(
+            (e.authority.as_str(), e.outcomes.as_str()),
+            ("localhost:80", "/suitgraph/v1/outcomes")
+        );
+        assert!(Endpoint::parse("https://127.0.0.1").is_err());
         assert!(Endpoint::parse("ftp://127.0.0.1").is_err());
         assert!(Endpoint::parse("not a url").is_err());
     }
