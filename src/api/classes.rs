@@ -4,7 +4,7 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::dto::{PairStats, RelationDto};
+use super::dto::CandidateCore;
 use super::extract::{Page, decode_cursor, encode_cursor, page_limit};
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
@@ -208,16 +208,8 @@ pub struct ClusterQuery {
 /// One member of C_o.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct ClusterCandidate {
-    pub object_class: ClassDto,
-    /// `ancestor`, `sibling` or `child` (the first that applies).
-    pub relation: RelationDto,
-    /// s(o, candidate).
-    pub similarity: f64,
-    pub model_id: i64,
-    /// Outcomes of this candidate's model on the object, with the exact
-    /// posterior mean and its 90% credible interval.
     #[serde(flatten)]
-    pub stats: PairStats,
+    pub core: CandidateCore,
 }
 
 /// The object cluster C_o for an action and mode.
@@ -259,11 +251,7 @@ async fn cluster(
         .candidates
         .iter()
         .map(|a| ClusterCandidate {
-            object_class: ClassDto::new(t, a.member.class),
-            relation: a.member.relation.into(),
-            similarity: a.member.similarity,
-            model_id: a.model_id,
-            stats: PairStats::from_beta(a.counts, a.beta),
+            core: CandidateCore::new(t, a),
         })
         .collect();
     Ok(ApiJson(ClusterDto {

@@ -7,7 +7,7 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::dto::{NewModelReason, PairStats, RelationDto};
+use super::dto::{CandidateCore, NewModelReason};
 use super::extract::{Page, decode_cursor, encode_cursor};
 use super::{ApiError, ApiJson, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
@@ -52,14 +52,8 @@ pub enum SuitabilityAnswer {
 /// One member õ of C_o with its current standing.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct SuitabilityCandidate {
-    pub object_class: ClassDto,
-    /// `ancestor`, `sibling` or `child`.
-    pub relation: RelationDto,
-    /// s(o, õ).
-    pub similarity: f64,
-    pub model_id: i64,
     #[serde(flatten)]
-    pub stats: PairStats,
+    pub core: CandidateCore,
     /// Deprecated (0.x only): the exact posterior `mean` under its old name
     /// (never sampled here).
     #[schema(deprecated)]
@@ -133,11 +127,7 @@ impl ObjectSuitability {
                 .map(|c| {
                     let a = &c.assessed;
                     SuitabilityCandidate {
-                        object_class: ClassDto::new(t, a.member.class),
-                        relation: a.member.relation.into(),
-                        similarity: a.member.similarity,
-                        model_id: a.model_id,
-                        stats: PairStats::from_beta(a.counts, a.beta),
+                        core: CandidateCore::new(t, a),
                         p_success: a.beta.mean(),
                         meets_tau: a.beta.mean() >= tau,
                         prior: c.prior,

@@ -3,6 +3,9 @@
 use serde::Serialize;
 use utoipa::ToSchema;
 
+use super::ClassDto;
+use crate::ontology::Taxonomy;
+use crate::service::answer::Assessed;
 use crate::suitability::{BetaParams, Counts, Hyperparameters};
 
 /// Level of the credible interval on every candidate.
@@ -35,6 +38,35 @@ impl PairStats {
             beta: b.beta(),
             mean: b.mean(),
             interval: b.interval(INTERVAL_LEVEL),
+        }
+    }
+}
+
+/// What every endpoint shows of one member õ of C_o; each endpoint's
+/// candidate flattens it and adds only its own fields, so the shared ones
+/// keep one name, one order and one meaning everywhere.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CandidateCore {
+    pub object_class: ClassDto,
+    /// `ancestor`, `sibling` or `child` (the first that applies).
+    pub relation: RelationDto,
+    /// s(o, õ).
+    pub similarity: f64,
+    pub model_id: i64,
+    /// Outcomes of this candidate's model on o, with the exact posterior
+    /// mean and its 90% credible interval.
+    #[serde(flatten)]
+    pub stats: PairStats,
+}
+
+impl CandidateCore {
+    pub fn new(t: &Taxonomy, a: &Assessed) -> Self {
+        CandidateCore {
+            object_class: ClassDto::new(t, a.member.class),
+            relation: a.member.relation.into(),
+            similarity: a.member.similarity,
+            model_id: a.model_id,
+            stats: PairStats::from_beta(a.counts, a.beta),
         }
     }
 }

@@ -10,7 +10,7 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::dto::{GeneralisationReasonDto, NewModelReason, PairStats, RelationDto};
+use super::dto::{CandidateCore, GeneralisationReasonDto, NewModelReason, PairStats};
 use super::models::ModelDto;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::service::heuristics::GeneralisationCheck;
@@ -152,13 +152,8 @@ pub struct SpecificationQuery {
 /// One member õ of C_o, as the specification heuristic sees it.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct SpecificationCandidate {
-    pub object_class: ClassDto,
-    /// `ancestor`, `sibling` or `child`.
-    pub relation: RelationDto,
-    pub similarity: f64,
-    pub model_id: i64,
     #[serde(flatten)]
-    pub stats: PairStats,
+    pub core: CandidateCore,
     /// Exact posterior mean of P(S=0 | M_õ used on o).
     pub p_failure: f64,
     /// Whether p_failure >= tau.
@@ -236,11 +231,7 @@ async fn specification_check(
             .candidates
             .iter()
             .map(|a| SpecificationCandidate {
-                object_class: ClassDto::new(t, a.member.class),
-                relation: a.member.relation.into(),
-                similarity: a.member.similarity,
-                model_id: a.model_id,
-                stats: PairStats::from_beta(a.counts, a.beta),
+                core: CandidateCore::new(t, a),
                 p_failure: a.beta.mean_failure(),
                 unsuitable: a.beta.mean_failure() >= tau,
             })

@@ -6,7 +6,7 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::dto::{NewModelReason, PairStats, RelationDto};
+use super::dto::{CandidateCore, NewModelReason};
 use super::extract::{ListOrder, Page, id_page, ordered_id_paging};
 use super::models::ModelDto;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
@@ -62,13 +62,8 @@ pub struct CreateSelection {
 /// One member õ of C_o as this selection scored it.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct SelectionCandidate {
-    pub object_class: ClassDto,
-    pub relation: RelationDto,
-    /// s(o, õ).
-    pub similarity: f64,
-    pub model_id: i64,
     #[serde(flatten)]
-    pub stats: PairStats,
+    pub core: CandidateCore,
     /// The |B|-draw estimate of P(S=1 | õ, o) used in this update (the exact
     /// mean for an excluded candidate, which is not updated, and under the
     /// `thompson` policy, which draws `theta` instead). `mean` is the exact
@@ -152,14 +147,10 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
         .candidates
         .iter()
         .map(|c| SelectionCandidate {
-            object_class: ClassDto::new(t, c.class),
-            relation: c.relation.into(),
-            similarity: c.similarity,
-            model_id: c.model_id,
-            stats: PairStats::from_beta(c.counts, c.beta),
+            core: CandidateCore::new(t, &c.assessed),
             sampled_mean: c.p_success,
             p_success: c.p_success,
-            meets_tau: c.beta.mean() >= tau,
+            meets_tau: c.assessed.beta.mean() >= tau,
             prior: c.prior,
             posterior: c.posterior,
             theta: c.theta,

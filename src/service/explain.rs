@@ -8,8 +8,7 @@
 use crate::ontology::{ClassId, Relation, Taxonomy};
 use crate::suitability::{Counts, GeneralisationReason, SpecificationReason};
 
-use super::heuristics::{Assessed, SiblingCheck};
-use super::select::{Decision, ScoredCandidate};
+use super::answer::{Assessed, Decision, ScoredCandidate, SiblingCheck};
 
 /// What a class is called in a sentence.
 pub fn class_name(t: &Taxonomy, c: ClassId) -> &str {
@@ -84,7 +83,8 @@ pub fn selection(
             let Some(chosen) = candidates.iter().find(|c| c.chosen) else {
                 return format!("A model was chosen for {object}");
             };
-            let mean = chosen.beta.mean();
+            let a = &chosen.assessed;
+            let mean = a.beta.mean();
             let eligible = candidates.iter().filter(|c| !c.excluded).count();
             // Under `thompson` the choice was the largest θ · s^w, and P_t
             // did not move: saying "P_t a → a, the highest" would be false.
@@ -99,10 +99,10 @@ pub fn selection(
                 pair(
                     t,
                     o,
-                    chosen.class,
-                    chosen.relation,
-                    chosen.similarity,
-                    chosen.counts
+                    a.member.class,
+                    a.member.relation,
+                    a.member.similarity,
+                    a.counts
                 ),
                 meets(mean, tau),
                 if eligible == 1 { "" } else { "s" },
@@ -293,16 +293,10 @@ mod tests {
     }
 
     fn scored(t: &Taxonomy, o: ClassId, m: &str, c: Counts, chosen: bool) -> ScoredCandidate {
-        let class = id(t, m);
-        let beta = Hyperparameters::default().posterior(c);
+        let assessed = assessed(t, o, m, c);
         ScoredCandidate {
-            class,
-            relation: t.relation(o, class).unwrap_or(Relation::Sibling),
-            similarity: t.similarity(o, class),
-            model_id: 1,
-            counts: c,
-            beta,
-            p_success: beta.mean(),
+            p_success: assessed.beta.mean(),
+            assessed,
             prior: 0.5,
             posterior: 0.62,
             theta: None,

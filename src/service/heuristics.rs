@@ -5,23 +5,15 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use super::actions::require_action;
+pub use super::answer::{Assessed, SiblingCheck};
 use super::explain;
 use super::{Service, ServiceError, resolve};
 use crate::catalog::{Catalog, ModelGroup};
-use crate::ontology::{ClassId, ClusterMember};
+use crate::ontology::ClassId;
 use crate::suitability::{
     BetaParams, Counts, Generalisation, Hyperparameters, Specification, generalisation,
     specification,
 };
-
-/// One member of C_o with its model and the counts of that model on o.
-#[derive(Debug, Clone, Copy)]
-pub struct Assessed {
-    pub member: ClusterMember,
-    pub model_id: i64,
-    pub counts: Counts,
-    pub beta: BetaParams,
-}
 
 /// C_o of `o` in `group`, each member with the Beta of its model used on o.
 /// `counts` maps a model class IRI to its counts on o.
@@ -46,16 +38,6 @@ pub fn assess_cluster(
             })
         })
         .collect()
-}
-
-/// M_o used on one sibling of o.
-#[derive(Debug, Clone, Copy)]
-pub struct SiblingCheck {
-    pub class: ClassId,
-    pub counts: Counts,
-    pub beta: BetaParams,
-    /// Whether the posterior mean meets tau.
-    pub meets: bool,
 }
 
 /// The generalisation heuristic for the model of `o`.

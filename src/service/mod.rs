@@ -7,6 +7,8 @@
 
 /// Setting an action's hyperparameters.
 pub mod actions;
+/// The answer pieces shared by the use cases and their sentences.
+pub mod answer;
 /// Catalog changes: one function for lock, write, rebuild, commit, swap;
 /// the start-up load.
 pub mod catalog;

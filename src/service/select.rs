@@ -15,10 +15,12 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::actions::require_action;
+use super::answer::Assessed;
+pub use super::answer::{Decision, NextStep, ScoredCandidate};
 use super::explain;
 use super::{Service, ServiceError, resolve};
 use crate::catalog::{Catalog, Knowledge, ModelGroup};
-use crate::ontology::{ClassId, ClusterMember, Relation, Taxonomy};
+use crate::ontology::{ClassId, ClusterMember, Taxonomy};
 use crate::store::{
     ModelRecord, ObjectKey, Rejection, SelectionDecided, SelectionPlan, SelectionRow,
     SelectionTarget, now,
@@ -32,57 +34,6 @@ use crate::suitability::{
 /// arbitrary number of names.
 pub const MAX_EXCLUDE: usize = 1000;
 
-/// How a selection was answered (paper Algorithm 1).
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
-)]
-#[serde(rename_all = "snake_case")]
-pub enum Decision {
-    /// The object class has its own model, returned directly.
-    OwnModel,
-    /// The argmax of the recursive posterior over C_o.
-    Generalised,
-    /// No candidate: C_o is empty or every candidate was excluded.
-    None,
-}
-
-impl Decision {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Decision::OwnModel => "own_model",
-            Decision::Generalised => "generalised",
-            Decision::None => "none",
-        }
-    }
-}
-
-/// What the robot should do with a selection, from the paper's rules:
-/// Algorithm 1 picks the model, the specification heuristic says whether a
-/// new one is needed.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
-)]
-#[serde(rename_all = "snake_case")]
-pub enum NextStep {
-    /// A model was selected and no new one is needed: execute it and report.
-    Execute,
-    /// A model was selected, but every candidate's failure mean is ≥ τ:
-    /// execute it (it is still the best there is) and also learn a model.
-    ExecuteAndLearn,
-    /// No model (C_o is empty or fully excluded): learn one and register it.
-    Learn,
-}
-
-impl NextStep {
-    pub fn of(has_model: bool, new_model_needed: bool) -> NextStep {
-        match (has_model, new_model_needed) {
-            (false, _) => NextStep::Learn,
-            (true, true) => NextStep::ExecuteAndLearn,
-            (true, false) => NextStep::Execute,
-        }
-    }
-}
-
 /// A selection request; names are already checked (action, mode, robot).
 #[derive(Debug, Clone)]
 pub struct SelectRequest {
@@ -94,31 +45,6 @@ pub struct SelectRequest {
     pub seed: u64,
     /// Model classes not to use this time (IRIs or unique local names).
     pub exclude: Vec<String>,
-}
-
-/// One member õ of C_o as a selection scored it.
-#[derive(Debug, Clone)]
-pub struct ScoredCandidate {
-    pub class: ClassId,
-    pub relation: Relation,
-    /// s(o, õ).
-    pub similarity: f64,
-    pub model_id: i64,
-    pub counts: Counts,
-    pub beta: BetaParams,
-    /// The |B|-draw estimate of P(S=1 | õ, o) (the exact mean for an
-    /// excluded candidate, which is not updated, and under `thompson`,
-    /// which draws no such estimate).
-    pub p_success: f64,
-    pub prior: f64,
-    /// P_{t+1}; equal to `prior` under `thompson`, which leaves P_t alone.
-    pub posterior: f64,
-    /// Thompson's draw θ from the Beta posterior and θ · s^w; `None` under
-    /// `paper` and for an excluded candidate.
-    pub theta: Option<f64>,
-    pub score: Option<f64>,
-    pub chosen: bool,
-    pub excluded: bool,
 }
 
 /// An answered selection, as the response is rendered from it.
@@ -391,12 +317,12 @@ fn generalise<'c>(
         let scored = |i: usize, p_success: f64, prior: f64, posterior: f64, chosen: bool| {
             let (cand, (m, model, c)) = (&cands[i], &extra[i]);
             ScoredCandidate {
-                class: m.class,
-                relation: m.relation,
-                similarity: m.similarity,
-                model_id: model.id,
-                counts: *c,
-                beta: cand.beta,
+                assessed: Assessed {
+                    member: **m,
+                    model_id: model.id,
+                    counts: *c,
+                    beta: cand.beta,
+                },
                 p_success,
                 prior,
                 posterior,
