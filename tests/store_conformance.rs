@@ -13,7 +13,7 @@ use suitgraph::store::{
     Reported, SelectionDecided, SelectionPlan, SelectionRef, SelectionRow, SelectionTarget,
     SqliteStore, Store, StoreError, WriterConfig,
 };
-use suitgraph::suitability::{Counts, Policy, SuitabilityState};
+use suitgraph::suitability::{Counts, Decision, Policy, SuitabilityState};
 
 /// An engine under test, with whatever must live as long as it.
 struct Engine {
@@ -1120,13 +1120,13 @@ mod reads {
         let first = &all[0];
         assert_eq!(
             (
-                first.selection_id,
-                first.action.as_str(),
-                first.mode.as_str(),
-                first.object_class.as_str(),
-                first.model_class.as_str(),
-                first.success,
-                first.robot_id.as_deref(),
+                first.row.selection_id,
+                first.row.action.as_str(),
+                first.row.mode.as_str(),
+                first.row.object_class.as_str(),
+                first.row.model_class.as_str(),
+                first.row.success,
+                first.row.robot_id.as_deref(),
             ),
             (
                 Some(s1),
@@ -1138,8 +1138,8 @@ mod reads {
                 Some("r1")
             )
         );
-        assert_eq!(first.details, serde_json::json!({"object": "Cup"}));
-        assert!(!all[1].success && all[3].success && !all[4].success);
+        assert_eq!(first.row.details, serde_json::json!({"object": "Cup"}));
+        assert!(!all[1].row.success && all[3].row.success && !all[4].row.success);
         assert_eq!(all[3].created_at, "2020-01-01T00:00:00.000Z");
 
         let with = |f: OutcomeFilter| async move {
@@ -1665,7 +1665,7 @@ mod reads {
         assert_eq!(
             (
                 r.selection_id,
-                r.decision.as_deref(),
+                r.decision.map(Decision::as_str),
                 r.selection_t,
                 r.model_id,
                 r.success,
@@ -1689,7 +1689,7 @@ mod reads {
         assert_eq!(
             (
                 direct.selection_id,
-                direct.decision.as_deref(),
+                direct.decision.map(Decision::as_str),
                 direct.selection_t
             ),
             (None, None, None)
@@ -1924,7 +1924,15 @@ mod reads {
                 .page
                 .items
                 .iter()
-                .map(|r| (r.id, r.selection_id, &r.model_class, r.success, &r.details))
+                .map(|r| {
+                    (
+                        r.id,
+                        r.row.selection_id,
+                        &r.row.model_class,
+                        r.row.success,
+                        &r.row.details,
+                    )
+                })
                 .collect();
             out.push(format!("outcomes {rows:?}"));
             let robots: Vec<_> = svc

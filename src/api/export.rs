@@ -15,6 +15,7 @@ use super::{ApiError, ApiQuery, Name, SharedState};
 use crate::service::ServiceError;
 use crate::service::views::{ExportCursor, PairPosterior, PosteriorCursor};
 use crate::store::{ExportRow, StoreError};
+use crate::suitability::Decision;
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
@@ -59,7 +60,7 @@ struct ExportLine<'a> {
     model_id: Option<i64>,
     success: bool,
     selection_id: Option<i64>,
-    decision: Option<&'a str>,
+    decision: Option<Decision>,
     selection_t: Option<i64>,
     details: &'a serde_json::Value,
 }
@@ -77,7 +78,7 @@ impl<'a> From<&'a ExportRow> for ExportLine<'a> {
             model_id: r.model_id,
             success: r.success,
             selection_id: r.selection_id,
-            decision: r.decision.as_deref(),
+            decision: r.decision,
             selection_t: r.selection_t,
             details: &r.details,
         }
@@ -153,7 +154,7 @@ fn csv_row(out: &mut String, r: &ExportRow) {
         opt_i(r.model_id),
         Cell::Text(if r.success { "true" } else { "false" }),
         opt_i(r.selection_id),
-        Cell::Text(r.decision.as_deref().unwrap_or("")),
+        Cell::Text(r.decision.map_or("", Decision::as_str)),
         opt_i(r.selection_t),
         Cell::Text(&details),
     ];

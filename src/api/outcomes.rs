@@ -98,17 +98,18 @@ pub struct OutcomeDto {
 
 impl OutcomeDto {
     fn new(t: &Taxonomy, r: OutcomeRecord) -> Self {
+        let row = r.row;
         OutcomeDto {
             outcome_id: r.id,
-            selection_id: r.selection_id,
-            object_class: ClassDto::from_iri(t, &r.object_class),
-            model_class: ClassDto::from_iri(t, &r.model_class),
-            action: r.action,
-            mode: r.mode,
-            model_id: r.model_id,
-            success: r.success,
-            robot_id: r.robot_id,
-            details: r.details,
+            selection_id: row.selection_id,
+            object_class: ClassDto::from_iri(t, &row.object_class),
+            model_class: ClassDto::from_iri(t, &row.model_class),
+            action: row.action,
+            mode: row.mode,
+            model_id: row.model_id,
+            success: row.success,
+            robot_id: row.robot_id,
+            details: row.details,
             created_at: r.created_at,
         }
     }

@@ -239,7 +239,7 @@ pub struct SelectionSummary {
     pub mode: String,
     pub object_class: ClassDto,
     pub robot_id: Option<String>,
-    pub decision: String,
+    pub decision: Decision,
     pub model_id: Option<i64>,
     /// The class whose model was selected.
     pub model_class: Option<ClassDto>,

@@ -4,31 +4,8 @@
 //! cases that call it.
 
 use crate::ontology::{ClassId, ClusterMember};
+pub use crate::suitability::Decision;
 use crate::suitability::{BetaParams, Counts};
-
-/// How a selection was answered (paper Algorithm 1).
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
-)]
-#[serde(rename_all = "snake_case")]
-pub enum Decision {
-    /// The object class has its own model, returned directly.
-    OwnModel,
-    /// The argmax of the recursive posterior over C_o.
-    Generalised,
-    /// No candidate: C_o is empty or every candidate was excluded.
-    None,
-}
-
-impl Decision {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Decision::OwnModel => "own_model",
-            Decision::Generalised => "generalised",
-            Decision::None => "none",
-        }
-    }
-}
 
 /// What the robot should do with a selection, from the paper's rules:
 /// Algorithm 1 picks the model, the specification heuristic says whether a

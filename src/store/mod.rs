@@ -14,6 +14,7 @@
 pub mod catalog;
 pub mod postgres;
 pub mod reads;
+mod rows;
 pub mod sqlite;
 
 use std::collections::HashMap;

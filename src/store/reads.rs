@@ -10,8 +10,8 @@ use std::collections::HashMap;
 
 use futures_util::future::BoxFuture;
 
-use super::{ObjectKey, StoreError};
-use crate::suitability::{Counts, SuitabilityState};
+use super::{ObjectKey, OutcomeRow, StoreError};
+use crate::suitability::{Counts, Decision, SuitabilityState};
 
 /// A stored selection with the outcome reported for it, if any.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,8 +21,7 @@ pub struct SelectionRecord {
     pub mode: String,
     pub object_class: String,
     pub robot_id: Option<String>,
-    /// `own_model`, `generalised` or `none`.
-    pub decision: String,
+    pub decision: Decision,
     pub model_id: Option<i64>,
     pub model_class: Option<String>,
     pub t: i64,
@@ -57,15 +56,8 @@ pub struct SelectionFilter {
 #[derive(Debug, Clone, PartialEq)]
 pub struct OutcomeRecord {
     pub id: i64,
-    pub selection_id: Option<i64>,
-    pub action: String,
-    pub mode: String,
-    pub object_class: String,
-    pub model_class: String,
-    pub model_id: Option<i64>,
-    pub success: bool,
-    pub robot_id: Option<String>,
-    pub details: serde_json::Value,
+    /// What was appended.
+    pub row: OutcomeRow,
     pub created_at: String,
 }
 
@@ -197,7 +189,7 @@ pub struct ExportRow {
     pub model_id: Option<i64>,
     pub success: bool,
     pub selection_id: Option<i64>,
-    pub decision: Option<String>,
+    pub decision: Option<Decision>,
     /// t of the selection, as stored with it.
     pub selection_t: Option<i64>,
     pub details: serde_json::Value,

@@ -7,6 +7,7 @@
 //! caller gets a reproducible result.
 
 mod beta;
+mod decision;
 mod heuristics;
 mod policy;
 #[cfg(test)]
@@ -15,6 +16,7 @@ mod quantile;
 mod recursive;
 
 pub use beta::{BetaParams, Counts, Hyperparameters, PosteriorForm, Probability};
+pub use decision::Decision;
 pub use heuristics::{
     Generalisation, GeneralisationReason, Specification, SpecificationReason, best_generalising,
     generalisation, specification,

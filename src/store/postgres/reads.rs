@@ -12,6 +12,7 @@ use futures_util::future::BoxFuture;
 use sqlx::FromRow;
 
 use super::{PgStore, classify};
+use crate::store::rows::{ExportDbRow, OutcomeDbRow, SelectionDbRow, json_column};
 use crate::store::{
     BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery, ObjectKey,
     OutcomeFilter, OutcomeRecord, PairCounts, PairFilter, PairKey, ReadStore, RobotActivity,
@@ -22,47 +23,6 @@ use crate::suitability::{Counts, SuitabilityState};
 fn counts(successes: i64, failures: i64) -> Counts {
     // CHECK constraints keep both >= 0.
     Counts::new(successes.max(0) as u64, failures.max(0) as u64)
-}
-
-fn json_column<T: serde::de::DeserializeOwned>(column: &str, text: &str) -> Result<T, StoreError> {
-    serde_json::from_str(text).map_err(|e| StoreError::Corrupt(format!("{column}: {e}")))
-}
-
-#[derive(FromRow)]
-struct SelectionDbRow {
-    id: i64,
-    action: String,
-    mode: String,
-    object_class: String,
-    robot_id: Option<String>,
-    decision: String,
-    model_id: Option<i64>,
-    model_class: Option<String>,
-    t: i64,
-    policy: String,
-    response: String,
-    created_at: String,
-    outcome_id: Option<i64>,
-}
-
-impl From<SelectionDbRow> for SelectionRecord {
-    fn from(r: SelectionDbRow) -> Self {
-        SelectionRecord {
-            id: r.id,
-            action: r.action,
-            mode: r.mode,
-            object_class: r.object_class,
-            robot_id: r.robot_id,
-            decision: r.decision,
-            model_id: r.model_id,
-            model_class: r.model_class,
-            t: r.t,
-            policy: r.policy,
-            response: r.response,
-            created_at: r.created_at,
-            outcome_id: r.outcome_id,
-        }
-    }
 }
 
 /// The selection columns with the outcome id, followed by `$tail`.
@@ -78,63 +38,12 @@ macro_rules! select_sql {
 }
 
 #[derive(FromRow)]
-struct OutcomeDbRow {
-    id: i64,
-    selection_id: Option<i64>,
-    action: String,
-    mode: String,
-    object_class: String,
-    model_class: String,
-    model_id: Option<i64>,
-    success: bool,
-    robot_id: Option<String>,
-    details: String,
-    created_at: String,
-}
-
-impl TryFrom<OutcomeDbRow> for OutcomeRecord {
-    type Error = StoreError;
-    fn try_from(r: OutcomeDbRow) -> Result<Self, StoreError> {
-        Ok(OutcomeRecord {
-            details: json_column("outcomes.details", &r.details)?,
-            id: r.id,
-            selection_id: r.selection_id,
-            action: r.action,
-            mode: r.mode,
-            object_class: r.object_class,
-            model_class: r.model_class,
-            model_id: r.model_id,
-            success: r.success,
-            robot_id: r.robot_id,
-            created_at: r.created_at,
-        })
-    }
-}
-
-#[derive(FromRow)]
 struct RobotRow {
     robot_id: String,
     selections: i64,
     outcomes: i64,
     successes: i64,
     last_seen: Option<String>,
-}
-
-#[derive(FromRow)]
-struct ExportDbRow {
-    outcome_id: i64,
-    created_at: String,
-    robot_id: Option<String>,
-    action: String,
-    mode: String,
-    object_class: String,
-    model_class: String,
-    model_id: Option<i64>,
-    success: bool,
-    selection_id: Option<i64>,
-    decision: Option<String>,
-    selection_t: Option<i64>,
-    details: String,
 }
 
 impl ReadStore for PgStore {
@@ -173,19 +82,20 @@ impl ReadStore for PgStore {
                 .fetch_all(&self.pool)
                 .await
                 .map_err(classify)?;
-            Ok(rows.into_iter().map(SelectionRecord::from).collect())
+            rows.into_iter().map(SelectionRecord::try_from).collect()
         })
     }
 
     fn get_selection(&self, id: i64) -> BoxFuture<'_, Result<Option<SelectionRecord>, StoreError>> {
         Box::pin(async move {
             const SQL: &str = select_sql!("WHERE s.id = $1");
-            Ok(sqlx::query_as::<_, SelectionDbRow>(SQL)
+            sqlx::query_as::<_, SelectionDbRow>(SQL)
                 .bind(id)
                 .fetch_optional(&self.pool)
                 .await
                 .map_err(classify)?
-                .map(SelectionRecord::from))
+                .map(SelectionRecord::try_from)
+                .transpose()
         })
     }
 
@@ -506,25 +416,7 @@ impl ReadStore for PgStore {
             .fetch_all(&self.pool)
             .await
             .map_err(classify)?;
-            rows.into_iter()
-                .map(|r| {
-                    Ok(ExportRow {
-                        details: json_column("outcomes.details", &r.details)?,
-                        outcome_id: r.outcome_id,
-                        created_at: r.created_at,
-                        robot_id: r.robot_id,
-                        action: r.action,
-                        mode: r.mode,
-                        object_class: r.object_class,
-                        model_class: r.model_class,
-                        model_id: r.model_id,
-                        success: r.success,
-                        selection_id: r.selection_id,
-                        decision: r.decision,
-                        selection_t: r.selection_t,
-                    })
-                })
-                .collect()
+            rows.into_iter().map(ExportRow::try_from).collect()
         })
     }
 

@@ -3,7 +3,8 @@
 
 use sqlx::{FromRow, SqliteConnection};
 
-use super::{StoreError, json_column, now};
+use super::{StoreError, now};
+use crate::store::rows::OutcomeDbRow;
 use crate::store::{OutcomeFilter, OutcomeRecord};
 
 /// What to store for one reported outcome.
@@ -20,40 +21,6 @@ pub struct NewOutcome<'a> {
     pub details: &'a serde_json::Value,
 }
 
-#[derive(FromRow)]
-struct OutcomeRow {
-    id: i64,
-    selection_id: Option<i64>,
-    action: String,
-    mode: String,
-    object_class: String,
-    model_class: String,
-    model_id: Option<i64>,
-    success: i64,
-    robot_id: Option<String>,
-    details: String,
-    created_at: String,
-}
-
-impl TryFrom<OutcomeRow> for OutcomeRecord {
-    type Error = StoreError;
-    fn try_from(r: OutcomeRow) -> Result<Self, StoreError> {
-        Ok(OutcomeRecord {
-            details: json_column("outcomes.details", &r.details)?,
-            id: r.id,
-            selection_id: r.selection_id,
-            action: r.action,
-            mode: r.mode,
-            object_class: r.object_class,
-            model_class: r.model_class,
-            model_id: r.model_id,
-            success: r.success == 1,
-            robot_id: r.robot_id,
-            created_at: r.created_at,
-        })
-    }
-}
-
 /// Appends an outcome. Pair counts are a separate call
 /// ([`super::increment_pair`]) in the same transaction.
 #[tracing::instrument(skip_all, fields(selection_id = new.selection_id, success = new.success))]
@@ -63,7 +30,7 @@ pub async fn insert_outcome(
 ) -> Result<OutcomeRecord, StoreError> {
     let details = serde_json::to_string(new.details)
         .map_err(|e| StoreError::Corrupt(format!("details: {e}")))?;
-    let row: OutcomeRow = sqlx::query_as(
+    let row: OutcomeDbRow = sqlx::query_as(
         "INSERT INTO outcomes (selection_id, action, mode, object_class, model_class, model_id, \
          success, robot_id, details, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) \
          RETURNING id, selection_id, action, mode, object_class, model_class, model_id, \
@@ -126,7 +93,7 @@ pub(super) async fn list_outcomes(
     } else {
         (sql!("AND id > ?7 ORDER BY id LIMIT ?8"), f.after_id)
     };
-    let rows: Vec<OutcomeRow> = sqlx::query_as(query)
+    let rows: Vec<OutcomeDbRow> = sqlx::query_as(query)
         .bind(f.action.as_deref())
         .bind(f.mode.as_deref())
         .bind(f.object_class.as_deref())

@@ -7,6 +7,7 @@ use std::collections::HashMap;
 use sqlx::{FromRow, Sqlite, SqliteConnection, Transaction};
 
 use super::{StoreError, json_column};
+use crate::store::rows::ExportDbRow;
 use crate::store::{
     ExportFilter, ExportRow, PairCounts, PairFilter, PairKey, RobotActivity, RobotPage,
 };
@@ -134,23 +135,6 @@ pub(super) async fn selections_per_action(
     )
 }
 
-#[derive(FromRow)]
-struct ExportDbRow {
-    outcome_id: i64,
-    created_at: String,
-    robot_id: Option<String>,
-    action: String,
-    mode: String,
-    object_class: String,
-    model_class: String,
-    model_id: Option<i64>,
-    success: i64,
-    selection_id: Option<i64>,
-    decision: Option<String>,
-    selection_t: Option<i64>,
-    details: String,
-}
-
 /// The id of the newest outcome (0 when there is none).
 #[tracing::instrument(skip_all)]
 pub(super) async fn last_outcome_id(conn: &mut SqliteConnection) -> Result<i64, StoreError> {
@@ -185,25 +169,7 @@ pub(super) async fn export_page(
     .bind(limit)
     .fetch_all(&mut *conn)
     .await?;
-    rows.into_iter()
-        .map(|r| {
-            Ok(ExportRow {
-                details: json_column("outcomes.details", &r.details)?,
-                outcome_id: r.outcome_id,
-                created_at: r.created_at,
-                robot_id: r.robot_id,
-                action: r.action,
-                mode: r.mode,
-                object_class: r.object_class,
-                model_class: r.model_class,
-                model_id: r.model_id,
-                success: r.success != 0,
-                selection_id: r.selection_id,
-                decision: r.decision,
-                selection_t: r.selection_t,
-            })
-        })
-        .collect()
+    rows.into_iter().map(ExportRow::try_from).collect()
 }
 
 #[derive(FromRow)]

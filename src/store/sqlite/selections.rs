@@ -1,8 +1,9 @@
 //! The selection audit log (append-only).
 
-use sqlx::{FromRow, SqliteConnection};
+use sqlx::SqliteConnection;
 
 use super::StoreError;
+use crate::store::rows::SelectionDbRow;
 use crate::store::{SelectionFilter, SelectionRecord};
 
 /// What to store for one answered selection.
@@ -24,44 +25,6 @@ pub struct NewSelection<'a> {
     /// The response document, JSON text.
     pub response: &'a str,
     pub created_at: &'a str,
-}
-
-/// A selection row as SQLite returns it.
-#[derive(FromRow)]
-struct SelectionDbRow {
-    id: i64,
-    action: String,
-    mode: String,
-    object_class: String,
-    robot_id: Option<String>,
-    decision: String,
-    model_id: Option<i64>,
-    model_class: Option<String>,
-    t: i64,
-    policy: String,
-    response: String,
-    created_at: String,
-    outcome_id: Option<i64>,
-}
-
-impl From<SelectionDbRow> for SelectionRecord {
-    fn from(r: SelectionDbRow) -> Self {
-        SelectionRecord {
-            id: r.id,
-            action: r.action,
-            mode: r.mode,
-            object_class: r.object_class,
-            robot_id: r.robot_id,
-            decision: r.decision,
-            model_id: r.model_id,
-            model_class: r.model_class,
-            t: r.t,
-            policy: r.policy,
-            response: r.response,
-            created_at: r.created_at,
-            outcome_id: r.outcome_id,
-        }
-    }
 }
 
 /// The id the next selection will get.
@@ -121,11 +84,12 @@ pub(super) async fn get_selection(
     id: i64,
 ) -> Result<Option<SelectionRecord>, StoreError> {
     const SQL: &str = select_sql!("WHERE s.id = ?");
-    Ok(sqlx::query_as::<_, SelectionDbRow>(SQL)
+    sqlx::query_as::<_, SelectionDbRow>(SQL)
         .bind(id)
         .fetch_optional(&mut *conn)
         .await?
-        .map(SelectionRecord::from))
+        .map(SelectionRecord::try_from)
+        .transpose()
 }
 
 /// Selections matching the filter, by id.
@@ -163,5 +127,5 @@ pub(super) async fn list_selections(
         .bind(f.limit)
         .fetch_all(&mut *conn)
         .await?;
-    Ok(rows.into_iter().map(SelectionRecord::from).collect())
+    rows.into_iter().map(SelectionRecord::try_from).collect()
 }

@@ -1,0 +1,141 @@
+//! The rows both engines read, decoded into domain types in one place.
+//!
+//! `#[derive(FromRow)]` is generic over the engine, so a struct here serves
+//! SQLite and PostgreSQL alike as long as both queries name the same
+//! columns; the SQL itself stays in each engine's module.
+
+use sqlx::FromRow;
+
+use super::{ExportRow, OutcomeRecord, OutcomeRow, SelectionRecord, StoreError};
+use crate::suitability::Decision;
+
+/// Decodes a JSON text column, naming the column when it is corrupt.
+pub(crate) fn json_column<T: serde::de::DeserializeOwned>(
+    column: &str,
+    text: &str,
+) -> Result<T, StoreError> {
+    serde_json::from_str(text).map_err(|e| StoreError::Corrupt(format!("{column}: {e}")))
+}
+
+/// A decision as the audit log stores it; only `Decision::as_str` writes
+/// that column, so anything else is damage, not input.
+fn decision_column(text: &str) -> Result<Decision, StoreError> {
+    Decision::parse(text)
+        .ok_or_else(|| StoreError::Corrupt(format!("selections.decision: '{text}'")))
+}
+
+/// A selection with the id of its outcome (`LEFT JOIN outcomes`).
+#[derive(FromRow)]
+pub(crate) struct SelectionDbRow {
+    id: i64,
+    action: String,
+    mode: String,
+    object_class: String,
+    robot_id: Option<String>,
+    decision: String,
+    model_id: Option<i64>,
+    model_class: Option<String>,
+    t: i64,
+    policy: String,
+    response: String,
+    created_at: String,
+    outcome_id: Option<i64>,
+}
+
+impl TryFrom<SelectionDbRow> for SelectionRecord {
+    type Error = StoreError;
+    fn try_from(r: SelectionDbRow) -> Result<Self, StoreError> {
+        Ok(SelectionRecord {
+            decision: decision_column(&r.decision)?,
+            id: r.id,
+            action: r.action,
+            mode: r.mode,
+            object_class: r.object_class,
+            robot_id: r.robot_id,
+            model_id: r.model_id,
+            model_class: r.model_class,
+            t: r.t,
+            policy: r.policy,
+            response: r.response,
+            created_at: r.created_at,
+            outcome_id: r.outcome_id,
+        })
+    }
+}
+
+/// An outcome row. SQLite stores `success` as 0/1 and PostgreSQL as a
+/// BOOLEAN; sqlx decodes both into `bool`.
+#[derive(FromRow)]
+pub(crate) struct OutcomeDbRow {
+    id: i64,
+    selection_id: Option<i64>,
+    action: String,
+    mode: String,
+    object_class: String,
+    model_class: String,
+    model_id: Option<i64>,
+    success: bool,
+    robot_id: Option<String>,
+    details: String,
+    created_at: String,
+}
+
+impl TryFrom<OutcomeDbRow> for OutcomeRecord {
+    type Error = StoreError;
+    fn try_from(r: OutcomeDbRow) -> Result<Self, StoreError> {
+        Ok(OutcomeRecord {
+            id: r.id,
+            row: OutcomeRow {
+                details: json_column("outcomes.details", &r.details)?,
+                selection_id: r.selection_id,
+                action: r.action,
+                mode: r.mode,
+                object_class: r.object_class,
+                model_class: r.model_class,
+                model_id: r.model_id,
+                success: r.success,
+                robot_id: r.robot_id,
+            },
+            created_at: r.created_at,
+        })
+    }
+}
+
+/// An outcome with the decision and t of its selection, for the export.
+#[derive(FromRow)]
+pub(crate) struct ExportDbRow {
+    outcome_id: i64,
+    created_at: String,
+    robot_id: Option<String>,
+    action: String,
+    mode: String,
+    object_class: String,
+    model_class: String,
+    model_id: Option<i64>,
+    success: bool,
+    selection_id: Option<i64>,
+    decision: Option<String>,
+    selection_t: Option<i64>,
+    details: String,
+}
+
+impl TryFrom<ExportDbRow> for ExportRow {
+    type Error = StoreError;
+    fn try_from(r: ExportDbRow) -> Result<Self, StoreError> {
+        Ok(ExportRow {
+            details: json_column("outcomes.details", &r.details)?,
+            decision: r.decision.as_deref().map(decision_column).transpose()?,
+            outcome_id: r.outcome_id,
+            created_at: r.created_at,
+            robot_id: r.robot_id,
+            action: r.action,
+            mode: r.mode,
+            object_class: r.object_class,
+            model_class: r.model_class,
+            model_id: r.model_id,
+            success: r.success,
+            selection_id: r.selection_id,
+            selection_t: r.selection_t,
+        })
+    }
+}
