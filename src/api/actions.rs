@@ -186,10 +186,7 @@ async fn list_actions(
     for (action, dto) in &mut by_name {
         dto.selections = Some(counts.get(*action).copied().unwrap_or(0));
     }
-    Ok(ApiJson(Page {
-        items: by_name.into_values().collect(),
-        next_cursor: None,
-    }))
+    Ok(ApiJson(Page::whole(by_name.into_values().collect())))
 }
 
 /// An action's hyperparameters: the stored ones, or the defaults (`stored: false`).

@@ -5,7 +5,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::dto::CandidateCore;
-use super::extract::{Page, decode_cursor, encode_cursor, page_limit};
+use super::extract::{KeyListParams, Page};
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
 use crate::ontology::ClassId;
@@ -33,12 +33,6 @@ pub fn resolve(catalog: &Catalog, field: &str, reference: &str) -> Result<ClassI
 pub struct ListClassesQuery {
     /// Case-insensitive substring of the local name, IRI or label.
     pub search: Option<String>,
-    /// Page size, 1 to 1000 (default 100).
-    #[param(minimum = 1, maximum = 1000)]
-    pub limit: Option<i64>,
-    /// The `next_cursor` of the previous page.
-    #[param(value_type = Option<super::contract::CursorSchema>)]
-    pub cursor: Option<String>,
 }
 
 /// Classes of the active ontology, ordered by IRI.
@@ -46,16 +40,17 @@ pub struct ListClassesQuery {
     get,
     path = "/v1/classes",
     tag = "classes",
-    params(ListClassesQuery),
+    params(ListClassesQuery, KeyListParams),
     responses((status = 200, body = Page<ClassDto>), (status = 400, body = super::Problem))
 )]
 #[tracing::instrument(skip_all)]
 async fn list_classes(
     State(state): State<SharedState>,
     ApiQuery(q): ApiQuery<ListClassesQuery>,
+    ApiQuery(list): ApiQuery<KeyListParams>,
 ) -> Result<ApiJson<Page<ClassDto>>, ApiError> {
-    let limit = page_limit(q.limit)? as usize;
-    let after = decode_cursor(q.cursor.as_deref())?;
+    let limit = usize::try_from(list.limit()?).unwrap_or(usize::MAX);
+    let after = list.after()?;
     let catalog = state.knowledge.snapshot();
     let t = catalog.taxonomy();
     let needle = q.search.as_deref().map(str::to_lowercase);
@@ -71,17 +66,12 @@ async fn list_classes(
         .filter(|&c| after.as_deref().is_none_or(|a| t.iri(c) > a) && matches(c))
         .collect();
     hits.sort_unstable_by(|&a, &b| t.iri(a).cmp(t.iri(b)));
-    let more = hits.len() > limit;
-    hits.truncate(limit);
-    let next_cursor = if more {
-        hits.last().map(|&c| encode_cursor(t.iri(c)))
-    } else {
-        None
-    };
-    Ok(ApiJson(Page {
-        items: hits.iter().map(|&c| ClassDto::new(t, c)).collect(),
-        next_cursor,
-    }))
+    Ok(ApiJson(Page::of_keys(
+        hits,
+        limit,
+        |&c| t.iri(c),
+        |&c| ClassDto::new(t, c),
+    )))
 }
 
 /// A class with its place in the hierarchy.

@@ -8,7 +8,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::dto::{CandidateCore, NewModelReason};
-use super::extract::{Page, decode_cursor, encode_cursor};
+use super::extract::{KeyListParams, Page};
 use super::{ApiError, ApiJson, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
 use crate::service::views::{Standing, SuitabilityView};
@@ -177,10 +177,9 @@ async fn suitability(
                 untried,
             )
             .await?;
-        return Ok(ApiJson(SuitabilityAnswer::Every(Page {
-            items: views.into_iter().map(SuitabilityDto::from).collect(),
-            next_cursor: None,
-        })));
+        return Ok(ApiJson(SuitabilityAnswer::Every(Page::whole(
+            views.into_iter().map(SuitabilityDto::from).collect(),
+        ))));
     };
     let action = Name::parse("action", action)?;
     let mode = Name::mode(q.mode.as_deref())?;
@@ -239,17 +238,6 @@ impl From<RobotActivity> for RobotDto {
     }
 }
 
-#[derive(Debug, Deserialize, IntoParams)]
-#[into_params(parameter_in = Query)]
-pub struct RobotsQuery {
-    /// Page size, 1 to 1000 (default 100).
-    #[param(minimum = 1, maximum = 1000)]
-    pub limit: Option<i64>,
-    /// The `next_cursor` of the previous page.
-    #[param(value_type = Option<super::contract::CursorSchema>)]
-    pub cursor: Option<String>,
-}
-
 /// Every robot that asked for a selection or reported an outcome, by id
 /// (byte order), with its counts, one page at a time. Requests sent without
 /// a `robot_id` are not counted.
@@ -257,18 +245,17 @@ pub struct RobotsQuery {
     get,
     path = "/v1/robots",
     tag = "dashboards",
-    params(RobotsQuery),
+    params(KeyListParams),
     responses((status = 200, body = Page<RobotDto>), (status = 400, body = super::Problem))
 )]
 #[tracing::instrument(skip_all)]
 async fn robots(
     State(state): State<SharedState>,
-    ApiQuery(q): ApiQuery<RobotsQuery>,
+    ApiQuery(list): ApiQuery<KeyListParams>,
 ) -> Result<ApiJson<Page<RobotDto>>, ApiError> {
-    let after = decode_cursor(q.cursor.as_deref())?;
-    let (list, next) = state.service.robots(after, q.limit).await?;
-    Ok(ApiJson(Page {
-        items: list.into_iter().map(RobotDto::from).collect(),
-        next_cursor: next.as_deref().map(encode_cursor),
-    }))
+    let (robots, next) = state.service.robots(list.after()?, list.limit).await?;
+    Ok(ApiJson(Page::keyed(
+        robots.into_iter().map(RobotDto::from).collect(),
+        next.as_deref(),
+    )))
 }

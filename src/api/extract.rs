@@ -7,7 +7,7 @@ use axum::http::request::Parts;
 use base64::Engine;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
+use utoipa::{IntoParams, ToSchema};
 
 use super::ApiError;
 use crate::ontology::{ClassId, Taxonomy};
@@ -193,14 +193,8 @@ impl ClassDto {
 pub use crate::service::views::{DEFAULT_LIMIT, MAX_LIMIT};
 
 /// Validates `limit`: 1..=1000, default 100.
-pub fn page_limit(limit: Option<i64>) -> Result<i64, ApiError> {
+fn page_limit(limit: Option<i64>) -> Result<i64, ApiError> {
     Ok(Paging::limit_of(limit)?)
-}
-
-/// The paging of an id-ordered list from its `limit` and `cursor`.
-pub fn id_paging(limit: Option<i64>, cursor: Option<&str>) -> Result<Paging, ApiError> {
-    let limit = page_limit(limit)?;
-    Ok(Paging::new(Some(limit), decode_id_cursor(cursor)?)?)
 }
 
 /// The direction of an id-ordered list.
@@ -214,30 +208,112 @@ pub enum ListOrder {
     Desc,
 }
 
-/// [`id_paging`] in the given direction.
-pub fn ordered_id_paging(
-    limit: Option<i64>,
-    cursor: Option<&str>,
-    order: Option<ListOrder>,
-) -> Result<Paging, ApiError> {
-    Ok(id_paging(limit, cursor)?.newest_first(order == Some(ListOrder::Desc)))
+/// The paging parameters of every id-ordered list. A handler extracts them
+/// beside its own filters (a second `ApiQuery` of the same query string),
+/// so each list validates and documents them the same way; they are not
+/// `#[serde(flatten)]`ed into the filters because flattening makes
+/// `serde_urlencoded` hand every value over as a string, which numbers
+/// and enums then refuse.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct IdListParams {
+    /// Page size, 1 to 1000 (default 100).
+    #[param(minimum = 1, maximum = 1000)]
+    pub limit: Option<i64>,
+    /// The `next_cursor` of the previous page (of the same `order`).
+    #[param(value_type = Option<super::contract::IdCursorSchema>)]
+    pub cursor: Option<String>,
+    /// `asc` (default): oldest first; `desc`: newest first, the cursor
+    /// continuing to older ones.
+    #[param(value_type = Option<ListOrder>)]
+    pub order: Option<ListOrder>,
 }
 
-/// A page of an id-ordered list as answered, its cursor encoded.
-pub fn id_page<R, T: ToSchema>(paged: Paged<R>, dto: impl FnMut(R) -> T) -> Page<T> {
-    Page {
-        items: paged.items.into_iter().map(dto).collect(),
-        next_cursor: paged.next_after.map(|id| encode_cursor(&id.to_string())),
+impl IdListParams {
+    /// The page to read.
+    pub fn paging(&self) -> Result<Paging, ApiError> {
+        let limit = page_limit(self.limit)?;
+        let after_id = decode_id_cursor(self.cursor.as_deref())?;
+        Ok(Paging::new(Some(limit), after_id)?.newest_first(self.order == Some(ListOrder::Desc)))
+    }
+}
+
+/// The paging parameters of a list ordered by a text key (classes by IRI,
+/// robots by id), extracted beside the filters as [`IdListParams`] is.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct KeyListParams {
+    /// Page size, 1 to 1000 (default 100).
+    #[param(minimum = 1, maximum = 1000)]
+    pub limit: Option<i64>,
+    /// The `next_cursor` of the previous page.
+    #[param(value_type = Option<super::contract::CursorSchema>)]
+    pub cursor: Option<String>,
+}
+
+impl KeyListParams {
+    /// The checked page size.
+    pub fn limit(&self) -> Result<i64, ApiError> {
+        page_limit(self.limit)
+    }
+
+    /// The key to continue after, if a cursor was given.
+    pub fn after(&self) -> Result<Option<String>, ApiError> {
+        decode_cursor(self.cursor.as_deref())
+    }
+}
+
+impl<T: ToSchema> Page<T> {
+    /// A page of an id-ordered list as answered, its cursor encoded.
+    pub fn of_ids<R>(paged: Paged<R>, dto: impl FnMut(R) -> T) -> Page<T> {
+        Page {
+            items: paged.items.into_iter().map(dto).collect(),
+            next_cursor: paged.next_after.map(|id| encode_cursor(&id.to_string())),
+        }
+    }
+
+    /// A page of a key-ordered list from up to `limit + 1` rows: the extra
+    /// row only says that another page follows.
+    pub fn of_keys<R, K: AsRef<str>>(
+        mut rows: Vec<R>,
+        limit: usize,
+        key: impl Fn(&R) -> K,
+        dto: impl FnMut(&R) -> T,
+    ) -> Page<T> {
+        let more = rows.len() > limit;
+        rows.truncate(limit);
+        let next = if more { rows.last().map(key) } else { None };
+        Page::keyed(
+            rows.iter().map(dto).collect(),
+            next.as_ref().map(AsRef::as_ref),
+        )
+    }
+
+    /// A page of a key-ordered list whose next page starts after
+    /// `next_key`.
+    pub fn keyed(items: Vec<T>, next_key: Option<&str>) -> Page<T> {
+        Page {
+            items,
+            next_cursor: next_key.map(encode_cursor),
+        }
+    }
+
+    /// Every item at once: a list that is never paged.
+    pub fn whole(items: Vec<T>) -> Page<T> {
+        Page {
+            items,
+            next_cursor: None,
+        }
     }
 }
 
 /// Opaque pagination cursors: the last key of the previous page, encoded so
 /// clients do not build them by hand.
-pub fn encode_cursor(key: &str) -> String {
+pub(crate) fn encode_cursor(key: &str) -> String {
     base64::engine::general_purpose::URL_SAFE_NO_PAD.encode(key.as_bytes())
 }
 
-pub fn decode_cursor(cursor: Option<&str>) -> Result<Option<String>, ApiError> {
+pub(crate) fn decode_cursor(cursor: Option<&str>) -> Result<Option<String>, ApiError> {
     let Some(c) = cursor else { return Ok(None) };
     base64::engine::general_purpose::URL_SAFE_NO_PAD
         .decode(c)
@@ -249,7 +325,7 @@ pub fn decode_cursor(cursor: Option<&str>) -> Result<Option<String>, ApiError> {
 }
 
 /// A numeric-id cursor (for id-ordered lists).
-pub fn decode_id_cursor(cursor: Option<&str>) -> Result<i64, ApiError> {
+pub(crate) fn decode_id_cursor(cursor: Option<&str>) -> Result<i64, ApiError> {
     match decode_cursor(cursor)? {
         None => Ok(0),
         Some(s) => s

@@ -5,43 +5,17 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::classes::resolve;
-use super::extract::{Page, decode_id_cursor, encode_cursor, page_limit};
+use super::extract::{IdListParams, Page};
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
-use crate::catalog::Catalog;
-use crate::ontology::{LookupError, Taxonomy};
+use crate::ontology::Taxonomy;
 use crate::service::models::Registration;
-use crate::store::{ModelFilter, ModelRecord};
+use crate::service::views::ModelQuery;
+use crate::store::ModelRecord;
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
         .routes(routes!(list_models, create_model))
         .routes(routes!(get_model, delete_model))
-}
-
-/// The IRI a class filter of a list endpoint stands for. History outlives
-/// ontology versions, so an IRI the active taxonomy does not know still
-/// filters; an unknown local name is a 404, an ambiguous one a 422.
-pub(super) fn filter_class(
-    catalog: &Catalog,
-    field: &str,
-    reference: Option<&str>,
-) -> Result<Option<String>, ApiError> {
-    let Some(reference) = reference else {
-        return Ok(None);
-    };
-    let t = catalog.taxonomy();
-    match t.lookup(reference) {
-        Ok(c) => Ok(Some(t.iri(c).to_string())),
-        Err(LookupError::Unknown { .. }) if looks_like_iri(reference) => {
-            Ok(Some(reference.to_string()))
-        }
-        Err(_) => Ok(Some(t.iri(resolve(catalog, field, reference)?).to_string())),
-    }
-}
-
-fn looks_like_iri(reference: &str) -> bool {
-    reference.contains("://") || reference.starts_with("urn:")
 }
 
 /// Training data of a model: how often it was executed while being learned
@@ -232,20 +206,15 @@ pub struct ListModelsQuery {
     pub object_class: Option<String>,
     /// Include retired models (default false).
     pub include_retired: Option<bool>,
-    /// Page size, 1 to 1000 (default 100).
-    #[param(minimum = 1, maximum = 1000)]
-    pub limit: Option<i64>,
-    /// The `next_cursor` of the previous page.
-    #[param(value_type = Option<super::contract::IdCursorSchema>)]
-    pub cursor: Option<String>,
 }
 
-/// Models, by id; active ones only unless `include_retired`.
+/// Models, oldest first (`order=desc`: newest first); active ones only
+/// unless `include_retired`.
 #[utoipa::path(
     get,
     path = "/v1/models",
     tag = "models",
-    params(ListModelsQuery),
+    params(ListModelsQuery, IdListParams),
     responses(
         (status = 200, body = Page<ModelDto>),
         (status = 400, body = super::Problem),
@@ -256,57 +225,20 @@ pub struct ListModelsQuery {
 async fn list_models(
     State(state): State<SharedState>,
     ApiQuery(q): ApiQuery<ListModelsQuery>,
+    ApiQuery(list): ApiQuery<IdListParams>,
 ) -> Result<ApiJson<Page<ModelDto>>, ApiError> {
-    let limit = page_limit(q.limit)?;
-    let after_id = decode_id_cursor(q.cursor.as_deref())?;
+    let paging = list.paging()?;
     let action = Name::optional("action", q.action.as_deref())?;
     let mode = Name::optional("mode", q.mode.as_deref())?;
-    let catalog = state.service.catalog();
-    let object_class = filter_class(&catalog, "object_class", q.object_class.as_deref())?;
-    let mut rows = state
-        .service
-        .models(&ModelFilter {
-            action: action.as_ref().map(Name::as_str),
-            mode: mode.as_ref().map(Name::as_str),
-            object_class: object_class.as_deref(),
-            include_retired: q.include_retired.unwrap_or(false),
-            after_id,
-            limit: limit + 1,
-        })
-        .await?;
-    Ok(ApiJson(page(
-        rows.drain(..),
-        limit,
-        |m| m.id,
-        |m| ModelDto::new(catalog.taxonomy(), &m),
-    )))
-}
-
-/// A page from `limit + 1` rows: the extra row only says there is more.
-pub(super) fn page<R, T: ToSchema>(
-    rows: impl ExactSizeIterator<Item = R>,
-    limit: i64,
-    id: impl Fn(&R) -> i64,
-    dto: impl Fn(R) -> T,
-) -> Page<T> {
-    let limit = usize::try_from(limit).unwrap_or(usize::MAX);
-    let more = rows.len() > limit;
-    let mut last = None;
-    let items = rows
-        .take(limit)
-        .map(|r| {
-            last = Some(id(&r));
-            dto(r)
-        })
-        .collect();
-    Page {
-        items,
-        next_cursor: if more {
-            last.map(|id| encode_cursor(&id.to_string()))
-        } else {
-            None
-        },
-    }
+    let query = ModelQuery {
+        action: action.map(|a| a.as_str().to_string()),
+        mode: mode.map(|m| m.as_str().to_string()),
+        object_class: q.object_class,
+        include_retired: q.include_retired.unwrap_or(false),
+    };
+    let listed = state.service.list_models(query, paging).await?;
+    let t = listed.catalog.taxonomy();
+    Ok(ApiJson(Page::of_ids(listed.page, |m| ModelDto::new(t, &m))))
 }
 
 /// One model, active or retired.

@@ -8,7 +8,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::dto::PairStats;
-use super::extract::{ListOrder, Page, id_page, ordered_id_paging};
+use super::extract::{IdListParams, Page};
 use super::selections::raw_json;
 use super::{ApiError, ApiJson, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
@@ -275,16 +275,6 @@ pub struct ListOutcomesQuery {
     /// Only outcomes recorded at or after this RFC 3339 time.
     #[param(format = DateTime)]
     pub since: Option<String>,
-    /// Page size, 1 to 1000 (default 100).
-    #[param(minimum = 1, maximum = 1000)]
-    pub limit: Option<i64>,
-    /// The `next_cursor` of the previous page (of the same `order`).
-    #[param(value_type = Option<super::contract::IdCursorSchema>)]
-    pub cursor: Option<String>,
-    /// `asc` (default): oldest first; `desc`: newest first, the cursor
-    /// continuing to older ones.
-    #[param(value_type = Option<ListOrder>)]
-    pub order: Option<ListOrder>,
 }
 
 /// The outcome history, oldest first (`order=desc`: newest first).
@@ -292,7 +282,7 @@ pub struct ListOutcomesQuery {
     get,
     path = "/v1/outcomes",
     tag = "outcomes",
-    params(ListOutcomesQuery),
+    params(ListOutcomesQuery, IdListParams),
     responses(
         (status = 200, body = Page<OutcomeDto>),
         (status = 400, description = "Bad limit, cursor or since", body = super::Problem),
@@ -303,8 +293,9 @@ pub struct ListOutcomesQuery {
 async fn list_outcomes(
     State(state): State<SharedState>,
     ApiQuery(q): ApiQuery<ListOutcomesQuery>,
+    ApiQuery(list): ApiQuery<IdListParams>,
 ) -> Result<ApiJson<Page<OutcomeDto>>, ApiError> {
-    let paging = ordered_id_paging(q.limit, q.cursor.as_deref(), q.order)?;
+    let paging = list.paging()?;
     let action = Name::optional("action", q.action.as_deref())?;
     let mode = Name::optional("mode", q.mode.as_deref())?;
     let robot_id = Name::optional("robot_id", q.robot_id.as_deref())?;
@@ -319,7 +310,9 @@ async fn list_outcomes(
     };
     let listed = state.service.list_outcomes(query, paging).await?;
     let t = listed.catalog.taxonomy();
-    Ok(ApiJson(id_page(listed.page, |r| OutcomeDto::new(t, r))))
+    Ok(ApiJson(Page::of_ids(listed.page, |r| {
+        OutcomeDto::new(t, r)
+    })))
 }
 
 #[cfg(test)]

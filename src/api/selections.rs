@@ -7,7 +7,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::dto::{CandidateCore, NewModelReason};
-use super::extract::{ListOrder, Page, id_page, ordered_id_paging};
+use super::extract::{IdListParams, Page};
 use super::models::ModelDto;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::ontology::Taxonomy;
@@ -289,16 +289,6 @@ pub struct ListSelectionsQuery {
     pub object_class: Option<String>,
     #[param(value_type = Option<super::contract::NameSchema>)]
     pub robot_id: Option<String>,
-    /// Page size, 1 to 1000 (default 100).
-    #[param(minimum = 1, maximum = 1000)]
-    pub limit: Option<i64>,
-    /// The `next_cursor` of the previous page (of the same `order`).
-    #[param(value_type = Option<super::contract::IdCursorSchema>)]
-    pub cursor: Option<String>,
-    /// `asc` (default): oldest first; `desc`: newest first, the cursor
-    /// continuing to older ones.
-    #[param(value_type = Option<ListOrder>)]
-    pub order: Option<ListOrder>,
 }
 
 /// Answered selections, oldest first (`order=desc`: newest first).
@@ -306,7 +296,7 @@ pub struct ListSelectionsQuery {
     get,
     path = "/v1/selections",
     tag = "selections",
-    params(ListSelectionsQuery),
+    params(ListSelectionsQuery, IdListParams),
     responses(
         (status = 200, body = Page<SelectionSummary>),
         (status = 400, body = super::Problem),
@@ -317,8 +307,9 @@ pub struct ListSelectionsQuery {
 async fn list_selections(
     State(state): State<SharedState>,
     ApiQuery(q): ApiQuery<ListSelectionsQuery>,
+    ApiQuery(list): ApiQuery<IdListParams>,
 ) -> Result<ApiJson<Page<SelectionSummary>>, ApiError> {
-    let paging = ordered_id_paging(q.limit, q.cursor.as_deref(), q.order)?;
+    let paging = list.paging()?;
     let action = Name::optional("action", q.action.as_deref())?;
     let mode = Name::optional("mode", q.mode.as_deref())?;
     let robot_id = Name::optional("robot_id", q.robot_id.as_deref())?;
@@ -331,7 +322,7 @@ async fn list_selections(
     };
     let listed = state.service.list_selections(query, paging).await?;
     let t = listed.catalog.taxonomy();
-    Ok(ApiJson(id_page(listed.page, |r| {
+    Ok(ApiJson(Page::of_ids(listed.page, |r| {
         SelectionSummary::new(t, r)
     })))
 }

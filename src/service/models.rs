@@ -4,7 +4,7 @@ use std::sync::Arc;
 
 use super::{Service, ServiceError, resolve};
 use crate::catalog::Catalog;
-use crate::store::{Inserted, ModelFilter, ModelRecord, NewModel};
+use crate::store::{Inserted, ModelRecord, NewModel};
 
 /// A model to register; names are already validated, the class is a
 /// reference (IRI or unique local name) into the active taxonomy.
@@ -104,10 +104,5 @@ impl Service {
             .get_model(id)
             .await?
             .ok_or_else(|| ServiceError::NotFound(format!("no model with id {id}")))
-    }
-
-    /// Models matching the filter, by id.
-    pub async fn models(&self, filter: &ModelFilter<'_>) -> Result<Vec<ModelRecord>, ServiceError> {
-        Ok(self.store.list_models(filter).await?)
     }
 }

@@ -17,8 +17,8 @@ use crate::catalog::{Catalog, ModelGroup};
 use crate::ontology::{ClassId, LookupError};
 use crate::store::{
     Bucket, BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery,
-    ObjectKey, OutcomeFilter, OutcomeRecord, PairFilter, PairKey, RobotActivity, RobotPage,
-    SelectionFilter, SelectionRecord, Store,
+    ModelFilter, ModelRecord, ObjectKey, OutcomeFilter, OutcomeRecord, PairFilter, PairKey,
+    RobotActivity, RobotPage, SelectionFilter, SelectionRecord, Store,
 };
 use crate::suitability::{
     BetaParams, Counts, Hyperparameters, SpecificationReason, SuitabilityState, best_generalising,
@@ -135,6 +135,16 @@ pub struct SelectionQuery {
     pub object_class: Option<String>,
     pub robot_id: Option<String>,
     pub pending: Option<bool>,
+}
+
+/// Filters of the model list; names are already checked.
+#[derive(Debug, Clone, Default)]
+pub struct ModelQuery {
+    pub action: Option<String>,
+    pub mode: Option<String>,
+    /// IRI or unique local name.
+    pub object_class: Option<String>,
+    pub include_retired: bool,
 }
 
 /// Filters of the outcome list; names are already checked.
@@ -557,6 +567,32 @@ impl Service {
         Ok(Listed {
             catalog,
             page: paging.cut(rows, |r| r.id),
+        })
+    }
+
+    /// A page of the models matching the filters, by id.
+    pub async fn list_models(
+        &self,
+        q: ModelQuery,
+        paging: Paging,
+    ) -> Result<Listed<ModelRecord>, ServiceError> {
+        let catalog = self.knowledge.snapshot();
+        let object_class = filter_class(&catalog, "object_class", q.object_class.as_deref())?;
+        let rows = self
+            .store
+            .list_models(&ModelFilter {
+                action: q.action.as_deref(),
+                mode: q.mode.as_deref(),
+                object_class: object_class.as_deref(),
+                include_retired: q.include_retired,
+                after_id: paging.after_id,
+                newest_first: paging.newest_first,
+                limit: paging.fetch(),
+            })
+            .await?;
+        Ok(Listed {
+            catalog,
+            page: paging.cut(rows, |m| m.id),
         })
     }
 

@@ -69,8 +69,11 @@ pub struct ModelFilter<'a> {
     pub mode: Option<&'a str>,
     pub object_class: Option<&'a str>,
     pub include_retired: bool,
-    /// Only ids greater than this (keyset pagination).
+    /// Only ids greater than this (keyset pagination); with
+    /// `newest_first`, only ids below it (0: from the newest).
     pub after_id: i64,
+    /// By id descending.
+    pub newest_first: bool,
     pub limit: i64,
 }
 

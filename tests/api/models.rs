@@ -143,6 +143,55 @@ async fn one_active_model_per_class_unless_replaced() {
     assert_eq!(c["candidates"][0]["model_id"], second["id"]);
 }
 
+/// `order=desc` pages from the newest model down, with the same filters
+/// and `limit` as the default order, and refuses an unknown order.
+#[tokio::test]
+async fn list_goes_newest_first_with_order_desc_and_pages_on_down() {
+    let app = spawn().await;
+    for class in ["Apple", "Banana", "Orange", "Strawberry", "Mug"] {
+        add_model(&app, "grasp", class).await;
+    }
+    add_model(&app, "stow", "Apple").await;
+
+    let mut seen = Vec::new();
+    let mut path = "/v1/models?action=grasp&order=desc&limit=2".to_string();
+    for _ in 0..10 {
+        let page = json(app.get(&path).await, StatusCode::OK).await;
+        assert!(page["items"].as_array().unwrap().len() <= 2);
+        seen.extend(names(&page));
+        match page["next_cursor"].as_str() {
+            Some(c) => path = format!("/v1/models?action=grasp&order=desc&limit=2&cursor={c}"),
+            None => break,
+        }
+    }
+    assert_eq!(seen, ["Mug", "Strawberry", "Orange", "Banana", "Apple"]);
+
+    let asc = json(app.get("/v1/models").await, StatusCode::OK).await;
+    let desc = json(app.get("/v1/models?order=desc").await, StatusCode::OK).await;
+    let ids = |page: &Value| -> Vec<i64> {
+        page["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| m["id"].as_i64().unwrap())
+            .collect()
+    };
+    let mut reversed = ids(&asc);
+    reversed.reverse();
+    assert_eq!(ids(&desc), reversed);
+    assert_eq!(reversed.len(), 6);
+    assert_eq!(
+        json(app.get("/v1/models?order=asc").await, StatusCode::OK).await,
+        asc
+    );
+    problem(
+        app.get("/v1/models?order=sideways").await,
+        StatusCode::BAD_REQUEST,
+        "order",
+    )
+    .await;
+}
+
 #[tokio::test]
 async fn list_filters_and_paginates() {
     let app = spawn().await;

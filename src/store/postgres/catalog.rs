@@ -149,17 +149,25 @@ async fn list_models(
     conn: &mut PgConnection,
     f: &ModelFilter<'_>,
 ) -> Result<Vec<ModelRecord>, StoreError> {
+    let (order, after) = if f.newest_first {
+        (
+            "id < $5 ORDER BY id DESC",
+            if f.after_id > 0 { f.after_id } else { i64::MAX },
+        )
+    } else {
+        ("id > $5 ORDER BY id", f.after_id)
+    };
     let rows: Vec<ModelRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
         "SELECT {MODEL_COLUMNS} FROM models \
          WHERE ($1::text IS NULL OR action = $1) AND ($2::text IS NULL OR mode = $2) \
          AND ($3::text IS NULL OR object_class = $3) AND ($4 OR retired_at IS NULL) \
-         AND id > $5 ORDER BY id LIMIT $6"
+         AND {order} LIMIT $6"
     )))
     .bind(f.action)
     .bind(f.mode)
     .bind(f.object_class)
     .bind(f.include_retired)
-    .bind(f.after_id)
+    .bind(after)
     .bind(f.limit)
     .fetch_all(&mut *conn)
     .await

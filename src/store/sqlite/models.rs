@@ -139,20 +139,33 @@ pub async fn list_models(
     conn: &mut SqliteConnection,
     f: &ModelFilter<'_>,
 ) -> Result<Vec<ModelRecord>, StoreError> {
-    let rows: Vec<ModelRow> = sqlx::query_as(
-        "SELECT id, action, mode, object_class, name, parameters, uri, training_executions, \
-         training_successes, promoted_from, created_at, retired_at FROM models \
-         WHERE (?1 IS NULL OR action = ?1) AND (?2 IS NULL OR mode = ?2) \
-         AND (?3 IS NULL OR object_class = ?3) AND (?4 OR retired_at IS NULL) AND id > ?5 \
-         ORDER BY id LIMIT ?6",
-    )
-    .bind(f.action)
-    .bind(f.mode)
-    .bind(f.object_class)
-    .bind(f.include_retired)
-    .bind(f.after_id)
-    .bind(f.limit)
-    .fetch_all(&mut *conn)
-    .await?;
+    macro_rules! list_sql {
+        ($tail:literal) => {
+            concat!(
+                "SELECT id, action, mode, object_class, name, parameters, uri, training_executions, \
+                 training_successes, promoted_from, created_at, retired_at FROM models \
+                 WHERE (?1 IS NULL OR action = ?1) AND (?2 IS NULL OR mode = ?2) \
+                 AND (?3 IS NULL OR object_class = ?3) AND (?4 OR retired_at IS NULL) ",
+                $tail
+            )
+        };
+    }
+    let (sql, after) = if f.newest_first {
+        (
+            list_sql!("AND id < ?5 ORDER BY id DESC LIMIT ?6"),
+            if f.after_id > 0 { f.after_id } else { i64::MAX },
+        )
+    } else {
+        (list_sql!("AND id > ?5 ORDER BY id LIMIT ?6"), f.after_id)
+    };
+    let rows: Vec<ModelRow> = sqlx::query_as(sql)
+        .bind(f.action)
+        .bind(f.mode)
+        .bind(f.object_class)
+        .bind(f.include_retired)
+        .bind(after)
+        .bind(f.limit)
+        .fetch_all(&mut *conn)
+        .await?;
     rows.into_iter().map(ModelRecord::try_from).collect()
 }
