@@ -27,10 +27,11 @@ pub struct ActionDto {
     /// |B|: Beta draws averaged into each selection's p_success.
     pub samples: u32,
     /// `paper`: Beta(alpha0 + N+ - 1, beta0 + N- - 1); `conjugate`: Beta(alpha0 + N+, beta0 + N-).
-    pub posterior: String,
+    #[schema(value_type = String)]
+    pub posterior: PosteriorForm,
     /// How selections choose among C_o: `paper` (Algorithm 1) or `thompson`.
     #[schema(value_type = super::contract::PolicySchema)]
-    pub policy: String,
+    pub policy: PolicyKind,
     /// w in θ · s^w; only with the `thompson` policy.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 0.0, maximum = 10.0)]
@@ -59,8 +60,8 @@ impl ActionDto {
             beta0: hyper.beta0(),
             tau: hyper.tau(),
             samples: hyper.samples(),
-            posterior: hyper.posterior_form().as_str().to_string(),
-            policy: policy.kind().as_str().to_string(),
+            posterior: hyper.posterior_form(),
+            policy: policy.kind(),
             similarity_weight: policy.similarity_weight(),
             stored: updated_at.is_some(),
             updated_at: updated_at.map(str::to_string),

@@ -16,6 +16,7 @@ pub use crate::service::select::{Decision, NextStep};
 use crate::service::select::{SelectRequest, Selected};
 use crate::service::views::SelectionQuery;
 use crate::store::SelectionRecord;
+use crate::suitability::PolicyKind;
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
@@ -107,7 +108,7 @@ pub struct SelectionDto {
     /// The action's policy when this selection was made, which chose the
     /// model when `decision` is `generalised`.
     #[schema(value_type = super::contract::PolicySchema)]
-    pub policy: String,
+    pub policy: PolicyKind,
     /// w in θ · s^w; only with the `thompson` policy.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 0.0, maximum = 10.0)]
@@ -166,7 +167,7 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
         object_class: ClassDto::new(t, s.object),
         robot_id: s.robot_id.map(str::to_string),
         decision: s.decision,
-        policy: s.policy.kind().as_str().to_string(),
+        policy: s.policy.kind(),
         similarity_weight: s.policy.similarity_weight(),
         next_step: s.next_step(),
         explanation: s.explanation.clone(),

@@ -8,7 +8,7 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::auth::bearer_secret;
+use super::auth::{Role, bearer_secret};
 use super::{ApiError, ApiJson, SharedState};
 
 pub fn router() -> OpenApiRouter<SharedState> {
@@ -20,7 +20,7 @@ pub struct SessionDto {
     /// Tokens are configured; without them every request is allowed.
     pub tokens_required: bool,
     /// `read`, `robot` or `admin` (`admin` when no tokens are configured).
-    pub role: String,
+    pub role: Role,
 }
 
 /// The role of the presented token.
@@ -41,7 +41,7 @@ async fn session(
     if !state.auth.is_enabled() {
         return Ok(ApiJson(SessionDto {
             tokens_required: false,
-            role: "admin".into(),
+            role: Role::Admin,
         }));
     }
     // The token check already let this request through, so the token is valid.
@@ -53,6 +53,6 @@ async fn session(
         .ok_or_else(|| ApiError::Unauthorized("send 'Authorization: Bearer <token>'".into()))?;
     Ok(ApiJson(SessionDto {
         tokens_required: true,
-        role: role.as_str().to_string(),
+        role,
     }))
 }

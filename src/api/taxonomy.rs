@@ -37,6 +37,17 @@ pub struct TaxonomyQuery {
     pub mode: Option<String>,
 }
 
+/// Which of the standings a class is in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum StatusKind {
+    OwnModel,
+    Generalised,
+    NewModelNeeded,
+    Undecided,
+    NoExperience,
+}
+
 /// The standing of a class for an action and mode.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct ClassStatus {
@@ -44,7 +55,7 @@ pub struct ClassStatus {
     /// C_o reaches tau), `new_model_needed` (the specification heuristic),
     /// `undecided` (candidates with outcomes, none decisive yet) or
     /// `no_experience` (no outcome of any candidate on this class).
-    pub kind: String,
+    pub kind: StatusKind,
     /// The model used: o's own, or the best generalising candidate's.
     pub model_id: Option<i64>,
     /// The local name of the best candidate when `generalised`.
@@ -150,23 +161,23 @@ async fn taxonomy(
 impl ClassStatus {
     fn new(t: &Taxonomy, s: &Status) -> Self {
         let (kind, model_id, best, mean) = match s {
-            Status::OwnModel { model_id } => ("own_model", Some(*model_id), None, None),
+            Status::OwnModel { model_id } => (StatusKind::OwnModel, Some(*model_id), None, None),
             Status::Generalised {
                 model_id,
                 best,
                 mean,
             } => (
-                "generalised",
+                StatusKind::Generalised,
                 Some(*model_id),
                 Some(t.name(*best).to_string()),
                 Some(*mean),
             ),
-            Status::NewModelNeeded => ("new_model_needed", None, None, None),
-            Status::Undecided => ("undecided", None, None, None),
-            Status::NoExperience => ("no_experience", None, None, None),
+            Status::NewModelNeeded => (StatusKind::NewModelNeeded, None, None, None),
+            Status::Undecided => (StatusKind::Undecided, None, None, None),
+            Status::NoExperience => (StatusKind::NoExperience, None, None, None),
         };
         ClassStatus {
-            kind: kind.into(),
+            kind,
             model_id,
             best,
             mean,
