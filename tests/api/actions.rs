@@ -1,7 +1,7 @@
 use reqwest::StatusCode;
 use serde_json::json;
 
-use crate::helpers::{TestApp, json, problem, register, spawn};
+use crate::helpers::{TestApp, json, problem, spawn};
 
 async fn put_raw(app: &TestApp, path: &str, body: &'static str) -> reqwest::Response {
     app.client
@@ -91,15 +91,7 @@ async fn stored_hyperparameters_drive_the_posteriors() {
         StatusCode::OK,
     )
     .await;
-    let o = json(
-        app.post_json(
-            "/v1/outcomes",
-            &json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true}),
-        )
-        .await,
-        StatusCode::CREATED,
-    )
-    .await;
+    let o = app.report(&json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true}),).await;
     assert_eq!(o["pair"]["alpha"], 2.0);
     assert_eq!(o["pair"]["beta"], 1.0);
 }
@@ -230,7 +222,7 @@ async fn invalid_hyperparameters_are_rejected_and_nothing_changes() {
 #[tokio::test]
 async fn extreme_priors_are_refused_with_the_accepted_range() {
     let app = spawn().await;
-    register(&app, "grasp", "Apple").await;
+    app.register("grasp", "Apple").await;
     let stored = json(
         app.put_json("/v1/actions/grasp", &json!({"alpha0": 2.5}))
             .await,
@@ -275,22 +267,15 @@ async fn extreme_priors_are_refused_with_the_accepted_range() {
         StatusCode::OK,
     )
     .await;
-    json(
-        app.post_json(
-            "/v1/selections",
-            &json!({"action": "grasp", "object_class": "Orange", "seed": 1}),
-        )
-        .await,
-        StatusCode::CREATED,
-    )
-    .await;
+    app.select(&json!({"action": "grasp", "object_class": "Orange", "seed": 1}))
+        .await;
 }
 
 #[tokio::test]
 async fn actions_in_use_are_listed_with_their_model_counts() {
     let app = spawn().await;
-    register(&app, "grasp", "Apple").await;
-    register(&app, "grasp", "Mug").await;
+    app.register("grasp", "Apple").await;
+    app.register("grasp", "Mug").await;
     json(
         app.put_json("/v1/actions/stow", &json!({"tau": 0.7})).await,
         StatusCode::OK,

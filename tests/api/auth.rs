@@ -168,26 +168,11 @@ async fn each_role_may_do_what_it_should_and_no_more() {
     assert_eq!(m["retired_model_id"], learned["id"]);
 
     as_role(&mut app, Some("b"));
-    let s = json(
-        app.post_json("/v1/selections", &selection).await,
-        StatusCode::CREATED,
-    )
-    .await;
+    let s = app.select(&selection).await;
     assert_eq!(s["model"]["id"], m["id"]);
-    json(
-        app.post_json(
-            "/v1/outcomes",
-            &json!({"selection_id": s["selection_id"], "success": true}),
-        )
-        .await,
-        StatusCode::CREATED,
-    )
-    .await;
-    json(
-        app.post_json("/v1/outcomes", &outcome).await,
-        StatusCode::CREATED,
-    )
-    .await;
+    app.report(&json!({"selection_id": s["selection_id"], "success": true}))
+        .await;
+    app.report(&outcome).await;
     json(
         app.get("/v1/suitability?action=grasp").await,
         StatusCode::OK,
@@ -195,16 +180,8 @@ async fn each_role_may_do_what_it_should_and_no_more() {
     .await;
 
     as_role(&mut app, Some("a"));
-    json(
-        app.post_json("/v1/selections", &selection).await,
-        StatusCode::CREATED,
-    )
-    .await;
-    json(
-        app.post_json("/v1/outcomes", &outcome).await,
-        StatusCode::CREATED,
-    )
-    .await;
+    app.select(&selection).await;
+    app.report(&outcome).await;
     problem(
         app.post_json(&format!("/v1/models/{}/promote", m["id"]), &json!(null))
             .await,

@@ -3,7 +3,7 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{add_model, json, select, spawn};
+use crate::helpers::{json, spawn};
 
 /// POSTs `body` to `path` from its own client; returns status and body text.
 async fn post(base: String, path: &'static str, body: Value) -> (StatusCode, String) {
@@ -20,7 +20,7 @@ async fn post(base: String, path: &'static str, body: Value) -> (StatusCode, Str
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn concurrent_outcomes_for_one_pair_all_count() {
     let app = spawn().await;
-    add_model(&app, "grasp", "Apple").await;
+    app.add_model("grasp", "Apple").await;
     let tasks: Vec<_> = (0..64)
         .map(|i| {
             let body = json!({
@@ -37,7 +37,9 @@ async fn concurrent_outcomes_for_one_pair_all_count() {
     }
     let page = json(app.get("/v1/outcomes?limit=1000").await, StatusCode::OK).await;
     assert_eq!(page["items"].as_array().unwrap().len(), 64);
-    let s = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Orange"}))
+        .await;
     let c = &s["candidates"][0];
     assert_eq!(
         (c["successes"].as_u64(), c["failures"].as_u64()),
@@ -52,8 +54,8 @@ async fn concurrent_outcomes_for_one_pair_all_count() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn concurrent_selections_each_apply_their_update() {
     let app = spawn().await;
-    add_model(&app, "grasp", "SugarBox").await;
-    add_model(&app, "grasp", "ChipsCan").await;
+    app.add_model("grasp", "SugarBox").await;
+    app.add_model("grasp", "ChipsCan").await;
     let tasks: Vec<_> = (0..32)
         .map(|i| {
             let body = json!({"action": "grasp", "object_class": "CrackerBox", "robot_id": format!("robot-{i}")});
@@ -74,11 +76,9 @@ async fn concurrent_selections_each_apply_their_update() {
         (1..=32).collect::<Vec<u64>>(),
         "each selection saw the one before"
     );
-    let next = select(
-        &app,
-        json!({"action": "grasp", "object_class": "CrackerBox"}),
-    )
-    .await;
+    let next = app
+        .select(&json!({"action": "grasp", "object_class": "CrackerBox"}))
+        .await;
     assert_eq!(next["t"], 33);
     let list = json(app.get("/v1/selections?limit=1000").await, StatusCode::OK).await;
     assert_eq!(list["items"].as_array().unwrap().len(), 33);
@@ -87,9 +87,9 @@ async fn concurrent_selections_each_apply_their_update() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn mixed_traffic_keeps_state_consistent() {
     let app = spawn().await;
-    add_model(&app, "grasp", "SugarBox").await;
-    add_model(&app, "grasp", "ChipsCan").await;
-    add_model(&app, "grasp", "Apple").await;
+    app.add_model("grasp", "SugarBox").await;
+    app.add_model("grasp", "ChipsCan").await;
+    app.add_model("grasp", "Apple").await;
     let mut tasks = Vec::new();
     for i in 0..24 {
         let (path, body) = match i % 3 {
@@ -112,13 +112,13 @@ async fn mixed_traffic_keeps_state_consistent() {
         let (status, text) = t.await.unwrap();
         assert_eq!(status, StatusCode::CREATED, "{text}");
     }
-    let cracker = select(
-        &app,
-        json!({"action": "grasp", "object_class": "CrackerBox"}),
-    )
-    .await;
+    let cracker = app
+        .select(&json!({"action": "grasp", "object_class": "CrackerBox"}))
+        .await;
     assert_eq!(cracker["t"], 9);
-    let orange = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    let orange = app
+        .select(&json!({"action": "grasp", "object_class": "Orange"}))
+        .await;
     assert_eq!(orange["t"], 9);
     assert_eq!(orange["candidates"][0]["successes"], 8);
 }

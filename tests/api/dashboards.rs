@@ -3,26 +3,19 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{HH, TestApp, json, problem, register, report_many, spawn};
+use crate::helpers::{HH, TestApp, json, problem, spawn};
 use crate::heuristics::{SMALL, upload_turtle};
 
-async fn select(app: &TestApp, object: &str, robot: &str, seed: u64) -> Value {
+/// A seeded `grasp` selection of `object` by `robot`.
+async fn select_by(app: &TestApp, object: &str, robot: &str, seed: u64) -> Value {
     let body = json!({"action": "grasp", "object_class": object, "robot_id": robot, "seed": seed});
-    json(
-        app.post_json("/v1/selections", &body).await,
-        StatusCode::CREATED,
-    )
-    .await
+    app.select(&body).await
 }
 
 async fn outcome(app: &TestApp, selection: &Value, success: bool, robot: &str) -> Value {
     let body =
         json!({"selection_id": selection["selection_id"], "success": success, "robot_id": robot});
-    json(
-        app.post_json("/v1/outcomes", &body).await,
-        StatusCode::CREATED,
-    )
-    .await
+    app.report(&body).await
 }
 
 fn object<'a>(s: &'a Value, name: &str) -> &'a Value {
@@ -59,9 +52,9 @@ async fn dump(app: &TestApp) -> Vec<Value> {
 #[tokio::test]
 async fn suitability_shows_exact_means_and_the_stored_prior() {
     let app = spawn().await;
-    register(&app, "grasp", "SugarBox").await;
-    register(&app, "grasp", "ChipsCan").await;
-    register(&app, "grasp", "Apple").await;
+    app.register("grasp", "SugarBox").await;
+    app.register("grasp", "ChipsCan").await;
+    app.register("grasp", "Apple").await;
 
     let empty = json(
         app.get("/v1/suitability?action=grasp").await,
@@ -74,12 +67,12 @@ async fn suitability_shows_exact_means_and_the_stored_prior() {
 
     let mut last = Value::Null;
     for seed in 1..=4 {
-        last = select(&app, "CrackerBox", "robot-a", seed).await;
+        last = select_by(&app, "CrackerBox", "robot-a", seed).await;
         assert_eq!(last["decision"], "generalised");
         outcome(&app, &last, seed % 2 == 0, "robot-a").await;
     }
     // Outcomes of Apple's own model put Apple on the dashboard too.
-    report_many(&app, "grasp", "Apple", "Apple", 3, 1).await;
+    app.report_many("grasp", "Apple", "Apple", 3, 1).await;
 
     let s = json(
         app.get("/v1/suitability?action=grasp").await,
@@ -177,26 +170,26 @@ async fn suitability_shows_exact_means_and_the_stored_prior() {
 #[tokio::test]
 async fn best_is_the_highest_mean_at_or_above_tau() {
     let app = spawn().await;
-    register(&app, "grasp", "SugarBox").await;
-    register(&app, "grasp", "ChipsCan").await;
+    app.register("grasp", "SugarBox").await;
+    app.register("grasp", "ChipsCan").await;
     let path = "/v1/suitability?action=grasp&object_class=Pitcher";
-    report_many(&app, "grasp", "Pitcher", "SugarBox", 7, 3).await;
+    app.report_many("grasp", "Pitcher", "SugarBox", 7, 3).await;
     let s = json(app.get(path).await, StatusCode::OK).await;
     let p = &s["objects"][0];
     assert_eq!(p["generalises"], true);
     assert_eq!(p["best"]["name"], "SugarBox");
-    report_many(&app, "grasp", "Pitcher", "ChipsCan", 9, 1).await;
+    app.report_many("grasp", "Pitcher", "ChipsCan", 9, 1).await;
     let s = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(s["objects"][0]["best"]["name"], "ChipsCan");
     // Both fail from now on: first ChipsCan drops below tau, then both.
-    report_many(&app, "grasp", "Pitcher", "ChipsCan", 0, 6).await;
+    app.report_many("grasp", "Pitcher", "ChipsCan", 0, 6).await;
     let s = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(s["objects"][0]["best"]["name"], "SugarBox");
     // 7 of 11 is exactly tau (9/15 = 0.6) and still counts; 7 of 12 does not.
-    report_many(&app, "grasp", "Pitcher", "SugarBox", 0, 1).await;
+    app.report_many("grasp", "Pitcher", "SugarBox", 0, 1).await;
     let s = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(s["objects"][0]["best"]["name"], "SugarBox");
-    report_many(&app, "grasp", "Pitcher", "SugarBox", 0, 1).await;
+    app.report_many("grasp", "Pitcher", "SugarBox", 0, 1).await;
     let s = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(s["objects"][0]["best"], Value::Null);
     assert_eq!(s["objects"][0]["generalises"], false);
@@ -222,15 +215,16 @@ async fn best_is_the_highest_mean_at_or_above_tau() {
 #[tokio::test]
 async fn read_endpoints_never_change_state() {
     let app = spawn().await;
-    register(&app, "grasp", "SugarBox").await;
-    register(&app, "grasp", "ChipsCan").await;
+    app.register("grasp", "SugarBox").await;
+    app.register("grasp", "ChipsCan").await;
     for seed in 0..3 {
-        let s = select(&app, "CrackerBox", "robot-a", seed).await;
+        let s = select_by(&app, "CrackerBox", "robot-a", seed).await;
         if seed < 2 {
             outcome(&app, &s, seed == 0, "robot-a").await;
         }
     }
-    report_many(&app, "grasp", "CrackerBox", "SugarBox", 2, 1).await;
+    app.report_many("grasp", "CrackerBox", "SugarBox", 2, 1)
+        .await;
 
     let before = dump(&app).await;
     for _ in 0..3 {
@@ -243,7 +237,7 @@ async fn read_endpoints_never_change_state() {
 
     // The next selection continues from the P_t the reads left alone.
     let stored = &object(&after[3], "CrackerBox")["candidates"];
-    let next = select(&app, "CrackerBox", "robot-a", 99).await;
+    let next = select_by(&app, "CrackerBox", "robot-a", 99).await;
     assert_eq!(next["t"], 4);
     for c in next["candidates"].as_array().unwrap() {
         let shown = stored
@@ -259,8 +253,8 @@ async fn read_endpoints_never_change_state() {
 #[tokio::test]
 async fn experience_for_classes_outside_the_ontology_is_listed_as_unresolved() {
     let app = spawn().await;
-    register(&app, "grasp", "Apple").await;
-    report_many(&app, "grasp", "Banana", "Apple", 1, 0).await;
+    app.register("grasp", "Apple").await;
+    app.report_many("grasp", "Banana", "Apple", 1, 0).await;
     upload_turtle(&app, SMALL).await;
     let s = json(
         app.get("/v1/suitability?action=grasp").await,
@@ -278,10 +272,10 @@ async fn robots_are_counted_from_the_audit_log() {
         json(app.get("/v1/robots").await, StatusCode::OK).await,
         json!({"items": [], "next_cursor": null})
     );
-    register(&app, "grasp", "Apple").await;
-    let a1 = select(&app, "Banana", "robot-a", 1).await;
-    let a2 = select(&app, "Banana", "robot-a", 2).await;
-    let c1 = select(&app, "Banana", "robot-c", 3).await;
+    app.register("grasp", "Apple").await;
+    let a1 = select_by(&app, "Banana", "robot-a", 1).await;
+    let a2 = select_by(&app, "Banana", "robot-a", 2).await;
+    let c1 = select_by(&app, "Banana", "robot-c", 3).await;
     outcome(&app, &a1, true, "robot-a").await;
     // An outcome for another robot's selection is refused; robot-b then
     // reports one of its own, for a pair named directly.
@@ -296,18 +290,10 @@ async fn robots_are_counted_from_the_audit_log() {
     )
     .await;
     let direct = json!({"action": "grasp", "object_class": "Banana", "model_class": "Apple", "success": false, "robot_id": "robot-b"});
-    json(
-        app.post_json("/v1/outcomes", &direct).await,
-        StatusCode::CREATED,
-    )
-    .await;
-    report_many(&app, "grasp", "Orange", "Apple", 2, 1).await; // robot-0, robot-1, robot-0
+    app.report(&direct).await;
+    app.report_many("grasp", "Orange", "Apple", 2, 1).await; // robot-0, robot-1, robot-0
     let anonymous = json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true});
-    json(
-        app.post_json("/v1/outcomes", &anonymous).await,
-        StatusCode::CREATED,
-    )
-    .await;
+    app.report(&anonymous).await;
 
     let r = json(app.get("/v1/robots").await, StatusCode::OK).await["items"].clone();
     let ids: Vec<&str> = r
@@ -369,12 +355,12 @@ async fn robots_are_counted_from_the_audit_log() {
 #[tokio::test]
 async fn robots_are_paged_by_cursor_without_counting_a_robot_twice() {
     let app = spawn().await;
-    register(&app, "grasp", "Apple").await;
+    app.register("grasp", "Apple").await;
     for (i, robot) in ["r-e", "r-a", "r-d", "r-b", "r-c", "r-a"]
         .iter()
         .enumerate()
     {
-        select(&app, "Banana", robot, i as u64).await;
+        select_by(&app, "Banana", robot, i as u64).await;
     }
     let mut seen = Vec::new();
     let mut cursor: Option<String> = None;
@@ -425,8 +411,8 @@ fn names(s: &Value) -> Vec<String> {
 #[tokio::test]
 async fn suitability_without_an_action_covers_every_action_and_mode_with_models() {
     let app = spawn().await;
-    register(&app, "grasp", "Apple").await;
-    register(&app, "stow", "Banana").await;
+    app.register("grasp", "Apple").await;
+    app.register("stow", "Banana").await;
     let careful = json!({"action": "grasp", "mode": "careful", "object_class": "Apple",
                          "name": "careful-apple", "parameters": {}});
     json(
@@ -436,7 +422,7 @@ async fn suitability_without_an_action_covers_every_action_and_mode_with_models(
     .await;
     let r = app.put_json("/v1/actions/stow", &json!({"tau": 0.7})).await;
     assert_eq!(r.status(), StatusCode::OK);
-    report_many(&app, "grasp", "Orange", "Apple", 2, 1).await;
+    app.report_many("grasp", "Orange", "Apple", 2, 1).await;
 
     let all = json(app.get("/v1/suitability").await, StatusCode::OK).await;
     assert!(all["next_cursor"].is_null(), "{all}");
@@ -505,11 +491,11 @@ async fn suitability_without_an_action_covers_every_action_and_mode_with_models(
 #[tokio::test]
 async fn untried_classes_with_their_own_model_are_listed_on_request() {
     let app = spawn().await;
-    register(&app, "grasp", "Apple").await;
-    register(&app, "grasp", "SugarBox").await;
-    report_many(&app, "grasp", "Orange", "Apple", 1, 0).await;
+    app.register("grasp", "Apple").await;
+    app.register("grasp", "SugarBox").await;
+    app.report_many("grasp", "Orange", "Apple", 1, 0).await;
     // Banana has a P_t (a selection) and no outcome: listed either way.
-    select(&app, "Banana", "robot-a", 1).await;
+    select_by(&app, "Banana", "robot-a", 1).await;
 
     let plain = json(
         app.get("/v1/suitability?action=grasp").await,

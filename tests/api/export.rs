@@ -3,7 +3,7 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{HH, TestApp, json, problem, register, report_many, spawn};
+use crate::helpers::{HH, TestApp, json, problem, spawn};
 
 /// Splits one CSV record into fields (RFC 4180 quoting), enough for the test.
 fn parse_csv(text: &str) -> Vec<Vec<String>> {
@@ -38,26 +38,15 @@ fn parse_csv(text: &str) -> Vec<Vec<String>> {
 }
 
 async fn seed(app: &TestApp) -> Value {
-    register(app, "grasp", "Apple").await;
-    register(app, "stow", "Apple").await;
-    let sel = json(
-        app.post_json(
-            "/v1/selections",
-            &json!({"action": "grasp", "object_class": "Banana", "robot_id": "r1", "seed": 5}),
-        )
-        .await,
-        StatusCode::CREATED,
-    )
-    .await;
+    app.register("grasp", "Apple").await;
+    app.register("stow", "Apple").await;
+    let sel = app
+        .select(&json!({"action": "grasp", "object_class": "Banana", "robot_id": "r1", "seed": 5}))
+        .await;
     let tricky = json!({"note": "slipped, \"badly\"\nretry", "n": 2});
-    json(
-        app.post_json("/v1/outcomes", &json!({"selection_id": sel["selection_id"], "success": false, "robot_id": "r1", "details": tricky}))
-            .await,
-        StatusCode::CREATED,
-    )
-    .await;
-    report_many(app, "grasp", "Orange", "Apple", 2, 1).await;
-    report_many(app, "stow", "Orange", "Apple", 1, 0).await;
+    app.report(&json!({"selection_id": sel["selection_id"], "success": false, "robot_id": "r1", "details": tricky})).await;
+    app.report_many("grasp", "Orange", "Apple", 2, 1).await;
+    app.report_many("stow", "Orange", "Apple", 1, 0).await;
     sel
 }
 
@@ -174,7 +163,7 @@ async fn jsonl_is_one_object_per_line() {
 #[tokio::test]
 async fn long_histories_stream_across_pages() {
     let app = spawn().await;
-    register(&app, "grasp", "Apple").await;
+    app.register("grasp", "Apple").await;
     // More than one page (500 rows).
     let n = 1203;
     let mut handles = Vec::new();
@@ -238,7 +227,7 @@ async fn bad_export_requests_are_problems() {
 #[tokio::test]
 async fn csv_neutralises_formulas_and_jsonl_keeps_them() {
     let app = spawn().await;
-    register(&app, "grasp", "Apple").await;
+    app.register("grasp", "Apple").await;
     let robots = [
         "=HYPERLINK(\"http://evil\")",
         "+SUM(1,2)",
@@ -248,11 +237,7 @@ async fn csv_neutralises_formulas_and_jsonl_keeps_them() {
     for robot in robots {
         let body = json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple",
             "success": true, "robot_id": robot, "details": "=1+1"});
-        json(
-            app.post_json("/v1/outcomes", &body).await,
-            StatusCode::CREATED,
-        )
-        .await;
+        app.report(&body).await;
     }
     let csv = parse_csv(&app.get("/v1/export").await.text().await.unwrap());
     let cells: Vec<&str> = csv[1..].iter().map(|r| r[2].as_str()).collect();
@@ -415,14 +400,10 @@ async fn posteriors_export_one_row_per_pair_in_csv_and_jsonl() {
 #[tokio::test]
 async fn posterior_csv_guards_text_cells_against_formulas() {
     let app = spawn().await;
-    register(&app, "grasp", "Apple").await;
+    app.register("grasp", "Apple").await;
     let body = json!({"action": "grasp", "mode": "=cmd|x", "object_class": "Orange",
                       "model_class": "Apple", "success": true});
-    json(
-        app.post_json("/v1/outcomes", &body).await,
-        StatusCode::CREATED,
-    )
-    .await;
+    app.report(&body).await;
     let csv = parse_csv(&app.get("/v1/export/posteriors").await.text().await.unwrap());
     assert_eq!(csv[1][1], "'=cmd|x");
     assert_eq!(csv[1][4], "1");

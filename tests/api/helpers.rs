@@ -228,81 +228,80 @@ pub fn enc(iri: &str) -> String {
 
 pub const HH: &str = "https://suitgraph.dev/ontologies/household#";
 
-// Domain helpers shared by the test modules.
-
-/// Registers a minimal model for `class`; returns its id.
-pub async fn add_model(app: &TestApp, action: &str, class: &str) -> i64 {
-    let body = json!({"action": action, "object_class": class, "name": format!("{class} model")});
-    let m = json(
-        app.post_json("/v1/models", &body).await,
-        StatusCode::CREATED,
-    )
-    .await;
-    m["id"].as_i64().unwrap()
-}
-
-/// Registers a model for `class`; returns its id.
-pub async fn register(app: &TestApp, action: &str, class: &str) -> i64 {
-    let body = json!({
-        "action": action,
-        "object_class": class,
-        "name": format!("{class}-{action}"),
-        "parameters": {"k": 1},
-        "uri": format!("https://models.example/{class}/{action}"),
-        "training": {"executions": 25, "successes": 9},
-    });
-    let m = json(
-        app.post_json("/v1/models", &body).await,
-        StatusCode::CREATED,
-    )
-    .await;
-    m["id"].as_i64().expect("model id")
-}
-
-/// Reports `successes` successes and `failures` failures of the model of
-/// `model` used on `object`, directly (without selections).
-pub async fn report_many(
-    app: &TestApp,
-    action: &str,
-    object: &str,
-    model: &str,
-    successes: u32,
-    failures: u32,
-) {
-    let outcomes = (0..successes)
-        .map(|_| true)
-        .chain((0..failures).map(|_| false));
-    for (i, success) in outcomes.enumerate() {
-        let body = json!({
-            "action": action,
-            "object_class": object,
-            "model_class": model,
-            "success": success,
-            "robot_id": format!("robot-{}", i % 2),
-            "details": {"trial": i},
-        });
-        json(
-            app.post_json("/v1/outcomes", &body).await,
+/// The domain helpers every test module uses, once, on the app.
+impl TestApp {
+    /// Registers a minimal model for `class`; returns its id.
+    pub async fn add_model(&self, action: &str, class: &str) -> i64 {
+        let body =
+            json!({"action": action, "object_class": class, "name": format!("{class} model")});
+        let m = json(
+            self.post_json("/v1/models", &body).await,
             StatusCode::CREATED,
         )
         .await;
+        m["id"].as_i64().unwrap()
     }
-}
 
-/// POSTs a selection and returns its body.
-pub async fn select(app: &TestApp, body: Value) -> Value {
-    json(
-        app.post_json("/v1/selections", &body).await,
-        StatusCode::CREATED,
-    )
-    .await
-}
+    /// Registers a model for `class` with parameters, uri and training
+    /// figures; returns its id.
+    pub async fn register(&self, action: &str, class: &str) -> i64 {
+        let body = json!({
+            "action": action,
+            "object_class": class,
+            "name": format!("{class}-{action}"),
+            "parameters": {"k": 1},
+            "uri": format!("https://models.example/{class}/{action}"),
+            "training": {"executions": 25, "successes": 9},
+        });
+        let m = json(
+            self.post_json("/v1/models", &body).await,
+            StatusCode::CREATED,
+        )
+        .await;
+        m["id"].as_i64().expect("model id")
+    }
 
-/// POSTs an outcome and returns its body.
-pub async fn report(app: &TestApp, body: Value) -> Value {
-    json(
-        app.post_json("/v1/outcomes", &body).await,
-        StatusCode::CREATED,
-    )
-    .await
+    /// Reports `successes` successes and `failures` failures of the model of
+    /// `model` used on `object`, directly (without selections).
+    pub async fn report_many(
+        &self,
+        action: &str,
+        object: &str,
+        model: &str,
+        successes: u32,
+        failures: u32,
+    ) {
+        let outcomes = (0..successes)
+            .map(|_| true)
+            .chain((0..failures).map(|_| false));
+        for (i, success) in outcomes.enumerate() {
+            self.report(&json!({
+                "action": action,
+                "object_class": object,
+                "model_class": model,
+                "success": success,
+                "robot_id": format!("robot-{}", i % 2),
+                "details": {"trial": i},
+            }))
+            .await;
+        }
+    }
+
+    /// POSTs a selection, expects 201 and returns its body.
+    pub async fn select(&self, body: &Value) -> Value {
+        json(
+            self.post_json("/v1/selections", body).await,
+            StatusCode::CREATED,
+        )
+        .await
+    }
+
+    /// POSTs an outcome, expects 201 and returns its body.
+    pub async fn report(&self, body: &Value) -> Value {
+        json(
+            self.post_json("/v1/outcomes", body).await,
+            StatusCode::CREATED,
+        )
+        .await
+    }
 }

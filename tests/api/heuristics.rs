@@ -3,7 +3,7 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{TestApp, json, problem, register, report_many, spawn};
+use crate::helpers::{TestApp, json, problem, spawn};
 
 /// A small taxonomy: Apple, Pear and Plum under Fruit; Lonely alone under
 /// Solo; Fruit, Solo and Tool under Object, which sits right under owl:Thing.
@@ -55,7 +55,7 @@ fn names(list: &Value) -> Vec<String> {
 #[tokio::test]
 async fn generalisation_holds_once_every_sibling_meets_tau() {
     let app = spawn_small().await;
-    register(&app, "grasp", "Apple").await;
+    app.register("grasp", "Apple").await;
     let path = "/v1/heuristics/generalisation?action=grasp&model_class=Apple";
     let g = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(g["general"], false);
@@ -75,7 +75,7 @@ async fn generalisation_holds_once_every_sibling_meets_tau() {
     }
 
     // 7 of 10 is the fewest that meets tau = 0.6 with alpha0 = beta0 = 3.
-    report_many(&app, "grasp", "Pear", "Apple", 7, 3).await;
+    app.report_many("grasp", "Pear", "Apple", 7, 3).await;
     let g = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(g["general"], false, "Plum is still untried");
     assert_eq!(g["reason"], "siblings_below_tau");
@@ -91,10 +91,10 @@ async fn generalisation_holds_once_every_sibling_meets_tau() {
     assert_eq!(g["siblings"][0]["alpha"], 9.0);
     assert_eq!(g["siblings"][0]["beta"], 5.0);
 
-    report_many(&app, "grasp", "Plum", "Apple", 6, 4).await;
+    app.report_many("grasp", "Plum", "Apple", 6, 4).await;
     let g = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(g["general"], false, "6 of 10 is below tau");
-    report_many(&app, "grasp", "Plum", "Apple", 2, 0).await;
+    app.report_many("grasp", "Plum", "Apple", 2, 0).await;
     let g = json(app.get(path).await, StatusCode::OK).await;
     assert_eq!(g["general"], true, "{g}");
     assert_eq!(g["reason"], "all_siblings_meet_tau");
@@ -121,7 +121,7 @@ async fn generalisation_holds_once_every_sibling_meets_tau() {
 #[tokio::test]
 async fn a_class_without_siblings_does_not_generalise() {
     let app = spawn_small().await;
-    let id = register(&app, "grasp", "Lonely").await;
+    let id = app.register("grasp", "Lonely").await;
     let g = json(
         app.get("/v1/heuristics/generalisation?action=grasp&model_class=Lonely")
             .await,
@@ -145,7 +145,7 @@ async fn a_class_without_siblings_does_not_generalise() {
 #[tokio::test]
 async fn generalisation_input_errors() {
     let app = spawn_small().await;
-    register(&app, "grasp", "Apple").await;
+    app.register("grasp", "Apple").await;
     problem(
         app.get("/v1/heuristics/generalisation?action=grasp&model_class=Pear")
             .await,
@@ -193,8 +193,8 @@ async fn specification_reasons() {
     assert_eq!(s["candidates"], json!([]));
     assert_eq!(s["own_model"], Value::Null);
 
-    register(&app, "grasp", "Apple").await;
-    register(&app, "grasp", "Fruit").await;
+    app.register("grasp", "Apple").await;
+    app.register("grasp", "Fruit").await;
     let s = json(app.get(&spec("Pear")).await, StatusCode::OK).await;
     assert_eq!(s["new_model_needed"], false);
     assert_eq!(
@@ -212,13 +212,13 @@ async fn specification_reasons() {
     assert_eq!(s["candidates"][0]["p_failure"], 0.5);
 
     // Fruit's model fails: one candidate unsuitable, the other untried.
-    report_many(&app, "grasp", "Pear", "Fruit", 1, 9).await;
+    app.report_many("grasp", "Pear", "Fruit", 1, 9).await;
     let s = json(app.get(&spec("Pear")).await, StatusCode::OK).await;
     assert_eq!(s["new_model_needed"], false);
     assert_eq!(s["candidates"][0]["unsuitable"], true);
     assert_eq!(s["candidates"][1]["unsuitable"], false);
 
-    report_many(&app, "grasp", "Pear", "Apple", 2, 8).await;
+    app.report_many("grasp", "Pear", "Apple", 2, 8).await;
     let s = json(app.get(&spec("Pear")).await, StatusCode::OK).await;
     assert_eq!(s["new_model_needed"], true);
     assert_eq!(s["reason"], "all_unsuitable");
@@ -243,7 +243,7 @@ async fn specification_reasons() {
 #[tokio::test]
 async fn promotion_registers_the_model_for_the_parent_once() {
     let app = spawn_small().await;
-    let id = register(&app, "grasp", "Apple").await;
+    let id = app.register("grasp", "Apple").await;
     let promote = format!("/v1/models/{id}/promote");
 
     let p = problem(
@@ -255,8 +255,8 @@ async fn promotion_registers_the_model_for_the_parent_once() {
     assert_eq!(p["reason"], "siblings_below_tau");
     let before = json(app.get("/v1/models?action=grasp").await, StatusCode::OK).await;
 
-    report_many(&app, "grasp", "Pear", "Apple", 8, 2).await;
-    report_many(&app, "grasp", "Plum", "Apple", 9, 1).await;
+    app.report_many("grasp", "Pear", "Apple", 8, 2).await;
+    app.report_many("grasp", "Plum", "Apple", 9, 1).await;
     let done = json(
         app.post_json(&promote, &json!(null)).await,
         StatusCode::CREATED,
@@ -328,7 +328,7 @@ async fn promotion_refusals() {
     .await;
 
     // Object's parent is owl:Thing: a model for everything is refused.
-    let top = register(&app, "grasp", "Object").await;
+    let top = app.register("grasp", "Object").await;
     let p = problem(
         app.post_json(&format!("/v1/models/{top}/promote"), &json!(null))
             .await,
@@ -339,7 +339,7 @@ async fn promotion_refusals() {
     assert_eq!(p["reason"], "parent_is_root");
 
     // A retired model is gone for promotion.
-    let apple = register(&app, "grasp", "Apple").await;
+    let apple = app.register("grasp", "Apple").await;
     json(
         app.delete(&format!("/v1/models/{apple}")).await,
         StatusCode::OK,
@@ -371,7 +371,7 @@ async fn a_class_with_two_parents_is_promoted_to_both() {
 ",
     )
     .await;
-    let id = register(&app, "grasp", "ToyBall").await;
+    let id = app.register("grasp", "ToyBall").await;
     let g = json(
         app.get("/v1/heuristics/generalisation?action=grasp&model_class=ToyBall")
             .await,
@@ -383,8 +383,8 @@ async fn a_class_with_two_parents_is_promoted_to_both() {
         ["Doll", "Football"],
         "children of either parent"
     );
-    report_many(&app, "grasp", "Doll", "ToyBall", 7, 0).await;
-    report_many(&app, "grasp", "Football", "ToyBall", 7, 0).await;
+    app.report_many("grasp", "Doll", "ToyBall", 7, 0).await;
+    app.report_many("grasp", "Football", "ToyBall", 7, 0).await;
     let done = json(
         app.post_json(&format!("/v1/models/{id}/promote"), &json!(null))
             .await,
@@ -406,19 +406,19 @@ async fn a_class_with_two_parents_is_promoted_to_both() {
 #[tokio::test]
 async fn heuristics_explain_their_verdict() {
     let app = spawn_small().await;
-    register(&app, "grasp", "Apple").await;
+    app.register("grasp", "Apple").await;
     let general = "/v1/heuristics/generalisation?action=grasp&model_class=Apple";
     let explanation = |v: &Value| v["explanation"].as_str().unwrap().to_string();
 
-    report_many(&app, "grasp", "Pear", "Apple", 7, 3).await;
-    report_many(&app, "grasp", "Plum", "Apple", 1, 2).await;
+    app.report_many("grasp", "Pear", "Apple", 7, 3).await;
+    app.report_many("grasp", "Plum", "Apple", 1, 2).await;
     let g = json(app.get(general).await, StatusCode::OK).await;
     assert_eq!(g["general"], false);
     assert_eq!(
         explanation(&g),
         "Apple's model does not generalise to Fruit: 1 of 2 siblings are below τ 0.6; the lowest is Plum: 1 of 3 successes, mean 0.43 < τ 0.6"
     );
-    report_many(&app, "grasp", "Plum", "Apple", 5, 0).await;
+    app.report_many("grasp", "Plum", "Apple", 5, 0).await;
     let g = json(app.get(general).await, StatusCode::OK).await;
     assert_eq!(g["general"], true);
     assert_eq!(

@@ -1,7 +1,7 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{HH, add_model, enc, json, problem, spawn};
+use crate::helpers::{HH, enc, json, problem, spawn};
 
 /// Registers a model for `class` (action `action`, default mode); returns its id.
 fn names(page: &Value) -> Vec<String> {
@@ -72,7 +72,7 @@ async fn create_returns_the_model_with_its_class() {
 #[tokio::test]
 async fn one_active_model_per_class_unless_replaced() {
     let app = spawn().await;
-    let first = add_model(&app, "grasp", "Apple").await;
+    let first = app.add_model("grasp", "Apple").await;
     let dup = json!({"action": "grasp", "object_class": "Apple", "name": "again"});
     problem(
         app.post_json("/v1/models", &dup).await,
@@ -81,7 +81,7 @@ async fn one_active_model_per_class_unless_replaced() {
     )
     .await;
     // Other actions and modes are separate.
-    add_model(&app, "stow", "Apple").await;
+    app.add_model("stow", "Apple").await;
     json(
         app.post_json(
             "/v1/models",
@@ -149,9 +149,9 @@ async fn one_active_model_per_class_unless_replaced() {
 async fn list_goes_newest_first_with_order_desc_and_pages_on_down() {
     let app = spawn().await;
     for class in ["Apple", "Banana", "Orange", "Strawberry", "Mug"] {
-        add_model(&app, "grasp", class).await;
+        app.add_model("grasp", class).await;
     }
-    add_model(&app, "stow", "Apple").await;
+    app.add_model("stow", "Apple").await;
 
     let mut seen = Vec::new();
     let mut path = "/v1/models?action=grasp&order=desc&limit=2".to_string();
@@ -196,9 +196,9 @@ async fn list_goes_newest_first_with_order_desc_and_pages_on_down() {
 async fn list_filters_and_paginates() {
     let app = spawn().await;
     for class in ["Apple", "Banana", "Orange", "Strawberry", "Mug"] {
-        add_model(&app, "grasp", class).await;
+        app.add_model("grasp", class).await;
     }
-    add_model(&app, "stow", "Apple").await;
+    app.add_model("stow", "Apple").await;
     let all = json(app.get("/v1/models").await, StatusCode::OK).await;
     assert_eq!(all["items"].as_array().unwrap().len(), 6);
     assert!(all["next_cursor"].is_null());
@@ -266,7 +266,7 @@ async fn list_filters_and_paginates() {
 #[tokio::test]
 async fn get_and_delete() {
     let app = spawn().await;
-    let id = add_model(&app, "grasp", "Apple").await;
+    let id = app.add_model("grasp", "Apple").await;
     problem(
         app.get("/v1/models/999").await,
         StatusCode::NOT_FOUND,
@@ -316,7 +316,7 @@ async fn get_and_delete() {
     )
     .await;
     // The class is free again.
-    add_model(&app, "grasp", "Apple").await;
+    app.add_model("grasp", "Apple").await;
 }
 
 #[tokio::test]
@@ -489,8 +489,8 @@ async fn ambiguous_class_names_list_the_iris() {
 #[tokio::test]
 async fn models_survive_a_restart() {
     let app = spawn().await;
-    let id = add_model(&app, "grasp", "Apple").await;
-    let retired = add_model(&app, "grasp", "Banana").await;
+    let id = app.add_model("grasp", "Apple").await;
+    let retired = app.add_model("grasp", "Banana").await;
     json(
         app.delete(&format!("/v1/models/{retired}")).await,
         StatusCode::OK,

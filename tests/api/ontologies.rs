@@ -115,11 +115,7 @@ async fn replacing_the_ontology_keeps_every_outcome() {
     }
     for success in [true, true, false] {
         let body = json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": success});
-        json(
-            app.post_json("/v1/outcomes", &body).await,
-            StatusCode::CREATED,
-        )
-        .await;
+        app.report(&body).await;
     }
     let before = json(
         app.get("/v1/clusters/Orange?action=grasp").await,
@@ -294,19 +290,12 @@ async fn catalog_dump(app: &crate::helpers::TestApp) -> Vec<serde_json::Value> {
 
 #[tokio::test]
 async fn a_dry_run_says_what_an_upload_would_change_and_stores_nothing() {
-    use crate::helpers::{HH, register, report_many};
+    use crate::helpers::HH;
     let app = spawn().await;
-    let apple = register(&app, "grasp", "Apple").await;
-    report_many(&app, "grasp", "Orange", "Apple", 2, 1).await;
-    json(
-        app.post_json(
-            "/v1/selections",
-            &serde_json::json!({"action": "grasp", "object_class": "Banana", "seed": 1}),
-        )
-        .await,
-        StatusCode::CREATED,
-    )
-    .await;
+    let apple = app.register("grasp", "Apple").await;
+    app.report_many("grasp", "Orange", "Apple", 2, 1).await;
+    app.select(&serde_json::json!({"action": "grasp", "object_class": "Banana", "seed": 1}))
+        .await;
     let before = catalog_dump(&app).await;
     let household = before[1]["classes"].as_i64().unwrap();
 
@@ -406,10 +395,9 @@ async fn a_dry_run_says_what_an_upload_would_change_and_stores_nothing() {
 
 #[tokio::test]
 async fn an_earlier_version_can_be_made_active_again() {
-    use crate::helpers::{register, report_many};
     let app = spawn().await;
-    register(&app, "grasp", "Apple").await;
-    report_many(&app, "grasp", "Orange", "Apple", 2, 0).await;
+    app.register("grasp", "Apple").await;
+    app.report_many("grasp", "Orange", "Apple", 2, 0).await;
     let household = json(app.get("/v1/ontologies/active").await, StatusCode::OK).await;
     let suit = "/v1/suitability?action=grasp&object_class=Orange";
     let standing = json(app.get(suit).await, StatusCode::OK).await;

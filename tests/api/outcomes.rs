@@ -1,7 +1,7 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{HH, TestApp, add_model, json, problem, report, select, spawn};
+use crate::helpers::{HH, TestApp, json, problem, spawn};
 
 async fn post_with_key(app: &TestApp, key: &str, body: &str) -> reqwest::Response {
     app.client
@@ -21,7 +21,9 @@ async fn outcome_count(app: &TestApp) -> usize {
 
 /// The counts of (Orange, Apple) as a selection for Orange sees them.
 async fn orange_counts(app: &TestApp) -> (u64, u64) {
-    let s = select(app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Orange"}))
+        .await;
     let c = &s["candidates"][0];
     assert_eq!(c["object_class"]["name"], "Apple");
     (
@@ -33,22 +35,22 @@ async fn orange_counts(app: &TestApp) -> (u64, u64) {
 #[tokio::test]
 async fn select_then_report_updates_the_pair() {
     let app = spawn().await;
-    add_model(&app, "grasp", "SugarBox").await;
-    add_model(&app, "grasp", "ChipsCan").await;
-    let s = select(
-        &app,
-        json!({"action": "grasp", "object_class": "CrackerBox", "robot_id": "r1", "seed": 5}),
-    )
-    .await;
+    app.add_model("grasp", "SugarBox").await;
+    app.add_model("grasp", "ChipsCan").await;
+    let s = app
+        .select(
+            &json!({"action": "grasp", "object_class": "CrackerBox", "robot_id": "r1", "seed": 5}),
+        )
+        .await;
     let chosen = s["model"]["object_class"]["name"]
         .as_str()
         .unwrap()
         .to_string();
-    let o = report(
-        &app,
-        json!({"selection_id": s["selection_id"], "success": true, "details": {"grip": 0.4}}),
-    )
-    .await;
+    let o = app
+        .report(
+            &json!({"selection_id": s["selection_id"], "success": true, "details": {"grip": 0.4}}),
+        )
+        .await;
     assert!(o["outcome_id"].as_i64().unwrap() > 0);
     assert_eq!(o["selection_id"], s["selection_id"]);
     assert_eq!(o["robot_id"], "r1", "taken from the selection");
@@ -72,11 +74,9 @@ async fn select_then_report_updates_the_pair() {
     );
     assert!(o["created_at"].is_string());
 
-    let next = select(
-        &app,
-        json!({"action": "grasp", "object_class": "CrackerBox"}),
-    )
-    .await;
+    let next = app
+        .select(&json!({"action": "grasp", "object_class": "CrackerBox"}))
+        .await;
     let c = next["candidates"]
         .as_array()
         .unwrap()
@@ -118,13 +118,13 @@ async fn select_then_report_updates_the_pair() {
 #[tokio::test]
 async fn own_model_outcomes_count_for_the_class_itself() {
     let app = spawn().await;
-    add_model(&app, "grasp", "Apple").await;
-    let s = select(&app, json!({"action": "grasp", "object_class": "Apple"})).await;
-    let o = report(
-        &app,
-        json!({"selection_id": s["selection_id"], "success": false}),
-    )
-    .await;
+    app.add_model("grasp", "Apple").await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Apple"}))
+        .await;
+    let o = app
+        .report(&json!({"selection_id": s["selection_id"], "success": false}))
+        .await;
     assert_eq!(o["pair"]["object_class"], o["pair"]["model_class"]);
     assert_eq!(o["pair"]["failures"], 1);
 }
@@ -132,10 +132,8 @@ async fn own_model_outcomes_count_for_the_class_itself() {
 #[tokio::test]
 async fn direct_outcomes_need_no_selection() {
     let app = spawn().await;
-    let apple = add_model(&app, "grasp", "Apple").await;
-    let o = report(
-        &app,
-        json!({"action": "grasp", "object_class": "Orange", "model_class": format!("{HH}Apple"), "success": false, "robot_id": "r9"}),
+    let apple = app.add_model("grasp", "Apple").await;
+    let o = app.report(&json!({"action": "grasp", "object_class": "Orange", "model_class": format!("{HH}Apple"), "success": false, "robot_id": "r9"}),
     )
     .await;
     assert!(o["selection_id"].is_null());
@@ -154,7 +152,7 @@ async fn direct_outcomes_need_no_selection() {
         (Some(2.0), Some(3.0))
     );
     assert_eq!(o["pair"]["p_success"], 0.4);
-    let o2 = report(&app, json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true})).await;
+    let o2 = app.report(&json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true})).await;
     assert_eq!(
         (
             o2["pair"]["successes"].as_u64(),
@@ -164,9 +162,7 @@ async fn direct_outcomes_need_no_selection() {
     );
     assert_eq!(orange_counts(&app).await, (1, 1));
     // Another mode is another pair.
-    let side = report(
-        &app,
-        json!({"action": "grasp", "mode": "side", "object_class": "Orange", "model_class": "Apple", "success": true}),
+    let side = app.report(&json!({"action": "grasp", "mode": "side", "object_class": "Orange", "model_class": "Apple", "success": true}),
     )
     .await;
     assert_eq!(side["pair"]["successes"], 1);
@@ -176,13 +172,13 @@ async fn direct_outcomes_need_no_selection() {
 #[tokio::test]
 async fn a_selection_accepts_one_outcome() {
     let app = spawn().await;
-    add_model(&app, "grasp", "Apple").await;
-    let s = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
-    let first = report(
-        &app,
-        json!({"selection_id": s["selection_id"], "success": true}),
-    )
-    .await;
+    app.add_model("grasp", "Apple").await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Orange"}))
+        .await;
+    let first = app
+        .report(&json!({"selection_id": s["selection_id"], "success": true}))
+        .await;
     problem(
         app.post_json(
             "/v1/outcomes",
@@ -193,11 +189,9 @@ async fn a_selection_accepts_one_outcome() {
         &format!("already has an outcome ({})", first["outcome_id"]),
     )
     .await;
-    let none = select(
-        &app,
-        json!({"action": "grasp", "object_class": "WineGlass"}),
-    )
-    .await;
+    let none = app
+        .select(&json!({"action": "grasp", "object_class": "WineGlass"}))
+        .await;
     problem(
         app.post_json(
             "/v1/outcomes",
@@ -225,7 +219,7 @@ async fn a_selection_accepts_one_outcome() {
 #[tokio::test]
 async fn idempotent_retries_count_once() {
     let app = spawn().await;
-    add_model(&app, "grasp", "Apple").await;
+    app.add_model("grasp", "Apple").await;
     let body = r#"{"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true, "details": {"a": 1, "b": [1, 2]}}"#;
     let r = post_with_key(&app, "retry-1", body).await;
     assert_eq!(r.status(), StatusCode::CREATED);
@@ -251,7 +245,9 @@ async fn idempotent_retries_count_once() {
     assert_eq!(second["pair"]["successes"], 2);
 
     // With a selection: the retry answers 200, not 409.
-    let s = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Orange"}))
+        .await;
     let sel_body = json!({"selection_id": s["selection_id"], "success": false}).to_string();
     let a = post_with_key(&app, "retry-3", &sel_body).await;
     assert_eq!(a.status(), StatusCode::CREATED);
@@ -287,7 +283,7 @@ async fn idempotent_retries_count_once() {
 #[tokio::test]
 async fn history_is_listed_with_filters_and_since() {
     let app = spawn().await;
-    add_model(&app, "grasp", "Apple").await;
+    app.add_model("grasp", "Apple").await;
     let start = chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Millis, true);
     let pairs = [
         ("Orange", "Apple", true, "r1"),
@@ -296,7 +292,7 @@ async fn history_is_listed_with_filters_and_since() {
         ("CrackerBox", "SugarBox", true, "r2"),
     ];
     for (o, m, success, robot) in pairs {
-        report(&app, json!({"action": "grasp", "object_class": o, "model_class": m, "success": success, "robot_id": robot})).await;
+        app.report(&json!({"action": "grasp", "object_class": o, "model_class": m, "success": success, "robot_id": robot})).await;
     }
     // stow has no model, but stored hyperparameters put it in use.
     json(
@@ -304,7 +300,7 @@ async fn history_is_listed_with_filters_and_since() {
         StatusCode::OK,
     )
     .await;
-    report(&app, json!({"action": "stow", "object_class": "Orange", "model_class": "Apple", "success": true})).await;
+    app.report(&json!({"action": "stow", "object_class": "Orange", "model_class": "Apple", "success": true})).await;
     let count = |q: String| {
         let app = &app;
         async move {
@@ -391,9 +387,11 @@ async fn history_is_listed_with_filters_and_since() {
 #[tokio::test]
 async fn rejected_reports_change_nothing() {
     let app = spawn().await;
-    add_model(&app, "grasp", "Apple").await;
-    report(&app, json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true})).await;
-    let s = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    app.add_model("grasp", "Apple").await;
+    app.report(&json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true})).await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Orange"}))
+        .await;
     let ok = json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true});
     let with = |k: &str, v: Value| {
         let mut b = ok.clone();
@@ -516,29 +514,21 @@ async fn rejected_reports_change_nothing() {
     assert_eq!(outcome_count(&app).await, 1);
     assert_eq!(orange_counts(&app).await, (1, 0));
     // The selection is still open for its one outcome.
-    report(
-        &app,
-        json!({"selection_id": s["selection_id"], "success": true}),
-    )
-    .await;
+    app.report(&json!({"selection_id": s["selection_id"], "success": true}))
+        .await;
 }
 
 #[tokio::test]
 async fn outcomes_and_state_survive_a_restart() {
     let app = spawn().await;
-    add_model(&app, "grasp", "SugarBox").await;
-    add_model(&app, "grasp", "ChipsCan").await;
-    let s = select(
-        &app,
-        json!({"action": "grasp", "object_class": "CrackerBox"}),
-    )
-    .await;
-    report(
-        &app,
-        json!({"selection_id": s["selection_id"], "success": true}),
-    )
-    .await;
-    report(&app, json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": false})).await;
+    app.add_model("grasp", "SugarBox").await;
+    app.add_model("grasp", "ChipsCan").await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "CrackerBox"}))
+        .await;
+    app.report(&json!({"selection_id": s["selection_id"], "success": true}))
+        .await;
+    app.report(&json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": false})).await;
     let before = json(app.get("/v1/outcomes").await, StatusCode::OK).await;
     let selection = app
         .get(&format!("/v1/selections/{}", s["selection_id"]))
@@ -556,11 +546,9 @@ async fn outcomes_and_state_survive_a_restart() {
         .await
         .unwrap();
     assert_eq!(selection, again);
-    let next = select(
-        &app,
-        json!({"action": "grasp", "object_class": "CrackerBox"}),
-    )
-    .await;
+    let next = app
+        .select(&json!({"action": "grasp", "object_class": "CrackerBox"}))
+        .await;
     assert_eq!(next["t"], 2, "P_t survived");
     let total: u64 = next["candidates"]
         .as_array()
@@ -589,15 +577,11 @@ async fn an_outcome_for_another_robots_selection_is_refused() {
         &json!({"action": "grasp", "object_class": "Apple", "name": "apple"}),
     )
     .await;
-    let s = json(
-        app.post_json(
-            "/v1/selections",
+    let s = app
+        .select(
             &json!({"action": "grasp", "object_class": "Orange", "robot_id": "hsr-1", "seed": 1}),
         )
-        .await,
-        StatusCode::CREATED,
-    )
-    .await;
+        .await;
     let id = s["selection_id"].clone();
     problem(
         app.post_json(
@@ -612,33 +596,20 @@ async fn an_outcome_for_another_robots_selection_is_refused() {
     let robots = json(app.get("/v1/robots").await, StatusCode::OK).await;
     assert!(!robots.to_string().contains("hsr-9"), "{robots}");
     // The same robot, or no robot_id at all, is recorded as the selection's.
-    let o = json(
-        app.post_json(
-            "/v1/outcomes",
-            &json!({"selection_id": id, "success": true, "robot_id": "hsr-1"}),
-        )
-        .await,
-        StatusCode::CREATED,
-    )
-    .await;
+    let o = app
+        .report(&json!({"selection_id": id, "success": true, "robot_id": "hsr-1"}))
+        .await;
     assert_eq!(o["robot_id"], "hsr-1");
 }
 
 #[tokio::test]
 async fn lists_go_newest_first_with_order_desc_and_page_on_down() {
     let app = crate::helpers::spawn().await;
-    crate::helpers::register(&app, "grasp", "Apple").await;
-    crate::helpers::report_many(&app, "grasp", "Orange", "Apple", 3, 2).await;
+    app.register("grasp", "Apple").await;
+    app.report_many("grasp", "Orange", "Apple", 3, 2).await;
     for seed in 0..5u64 {
-        json(
-            app.post_json(
-                "/v1/selections",
-                &serde_json::json!({"action": "grasp", "object_class": "Banana", "seed": seed}),
-            )
-            .await,
-            StatusCode::CREATED,
-        )
-        .await;
+        app.select(&serde_json::json!({"action": "grasp", "object_class": "Banana", "seed": seed}))
+            .await;
     }
     for (path, key) in [
         ("/v1/outcomes", "outcome_id"),

@@ -5,7 +5,7 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{TestApp, json, register, shared_ontology, spawn};
+use crate::helpers::{TestApp, json, shared_ontology, spawn};
 
 /// Models learned in the experiments (Table I), for both actions.
 const TRAINING: [&str; 5] = ["Apple", "ChipsCan", "SugarBox", "Mug", "TennisBall"];
@@ -54,30 +54,14 @@ async fn replay(app: &TestApp, action: &str, table: &[(&str, u32, Option<&str>)]
         assert_eq!(names, [only_candidate(object)], "|C_o| = 1 for {object}");
 
         for trial in 0..10u32 {
-            let sel = json(
-                app.post_json(
-                    "/v1/selections",
-                    &json!({"action": action, "object_class": object, "robot_id": "lucy", "seed": trial}),
-                )
-                .await,
-                StatusCode::CREATED,
-            )
-            .await;
+            let sel = app.select(&json!({"action": action, "object_class": object, "robot_id": "lucy", "seed": trial}),).await;
             assert_eq!(sel["decision"], "generalised");
             assert_eq!(sel["model"]["object_class"]["name"], only_candidate(object));
             // Paper: with |C_o| = 1 the posterior of the only candidate is always 1.
             assert_eq!(sel["candidates"][0]["posterior"], 1.0);
             // Successes and failures interleaved, as a robot would see them.
             let success = (trial * successes) / 10 != ((trial + 1) * successes) / 10;
-            json(
-                app.post_json(
-                    "/v1/outcomes",
-                    &json!({"selection_id": sel["selection_id"], "success": success, "robot_id": "lucy"}),
-                )
-                .await,
-                StatusCode::CREATED,
-            )
-            .await;
+            app.report(&json!({"selection_id": sel["selection_id"], "success": success, "robot_id": "lucy"}),).await;
         }
     }
 }
@@ -128,7 +112,7 @@ async fn check(app: &TestApp, action: &str, table: &[(&str, u32, Option<&str>)])
 async fn table_ii(app: &TestApp) {
     for action in ["grasp", "stow"] {
         for class in TRAINING {
-            register(app, action, class).await;
+            app.register(action, class).await;
         }
     }
     replay(app, "grasp", &GRASP).await;

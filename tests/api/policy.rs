@@ -6,7 +6,7 @@ use rand_chacha::ChaCha8Rng;
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{TestApp, add_model, json, problem, report, select, spawn};
+use crate::helpers::{TestApp, json, problem, spawn};
 
 fn candidate<'a>(s: &'a Value, name: &str) -> &'a Value {
     s["candidates"]
@@ -22,8 +22,8 @@ fn candidate<'a>(s: &'a Value, name: &str) -> &'a Value {
 /// models on both; Fruit's is the worse one.
 async fn fruit_and_food(app: &TestApp) -> (i64, i64) {
     (
-        add_model(app, "grasp", "Fruit").await,
-        add_model(app, "grasp", "Food").await,
+        app.add_model("grasp", "Fruit").await,
+        app.add_model("grasp", "Food").await,
     )
 }
 
@@ -166,20 +166,16 @@ async fn a_thompson_selection_shows_its_draws_and_leaves_p_t_alone() {
     let (fruit, food) = fruit_and_food(&app).await;
     // Some evidence first, so that the posteriors differ.
     for (model, success) in [("Fruit", false), ("Food", true), ("Food", true)] {
-        report(
-            &app,
-            json!({"action": "grasp", "object_class": "Orange", "model_class": model, "success": success}),
+        app.report(&json!({"action": "grasp", "object_class": "Orange", "model_class": model, "success": success}),
         )
         .await;
     }
     // Two paper selections move P_t away from uniform.
     let mut last = Value::Null;
     for seed in [1, 2] {
-        last = select(
-            &app,
-            json!({"action": "grasp", "object_class": "Orange", "seed": seed}),
-        )
-        .await;
+        last = app
+            .select(&json!({"action": "grasp", "object_class": "Orange", "seed": seed}))
+            .await;
         assert_eq!(last["policy"], "paper");
         assert!(last.get("similarity_weight").is_none());
         for c in last["candidates"].as_array().unwrap() {
@@ -201,11 +197,9 @@ async fn a_thompson_selection_shows_its_draws_and_leaves_p_t_alone() {
     .await;
     let mut chosen = Vec::new();
     for seed in 0..40 {
-        let s = select(
-            &app,
-            json!({"action": "grasp", "object_class": "Orange", "seed": seed}),
-        )
-        .await;
+        let s = app
+            .select(&json!({"action": "grasp", "object_class": "Orange", "seed": seed}))
+            .await;
         assert_eq!(s["decision"], "generalised");
         assert_eq!(s["policy"], "thompson");
         assert_eq!(s["similarity_weight"], 2.0);
@@ -271,11 +265,9 @@ async fn a_thompson_selection_shows_its_draws_and_leaves_p_t_alone() {
         StatusCode::OK,
     )
     .await;
-    let s = select(
-        &app,
-        json!({"action": "grasp", "object_class": "Orange", "seed": 3}),
-    )
-    .await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Orange", "seed": 3}))
+        .await;
     assert_eq!(s["policy"], "paper");
     assert_eq!(s["t"], 3);
     let prior = |name: &str| candidate(&s, name)["prior"].as_f64().unwrap();
@@ -285,14 +277,16 @@ async fn a_thompson_selection_shows_its_draws_and_leaves_p_t_alone() {
 #[tokio::test]
 async fn an_own_model_selection_records_the_actions_policy() {
     let app = spawn().await;
-    add_model(&app, "grasp", "Orange").await;
+    app.add_model("grasp", "Orange").await;
     json(
         app.put_json("/v1/actions/grasp", &json!({"policy": "thompson"}))
             .await,
         StatusCode::OK,
     )
     .await;
-    let s = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Orange"}))
+        .await;
     assert_eq!(s["decision"], "own_model");
     assert_eq!(s["policy"], "thompson");
     assert_eq!(s["similarity_weight"], 0.5);
@@ -325,11 +319,9 @@ async fn under_thompson_a_robot_ends_up_choosing_the_better_model() {
     )
     .await;
     assert_eq!(put["similarity_weight"], 0.5);
-    let first = select(
-        &app,
-        json!({"action": "grasp", "object_class": "Orange", "seed": 0, "robot_id": "r1"}),
-    )
-    .await;
+    let first = app
+        .select(&json!({"action": "grasp", "object_class": "Orange", "seed": 0, "robot_id": "r1"}))
+        .await;
     assert!(
         candidate(&first, "Fruit")["similarity"].as_f64().unwrap()
             > candidate(&first, "Food")["similarity"].as_f64().unwrap(),
@@ -341,25 +333,20 @@ async fn under_thompson_a_robot_ends_up_choosing_the_better_model() {
     let (trials, last) = (1000, 100);
     let (mut better_late, mut failures) = (0, 0);
     for trial in 0..trials {
-        let s = select(
-            &app,
-            json!({
+        let s = app
+            .select(&json!({
                 "action": "grasp",
                 "object_class": "Orange",
                 "robot_id": "r1",
                 "seed": rng.random::<u64>(),
-            }),
-        )
-        .await;
+            }))
+            .await;
         let model = s["model"]["id"].as_i64().unwrap();
         assert!(model == food || model == fruit, "{s}");
         let success = rng.random::<f64>() < truth(model);
         failures += u32::from(!success);
-        report(
-            &app,
-            json!({"selection_id": s["selection_id"], "success": success}),
-        )
-        .await;
+        app.report(&json!({"selection_id": s["selection_id"], "success": success}))
+            .await;
         if trial >= trials - last {
             better_late += u32::from(model == food);
         }

@@ -1,7 +1,7 @@
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
-use crate::helpers::{HH, TestApp, add_model, json, problem, select, spawn};
+use crate::helpers::{HH, TestApp, json, problem, spawn};
 
 fn candidate<'a>(s: &'a Value, name: &str) -> &'a Value {
     s["candidates"]
@@ -15,9 +15,9 @@ fn candidate<'a>(s: &'a Value, name: &str) -> &'a Value {
 /// Models for Apple, SugarBox and ChipsCan (action grasp).
 async fn three_models(app: &TestApp) -> [i64; 3] {
     [
-        add_model(app, "grasp", "Apple").await,
-        add_model(app, "grasp", "SugarBox").await,
-        add_model(app, "grasp", "ChipsCan").await,
+        app.add_model("grasp", "Apple").await,
+        app.add_model("grasp", "SugarBox").await,
+        app.add_model("grasp", "ChipsCan").await,
     ]
 }
 
@@ -25,11 +25,9 @@ async fn three_models(app: &TestApp) -> [i64; 3] {
 async fn own_model_is_returned_directly() {
     let app = spawn().await;
     let [apple, ..] = three_models(&app).await;
-    let s = select(
-        &app,
-        json!({"action": "grasp", "object_class": "Apple", "robot_id": "r1"}),
-    )
-    .await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Apple", "robot_id": "r1"}))
+        .await;
     assert_eq!(s["decision"], "own_model");
     assert_eq!(s["model"]["id"], apple);
     assert_eq!(s["object_class"]["iri"], format!("{HH}Apple"));
@@ -42,7 +40,9 @@ async fn own_model_is_returned_directly() {
     assert!(s["selection_id"].as_i64().unwrap() > 0);
     assert!(s["created_at"].is_string());
     // No state change: a second one is the same but for its id and time.
-    let again = select(&app, json!({"action": "grasp", "object_class": "Apple"})).await;
+    let again = app
+        .select(&json!({"action": "grasp", "object_class": "Apple"}))
+        .await;
     assert_eq!(again["t"], 0);
     assert_eq!(again["model"], s["model"]);
 }
@@ -51,11 +51,9 @@ async fn own_model_is_returned_directly() {
 async fn a_single_candidate_has_posterior_one() {
     let app = spawn().await;
     let [apple, ..] = three_models(&app).await;
-    let s = select(
-        &app,
-        json!({"action": "grasp", "object_class": "Orange", "seed": 1}),
-    )
-    .await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Orange", "seed": 1}))
+        .await;
     assert_eq!(s["decision"], "generalised");
     assert_eq!(s["model"]["id"], apple);
     assert_eq!(s["t"], 1);
@@ -97,11 +95,9 @@ async fn a_single_candidate_has_posterior_one() {
 async fn two_candidates_update_p_t_recursively() {
     let app = spawn().await;
     three_models(&app).await;
-    let s1 = select(
-        &app,
-        json!({"action": "grasp", "object_class": "CrackerBox", "seed": 7}),
-    )
-    .await;
+    let s1 = app
+        .select(&json!({"action": "grasp", "object_class": "CrackerBox", "seed": 7}))
+        .await;
     assert_eq!(s1["decision"], "generalised");
     assert_eq!(s1["t"], 1);
     let c1 = s1["candidates"].as_array().unwrap();
@@ -130,22 +126,18 @@ async fn two_candidates_update_p_t_recursively() {
         assert!((c["posterior"].as_f64().unwrap() - expected).abs() < 1e-9);
     }
 
-    let s2 = select(
-        &app,
-        json!({"action": "grasp", "object_class": "CrackerBox"}),
-    )
-    .await;
+    let s2 = app
+        .select(&json!({"action": "grasp", "object_class": "CrackerBox"}))
+        .await;
     assert_eq!(s2["t"], 2);
     for name in ["SugarBox", "ChipsCan"] {
         let (a, b) = (candidate(&s1, name), candidate(&s2, name));
         assert!((a["posterior"].as_f64().unwrap() - b["prior"].as_f64().unwrap()).abs() < 1e-12);
     }
     // Other modes and actions have their own state.
-    let other = select(
-        &app,
-        json!({"action": "grasp", "mode": "side", "object_class": "CrackerBox"}),
-    )
-    .await;
+    let other = app
+        .select(&json!({"action": "grasp", "mode": "side", "object_class": "CrackerBox"}))
+        .await;
     assert_eq!(other["decision"], "none");
     assert_eq!(other["t"], 0);
 }
@@ -153,12 +145,10 @@ async fn two_candidates_update_p_t_recursively() {
 #[tokio::test]
 async fn an_empty_cluster_means_a_new_model_is_needed() {
     let app = spawn().await;
-    add_model(&app, "grasp", "Apple").await;
-    let s = select(
-        &app,
-        json!({"action": "grasp", "object_class": "WineGlass"}),
-    )
-    .await;
+    app.add_model("grasp", "Apple").await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "WineGlass"}))
+        .await;
     assert_eq!(s["decision"], "none");
     assert!(s["model"].is_null());
     assert_eq!(s["candidates"], json!([]));
@@ -172,7 +162,9 @@ async fn an_empty_cluster_means_a_new_model_is_needed() {
         StatusCode::OK,
     )
     .await;
-    let s = select(&app, json!({"action": "pour", "object_class": "Apple"})).await;
+    let s = app
+        .select(&json!({"action": "pour", "object_class": "Apple"}))
+        .await;
     assert_eq!(s["decision"], "none");
 }
 
@@ -218,11 +210,8 @@ async fn the_same_seed_on_the_same_state_gives_the_same_answer() {
         let mut run = Vec::new();
         for seed in [11u64, 12, 13] {
             run.push(
-                select(
-                    &app,
-                    json!({"action": "grasp", "object_class": "CrackerBox", "seed": seed}),
-                )
-                .await,
+                app.select(&json!({"action": "grasp", "object_class": "CrackerBox", "seed": seed}))
+                    .await,
             );
         }
         answers.push(run);
@@ -244,14 +233,14 @@ async fn the_same_seed_on_the_same_state_gives_the_same_answer() {
     // A reported seed replays an unseeded selection.
     let app = spawn().await;
     three_models(&app).await;
-    let unseeded = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    let unseeded = app
+        .select(&json!({"action": "grasp", "object_class": "Orange"}))
+        .await;
     let app2 = spawn().await;
     three_models(&app2).await;
-    let replay = select(
-        &app2,
-        json!({"action": "grasp", "object_class": "Orange", "seed": unseeded["seed"]}),
-    )
-    .await;
+    let replay = app2
+        .select(&json!({"action": "grasp", "object_class": "Orange", "seed": unseeded["seed"]}))
+        .await;
     assert_eq!(
         unseeded["candidates"][0]["p_success"],
         replay["candidates"][0]["p_success"]
@@ -262,9 +251,7 @@ async fn the_same_seed_on_the_same_state_gives_the_same_answer() {
 async fn excluded_models_are_not_used() {
     let app = spawn().await;
     let [_, sugar, chips] = three_models(&app).await;
-    let s = select(
-        &app,
-        json!({"action": "grasp", "object_class": "CrackerBox", "exclude": ["SugarBox"], "seed": 3}),
+    let s = app.select(&json!({"action": "grasp", "object_class": "CrackerBox", "exclude": ["SugarBox"], "seed": 3}),
     )
     .await;
     assert_eq!(s["decision"], "generalised");
@@ -277,9 +264,7 @@ async fn excluded_models_are_not_used() {
     assert_eq!(sb["p_success"], sb["mean"]);
     assert_eq!(s["t"], 1);
 
-    let s = select(
-        &app,
-        json!({"action": "grasp", "object_class": "CrackerBox", "exclude": ["SugarBox", format!("{HH}ChipsCan")]}),
+    let s = app.select(&json!({"action": "grasp", "object_class": "CrackerBox", "exclude": ["SugarBox", format!("{HH}ChipsCan")]}),
     )
     .await;
     assert_eq!(s["decision"], "none");
@@ -297,20 +282,16 @@ async fn excluded_models_are_not_used() {
     );
 
     // Excluding the object's own class skips its own model.
-    add_model(&app, "grasp", "Orange").await;
-    let s = select(
-        &app,
-        json!({"action": "grasp", "object_class": "Orange", "exclude": ["Orange"]}),
-    )
-    .await;
+    app.add_model("grasp", "Orange").await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Orange", "exclude": ["Orange"]}))
+        .await;
     assert_eq!(s["decision"], "generalised");
     assert_eq!(s["model"]["object_class"]["name"], "Apple");
     // Excluding a class outside C_o changes nothing.
-    let s = select(
-        &app,
-        json!({"action": "grasp", "object_class": "Orange", "exclude": ["Mug"]}),
-    )
-    .await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Orange", "exclude": ["Mug"]}))
+        .await;
     assert_eq!(s["decision"], "own_model");
 }
 
@@ -442,7 +423,7 @@ async fn invalid_selections_are_rejected_without_a_state_change() {
     .await;
     let list = json(app.get("/v1/selections").await, StatusCode::OK).await;
     assert_eq!(list["items"], json!([]));
-    let s = select(&app, ok).await;
+    let s = app.select(&ok).await;
     assert_eq!(s["t"], 1, "no rejected request touched P_t");
 }
 
@@ -450,21 +431,15 @@ async fn invalid_selections_are_rejected_without_a_state_change() {
 async fn selections_are_listed_with_filters() {
     let app = spawn().await;
     three_models(&app).await;
-    let a = select(
-        &app,
-        json!({"action": "grasp", "object_class": "Orange", "robot_id": "r1"}),
-    )
-    .await;
-    let b = select(
-        &app,
-        json!({"action": "grasp", "object_class": "CrackerBox", "robot_id": "r2"}),
-    )
-    .await;
-    let none = select(
-        &app,
-        json!({"action": "grasp", "object_class": "WineGlass", "robot_id": "r1"}),
-    )
-    .await;
+    let a = app
+        .select(&json!({"action": "grasp", "object_class": "Orange", "robot_id": "r1"}))
+        .await;
+    let b = app
+        .select(&json!({"action": "grasp", "object_class": "CrackerBox", "robot_id": "r2"}))
+        .await;
+    let none = app
+        .select(&json!({"action": "grasp", "object_class": "WineGlass", "robot_id": "r1"}))
+        .await;
     let all = json(app.get("/v1/selections").await, StatusCode::OK).await;
     let ids: Vec<&Value> = all["items"]
         .as_array()
@@ -533,7 +508,7 @@ async fn selections_are_listed_with_filters() {
 #[tokio::test]
 async fn unknown_actions_are_404_with_suggestions_and_nothing_is_stored() {
     let app = spawn().await;
-    add_model(&app, "grasp", "Apple").await;
+    app.add_model("grasp", "Apple").await;
     json(
         app.put_json("/v1/actions/stow", &json!({})).await,
         StatusCode::OK,
@@ -614,9 +589,13 @@ async fn unknown_actions_are_404_with_suggestions_and_nothing_is_stored() {
     assert!(!robots.to_string().contains("hsr-1"), "{robots}");
 
     // Both actions in use are answered: stow has hyperparameters only.
-    let s = select(&app, json!({"action": "stow", "object_class": "Orange"})).await;
+    let s = app
+        .select(&json!({"action": "stow", "object_class": "Orange"}))
+        .await;
     assert_eq!(s["decision"], "none");
-    let s = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Orange"}))
+        .await;
     assert_eq!(s["decision"], "generalised");
 }
 
@@ -626,7 +605,7 @@ async fn unknown_actions_are_404_with_suggestions_and_nothing_is_stored() {
 #[tokio::test]
 async fn next_step_and_explanation_follow_the_paper_rules() {
     let app = spawn().await;
-    add_model(&app, "grasp", "Apple").await;
+    app.add_model("grasp", "Apple").await;
     let consistent = |s: &Value| {
         let expected = match (
             s["model"].is_null(),
@@ -642,15 +621,17 @@ async fn next_step_and_explanation_follow_the_paper_rules() {
         e.to_string()
     };
 
-    let own = select(&app, json!({"action": "grasp", "object_class": "Apple"})).await;
+    let own = app
+        .select(&json!({"action": "grasp", "object_class": "Apple"}))
+        .await;
     assert_eq!(own["next_step"], "execute");
     assert_eq!(consistent(&own), "Apple has its own model: execute it");
 
-    let first = select(
-        &app,
-        json!({"action": "grasp", "object_class": "Orange", "seed": 1, "robot_id": "hsr-1"}),
-    )
-    .await;
+    let first = app
+        .select(
+            &json!({"action": "grasp", "object_class": "Orange", "seed": 1, "robot_id": "hsr-1"}),
+        )
+        .await;
     assert_eq!(first["next_step"], "execute");
     let e = consistent(&first);
     let similarity = first["candidates"][0]["similarity"].as_f64().unwrap();
@@ -665,20 +646,11 @@ async fn next_step_and_explanation_follow_the_paper_rules() {
     // One failure: Apple's model is still the best, but its failure mean
     // (3/5) reaches τ, so the robot also learns a model for Orange.
     let id = first["selection_id"].as_i64().unwrap();
-    json(
-        app.post_json(
-            "/v1/outcomes",
-            &json!({"selection_id": id, "success": false}),
-        )
-        .await,
-        StatusCode::CREATED,
-    )
-    .await;
-    let again = select(
-        &app,
-        json!({"action": "grasp", "object_class": "Orange", "seed": 2}),
-    )
-    .await;
+    app.report(&json!({"selection_id": id, "success": false}))
+        .await;
+    let again = app
+        .select(&json!({"action": "grasp", "object_class": "Orange", "seed": 2}))
+        .await;
     assert_eq!(again["next_step"], "execute_and_learn");
     assert_eq!(again["new_model_reason"], "all_unsuitable");
     let e = consistent(&again);
@@ -688,11 +660,9 @@ async fn next_step_and_explanation_follow_the_paper_rules() {
         "{e}"
     );
 
-    let none = select(
-        &app,
-        json!({"action": "grasp", "object_class": "WineGlass"}),
-    )
-    .await;
+    let none = app
+        .select(&json!({"action": "grasp", "object_class": "WineGlass"}))
+        .await;
     assert_eq!(none["next_step"], "learn");
     assert!(consistent(&none).ends_with("learn a model for wine glass"));
 
@@ -712,26 +682,17 @@ async fn next_step_and_explanation_follow_the_paper_rules() {
 #[tokio::test]
 async fn meets_tau_and_sampled_mean_are_named_alike_everywhere() {
     let app = spawn().await;
-    add_model(&app, "grasp", "Apple").await;
-    let s = select(
-        &app,
-        json!({"action": "grasp", "object_class": "Orange", "seed": 5}),
-    )
-    .await;
+    app.add_model("grasp", "Apple").await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Orange", "seed": 5}))
+        .await;
     let c = &s["candidates"][0];
     assert_eq!(c["sampled_mean"], c["p_success"]);
     assert_ne!(c["sampled_mean"], c["mean"], "sampled, not exact: {c}");
     assert_eq!(c["meets_tau"], false, "untried: mean 0.5 < 0.6");
     let id = s["selection_id"].as_i64().unwrap();
-    json(
-        app.post_json(
-            "/v1/outcomes",
-            &json!({"selection_id": id, "success": true}),
-        )
-        .await,
-        StatusCode::CREATED,
-    )
-    .await;
+    app.report(&json!({"selection_id": id, "success": true}))
+        .await;
 
     // One success: mean 3/5 = 0.6 meets τ.
     let v = json(

@@ -21,24 +21,11 @@ async fn model(app: &TestApp, class: &str) -> i64 {
 
 /// Selects a model for `object` and reports `success`.
 async fn experience(app: &TestApp, object: &str, success: bool) {
-    let s = json(
-        app.post_json(
-            "/v1/selections",
-            &json!({"action": "grasp", "object_class": object, "robot_id": "r1", "seed": 1}),
-        )
-        .await,
-        StatusCode::CREATED,
-    )
-    .await;
-    json(
-        app.post_json(
-            "/v1/outcomes",
-            &json!({"selection_id": s["selection_id"], "success": success}),
-        )
-        .await,
-        StatusCode::CREATED,
-    )
-    .await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": object, "robot_id": "r1", "seed": 1}))
+        .await;
+    app.report(&json!({"selection_id": s["selection_id"], "success": success}))
+        .await;
 }
 
 fn node<'a>(tree: &'a Value, name: &str) -> &'a Value {
@@ -620,15 +607,8 @@ async fn the_actions_list_counts_each_actions_selections() {
     experience(&app, "Orange", false).await;
     // A selection in another mode counts too; one answered `none` as well.
     for (object, mode) in [("Banana", "careful"), ("Orange", "default")] {
-        json(
-            app.post_json(
-                "/v1/selections",
-                &json!({"action": "grasp", "mode": mode, "object_class": object}),
-            )
-            .await,
-            StatusCode::CREATED,
-        )
-        .await;
+        app.select(&json!({"action": "grasp", "mode": mode, "object_class": object}))
+            .await;
     }
     let r = app.put_json("/v1/actions/stow", &json!({"tau": 0.7})).await;
     assert_eq!(r.status(), StatusCode::OK);

@@ -11,7 +11,7 @@ use reqwest::StatusCode;
 use serde_json::{Value, json};
 use sqlx::{Connection, SqliteConnection};
 
-use crate::helpers::{TestApp, add_model, db_path, json, select, spawn, spawn_with, sqlite_only};
+use crate::helpers::{TestApp, db_path, json, spawn, spawn_with, sqlite_only};
 
 /// Long enough for spawned requests to reach the writer's queue.
 const SETTLE: Duration = Duration::from_millis(300);
@@ -99,13 +99,13 @@ async fn one_batch_keeps_order_isolates_failures_and_counts_retries_once() {
         return;
     }
     let app = spawn().await;
-    add_model(&app, "grasp", "Apple").await;
+    app.add_model("grasp", "Apple").await;
     let sel = |object: &str| json!({"action": "grasp", "object_class": object, "seed": 1});
-    let a = select(&app, sel("Orange")).await["selection_id"].clone();
-    let b = select(&app, sel("Orange")).await["selection_id"].clone();
-    let c = select(&app, sel("Orange")).await["selection_id"].clone();
-    let d = select(&app, sel("Orange")).await["selection_id"].clone();
-    let t_before = select(&app, sel("Orange")).await["t"].as_u64().unwrap();
+    let a = app.select(&sel("Orange")).await["selection_id"].clone();
+    let b = app.select(&sel("Orange")).await["selection_id"].clone();
+    let c = app.select(&sel("Orange")).await["selection_id"].clone();
+    let d = app.select(&sel("Orange")).await["selection_id"].clone();
+    let t_before = app.select(&sel("Orange")).await["t"].as_u64().unwrap();
     let (batches_before, ops_before) = batches(&app).await;
 
     let stall = Stall::hold(&app).await;
@@ -176,7 +176,7 @@ async fn one_batch_keeps_order_isolates_failures_and_counts_retries_once() {
     // Exactly four outcomes were stored: a, b, c once, d once.
     let page = json(app.get("/v1/outcomes?limit=1000").await, StatusCode::OK).await;
     assert_eq!(page["items"].as_array().unwrap().len(), 4);
-    let now = select(&app, sel("Orange")).await;
+    let now = app.select(&sel("Orange")).await;
     let (s, f) = pair_counts(&now);
     assert_eq!(s + f, 4);
     assert_eq!(now["t"].as_u64(), Some(t_before + 3));
@@ -188,7 +188,7 @@ async fn a_full_write_queue_answers_503_with_retry_after() {
         return;
     }
     let app = spawn_with(|c| c.write_queue = 2).await;
-    add_model(&app, "grasp", "Apple").await;
+    app.add_model("grasp", "Apple").await;
     let sel = json!({"action": "grasp", "object_class": "Orange"});
 
     let stall = Stall::hold(&app).await;
@@ -222,7 +222,7 @@ async fn a_full_write_queue_answers_503_with_retry_after() {
         assert_eq!(t.await.unwrap().0, StatusCode::CREATED);
     }
     // The queue drained: writes are accepted again.
-    let s = select(&app, sel).await;
+    let s = app.select(&sel).await;
     assert_eq!(s["t"].as_u64(), Some(4));
     assert_eq!(pair_counts(&s), (0, 0));
     let page = json(app.get("/v1/outcomes").await, StatusCode::OK).await;
@@ -235,7 +235,7 @@ async fn without_batching_every_write_is_its_own_transaction() {
         return;
     }
     let app = spawn_with(|c| c.write_batch_max = 1).await;
-    add_model(&app, "grasp", "Apple").await;
+    app.add_model("grasp", "Apple").await;
     let (before, _) = batches(&app).await;
     let tasks: Vec<_> = (0..8)
         .map(|_| {
@@ -263,9 +263,9 @@ async fn a_commit_by_another_connection_is_seen_by_the_next_selection() {
         return;
     }
     let app = spawn().await;
-    add_model(&app, "grasp", "Apple").await;
+    app.add_model("grasp", "Apple").await;
     let sel = json!({"action": "grasp", "object_class": "Orange"});
-    let first = select(&app, sel.clone()).await;
+    let first = app.select(&sel.clone()).await;
     assert_eq!(pair_counts(&first), (0, 0));
     // Another process adds counts and a selection behind the writer's back.
     let mut other = SqliteConnection::connect(&format!("sqlite:{}", db_path(&app.dir)))
@@ -291,7 +291,7 @@ async fn a_commit_by_another_connection_is_seen_by_the_next_selection() {
     .unwrap();
     other.close().await.unwrap();
 
-    let second = select(&app, sel).await;
+    let second = app.select(&sel).await;
     assert_eq!(pair_counts(&second), (5, 2), "the cache was reloaded");
     assert_eq!(second["t"].as_u64(), Some(2));
     assert_eq!(
@@ -309,7 +309,7 @@ async fn a_selection_queued_behind_a_catalog_change_sees_the_change() {
         return;
     }
     let app = spawn().await;
-    add_model(&app, "grasp", "Apple").await;
+    app.add_model("grasp", "Apple").await;
     let stall = Stall::hold(&app).await;
     // The change takes the write connection and waits for the lock; the
     // selection queues behind it.
