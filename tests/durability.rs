@@ -2,43 +2,21 @@
 //! it and in the middle of a load run.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
 
-/// Starts the real binary on a free port; returns the child and its base URL.
-fn start(db: &str) -> (Child, String) {
-    start_with(db, &[])
-}
+#[path = "support/binary.rs"]
+mod binary;
 
-/// [`start`] with extra `serve` flags.
-fn start_with(db: &str, extra: &[&str]) -> (Child, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_suitgraph"))
-        .args(["serve", "--listen", "127.0.0.1:0", "--database", db])
-        .args(extra)
-        .env("NO_COLOR", "1")
-        .env("RUST_LOG", "info")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("binary starts");
-    let stdout = child.stdout.take().unwrap();
-    let mut lines = BufReader::new(stdout).lines();
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while Instant::now() < deadline {
-        let Some(Ok(line)) = lines.next() else { break };
-        if let Some(i) = line.find("listening on http://") {
-            let url = line[i + "listening on ".len()..].trim().to_string();
-            // Keep draining the log so the server never blocks on the pipe.
-            std::thread::spawn(move || for _ in lines {});
-            return (child, url);
-        }
-    }
-    let _ = child.kill();
-    let _ = child.wait();
-    panic!("server did not report its address");
+use binary::{BIN, Server, serve};
+
+/// The real binary on `db`; returns it with its base URL.
+fn start(db: &str) -> (Server, String) {
+    let server = Server::start(serve(db));
+    let base = server.base.clone();
+    (server, base)
 }
 
 #[tokio::test]
@@ -70,8 +48,7 @@ async fn acknowledged_outcomes_survive_kill_9() {
         acknowledged.push(body["outcome_id"].as_i64().unwrap());
     }
     // SIGKILL right after the last acknowledgement: no graceful shutdown.
-    child.kill().unwrap();
-    child.wait().unwrap();
+    child.kill();
 
     let (mut child, base) = start(&db);
     let list: Value = http
@@ -104,8 +81,7 @@ async fn acknowledged_outcomes_survive_kill_9() {
         (c["successes"].as_u64(), c["failures"].as_u64()),
         (Some(13), Some(7))
     );
-    child.kill().unwrap();
-    child.wait().unwrap();
+    child.kill();
 }
 
 #[tokio::test]
@@ -115,14 +91,10 @@ async fn sigterm_shuts_down_gracefully() {
     let (mut child, base) = start(&db);
     let ok = reqwest::get(format!("{base}/healthz")).await.unwrap();
     assert_eq!(ok.status(), 200);
-    let status = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(status.success());
+    child.terminate();
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
-        if let Some(exit) = child.try_wait().unwrap() {
+        if let Some(exit) = child.child.try_wait().unwrap() {
             assert!(exit.success(), "exit status {exit}");
             break;
         }
@@ -133,8 +105,7 @@ async fn sigterm_shuts_down_gracefully() {
     let (mut child, base) = start(&db);
     let ready = reqwest::get(format!("{base}/readyz")).await.unwrap();
     assert_eq!(ready.status(), 200);
-    child.kill().unwrap();
-    child.wait().unwrap();
+    child.kill();
 }
 
 /// Issue 7: SIGTERM with a request that never finishes used to wait for
@@ -146,10 +117,10 @@ async fn sigterm_exits_at_the_shutdown_deadline_with_a_request_open() {
 
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("suitgraph.db").display().to_string();
-    let (mut child, base) = start_with(
-        &db,
-        &["--shutdown-timeout", "0.5", "--request-timeout", "600"],
-    );
+    let mut command = serve(&db);
+    command.args(["--shutdown-timeout", "0.5", "--request-timeout", "600"]);
+    let mut child = Server::start(command);
+    let base = child.base.clone();
     let addr = base.trim_start_matches("http://");
     let mut s = tokio::net::TcpStream::connect(addr).await.unwrap();
     // An upload that promises more body than it sends: its handler waits.
@@ -166,18 +137,13 @@ async fn sigterm_exits_at_the_shutdown_deadline_with_a_request_open() {
         .unwrap();
     assert!(String::from_utf8_lossy(&buf[..n]).contains("100 Continue"));
 
-    let term = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .expect("kill runs");
-    assert!(term.success());
+    child.terminate();
     let deadline = Instant::now() + Duration::from_secs(20);
     let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
+        if let Some(status) = child.child.try_wait().unwrap() {
             break status;
         }
         if Instant::now() > deadline {
-            let _ = child.kill();
             panic!("the server ignored its shutdown deadline");
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
@@ -217,7 +183,7 @@ async fn kill_9_under_load_loses_no_acknowledged_outcome() {
     let acked_file = dir.path().join("acked.txt");
     let (mut server, base) = start(&db);
     // The load generator is a second process, so the kill cannot touch it.
-    let load = Command::new(env!("CARGO_BIN_EXE_suitgraph"))
+    let load = Command::new(BIN)
         .args(["load", "--url", &base, "--clients", "8", "--duration", "4s"])
         .args(["--warmup", "0s", "--probe", "0s", "--json", "--quiet"])
         .arg("--acked-file")
@@ -240,8 +206,7 @@ async fn kill_9_under_load_loses_no_acknowledged_outcome() {
             break;
         }
     }
-    server.kill().unwrap();
-    server.wait().unwrap();
+    server.kill();
 
     let output = load.wait_with_output().unwrap();
     assert!(
@@ -272,6 +237,5 @@ async fn kill_9_under_load_loses_no_acknowledged_outcome() {
         .collect();
     assert!(missing.is_empty(), "acknowledged but lost: {missing:?}");
     assert!(stored.len() >= acknowledged.len());
-    server.kill().unwrap();
-    server.wait().unwrap();
+    server.kill();
 }

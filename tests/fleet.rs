@@ -8,11 +8,13 @@
 //! Skipped without `SUITGRAPH_TEST_POSTGRES` (a failure under CI=true).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+#[path = "support/binary.rs"]
+mod binary;
 #[path = "support/pg.rs"]
 mod pg;
 
 use std::collections::HashSet;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -20,21 +22,10 @@ use std::time::{Duration, Instant};
 use reqwest::{Client, StatusCode};
 use serde_json::{Value, json};
 
+use binary::{BIN, Server};
+
 /// Every phase of a test ends within this; a hang fails instead of blocking CI.
 const BOUND: Duration = Duration::from_secs(120);
-
-/// One `suitgraph serve` process.
-struct Replica {
-    child: Child,
-    base: String,
-}
-
-impl Drop for Replica {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
 
 /// A port nothing listens on now (the process binds it right after).
 fn free_port() -> u16 {
@@ -47,36 +38,25 @@ fn free_port() -> u16 {
 
 /// Starts `n` replicas at once (so their migrations and initial ontology
 /// race) and waits until each says it is ready.
-async fn fleet(database: &str, n: usize) -> Vec<Replica> {
-    let replicas: Vec<Replica> = (0..n)
+async fn fleet(database: &str, n: usize) -> Vec<Server> {
+    let replicas: Vec<Server> = (0..n)
         .map(|_| {
             let port = free_port();
-            let child = Command::new(env!("CARGO_BIN_EXE_suitgraph"))
+            let mut command = Command::new(BIN);
+            command
                 .args(["serve", "--database", database, "--listen"])
                 .arg(format!("127.0.0.1:{port}"))
                 .env_remove("SUITGRAPH_TOKENS")
                 .env("RUST_LOG", "warn")
                 .stdout(Stdio::null())
-                .stderr(Stdio::inherit())
-                .spawn()
-                .expect("the suitgraph binary starts");
-            Replica {
-                child,
-                base: format!("http://127.0.0.1:{port}"),
-            }
+                .stderr(Stdio::inherit());
+            Server::spawn_at(command, format!("http://127.0.0.1:{port}"))
         })
         .collect();
     let http = client();
     let deadline = Instant::now() + Duration::from_secs(60);
     for r in &replicas {
-        loop {
-            let ready = http.get(format!("{}/readyz", r.base)).send().await;
-            if ready.is_ok_and(|r| r.status() == StatusCode::OK) {
-                break;
-            }
-            assert!(Instant::now() < deadline, "{} never became ready", r.base);
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
+        r.wait_ready(&http, deadline).await;
     }
     replicas
 }
@@ -338,8 +318,7 @@ async fn a_replica_killed_under_load_loses_no_acknowledged_outcome() {
         .collect();
     tokio::time::sleep(Duration::from_millis(1500)).await;
     // SIGKILL: no graceful shutdown, requests cut in the middle.
-    replicas[2].child.kill().unwrap();
-    replicas[2].child.wait().unwrap();
+    replicas[2].kill();
     killed.store(true, Ordering::SeqCst);
     tokio::time::sleep(Duration::from_millis(1500)).await;
     stop.store(true, Ordering::SeqCst);

@@ -4,29 +4,20 @@
 //! taxonomy build allocate about 4 GB and the process abort.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 use serde_json::{Value, json};
 use suitgraph::ontology::generate;
 
+#[path = "support/binary.rs"]
+mod binary;
+
+use binary::{BIN, Server, serve_args};
+
 /// Address space the server may map: room for the runtime and SQLite, far
 /// less than the 3.6 GB the chain's ancestor lists would take.
 const ADDRESS_SPACE: u64 = 1024 * 1024 * 1024;
-
-/// Kills the server when the test ends, pass or fail.
-struct Server {
-    child: Child,
-    base: String,
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
 
 fn prlimit_available() -> bool {
     Command::new("prlimit")
@@ -39,36 +30,18 @@ fn prlimit_available() -> bool {
 
 /// The real binary through `prlimit --as`, on a free port.
 fn start(db: &str, max_ancestor_entries: u64) -> Server {
-    let mut child = Command::new("prlimit")
+    let mut command = Command::new("prlimit");
+    command
         .arg(format!("--as={ADDRESS_SPACE}"))
         .arg("--")
-        .arg(env!("CARGO_BIN_EXE_suitgraph"))
-        .args(["serve", "--listen", "127.0.0.1:0", "--database", db])
+        .arg(BIN)
+        .args(serve_args(db))
         .arg("--max-ancestor-entries")
         .arg(max_ancestor_entries.to_string())
         // glibc reserves 64 MiB of address space per malloc arena and
         // thread; two arenas keep the limit about the heap, not threads.
-        .env("MALLOC_ARENA_MAX", "2")
-        .env("NO_COLOR", "1")
-        .env("RUST_LOG", "info")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("prlimit starts the binary");
-    let stdout = child.stdout.take().unwrap();
-    let mut lines = BufReader::new(stdout).lines();
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while Instant::now() < deadline {
-        let Some(Ok(line)) = lines.next() else { break };
-        if let Some(i) = line.find("listening on http://") {
-            let base = line[i + "listening on ".len()..].trim().to_string();
-            std::thread::spawn(move || for _ in lines {});
-            return Server { child, base };
-        }
-    }
-    let _ = child.kill();
-    let _ = child.wait();
-    panic!("server did not report its address");
+        .env("MALLOC_ARENA_MAX", "2");
+    Server::start(command)
 }
 
 #[tokio::test]

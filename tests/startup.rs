@@ -2,40 +2,14 @@
 //! one says that it is ignored instead of passing in silence.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+#[path = "support/binary.rs"]
+mod binary;
 
-/// Starts `serve`, returns the log lines up to the listening line, then kills it.
+/// The log of `serve` on `db` with `extra` flags, up to its listening line.
 fn start_up_log(db: &str, extra: &[&str]) -> Vec<String> {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_suitgraph"))
-        .args(["serve", "--listen", "127.0.0.1:0", "--database", db])
-        .args(extra)
-        .env("NO_COLOR", "1")
-        .env("RUST_LOG", "info")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("binary starts");
-    let stdout = child.stdout.take().unwrap();
-    let mut lines = BufReader::new(stdout).lines();
-    let deadline = Instant::now() + Duration::from_secs(60);
-    let mut log = Vec::new();
-    while Instant::now() < deadline {
-        let Some(Ok(line)) = lines.next() else { break };
-        let done = line.contains("listening on http://");
-        log.push(line);
-        if done {
-            break;
-        }
-    }
-    let _ = child.kill();
-    let _ = child.wait();
-    assert!(
-        log.iter().any(|l| l.contains("listening on")),
-        "server did not start: {log:?}"
-    );
-    log
+    let mut command = binary::serve(db);
+    command.args(extra);
+    binary::start_up_log(command)
 }
 
 #[test]
