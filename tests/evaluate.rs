@@ -10,6 +10,11 @@ use suitgraph::simulate::{PAPER_SCENARIO, Scenario};
 use suitgraph::suitability::{Hyperparameters, Policy};
 use suitgraph::tools::evaluate::{Options, Report, cases_from_scenario, evaluate};
 
+#[path = "support/embedded.rs"]
+mod embedded;
+
+use embedded::Running;
+
 const LOCK_IN: &str = include_str!("../examples/lock-in-scenario.json");
 
 fn options(policies: &[Policy], trials: u32, runs: u32, seed: u64) -> Options {
@@ -329,20 +334,13 @@ async fn the_fleets_own_data_is_read_over_http_and_replayed() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_database_file_gives_the_same_cases_and_report_as_its_service() {
     use serde_json::json;
-    use suitgraph::config::ServeConfig;
     use suitgraph::simulate::Api;
     use suitgraph::tools::evaluate::{cases_from_database, cases_from_service};
 
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("fleet.db");
-    let app = suitgraph::app::build(ServeConfig::for_database(db.display().to_string()))
-        .await
-        .unwrap();
-    let base = format!("http://{}", app.local_addr());
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let task = tokio::spawn(app.run(async {
-        let _ = stopped.await;
-    }));
+    let server = Running::on(&db.display().to_string()).await;
+    let base = server.base.clone();
     let api = Api::new(&base, None).unwrap();
     // Stored hyperparameters, so that they have to be read too.
     let put = reqwest::Client::new()
@@ -394,8 +392,7 @@ async fn a_database_file_gives_the_same_cases_and_report_as_its_service() {
         .unwrap()
     };
     let url_out = run(vec!["evaluate".into(), "--url".into(), base.clone()]).await;
-    let _ = stop.send(());
-    task.await.unwrap().unwrap();
+    server.stop().await;
 
     // With the service stopped, from the file alone.
     let from_file = cases_from_database(&db, &[], "default").await.unwrap();

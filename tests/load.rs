@@ -3,9 +3,13 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use clap::Parser;
-use suitgraph::app;
 use suitgraph::config::{Cli, Command, LoadArgs, ServeConfig};
 use suitgraph::tools::load::{self, LoadReport, RunReport};
+
+#[path = "support/embedded.rs"]
+mod embedded;
+
+use embedded::Running;
 
 fn args(extra: &[&str]) -> LoadArgs {
     let argv = ["suitgraph", "load", "--quiet"].iter().chain(extra);
@@ -145,12 +149,8 @@ async fn compare_batching_runs_twice_on_fresh_databases() {
 async fn url_load_verifies_and_runs_again_on_the_same_service() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("served.db").display().to_string();
-    let server = app::build(ServeConfig::for_database(db)).await.unwrap();
-    let base = format!("http://{}", server.local_addr());
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let task = tokio::spawn(server.run(async {
-        let _ = stopped.await;
-    }));
+    let server = Running::on(&db).await;
+    let base = server.base.clone();
     let urls = format!("{base},{base}/");
     let probe_db = dir.path().join("probe").join("x.db");
     let run = |mode: &'static str| {
@@ -190,8 +190,7 @@ async fn url_load_verifies_and_runs_again_on_the_same_service() {
         first.runs[0].acknowledged_outcomes + r.acknowledged_outcomes
     );
     assert!(!probe_db.parent().unwrap().exists(), "no probe, no folder");
-    let _ = stop.send(());
-    task.await.unwrap().unwrap();
+    server.stop().await;
 }
 
 /// Counts the stored outcomes of a mode on one server.
@@ -221,15 +220,9 @@ async fn clients_are_spread_over_the_urls() {
     let mut servers = Vec::new();
     for name in ["a.db", "b.db"] {
         let db = dir.path().join(name).display().to_string();
-        let server = app::build(ServeConfig::for_database(db)).await.unwrap();
-        bases.push(format!("http://{}", server.local_addr()));
-        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-        servers.push((
-            stop,
-            tokio::spawn(server.run(async {
-                let _ = stopped.await;
-            })),
-        ));
+        let server = Running::on(&db).await;
+        bases.push(server.base.clone());
+        servers.push(server);
     }
     let report = load::run(&args(&[
         "--url",
@@ -254,9 +247,8 @@ async fn clients_are_spread_over_the_urls() {
     );
     assert!(a > 0 && b > 0, "both servers loaded: {a}, {b}");
     assert_eq!(a + b, run.acknowledged_outcomes);
-    for (stop, task) in servers {
-        let _ = stop.send(());
-        task.await.unwrap().unwrap();
+    for server in servers {
+        server.stop().await;
     }
 }
 
@@ -276,12 +268,8 @@ async fn the_token_is_sent_with_every_request() {
     let dir = tempfile::tempdir().unwrap();
     let mut config = ServeConfig::for_database(dir.path().join("t.db").display().to_string());
     config.tokens = Some("admin:a1,read:r1".to_string());
-    let server = app::build(config).await.unwrap();
-    let base = format!("http://{}", server.local_addr());
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let task = tokio::spawn(server.run(async {
-        let _ = stopped.await;
-    }));
+    let server = Running::start(config).await;
+    let base = server.base.clone();
     let common = ["--url", &base, "--clients", "2", "--duration", "300ms"];
     let common = common.iter().chain(&["--warmup", "0s", "--probe", "0s"]);
     let with = |extra: &[&'static str]| -> Vec<&str> {
@@ -304,8 +292,7 @@ async fn the_token_is_sent_with_every_request() {
     assert_eq!(run.error_total, 0, "{:?}", run.errors);
     assert!(run.cycles > 0);
     assert_eq!(run.verification.as_ref().unwrap().missing, 0);
-    let _ = stop.send(());
-    task.await.unwrap().unwrap();
+    server.stop().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -363,12 +350,8 @@ async fn with_url_the_ontology_is_uploaded_only_when_asked() {
     let dir = tempfile::tempdir().unwrap();
     let ontology = tiny_ontology(&dir);
     let db = dir.path().join("served.db").display().to_string();
-    let server = app::build(ServeConfig::for_database(db)).await.unwrap();
-    let base = format!("http://{}", server.local_addr());
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let task = tokio::spawn(server.run(async {
-        let _ = stopped.await;
-    }));
+    let server = Running::on(&db).await;
+    let base = server.base.clone();
     let active = || async {
         let v: serde_json::Value = reqwest::get(format!("{base}/v1/ontologies/active"))
             .await
@@ -406,6 +389,5 @@ async fn with_url_the_ontology_is_uploaded_only_when_asked() {
     assert!(run.cycles > 0 && run.none_selections > 0, "{run:?}");
     assert_eq!(run.error_total, 0, "{:?}", run.errors);
     assert_eq!(run.verification.as_ref().unwrap().missing, 0);
-    let _ = stop.send(());
-    task.await.unwrap().unwrap();
+    server.stop().await;
 }
