@@ -21,11 +21,10 @@ pub mod ontology;
 pub mod server;
 /// The use cases: selection, outcome reports, catalog changes.
 pub mod service;
-/// The fleet simulator: the paper's experiment replayed over HTTP.
-pub mod simulate;
 /// Persistence: the storage interface and its SQLite engine, the only SQL.
 pub mod store;
 /// Beta posteriors, the recursive suitability update, model selection and the two heuristics.
 pub mod suitability;
-/// Tools outside the service: `suitgraph load` and `suitgraph evaluate`.
+/// Tools outside the service, the HTTP clients among them: `suitgraph load`,
+/// `suitgraph simulate` and `suitgraph evaluate`.
 pub mod tools;

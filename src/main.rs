@@ -46,9 +46,9 @@ async fn load(args: LoadArgs) -> anyhow::Result<()> {
 }
 
 async fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
-    use suitgraph::simulate::{self, Api, Scenario};
     use suitgraph::suitability::Hyperparameters;
     use suitgraph::tools::evaluate::{self as eval, Options};
+    use suitgraph::tools::simulate::{self, Api, Scenario};
     let (mut cases, objects) = if let Some(url) = &args.url {
         let api = Api::new(url, args.token.clone())?;
         let cases = eval::cases_from_service(&api, &args.actions, &args.mode).await?;
@@ -148,7 +148,7 @@ fn read_ontology(path: Option<&std::path::PathBuf>) -> anyhow::Result<(Vec<u8>, 
 }
 
 async fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
-    use suitgraph::simulate::{self, Api, Embedded, Options, Scenario};
+    use suitgraph::tools::simulate::{self, Api, Embedded, Options, Scenario};
     let text = match &args.scenario {
         Some(p) => {
             std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?

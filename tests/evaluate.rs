@@ -6,9 +6,9 @@
 use std::process::Command;
 
 use suitgraph::ontology::{self, Format, Limits};
-use suitgraph::simulate::{PAPER_SCENARIO, Scenario};
 use suitgraph::suitability::{Hyperparameters, Policy};
 use suitgraph::tools::evaluate::{Options, Report, cases_from_scenario, evaluate};
+use suitgraph::tools::simulate::{PAPER_SCENARIO, Scenario};
 
 #[path = "support/embedded.rs"]
 mod embedded;
@@ -240,8 +240,8 @@ fn bad_arguments_fail_with_a_message() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_fleets_own_data_is_read_over_http_and_replayed() {
     use serde_json::json;
-    use suitgraph::simulate::{Api, Embedded};
     use suitgraph::tools::evaluate::{Truth, cases_from_service};
+    use suitgraph::tools::simulate::{Api, Embedded};
 
     let server = Embedded::start(None).await.unwrap();
     let api = Api::new(&server.base, None).unwrap();
@@ -334,8 +334,8 @@ async fn the_fleets_own_data_is_read_over_http_and_replayed() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_database_file_gives_the_same_cases_and_report_as_its_service() {
     use serde_json::json;
-    use suitgraph::simulate::Api;
     use suitgraph::tools::evaluate::{cases_from_database, cases_from_service};
+    use suitgraph::tools::simulate::Api;
 
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("fleet.db");

@@ -6,7 +6,7 @@
 
 use std::path::PathBuf;
 
-use suitgraph::simulate::{self, Api, Embedded, Options, Scenario};
+use suitgraph::tools::simulate::{self, Api, Embedded, Options, Scenario};
 
 fn scenario() -> Scenario {
     Scenario::parse(simulate::PAPER_SCENARIO).unwrap()

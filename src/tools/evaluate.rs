@@ -17,11 +17,11 @@ use serde::Serialize;
 use thiserror::Error;
 
 use crate::ontology::{ClassSet, LookupError, Taxonomy};
-use crate::simulate::{Api, Scenario, SimError, pair_seed};
 use crate::suitability::{
     BetaParams, Candidate, Counts, Hyperparameters, Policy, PolicySelection, SuitabilityError,
     SuitabilityState, best_generalising,
 };
+use crate::tools::simulate::{Api, Scenario, SimError, pair_seed};
 
 #[derive(Debug, Error)]
 pub enum EvaluateError {

@@ -1,5 +1,6 @@
-//! Tools outside the service: the load generator drives a service over HTTP;
-//! the policy evaluation runs on the pure core (or reads a service over HTTP).
+//! Tools outside the service: the load generator and the fleet simulator
+//! drive a service over HTTP; the policy evaluation runs on the pure core
+//! (or reads a service over HTTP). Nothing in the service depends on them.
 
 /// `suitgraph evaluate`: compares selection policies by simulation.
 pub mod evaluate;
@@ -7,3 +8,5 @@ pub mod evaluate;
 pub mod histogram;
 /// `suitgraph load`: the select + report load generator.
 pub mod load;
+/// `suitgraph simulate`: the paper's experiment replayed over HTTP.
+pub mod simulate;

@@ -826,7 +826,7 @@ pub fn to_csv(scenario: &Scenario, runs: &[RunResult]) -> String {
 }
 
 /// The scenario bundled with the project.
-pub const PAPER_SCENARIO: &str = include_str!("../examples/paper-scenario.json");
+pub const PAPER_SCENARIO: &str = include_str!("../../examples/paper-scenario.json");
 
 #[cfg(test)]
 mod tests {
