@@ -109,14 +109,12 @@ class Model(_Typed):
 
 
 @dataclass(frozen=True)
-class Candidate(_Typed):
-    """A cluster member with a model, and its pair posterior.
-
-    ``mean`` and ``interval`` are exact (the Beta posterior's mean and 90%
-    interval). In a selection ``sampled_mean`` is the value sampled for this
-    selection. ``meets_tau``: the exact mean is >= tau. ``p_success`` is the
-    deprecated 0.1 name (sampled in a selection, ``mean`` elsewhere).
-    """
+class _CandidateCore(_Typed):
+    """What every member of C_o carries, whichever endpoint lists it (the
+    service's ``CandidateCore``): the class, how it is related to o, the
+    similarity, and the exact Beta posterior of its model used on o.
+    Subclasses add their endpoint's fields after these, so the positional
+    order of the public classes is unchanged."""
 
     object_class: ClassRef
     relation: str
@@ -125,6 +123,36 @@ class Candidate(_Typed):
     failures: int
     mean: float
     interval: Tuple[float, float]
+
+    _nested = {"object_class": _class, "interval": _interval}
+
+
+@dataclass(frozen=True)
+class _PairCore(_Typed):
+    """The Beta posterior of one (object class, model class) pair, with the
+    class it is reported for."""
+
+    object_class: ClassRef
+    successes: int
+    failures: int
+    alpha: float
+    beta: float
+    mean: float
+    interval: Tuple[float, float]
+
+    _nested = {"object_class": _class, "interval": _interval}
+
+
+@dataclass(frozen=True)
+class Candidate(_CandidateCore):
+    """A cluster member with a model, and its pair posterior.
+
+    ``mean`` and ``interval`` are exact (the Beta posterior's mean and 90%
+    interval). In a selection ``sampled_mean`` is the value sampled for this
+    selection. ``meets_tau``: the exact mean is >= tau. ``p_success`` is the
+    deprecated 0.1 name (sampled in a selection, ``mean`` elsewhere).
+    """
+
     model_id: Optional[int] = None
     alpha: Optional[float] = None
     beta: Optional[float] = None
@@ -140,8 +168,6 @@ class Candidate(_Typed):
     chosen: bool = False
     excluded: bool = False
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
-
-    _nested = {"object_class": _class, "interval": _interval}
 
 
 @dataclass(frozen=True)
@@ -194,21 +220,14 @@ class Selection(_Typed):
 
 
 @dataclass(frozen=True)
-class PairStats(_Typed):
+class PairStats(_PairCore):
     """The (object, model class) pair's Beta posterior after the outcome."""
 
-    object_class: ClassRef
     model_class: ClassRef
-    successes: int
-    failures: int
-    alpha: float
-    beta: float
-    mean: float
-    interval: Tuple[float, float]
     p_success: Optional[float] = None
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
 
-    _nested = {"object_class": _class, "model_class": _class, "interval": _interval}
+    _nested = {**_PairCore._nested, "model_class": _class}
 
 
 @dataclass(frozen=True)
@@ -382,21 +401,12 @@ class Suitability(_Typed):
 
 
 @dataclass(frozen=True)
-class SiblingStats(_Typed):
-    object_class: ClassRef
-    successes: int
-    failures: int
-    alpha: float
-    beta: float
-    mean: float
-    interval: Tuple[float, float]
+class SiblingStats(_PairCore):
     meets_tau: Optional[bool] = None
     #: Deprecated 0.1 names of ``meets_tau`` and ``mean``.
     meets: Optional[bool] = None
     p_success: Optional[float] = None
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
-
-    _nested = {"object_class": _class, "interval": _interval}
 
 
 @dataclass(frozen=True)
@@ -422,22 +432,13 @@ class Generalisation(_Typed):
 
 
 @dataclass(frozen=True)
-class SpecificationCandidate(_Typed):
-    object_class: ClassRef
-    relation: str
-    similarity: float
-    successes: int
-    failures: int
-    mean: float
-    interval: Tuple[float, float]
+class SpecificationCandidate(_CandidateCore):
     p_failure: float
     unsuitable: bool
     model_id: Optional[int] = None
     alpha: Optional[float] = None
     beta: Optional[float] = None
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
-
-    _nested = {"object_class": _class, "interval": _interval}
 
 
 @dataclass(frozen=True)
