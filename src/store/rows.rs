@@ -1,4 +1,5 @@
-//! The rows both engines read, decoded into domain types in one place.
+//! The rows both engines read, decoded into domain types in one place, and
+//! the keyset bound both engines page with.
 //!
 //! `#[derive(FromRow)]` is generic over the engine, so a struct here serves
 //! SQLite and PostgreSQL alike as long as both queries name the same
@@ -15,6 +16,17 @@ pub(crate) fn json_column<T: serde::de::DeserializeOwned>(
     text: &str,
 ) -> Result<T, StoreError> {
     serde_json::from_str(text).map_err(|e| StoreError::Corrupt(format!("{column}: {e}")))
+}
+
+/// The id to bind in a keyset page's `id > ?` (oldest first) or `id < ?`
+/// (newest first) condition: newest first without a cursor (0) starts
+/// above every id.
+pub(crate) fn keyset_bound(after_id: i64, newest_first: bool) -> i64 {
+    if newest_first && after_id <= 0 {
+        i64::MAX
+    } else {
+        after_id
+    }
 }
 
 /// A decision as the audit log stores it; only `Decision::as_str` writes

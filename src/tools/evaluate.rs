@@ -21,7 +21,7 @@ use crate::suitability::{
     BetaParams, Candidate, Counts, Hyperparameters, Policy, PolicySelection, SuitabilityError,
     SuitabilityState, best_generalising,
 };
-use crate::tools::simulate::{Api, Scenario, SimError, pair_seed};
+use crate::tools::simulate::{Api, Scenario, SimError, encode, pair_seed};
 
 #[derive(Debug, Error)]
 pub enum EvaluateError {
@@ -117,19 +117,6 @@ pub fn cases_from_scenario(
         }
     }
     Ok(out)
-}
-
-/// Percent-encodes a query or path value.
-fn encode(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    for b in s.bytes() {
-        if b.is_ascii_alphanumeric() || b"-._~".contains(&b) {
-            out.push(b as char);
-        } else {
-            let _ = write!(out, "%{b:02X}");
-        }
-    }
-    out
 }
 
 fn unexpected(path: &str, detail: impl Into<String>) -> EvaluateError {

@@ -276,8 +276,9 @@ fn field<'a>(v: &'a Value, path: &str, key: &str) -> Result<&'a Value, SimError>
     })
 }
 
-/// Percent-encodes a query value.
-fn q(s: &str) -> String {
+/// Percent-encodes a query or path value (every byte but the unreserved
+/// ones), for the tools that build request URLs.
+pub(crate) fn encode(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for b in s.bytes() {
         if b.is_ascii_alphanumeric() || b"-._~".contains(&b) {
@@ -452,9 +453,9 @@ async fn run_cell(robot: &Robot<'_>, action: &str, object: &str) -> Result<Cell,
     let suit = api
         .get(&format!(
             "/v1/suitability?action={}&mode={}&object_class={}",
-            q(action),
-            q(mode),
-            q(object)
+            encode(action),
+            encode(mode),
+            encode(object)
         ))
         .await?;
     let o_star = suit["objects"]

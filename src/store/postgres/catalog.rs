@@ -16,6 +16,7 @@ use crate::store::catalog::{
     ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, ModelFilter, ModelRecord,
     NewModel, NewOntology, OntologyRecord, Publish, StoredOntology,
 };
+use crate::store::rows::keyset_bound;
 use crate::store::{StoreError, now};
 use crate::suitability::{Counts, Hyperparameters, Policy, PolicyKind, PosteriorForm};
 
@@ -149,13 +150,11 @@ async fn list_models(
     conn: &mut PgConnection,
     f: &ModelFilter<'_>,
 ) -> Result<Vec<ModelRecord>, StoreError> {
-    let (order, after) = if f.newest_first {
-        (
-            "id < $5 ORDER BY id DESC",
-            if f.after_id > 0 { f.after_id } else { i64::MAX },
-        )
+    let after = keyset_bound(f.after_id, f.newest_first);
+    let order = if f.newest_first {
+        "id < $5 ORDER BY id DESC"
     } else {
-        ("id > $5 ORDER BY id", f.after_id)
+        "id > $5 ORDER BY id"
     };
     let rows: Vec<ModelRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
         "SELECT {MODEL_COLUMNS} FROM models \

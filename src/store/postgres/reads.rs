@@ -12,7 +12,7 @@ use futures_util::future::BoxFuture;
 use sqlx::FromRow;
 
 use super::{PgStore, classify};
-use crate::store::rows::{ExportDbRow, OutcomeDbRow, SelectionDbRow, json_column};
+use crate::store::rows::{ExportDbRow, OutcomeDbRow, SelectionDbRow, json_column, keyset_bound};
 use crate::store::{
     BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery, ObjectKey,
     OutcomeFilter, OutcomeRecord, PairCounts, PairFilter, PairKey, ReadStore, RobotActivity,
@@ -66,11 +66,8 @@ impl ReadStore for PgStore {
                  AND ($5::boolean IS NULL OR $5 = (s.model_id IS NOT NULL AND o.id IS NULL)) \
                  AND s.id < $6 ORDER BY s.id DESC LIMIT $7",
             );
-            let (sql, after) = if f.newest_first {
-                (DESC, if f.after_id > 0 { f.after_id } else { i64::MAX })
-            } else {
-                (ASC, f.after_id)
-            };
+            let after = keyset_bound(f.after_id, f.newest_first);
+            let sql = if f.newest_first { DESC } else { ASC };
             let rows = sqlx::query_as::<_, SelectionDbRow>(sql)
                 .bind(f.action)
                 .bind(f.mode)
@@ -119,13 +116,11 @@ impl ReadStore for PgStore {
                     )
                 };
             }
-            let (query, after) = if f.newest_first {
-                (
-                    sql!("AND id < $7 ORDER BY id DESC LIMIT $8"),
-                    if f.after_id > 0 { f.after_id } else { i64::MAX },
-                )
+            let after = keyset_bound(f.after_id, f.newest_first);
+            let query = if f.newest_first {
+                sql!("AND id < $7 ORDER BY id DESC LIMIT $8")
             } else {
-                (sql!("AND id > $7 ORDER BY id LIMIT $8"), f.after_id)
+                sql!("AND id > $7 ORDER BY id LIMIT $8")
             };
             let rows: Vec<OutcomeDbRow> = sqlx::query_as(query)
                 .bind(f.action)

@@ -4,6 +4,7 @@ use sqlx::{FromRow, SqliteConnection};
 
 use super::{StoreError, json_column, now};
 use crate::store::catalog::{ModelFilter, ModelRecord, NewModel};
+use crate::store::rows::keyset_bound;
 
 #[derive(FromRow)]
 struct ModelRow {
@@ -150,13 +151,11 @@ pub async fn list_models(
             )
         };
     }
-    let (sql, after) = if f.newest_first {
-        (
-            list_sql!("AND id < ?5 ORDER BY id DESC LIMIT ?6"),
-            if f.after_id > 0 { f.after_id } else { i64::MAX },
-        )
+    let after = keyset_bound(f.after_id, f.newest_first);
+    let sql = if f.newest_first {
+        list_sql!("AND id < ?5 ORDER BY id DESC LIMIT ?6")
     } else {
-        (list_sql!("AND id > ?5 ORDER BY id LIMIT ?6"), f.after_id)
+        list_sql!("AND id > ?5 ORDER BY id LIMIT ?6")
     };
     let rows: Vec<ModelRow> = sqlx::query_as(sql)
         .bind(f.action)

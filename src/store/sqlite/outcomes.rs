@@ -4,7 +4,7 @@
 use sqlx::{FromRow, SqliteConnection};
 
 use super::{StoreError, now};
-use crate::store::rows::OutcomeDbRow;
+use crate::store::rows::{OutcomeDbRow, keyset_bound};
 use crate::store::{OutcomeFilter, OutcomeRecord};
 
 /// What to store for one reported outcome.
@@ -85,13 +85,11 @@ pub(super) async fn list_outcomes(
     }
     // Two statements rather than a CASE, so that each is a plain range
     // scan of the primary key in its direction.
-    let (query, after) = if f.newest_first {
-        (
-            sql!("AND id < ?7 ORDER BY id DESC LIMIT ?8"),
-            if f.after_id > 0 { f.after_id } else { i64::MAX },
-        )
+    let after = keyset_bound(f.after_id, f.newest_first);
+    let query = if f.newest_first {
+        sql!("AND id < ?7 ORDER BY id DESC LIMIT ?8")
     } else {
-        (sql!("AND id > ?7 ORDER BY id LIMIT ?8"), f.after_id)
+        sql!("AND id > ?7 ORDER BY id LIMIT ?8")
     };
     let rows: Vec<OutcomeDbRow> = sqlx::query_as(query)
         .bind(f.action.as_deref())

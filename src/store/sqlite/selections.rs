@@ -3,7 +3,7 @@
 use sqlx::SqliteConnection;
 
 use super::StoreError;
-use crate::store::rows::SelectionDbRow;
+use crate::store::rows::{SelectionDbRow, keyset_bound};
 use crate::store::{SelectionFilter, SelectionRecord};
 
 /// What to store for one answered selection.
@@ -112,11 +112,8 @@ pub(super) async fn list_selections(
          AND (?5 IS NULL OR ?5 = (s.model_id IS NOT NULL AND o.id IS NULL)) AND s.id < ?6 \
          ORDER BY s.id DESC LIMIT ?7",
     );
-    let (sql, after) = if f.newest_first {
-        (DESC, if f.after_id > 0 { f.after_id } else { i64::MAX })
-    } else {
-        (ASC, f.after_id)
-    };
+    let after = keyset_bound(f.after_id, f.newest_first);
+    let sql = if f.newest_first { DESC } else { ASC };
     let rows = sqlx::query_as::<_, SelectionDbRow>(sql)
         .bind(f.action.as_deref())
         .bind(f.mode.as_deref())
