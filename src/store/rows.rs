@@ -7,8 +7,10 @@
 
 use sqlx::FromRow;
 
-use super::{ExportRow, OutcomeRecord, OutcomeRow, SelectionRecord, StoreError};
-use crate::suitability::Decision;
+use super::{
+    ActionRecord, ExportRow, ModelRecord, OutcomeRecord, OutcomeRow, SelectionRecord, StoreError,
+};
+use crate::suitability::{Decision, Hyperparameters, Policy, PolicyKind, PosteriorForm};
 
 /// Decodes a JSON text column, naming the column when it is corrupt.
 pub(crate) fn json_column<T: serde::de::DeserializeOwned>(
@@ -148,6 +150,79 @@ impl TryFrom<ExportDbRow> for ExportRow {
             success: r.success,
             selection_id: r.selection_id,
             selection_t: r.selection_t,
+        })
+    }
+}
+
+/// A model row.
+#[derive(FromRow)]
+pub(crate) struct ModelRow {
+    id: i64,
+    action: String,
+    mode: String,
+    object_class: String,
+    name: String,
+    parameters: String,
+    uri: Option<String>,
+    training_executions: i64,
+    training_successes: i64,
+    promoted_from: Option<i64>,
+    created_at: String,
+    retired_at: Option<String>,
+}
+
+impl TryFrom<ModelRow> for ModelRecord {
+    type Error = StoreError;
+    fn try_from(r: ModelRow) -> Result<Self, StoreError> {
+        Ok(ModelRecord {
+            parameters: json_column("models.parameters", &r.parameters)?,
+            id: r.id,
+            action: r.action,
+            mode: r.mode,
+            object_class: r.object_class,
+            name: r.name,
+            uri: r.uri,
+            training_executions: r.training_executions,
+            training_successes: r.training_successes,
+            promoted_from: r.promoted_from,
+            created_at: r.created_at,
+            retired_at: r.retired_at,
+        })
+    }
+}
+
+/// An action's stored hyperparameters and policy, validated as they are
+/// read: a row no `PUT` could have written is corrupt.
+#[derive(FromRow)]
+pub(crate) struct ActionRow {
+    action: String,
+    alpha0: f64,
+    beta0: f64,
+    tau: f64,
+    samples: i64,
+    posterior: String,
+    policy: String,
+    similarity_weight: Option<f64>,
+    updated_at: String,
+}
+
+impl TryFrom<ActionRow> for ActionRecord {
+    type Error = StoreError;
+    fn try_from(r: ActionRow) -> Result<Self, StoreError> {
+        let corrupt = |e: crate::suitability::SuitabilityError| {
+            StoreError::Corrupt(format!("actions row '{}': {e}", r.action))
+        };
+        let form: PosteriorForm = r.posterior.parse().map_err(corrupt)?;
+        let samples = u64::try_from(r.samples).unwrap_or(0);
+        let hyper =
+            Hyperparameters::new(r.alpha0, r.beta0, r.tau, samples, form).map_err(corrupt)?;
+        let kind: PolicyKind = r.policy.parse().map_err(corrupt)?;
+        let policy = Policy::from_parts(kind, r.similarity_weight).map_err(corrupt)?;
+        Ok(ActionRecord {
+            action: r.action,
+            hyper,
+            policy,
+            updated_at: r.updated_at,
         })
     }
 }

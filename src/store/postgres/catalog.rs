@@ -16,52 +16,15 @@ use crate::store::catalog::{
     ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, ModelFilter, ModelRecord,
     NewModel, NewOntology, OntologyRecord, Publish, StoredOntology,
 };
-use crate::store::rows::keyset_bound;
+use crate::store::rows::{ActionRow, ModelRow, keyset_bound};
 use crate::store::{StoreError, now};
-use crate::suitability::{Counts, Hyperparameters, Policy, PolicyKind, PosteriorForm};
+use crate::suitability::{Counts, Hyperparameters, Policy};
 
 const MODEL_COLUMNS: &str = "id, action, mode, object_class, name, parameters, uri, \
      training_executions, training_successes, promoted_from, created_at, retired_at";
 
 const ONTOLOGY_COLUMNS: &str = "id, sha256, format, classes, subclass_edges, max_depth, \
      multi_parent_classes, warnings, active, created_at";
-
-#[derive(FromRow)]
-struct ModelRow {
-    id: i64,
-    action: String,
-    mode: String,
-    object_class: String,
-    name: String,
-    parameters: String,
-    uri: Option<String>,
-    training_executions: i64,
-    training_successes: i64,
-    promoted_from: Option<i64>,
-    created_at: String,
-    retired_at: Option<String>,
-}
-
-impl TryFrom<ModelRow> for ModelRecord {
-    type Error = StoreError;
-    fn try_from(r: ModelRow) -> Result<Self, StoreError> {
-        Ok(ModelRecord {
-            parameters: serde_json::from_str(&r.parameters)
-                .map_err(|e| StoreError::Corrupt(format!("models.parameters: {e}")))?,
-            id: r.id,
-            action: r.action,
-            mode: r.mode,
-            object_class: r.object_class,
-            name: r.name,
-            uri: r.uri,
-            training_executions: r.training_executions,
-            training_successes: r.training_successes,
-            promoted_from: r.promoted_from,
-            created_at: r.created_at,
-            retired_at: r.retired_at,
-        })
-    }
-}
 
 #[derive(FromRow)]
 struct OntologyRow {
@@ -92,40 +55,6 @@ impl TryFrom<OntologyRow> for OntologyRecord {
             multi_parent_classes: r.multi_parent_classes,
             active: r.active,
             created_at: r.created_at,
-        })
-    }
-}
-
-#[derive(FromRow)]
-struct ActionRow {
-    action: String,
-    alpha0: f64,
-    beta0: f64,
-    tau: f64,
-    samples: i64,
-    posterior: String,
-    policy: String,
-    similarity_weight: Option<f64>,
-    updated_at: String,
-}
-
-impl TryFrom<ActionRow> for ActionRecord {
-    type Error = StoreError;
-    fn try_from(r: ActionRow) -> Result<Self, StoreError> {
-        let corrupt = |e: crate::suitability::SuitabilityError| {
-            StoreError::Corrupt(format!("actions row '{}': {e}", r.action))
-        };
-        let form: PosteriorForm = r.posterior.parse().map_err(corrupt)?;
-        let samples = u64::try_from(r.samples).unwrap_or(0);
-        let hyper =
-            Hyperparameters::new(r.alpha0, r.beta0, r.tau, samples, form).map_err(corrupt)?;
-        let kind: PolicyKind = r.policy.parse().map_err(corrupt)?;
-        let policy = Policy::from_parts(kind, r.similarity_weight).map_err(corrupt)?;
-        Ok(ActionRecord {
-            action: r.action,
-            hyper,
-            policy,
-            updated_at: r.updated_at,
         })
     }
 }

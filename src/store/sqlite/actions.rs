@@ -1,44 +1,11 @@
 //! Per-action hyperparameters.
 
-use sqlx::{FromRow, SqliteConnection};
+use sqlx::SqliteConnection;
 
 use super::{StoreError, now};
 use crate::store::catalog::ActionRecord;
-use crate::suitability::{Hyperparameters, Policy, PolicyKind, PosteriorForm};
-
-#[derive(FromRow)]
-struct ActionRow {
-    action: String,
-    alpha0: f64,
-    beta0: f64,
-    tau: f64,
-    samples: i64,
-    posterior: String,
-    policy: String,
-    similarity_weight: Option<f64>,
-    updated_at: String,
-}
-
-impl TryFrom<ActionRow> for ActionRecord {
-    type Error = StoreError;
-    fn try_from(r: ActionRow) -> Result<Self, StoreError> {
-        let corrupt = |e: crate::suitability::SuitabilityError| {
-            StoreError::Corrupt(format!("actions row '{}': {e}", r.action))
-        };
-        let form: PosteriorForm = r.posterior.parse().map_err(corrupt)?;
-        let samples = u64::try_from(r.samples).unwrap_or(0);
-        let hyper =
-            Hyperparameters::new(r.alpha0, r.beta0, r.tau, samples, form).map_err(corrupt)?;
-        let kind: PolicyKind = r.policy.parse().map_err(corrupt)?;
-        let policy = Policy::from_parts(kind, r.similarity_weight).map_err(corrupt)?;
-        Ok(ActionRecord {
-            action: r.action,
-            hyper,
-            policy,
-            updated_at: r.updated_at,
-        })
-    }
-}
+use crate::store::rows::ActionRow;
+use crate::suitability::{Hyperparameters, Policy};
 
 /// Creates or replaces an action's hyperparameters and policy.
 #[tracing::instrument(skip(conn, hyper))]

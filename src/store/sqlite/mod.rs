@@ -21,6 +21,7 @@ mod selections;
 mod state;
 mod writer;
 
+use crate::store::rows::json_column;
 use std::path::Path;
 use std::str::FromStr;
 use std::time::Duration;
@@ -192,9 +193,4 @@ impl super::Store for SqliteStore {
     fn write_stats(&self) -> super::WriteStats {
         self.writer.stats.snapshot()
     }
-}
-
-/// Decodes a JSON text column, naming the column when it is corrupt.
-fn json_column<T: serde::de::DeserializeOwned>(column: &str, text: &str) -> Result<T, StoreError> {
-    serde_json::from_str(text).map_err(|e| StoreError::Corrupt(format!("{column}: {e}")))
 }

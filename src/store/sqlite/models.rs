@@ -1,46 +1,10 @@
 //! Execution models: registered, listed, retired (never deleted).
 
-use sqlx::{FromRow, SqliteConnection};
+use sqlx::SqliteConnection;
 
-use super::{StoreError, json_column, now};
+use super::{StoreError, now};
 use crate::store::catalog::{ModelFilter, ModelRecord, NewModel};
-use crate::store::rows::keyset_bound;
-
-#[derive(FromRow)]
-struct ModelRow {
-    id: i64,
-    action: String,
-    mode: String,
-    object_class: String,
-    name: String,
-    parameters: String,
-    uri: Option<String>,
-    training_executions: i64,
-    training_successes: i64,
-    promoted_from: Option<i64>,
-    created_at: String,
-    retired_at: Option<String>,
-}
-
-impl TryFrom<ModelRow> for ModelRecord {
-    type Error = StoreError;
-    fn try_from(r: ModelRow) -> Result<Self, StoreError> {
-        Ok(ModelRecord {
-            parameters: json_column("models.parameters", &r.parameters)?,
-            id: r.id,
-            action: r.action,
-            mode: r.mode,
-            object_class: r.object_class,
-            name: r.name,
-            uri: r.uri,
-            training_executions: r.training_executions,
-            training_successes: r.training_successes,
-            promoted_from: r.promoted_from,
-            created_at: r.created_at,
-            retired_at: r.retired_at,
-        })
-    }
-}
+use crate::store::rows::{ModelRow, keyset_bound};
 
 /// Inserts a model. A second active model for the same (action, mode,
 /// object class) is a [`StoreError::Conflict`] unless `replace` is set, in
