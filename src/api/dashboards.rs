@@ -7,8 +7,8 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::dto::{NewModelReason, PairStats, RelationDto};
-use super::extract::{Page, decode_cursor, encode_cursor};
+use super::dto::{CandidateCore, NewModelReason};
+use super::extract::{KeyListParams, Page};
 use super::{ApiError, ApiJson, ApiQuery, ClassDto, Name, SharedState};
 use crate::catalog::Catalog;
 use crate::service::views::{Standing, SuitabilityView};
@@ -52,14 +52,8 @@ pub enum SuitabilityAnswer {
 /// One member õ of C_o with its current standing.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct SuitabilityCandidate {
-    pub object_class: ClassDto,
-    /// `ancestor`, `sibling` or `child`.
-    pub relation: RelationDto,
-    /// s(o, õ).
-    pub similarity: f64,
-    pub model_id: i64,
     #[serde(flatten)]
-    pub stats: PairStats,
+    pub core: CandidateCore,
     /// Deprecated (0.x only): the exact posterior `mean` under its old name
     /// (never sampled here).
     #[schema(deprecated)]
@@ -133,11 +127,7 @@ impl ObjectSuitability {
                 .map(|c| {
                     let a = &c.assessed;
                     SuitabilityCandidate {
-                        object_class: ClassDto::new(t, a.member.class),
-                        relation: a.member.relation.into(),
-                        similarity: a.member.similarity,
-                        model_id: a.model_id,
-                        stats: PairStats::from_beta(a.counts, a.beta),
+                        core: CandidateCore::new(t, a),
                         p_success: a.beta.mean(),
                         meets_tau: a.beta.mean() >= tau,
                         prior: c.prior,
@@ -187,10 +177,9 @@ async fn suitability(
                 untried,
             )
             .await?;
-        return Ok(ApiJson(SuitabilityAnswer::Every(Page {
-            items: views.into_iter().map(SuitabilityDto::from).collect(),
-            next_cursor: None,
-        })));
+        return Ok(ApiJson(SuitabilityAnswer::Every(Page::whole(
+            views.into_iter().map(SuitabilityDto::from).collect(),
+        ))));
     };
     let action = Name::parse("action", action)?;
     let mode = Name::mode(q.mode.as_deref())?;
@@ -249,17 +238,6 @@ impl From<RobotActivity> for RobotDto {
     }
 }
 
-#[derive(Debug, Deserialize, IntoParams)]
-#[into_params(parameter_in = Query)]
-pub struct RobotsQuery {
-    /// Page size, 1 to 1000 (default 100).
-    #[param(minimum = 1, maximum = 1000)]
-    pub limit: Option<i64>,
-    /// The `next_cursor` of the previous page.
-    #[param(value_type = Option<super::contract::CursorSchema>)]
-    pub cursor: Option<String>,
-}
-
 /// Every robot that asked for a selection or reported an outcome, by id
 /// (byte order), with its counts, one page at a time. Requests sent without
 /// a `robot_id` are not counted.
@@ -267,18 +245,17 @@ pub struct RobotsQuery {
     get,
     path = "/v1/robots",
     tag = "dashboards",
-    params(RobotsQuery),
+    params(KeyListParams),
     responses((status = 200, body = Page<RobotDto>), (status = 400, body = super::Problem))
 )]
 #[tracing::instrument(skip_all)]
 async fn robots(
     State(state): State<SharedState>,
-    ApiQuery(q): ApiQuery<RobotsQuery>,
+    ApiQuery(list): ApiQuery<KeyListParams>,
 ) -> Result<ApiJson<Page<RobotDto>>, ApiError> {
-    let after = decode_cursor(q.cursor.as_deref())?;
-    let (list, next) = state.service.robots(after, q.limit).await?;
-    Ok(ApiJson(Page {
-        items: list.into_iter().map(RobotDto::from).collect(),
-        next_cursor: next.as_deref().map(encode_cursor),
-    }))
+    let (robots, next) = state.service.robots(list.after()?, list.limit).await?;
+    Ok(ApiJson(Page::keyed(
+        robots.into_iter().map(RobotDto::from).collect(),
+        next.as_deref(),
+    )))
 }

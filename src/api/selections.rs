@@ -6,8 +6,8 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::dto::{NewModelReason, PairStats, RelationDto};
-use super::extract::{ListOrder, Page, id_page, ordered_id_paging};
+use super::dto::{CandidateCore, NewModelReason};
+use super::extract::{IdListParams, Page};
 use super::models::ModelDto;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::ontology::Taxonomy;
@@ -16,6 +16,7 @@ pub use crate::service::select::{Decision, NextStep};
 use crate::service::select::{SelectRequest, Selected};
 use crate::service::views::SelectionQuery;
 use crate::store::SelectionRecord;
+use crate::suitability::PolicyKind;
 
 pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
@@ -62,13 +63,8 @@ pub struct CreateSelection {
 /// One member õ of C_o as this selection scored it.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct SelectionCandidate {
-    pub object_class: ClassDto,
-    pub relation: RelationDto,
-    /// s(o, õ).
-    pub similarity: f64,
-    pub model_id: i64,
     #[serde(flatten)]
-    pub stats: PairStats,
+    pub core: CandidateCore,
     /// The |B|-draw estimate of P(S=1 | õ, o) used in this update (the exact
     /// mean for an excluded candidate, which is not updated, and under the
     /// `thompson` policy, which draws `theta` instead). `mean` is the exact
@@ -112,7 +108,7 @@ pub struct SelectionDto {
     /// The action's policy when this selection was made, which chose the
     /// model when `decision` is `generalised`.
     #[schema(value_type = super::contract::PolicySchema)]
-    pub policy: String,
+    pub policy: PolicyKind,
     /// w in θ · s^w; only with the `thompson` policy.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 0.0, maximum = 10.0)]
@@ -152,14 +148,10 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
         .candidates
         .iter()
         .map(|c| SelectionCandidate {
-            object_class: ClassDto::new(t, c.class),
-            relation: c.relation.into(),
-            similarity: c.similarity,
-            model_id: c.model_id,
-            stats: PairStats::from_beta(c.counts, c.beta),
+            core: CandidateCore::new(t, &c.assessed),
             sampled_mean: c.p_success,
             p_success: c.p_success,
-            meets_tau: c.beta.mean() >= tau,
+            meets_tau: c.assessed.beta.mean() >= tau,
             prior: c.prior,
             posterior: c.posterior,
             theta: c.theta,
@@ -175,7 +167,7 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
         object_class: ClassDto::new(t, s.object),
         robot_id: s.robot_id.map(str::to_string),
         decision: s.decision,
-        policy: s.policy.kind().as_str().to_string(),
+        policy: s.policy.kind(),
         similarity_weight: s.policy.similarity_weight(),
         next_step: s.next_step(),
         explanation: s.explanation.clone(),
@@ -248,7 +240,7 @@ pub struct SelectionSummary {
     pub mode: String,
     pub object_class: ClassDto,
     pub robot_id: Option<String>,
-    pub decision: String,
+    pub decision: Decision,
     pub model_id: Option<i64>,
     /// The class whose model was selected.
     pub model_class: Option<ClassDto>,
@@ -298,16 +290,6 @@ pub struct ListSelectionsQuery {
     pub object_class: Option<String>,
     #[param(value_type = Option<super::contract::NameSchema>)]
     pub robot_id: Option<String>,
-    /// Page size, 1 to 1000 (default 100).
-    #[param(minimum = 1, maximum = 1000)]
-    pub limit: Option<i64>,
-    /// The `next_cursor` of the previous page (of the same `order`).
-    #[param(value_type = Option<super::contract::IdCursorSchema>)]
-    pub cursor: Option<String>,
-    /// `asc` (default): oldest first; `desc`: newest first, the cursor
-    /// continuing to older ones.
-    #[param(value_type = Option<ListOrder>)]
-    pub order: Option<ListOrder>,
 }
 
 /// Answered selections, oldest first (`order=desc`: newest first).
@@ -315,7 +297,7 @@ pub struct ListSelectionsQuery {
     get,
     path = "/v1/selections",
     tag = "selections",
-    params(ListSelectionsQuery),
+    params(ListSelectionsQuery, IdListParams),
     responses(
         (status = 200, body = Page<SelectionSummary>),
         (status = 400, body = super::Problem),
@@ -326,8 +308,9 @@ pub struct ListSelectionsQuery {
 async fn list_selections(
     State(state): State<SharedState>,
     ApiQuery(q): ApiQuery<ListSelectionsQuery>,
+    ApiQuery(list): ApiQuery<IdListParams>,
 ) -> Result<ApiJson<Page<SelectionSummary>>, ApiError> {
-    let paging = ordered_id_paging(q.limit, q.cursor.as_deref(), q.order)?;
+    let paging = list.paging()?;
     let action = Name::optional("action", q.action.as_deref())?;
     let mode = Name::optional("mode", q.mode.as_deref())?;
     let robot_id = Name::optional("robot_id", q.robot_id.as_deref())?;
@@ -340,7 +323,7 @@ async fn list_selections(
     };
     let listed = state.service.list_selections(query, paging).await?;
     let t = listed.catalog.taxonomy();
-    Ok(ApiJson(id_page(listed.page, |r| {
+    Ok(ApiJson(Page::of_ids(listed.page, |r| {
         SelectionSummary::new(t, r)
     })))
 }

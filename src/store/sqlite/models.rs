@@ -1,45 +1,10 @@
 //! Execution models: registered, listed, retired (never deleted).
 
-use sqlx::{FromRow, SqliteConnection};
+use sqlx::SqliteConnection;
 
-use super::{StoreError, json_column, now};
+use super::{StoreError, now};
 use crate::store::catalog::{ModelFilter, ModelRecord, NewModel};
-
-#[derive(FromRow)]
-struct ModelRow {
-    id: i64,
-    action: String,
-    mode: String,
-    object_class: String,
-    name: String,
-    parameters: String,
-    uri: Option<String>,
-    training_executions: i64,
-    training_successes: i64,
-    promoted_from: Option<i64>,
-    created_at: String,
-    retired_at: Option<String>,
-}
-
-impl TryFrom<ModelRow> for ModelRecord {
-    type Error = StoreError;
-    fn try_from(r: ModelRow) -> Result<Self, StoreError> {
-        Ok(ModelRecord {
-            parameters: json_column("models.parameters", &r.parameters)?,
-            id: r.id,
-            action: r.action,
-            mode: r.mode,
-            object_class: r.object_class,
-            name: r.name,
-            uri: r.uri,
-            training_executions: r.training_executions,
-            training_successes: r.training_successes,
-            promoted_from: r.promoted_from,
-            created_at: r.created_at,
-            retired_at: r.retired_at,
-        })
-    }
-}
+use crate::store::rows::{ModelRow, keyset_bound};
 
 /// Inserts a model. A second active model for the same (action, mode,
 /// object class) is a [`StoreError::Conflict`] unless `replace` is set, in
@@ -139,20 +104,31 @@ pub async fn list_models(
     conn: &mut SqliteConnection,
     f: &ModelFilter<'_>,
 ) -> Result<Vec<ModelRecord>, StoreError> {
-    let rows: Vec<ModelRow> = sqlx::query_as(
-        "SELECT id, action, mode, object_class, name, parameters, uri, training_executions, \
-         training_successes, promoted_from, created_at, retired_at FROM models \
-         WHERE (?1 IS NULL OR action = ?1) AND (?2 IS NULL OR mode = ?2) \
-         AND (?3 IS NULL OR object_class = ?3) AND (?4 OR retired_at IS NULL) AND id > ?5 \
-         ORDER BY id LIMIT ?6",
-    )
-    .bind(f.action)
-    .bind(f.mode)
-    .bind(f.object_class)
-    .bind(f.include_retired)
-    .bind(f.after_id)
-    .bind(f.limit)
-    .fetch_all(&mut *conn)
-    .await?;
+    macro_rules! list_sql {
+        ($tail:literal) => {
+            concat!(
+                "SELECT id, action, mode, object_class, name, parameters, uri, training_executions, \
+                 training_successes, promoted_from, created_at, retired_at FROM models \
+                 WHERE (?1 IS NULL OR action = ?1) AND (?2 IS NULL OR mode = ?2) \
+                 AND (?3 IS NULL OR object_class = ?3) AND (?4 OR retired_at IS NULL) ",
+                $tail
+            )
+        };
+    }
+    let after = keyset_bound(f.after_id, f.newest_first);
+    let sql = if f.newest_first {
+        list_sql!("AND id < ?5 ORDER BY id DESC LIMIT ?6")
+    } else {
+        list_sql!("AND id > ?5 ORDER BY id LIMIT ?6")
+    };
+    let rows: Vec<ModelRow> = sqlx::query_as(sql)
+        .bind(f.action)
+        .bind(f.mode)
+        .bind(f.object_class)
+        .bind(f.include_retired)
+        .bind(after)
+        .bind(f.limit)
+        .fetch_all(&mut *conn)
+        .await?;
     rows.into_iter().map(ModelRecord::try_from).collect()
 }
