@@ -141,11 +141,13 @@ async fn post_keyed(base: String, key: Option<String>, body: Value) -> (StatusCo
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn retries_and_second_reports_count_once_across_batches_in_flight() {
     let app = spawn().await;
-    add_model(&app, "grasp", "Apple").await;
+    app.add_model("grasp", "Apple").await;
     for round in 0..4 {
         let mut ids = Vec::new();
         for _ in 0..32 {
-            let s = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+            let s = app
+                .select(&json!({"action": "grasp", "object_class": "Orange"}))
+                .await;
             ids.push(s["selection_id"].as_i64().unwrap());
         }
         let mut tasks = Vec::new();
@@ -186,6 +188,8 @@ async fn retries_and_second_reports_count_once_across_batches_in_flight() {
     }
     let page = json(app.get("/v1/outcomes?limit=1000").await, StatusCode::OK).await;
     assert_eq!(page["items"].as_array().unwrap().len(), 128);
-    let s = select(&app, json!({"action": "grasp", "object_class": "Orange"})).await;
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Orange"}))
+        .await;
     assert_eq!(s["candidates"][0]["successes"], 128);
 }
