@@ -27,6 +27,13 @@ const RDFS_LABEL: &str = "http://www.w3.org/2000/01/rdf-schema#label";
 const RDFS_CLASS: &str = "http://www.w3.org/2000/01/rdf-schema#Class";
 const OWL_CLASS: &str = "http://www.w3.org/2002/07/owl#Class";
 const OWL_NOTHING: &str = "http://www.w3.org/2002/07/owl#Nothing";
+const OWL_EQUIVALENT_CLASS: &str = "http://www.w3.org/2002/07/owl#equivalentClass";
+
+/// Most `owl:equivalentClass` pairs a load keeps: each is two IRIs held
+/// until the upload has used them, and an IRI mapping is bounded anyway
+/// (see the service's `MAX_IRI_MAP`). Past it the rest are counted in a
+/// warning.
+pub const MAX_EQUIVALENT_PAIRS: usize = 200_000;
 
 /// An ontology syntax we can read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -110,6 +117,10 @@ impl Default for Limits {
 pub struct Loaded {
     pub taxonomy: Taxonomy,
     pub warnings: Vec<String>,
+    /// `a owl:equivalentClass b` between two IRIs, in document order, as
+    /// written (neither end is declared a class by it): an upload may turn
+    /// them into an IRI mapping. Blank-node class expressions are skipped.
+    pub equivalent_classes: Vec<(String, String)>,
 }
 
 /// Parses `bytes` as `format` and builds the class taxonomy.
@@ -197,6 +208,8 @@ enum Statement<'a> {
     SubClassOf(&'a str, &'a str),
     /// `subject rdfs:label "value"@language`.
     Label(&'a str, &'a str, Option<&'a str>),
+    /// `a owl:equivalentClass b`, both IRIs.
+    EquivalentClass(&'a str, &'a str),
 }
 
 impl<'a> Statement<'a> {
@@ -221,6 +234,11 @@ impl<'a> Statement<'a> {
             }
             (RDFS_LABEL, Term::Literal(label)) => {
                 Some(Statement::Label(subject, label.value(), label.language()))
+            }
+            // A blank-node object is a restriction or another anonymous
+            // expression, which names no class to map to.
+            (OWL_EQUIVALENT_CLASS, Term::NamedNode(other)) => {
+                Some(Statement::EquivalentClass(subject, other.as_str()))
             }
             _ => None,
         }
@@ -248,6 +266,7 @@ enum Item {
     Class(Range<usize>),
     SubClassOf(Range<usize>, Range<usize>),
     Label(Range<usize>, Range<usize>, Option<Range<usize>>),
+    EquivalentClass(Range<usize>, Range<usize>),
 }
 
 impl Batch {
@@ -272,6 +291,7 @@ impl Batch {
             Statement::Label(c, v, l) => {
                 Item::Label(self.put(c), self.put(v), l.map(|l| self.put(l)))
             }
+            Statement::EquivalentClass(a, b) => Item::EquivalentClass(self.put(a), self.put(b)),
         };
         self.items.push(item);
     }
@@ -283,6 +303,7 @@ impl Batch {
             Item::Class(c) => Statement::Class(s(c)),
             Item::SubClassOf(c, p) => Statement::SubClassOf(s(c), s(p)),
             Item::Label(c, v, l) => Statement::Label(s(c), s(v), l.as_ref().map(s)),
+            Item::EquivalentClass(a, b) => Statement::EquivalentClass(s(a), s(b)),
         })
     }
 }
@@ -402,6 +423,9 @@ struct Collector {
     /// parent), and the first such X.
     thing_parents: usize,
     first_thing_parent: Option<String>,
+    equivalent_classes: Vec<(String, String)>,
+    /// `owl:equivalentClass` statements past [`MAX_EQUIVALENT_PAIRS`].
+    equivalents_dropped: usize,
 }
 
 impl Collector {
@@ -413,6 +437,8 @@ impl Collector {
             nothing: 0,
             thing_parents: 0,
             first_thing_parent: None,
+            equivalent_classes: Vec::new(),
+            equivalents_dropped: 0,
         }
     }
 
@@ -438,6 +464,17 @@ impl Collector {
             Statement::SubClassOf(child, parent) => self.builder.add_subclass(child, parent),
             Statement::Label(subject, value, language) => {
                 self.builder.set_label(subject, value, language);
+                return Ok(());
+            }
+            Statement::EquivalentClass(a, b) => {
+                // `:A owl:equivalentClass :A` maps nothing.
+                if a != b {
+                    if self.equivalent_classes.len() < MAX_EQUIVALENT_PAIRS {
+                        self.equivalent_classes.push((a.to_string(), b.to_string()));
+                    } else {
+                        self.equivalents_dropped += 1;
+                    }
+                }
                 return Ok(());
             }
         }
@@ -468,9 +505,20 @@ impl Collector {
                 self.thing_parents
             ));
         }
+        if self.equivalents_dropped > 0 {
+            warnings.push(format!(
+                "ignored {} owl:equivalentClass statement(s) past the first {MAX_EQUIVALENT_PAIRS}: \
+                 they are not used as an IRI mapping",
+                self.equivalents_dropped
+            ));
+        }
         let (taxonomy, built) = self.builder.build_within(self.max_ancestor_entries)?;
         warnings.extend(built);
-        Ok(Loaded { taxonomy, warnings })
+        Ok(Loaded {
+            taxonomy,
+            warnings,
+            equivalent_classes: self.equivalent_classes,
+        })
     }
 }
 
@@ -583,6 +631,35 @@ mod tests {
         );
         assert_eq!(t.label(t.lookup("Food").unwrap()), Some("food"));
         assert_eq!(t.depth(t.lookup("Apple").unwrap()), 5);
+    }
+
+    #[test]
+    fn equivalent_classes_between_iris_are_reported_not_declared() {
+        let ttl = turtle(
+            ":Apple a owl:Class ; owl:equivalentClass <http://old.example/o#Apple> .\n\
+             <http://old.example/o#Pear> owl:equivalentClass :Pear .\n\
+             :Pear a owl:Class .\n\
+             :Fruit a owl:Class ; owl:equivalentClass [ a owl:Restriction ] , :Fruit .",
+        );
+        let l = ok(&ttl, Format::Turtle);
+        assert_eq!(
+            l.equivalent_classes,
+            [
+                (format!("{EX}Apple"), "http://old.example/o#Apple".to_string()),
+                ("http://old.example/o#Pear".to_string(), format!("{EX}Pear")),
+            ]
+        );
+        // The old IRIs did not become classes of the new taxonomy.
+        assert!(l.taxonomy.find("http://old.example/o#Apple").is_none());
+        assert!(l.taxonomy.find("http://old.example/o#Pear").is_none());
+        let xml = rdfxml(
+            r##"<owl:Class rdf:about="#Apple"><owl:equivalentClass rdf:resource="http://old.example/o#Apple"/></owl:Class>"##,
+        );
+        let l = ok(&xml, Format::RdfXml);
+        assert_eq!(
+            l.equivalent_classes,
+            [(format!("{EX}Apple"), "http://old.example/o#Apple".to_string())]
+        );
     }
 
     #[test]
