@@ -13,8 +13,8 @@ use std::collections::HashMap;
 
 use futures_util::future::BoxFuture;
 
-use super::StoreError;
-use crate::suitability::{Counts, Hyperparameters, Policy};
+use super::{ObjectKey, StoreError};
+use crate::suitability::{Counts, Hyperparameters, Policy, SuitabilityState};
 
 /// A stored execution model.
 #[derive(Debug, Clone, PartialEq)]
@@ -134,6 +134,56 @@ pub struct CatalogSource {
     pub version: u64,
 }
 
+/// Where an applied IRI mapping came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MappingOrigin {
+    /// The upload's explicit JSON map.
+    Map,
+    /// An `owl:equivalentClass` axiom of the uploaded document.
+    EquivalentClass,
+}
+
+impl MappingOrigin {
+    /// How it is stored in `iri_mappings.origin` and shown.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            MappingOrigin::Map => "map",
+            MappingOrigin::EquivalentClass => "equivalent_class",
+        }
+    }
+
+    /// The origin stored as `slug`.
+    pub fn from_slug(slug: &str) -> Result<Self, StoreError> {
+        match slug {
+            "map" => Ok(MappingOrigin::Map),
+            "equivalent_class" => Ok(MappingOrigin::EquivalentClass),
+            other => Err(StoreError::Corrupt(format!(
+                "iri_mappings.origin '{other}'"
+            ))),
+        }
+    }
+}
+
+/// One old class IRI carried to a new one by an upload.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct IriMapping {
+    pub old_iri: String,
+    pub new_iri: String,
+    pub origin: MappingOrigin,
+}
+
+/// What [`CatalogTx::remap_pairs`] moved.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PairsMoved {
+    /// Pair-count rows with a mapped object or model class (now deleted).
+    pub rows: u64,
+    /// The outcomes those rows counted (successes plus failures).
+    pub outcomes: u64,
+    /// Rows under the new IRIs that received more than one old row, or an
+    /// old row and the counts already stored there: summed.
+    pub merged: u64,
+}
+
 /// Runs once a change is durable, before the engine lets a selection or
 /// another change in: the swap of the in-memory catalog. Gets the new
 /// catalog version.
@@ -201,7 +251,46 @@ pub trait CatalogTx: Send {
         id: i64,
     ) -> BoxFuture<'_, Result<Option<StoredOntology>, StoreError>>;
 
-    /// Creates or replaces an action's hyperparameters and policy.
+    /// Stores the IRI mapping an upload applies for version `ontology_id`
+    /// (which this change inserted); the remap calls below read it.
+    fn record_iri_map<'a>(
+        &'a mut self,
+        ontology_id: i64,
+        entries: &'a [IriMapping],
+    ) -> BoxFuture<'a, Result<(), StoreError>>;
+
+    /// Rewrites the object class of every active model per the mapping
+    /// recorded for `ontology_id`; the ids rewritten, ascending. Retired
+    /// models keep their IRI, as history does. The caller checks first that
+    /// no two active models end up in one slot (the unique index would
+    /// refuse it with [`StoreError::Conflict`]).
+    fn remap_models(&mut self, ontology_id: i64) -> BoxFuture<'_, Result<Vec<i64>, StoreError>>;
+
+    /// Moves every pair-count row with a mapped object or model class to its
+    /// mapped key per the mapping recorded for `ontology_id`, adding the
+    /// counts of rows that meet there (and of a row already stored there).
+    fn remap_pairs(&mut self, ontology_id: i64) -> BoxFuture<'_, Result<PairsMoved, StoreError>>;
+
+    /// Stored P_t rows after `after` in byte order of (action, mode, object
+    /// class), at most `limit`.
+    fn states_page<'a>(
+        &'a mut self,
+        after: Option<&'a ObjectKey>,
+        limit: i64,
+    ) -> BoxFuture<'a, Result<Vec<(ObjectKey, SuitabilityState)>, StoreError>>;
+
+    /// Creates or replaces the P_t row of `key`.
+    fn put_state<'a>(
+        &'a mut self,
+        key: &'a ObjectKey,
+        state: &'a SuitabilityState,
+    ) -> BoxFuture<'a, Result<(), StoreError>>;
+
+    /// Deletes the P_t row of `key` (the object restarts from the prior).
+    fn delete_state<'a>(&'a mut self, key: &'a ObjectKey)
+    -> BoxFuture<'a, Result<(), StoreError>>;
+
+    /// Creates or replaces an action's hyperparameters and policy.    /// Creates or replaces an action's hyperparameters and policy.
     fn put_action<'a>(
         &'a mut self,
         action: &'a str,
@@ -245,6 +334,19 @@ pub trait CatalogStore: Send + Sync {
 
     /// Every stored ontology version, newest first.
     fn list_ontologies(&self) -> BoxFuture<'_, Result<Vec<OntologyRecord>, StoreError>>;
+
+    /// The IRI mapping applied when version `ontology_id` was uploaded,
+    /// by old IRI in byte order after `after`, at most `limit`.
+    fn iri_mappings<'a>(
+        &'a self,
+        ontology_id: i64,
+        after: Option<&'a str>,
+        limit: i64,
+    ) -> BoxFuture<'a, Result<Vec<IriMapping>, StoreError>>;
+
+    /// How many mappings the upload of each version applied, by version id
+    /// (versions without any are absent).
+    fn iri_mapping_counts(&self) -> BoxFuture<'_, Result<HashMap<i64, u64>, StoreError>>;
 
     /// Outcome counts of the model of `model_class` on every object it was
     /// used for, by object IRI.

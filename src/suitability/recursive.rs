@@ -37,6 +37,25 @@ impl SuitabilityState {
             .collect()
     }
 
+    /// The state with its candidate keys renamed by `map` (keys it returns
+    /// `None` for stay), or `None` when no key changes. Candidates that end
+    /// up under one key became one class: their probabilities are added
+    /// (ln-sum-exp), so P_t still sums to 1 and t is kept.
+    pub fn renamed<'a>(&self, map: impl Fn(&str) -> Option<&'a str>) -> Option<SuitabilityState> {
+        if !self.log_p.iter().any(|(k, _)| map(k).is_some()) {
+            return None;
+        }
+        let mut log_p: Vec<(String, f64)> = Vec::with_capacity(self.log_p.len());
+        for (key, value) in &self.log_p {
+            let key = map(key).unwrap_or(key);
+            match log_p.iter_mut().find(|(k, _)| k == key) {
+                Some((_, v)) => *v = log_sum_exp([*v, *value].into_iter()),
+                None => log_p.push((key.to_string(), *value)),
+            }
+        }
+        Some(SuitabilityState { t: self.t, log_p })
+    }
+
     /// ln of [`SuitabilityState::carried_over`].
     fn carried_log<'a>(&self, keys: impl ExactSizeIterator<Item = &'a str>) -> Vec<f64> {
         let uniform = -(keys.len() as f64).ln();
@@ -221,6 +240,32 @@ mod tests {
 
     fn rng(seed: u64) -> ChaCha8Rng {
         ChaCha8Rng::seed_from_u64(seed)
+    }
+
+    #[test]
+    fn renaming_keys_merges_candidates_that_become_one() {
+        let (a, b, c) = (0.5f64, 0.3f64, 0.2f64);
+        let state = SuitabilityState {
+            t: 7,
+            log_p: vec![
+                ("old#A".into(), a.ln()),
+                ("old#B".into(), b.ln()),
+                ("new#C".into(), c.ln()),
+            ],
+        };
+        assert_eq!(state.renamed(|_| None), None);
+        let map = |k: &str| match k {
+            "old#A" => Some("new#A"),
+            "old#B" => Some("new#A"),
+            _ => None,
+        };
+        let renamed = state.renamed(map).expect("keys change");
+        assert_eq!(renamed.t, 7);
+        assert_eq!(renamed.log_p.len(), 2);
+        assert_eq!(renamed.log_p[0].0, "new#A");
+        assert!((renamed.log_p[0].1.exp() - (a + b)).abs() < 1e-12);
+        assert_eq!(renamed.log_p[1].0, "new#C");
+        assert!((renamed.log_p[1].1.exp() - c).abs() < 1e-12);
     }
 
     #[test]

@@ -11,13 +11,15 @@ use std::collections::HashMap;
 use futures_util::future::BoxFuture;
 use sqlx::{FromRow, PgConnection, Postgres, Transaction};
 
-use super::{PgStore, classify};
+use super::{PgStore, classify, remap};
 use crate::store::catalog::{
-    ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, ModelFilter, ModelRecord,
-    NewModel, NewOntology, OntologyRecord, Publish, StoredOntology,
+    ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, IriMapping, ModelFilter,
+    ModelRecord, NewModel, NewOntology, OntologyRecord, PairsMoved, Publish, StoredOntology,
 };
-use crate::store::{StoreError, now};
-use crate::suitability::{Counts, Hyperparameters, Policy, PolicyKind, PosteriorForm};
+use crate::store::{ObjectKey, StoreError, now};
+use crate::suitability::{
+    Counts, Hyperparameters, Policy, PolicyKind, PosteriorForm, SuitabilityState,
+};
 
 const MODEL_COLUMNS: &str = "id, action, mode, object_class, name, parameters, uri, \
      training_executions, training_successes, promoted_from, created_at, retired_at";
@@ -448,6 +450,53 @@ impl CatalogTx for Change {
         })
     }
 
+    fn record_iri_map<'a>(
+        &'a mut self,
+        ontology_id: i64,
+        entries: &'a [IriMapping],
+    ) -> BoxFuture<'a, Result<(), StoreError>> {
+        Box::pin(async move {
+            remap::record_iri_map(&mut self.tx, ontology_id, entries).await?;
+            self.dirty |= !entries.is_empty();
+            Ok(())
+        })
+    }
+
+    fn remap_models(&mut self, ontology_id: i64) -> BoxFuture<'_, Result<Vec<i64>, StoreError>> {
+        Box::pin(async move {
+            let ids = remap::remap_models(&mut self.tx, ontology_id).await?;
+            self.dirty |= !ids.is_empty();
+            Ok(ids)
+        })
+    }
+
+    fn remap_pairs(&mut self, ontology_id: i64) -> BoxFuture<'_, Result<PairsMoved, StoreError>> {
+        Box::pin(async move { remap::remap_pairs(&mut self.tx, ontology_id).await })
+    }
+
+    fn states_page<'a>(
+        &'a mut self,
+        after: Option<&'a ObjectKey>,
+        limit: i64,
+    ) -> BoxFuture<'a, Result<Vec<(ObjectKey, SuitabilityState)>, StoreError>> {
+        Box::pin(async move { remap::states_page(&mut self.tx, after, limit).await })
+    }
+
+    fn put_state<'a>(
+        &'a mut self,
+        key: &'a ObjectKey,
+        state: &'a SuitabilityState,
+    ) -> BoxFuture<'a, Result<(), StoreError>> {
+        Box::pin(async move { remap::put_state(&mut self.tx, key, state).await })
+    }
+
+    fn delete_state<'a>(
+        &'a mut self,
+        key: &'a ObjectKey,
+    ) -> BoxFuture<'a, Result<(), StoreError>> {
+        Box::pin(async move { remap::delete_state(&mut self.tx, key).await })
+    }
+
     fn put_action<'a>(
         &'a mut self,
         action: &'a str,
@@ -583,6 +632,25 @@ impl CatalogStore for PgStore {
         Box::pin(async move {
             let mut conn = self.pool.acquire().await.map_err(classify)?;
             list_ontologies(&mut conn).await
+        })
+    }
+
+    fn iri_mappings<'a>(
+        &'a self,
+        ontology_id: i64,
+        after: Option<&'a str>,
+        limit: i64,
+    ) -> BoxFuture<'a, Result<Vec<IriMapping>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.pool.acquire().await.map_err(classify)?;
+            remap::iri_mappings(&mut conn, ontology_id, after, limit).await
+        })
+    }
+
+    fn iri_mapping_counts(&self) -> BoxFuture<'_, Result<HashMap<i64, u64>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.pool.acquire().await.map_err(classify)?;
+            remap::iri_mapping_counts(&mut conn).await
         })
     }
 

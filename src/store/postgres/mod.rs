@@ -22,6 +22,7 @@
 
 mod catalog;
 mod reads;
+mod remap;
 
 use std::collections::HashMap;
 use std::time::Duration;

@@ -18,11 +18,13 @@ use sqlx::pool::PoolConnection;
 use sqlx::{Sqlite, SqliteConnection};
 
 use super::{SqliteStore, StoreError};
+use super::remap;
+use crate::store::ObjectKey;
 use crate::store::catalog::{
-    ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, ModelFilter, ModelRecord,
-    NewModel, NewOntology, OntologyRecord, Publish, StoredOntology,
+    ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, IriMapping, ModelFilter,
+    ModelRecord, NewModel, NewOntology, OntologyRecord, PairsMoved, Publish, StoredOntology,
 };
-use crate::suitability::{Counts, Hyperparameters, Policy};
+use crate::suitability::{Counts, Hyperparameters, Policy, SuitabilityState};
 
 /// The active model of a slot, if any.
 async fn active_in_slot(
@@ -184,6 +186,55 @@ impl CatalogTx for Change {
         })
     }
 
+    fn record_iri_map<'a>(
+        &'a mut self,
+        ontology_id: i64,
+        entries: &'a [IriMapping],
+    ) -> BoxFuture<'a, Result<(), StoreError>> {
+        Box::pin(async move {
+            remap::record_iri_map(self.conn()?, ontology_id, entries).await?;
+            self.dirty |= !entries.is_empty();
+            Ok(())
+        })
+    }
+
+    fn remap_models(&mut self, ontology_id: i64) -> BoxFuture<'_, Result<Vec<i64>, StoreError>> {
+        Box::pin(async move {
+            let ids = remap::remap_models(self.conn()?, ontology_id).await?;
+            self.dirty |= !ids.is_empty();
+            Ok(ids)
+        })
+    }
+
+    fn remap_pairs(&mut self, ontology_id: i64) -> BoxFuture<'_, Result<PairsMoved, StoreError>> {
+        Box::pin(async move { remap::remap_pairs(self.conn()?, ontology_id).await })
+    }
+
+    fn states_page<'a>(
+        &'a mut self,
+        after: Option<&'a ObjectKey>,
+        limit: i64,
+    ) -> BoxFuture<'a, Result<Vec<(ObjectKey, SuitabilityState)>, StoreError>> {
+        Box::pin(async move { remap::states_page(self.conn()?, after, limit).await })
+    }
+
+    fn put_state<'a>(
+        &'a mut self,
+        key: &'a ObjectKey,
+        state: &'a SuitabilityState,
+    ) -> BoxFuture<'a, Result<(), StoreError>> {
+        Box::pin(async move {
+            super::put_state(self.conn()?, &key.action, &key.mode, &key.object_class, state).await
+        })
+    }
+
+    fn delete_state<'a>(
+        &'a mut self,
+        key: &'a ObjectKey,
+    ) -> BoxFuture<'a, Result<(), StoreError>> {
+        Box::pin(async move { remap::delete_state(self.conn()?, key).await })
+    }
+
     fn put_action<'a>(
         &'a mut self,
         action: &'a str,
@@ -289,6 +340,25 @@ impl CatalogStore for SqliteStore {
         Box::pin(async move {
             let mut conn = self.read.acquire().await?;
             super::list_ontologies(&mut conn).await
+        })
+    }
+
+    fn iri_mappings<'a>(
+        &'a self,
+        ontology_id: i64,
+        after: Option<&'a str>,
+        limit: i64,
+    ) -> BoxFuture<'a, Result<Vec<IriMapping>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read.acquire().await?;
+            remap::iri_mappings(&mut conn, ontology_id, after, limit).await
+        })
+    }
+
+    fn iri_mapping_counts(&self) -> BoxFuture<'_, Result<HashMap<i64, u64>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read.acquire().await?;
+            remap::iri_mapping_counts(&mut conn).await
         })
     }
 

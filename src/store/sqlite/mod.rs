@@ -16,6 +16,7 @@ mod ontologies;
 mod outcomes;
 mod probe;
 mod reads;
+mod remap;
 mod reports;
 mod selections;
 mod state;
