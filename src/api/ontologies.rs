@@ -6,10 +6,14 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::extract::Page;
+use std::collections::BTreeMap;
+
+use super::extract::{Page, decode_cursor, encode_cursor, page_limit};
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, SharedState};
 use crate::ontology::Format;
-use crate::store::OntologyRecord;
+use crate::service::irimap::{Carried, IriMapRequest, MAX_IRI_MAP};
+use crate::service::ontology::format_slug;
+use crate::store::{IriMapping, OntologyRecord};
 
 pub fn router(upload_limit: usize) -> OpenApiRouter<SharedState> {
     OpenApiRouter::new()
@@ -17,6 +21,7 @@ pub fn router(upload_limit: usize) -> OpenApiRouter<SharedState> {
         .layer(DefaultBodyLimit::max(upload_limit))
         .routes(routes!(active_ontology))
         .routes(routes!(activate_ontology))
+        .routes(routes!(ontology_iri_map))
 }
 
 #[derive(Debug, Deserialize, IntoParams)]
@@ -25,6 +30,104 @@ pub struct UploadQuery {
     /// `true`: parse and compare only; answer what the upload would change
     /// (200, [`UploadPreviewDto`]) and store nothing.
     pub dry_run: Option<bool>,
+    /// `true`: carry experience from each IRI of the active version that
+    /// the new one lacks to the class the document declares
+    /// `owl:equivalentClass` to it. For a raw RDF/XML or Turtle body; a
+    /// JSON body has its own field.
+    pub equivalent_classes: Option<bool>,
+}
+
+/// The syntax of a document sent inside a JSON upload.
+#[derive(Debug, Clone, Copy, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum DocumentFormat {
+    Rdfxml,
+    Turtle,
+}
+
+/// An upload as JSON (`Content-Type: application/json`): the document with
+/// an IRI mapping that carries experience across a change of class IRIs.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct JsonUpload {
+    pub format: DocumentFormat,
+    /// The ontology document's text.
+    pub document: String,
+    /// Old class IRI -> new class IRI, at most 100,000 entries. Each new
+    /// IRI must be a class of this document; each old one a class of the
+    /// active version (or an IRI stored experience uses) that this document
+    /// lacks. An entry wins over an `owl:equivalentClass` pair for the same
+    /// old IRI.
+    #[serde(default)]
+    #[schema(value_type = Option<BTreeMap<String, String>>)]
+    pub iri_map: Option<BTreeMap<String, String>>,
+    /// Also map by the document's `owl:equivalentClass` axioms between
+    /// named classes (as the query parameter does for a raw body).
+    #[serde(default)]
+    pub equivalent_classes: Option<bool>,
+}
+
+/// One applied mapping entry.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct IriMappingDto {
+    pub old_iri: String,
+    pub new_iri: String,
+    /// `map` (the upload's `iri_map`) or `equivalent_class` (the document).
+    pub origin: String,
+}
+
+impl From<&IriMapping> for IriMappingDto {
+    fn from(m: &IriMapping) -> Self {
+        IriMappingDto {
+            old_iri: m.old_iri.clone(),
+            new_iri: m.new_iri.clone(),
+            origin: m.origin.as_str().to_string(),
+        }
+    }
+}
+
+/// What an IRI mapping carried over (or, in a dry run, would carry).
+#[derive(Debug, Serialize, ToSchema)]
+pub struct CarriedDto {
+    /// Mapping entries applied, and how many of them came from
+    /// `owl:equivalentClass`.
+    pub entries: usize,
+    pub from_equivalent_classes: usize,
+    /// The first 20 entries by old IRI; every entry is listed by
+    /// `GET /v1/ontologies/{id}/iri-map`.
+    pub sample: Vec<IriMappingDto>,
+    /// Active models whose object class was rewritten to the new IRI.
+    pub models_remapped: Vec<i64>,
+    /// Pair-count rows moved to the new IRIs, and the outcomes they count.
+    pub pairs_carried: u64,
+    pub outcomes_carried: u64,
+    /// Rows under a new IRI that got more than one old row (or an old row
+    /// and counts already stored there): successes and failures summed.
+    pub pairs_merged: u64,
+    /// P_t rows moved to the new object IRI, keeping t.
+    pub states_carried: u64,
+    /// P_t rows dropped because several met on one new object (it restarts
+    /// from the prior; its summed pair counts keep the evidence).
+    pub states_dropped: u64,
+    /// P_t rows of other objects whose candidate IRIs were renamed.
+    pub states_rekeyed: u64,
+}
+
+impl From<&Carried> for CarriedDto {
+    fn from(c: &Carried) -> Self {
+        CarriedDto {
+            entries: c.entries,
+            from_equivalent_classes: c.from_equivalent_classes,
+            sample: c.sample.iter().map(IriMappingDto::from).collect(),
+            models_remapped: c.models.clone(),
+            pairs_carried: c.pairs.rows,
+            outcomes_carried: c.pairs.outcomes,
+            pairs_merged: c.pairs.merged,
+            states_carried: c.states_carried,
+            states_dropped: c.states_dropped,
+            states_rekeyed: c.states_rekeyed,
+        }
+    }
 }
 
 /// What an upload would change (`dry_run=true`); nothing is stored.
@@ -58,6 +161,10 @@ pub struct UploadPreviewDto {
     pub orphaned_outcomes: u64,
     /// P_t rows whose object class the new version lacks.
     pub orphaned_states: u64,
+    /// With an IRI mapping: what it would carry over; the orphan counts are
+    /// then those the mapping leaves.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iri_map: Option<CarriedDto>,
 }
 
 /// An upload: stored (201) or previewed (200).
@@ -82,6 +189,12 @@ pub struct OntologyDto {
     pub warnings: Vec<String>,
     pub active: bool,
     pub created_at: String,
+    /// How many IRI mapping entries the upload of this version applied
+    /// (listed by `GET /v1/ontologies/{id}/iri-map`).
+    pub iri_mappings: u64,
+    /// In the answer to an upload with an IRI mapping: what it carried over.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iri_map_applied: Option<CarriedDto>,
 }
 
 impl From<&OntologyRecord> for OntologyDto {
@@ -97,29 +210,37 @@ impl From<&OntologyRecord> for OntologyDto {
             warnings: r.warnings.clone(),
             active: r.active,
             created_at: r.created_at.clone(),
+            iri_mappings: 0,
+            iri_map_applied: None,
         }
     }
 }
 
 /// Upload a new ontology version and make it active.
 ///
-/// The body is RDF/XML (`application/rdf+xml`) or Turtle (`text/turtle`).
-/// Experience is keyed by class IRI, so every outcome is kept. With
-/// `dry_run=true` the document is parsed and compared with the active
-/// version, the answer (200) says which classes it adds and removes and
-/// which models and experience it would orphan, and nothing is stored.
+/// The body is RDF/XML (`application/rdf+xml`) or Turtle (`text/turtle`),
+/// or JSON (`application/json`, [`JsonUpload`]) holding the document with
+/// an IRI mapping. Experience is keyed by class IRI, so every outcome is
+/// kept; a mapping (`iri_map`, `equivalent_classes`) also carries models,
+/// pair counts and P_t from IRIs the new version lacks to their new IRIs in
+/// the same transaction (history keeps its IRIs). With `dry_run=true` the
+/// document is parsed and compared with the active version, the answer
+/// (200) says which classes it adds and removes, which models and
+/// experience it would orphan and what a mapping would carry over, and
+/// nothing is stored.
 #[utoipa::path(
     post,
     path = "/v1/ontologies",
     tag = "ontologies",
     params(UploadQuery),
-    request_body(description = "The ontology document", content((String = "application/rdf+xml"), (String = "text/turtle"))),
+    request_body(description = "The ontology document, or JSON with the document and an IRI mapping", content((String = "application/rdf+xml"), (String = "text/turtle"), (JsonUpload = "application/json"))),
     responses(
         (status = 201, description = "Stored and active", body = OntologyDto),
         (status = 200, description = "Dry run: what the upload would change; nothing stored", body = UploadPreviewDto),
+        (status = 409, description = "The IRI mapping would give two active models one (action, mode, class); nothing stored", body = super::Problem),
         (status = 413, description = "Too large", body = super::Problem),
-        (status = 415, description = "Not RDF/XML or Turtle", body = super::Problem),
-        (status = 422, description = "Malformed, cyclic, hostile or empty ontology", body = super::Problem),
+        (status = 415, description = "Not RDF/XML, Turtle or JSON", body = super::Problem),
+        (status = 422, description = "Malformed, cyclic, hostile or empty ontology, or an invalid IRI mapping (the offending IRI named); nothing stored", body = super::Problem),
     )
 )]
 #[tracing::instrument(skip_all, fields(bytes = body.len()))]
@@ -134,18 +255,54 @@ async fn upload_ontology(
         .and_then(|v| v.to_str().ok())
         .ok_or_else(|| {
             ApiError::UnsupportedMediaType(
-                "set Content-Type to application/rdf+xml or text/turtle".into(),
+                "set Content-Type to application/rdf+xml, text/turtle or application/json".into(),
             )
         })?;
-    let format = Format::from_media_type(media)?;
+    let (document, format, request) = if is_json(media) {
+        if q.equivalent_classes.is_some() {
+            return Err(ApiError::bad_request(
+                "with a JSON body, give equivalent_classes in the body, not in the query",
+            ));
+        }
+        let upload: JsonUpload = serde_json::from_slice(&body).map_err(|e| {
+            if e.is_syntax() || e.is_eof() {
+                ApiError::bad_request(format!("malformed JSON: {e}"))
+            } else {
+                ApiError::unprocessable(format!("invalid request body: {e}"))
+            }
+        })?;
+        let explicit = upload.iri_map.unwrap_or_default();
+        if explicit.len() > MAX_IRI_MAP {
+            return Err(ApiError::unprocessable(format!(
+                "iri_map has {} entries; at most {MAX_IRI_MAP} are allowed",
+                explicit.len()
+            )));
+        }
+        let format = match upload.format {
+            DocumentFormat::Rdfxml => Format::RdfXml,
+            DocumentFormat::Turtle => Format::Turtle,
+        };
+        let request = IriMapRequest {
+            explicit,
+            equivalent_classes: upload.equivalent_classes.unwrap_or(false),
+        };
+        (upload.document.into_bytes(), format, request)
+    } else {
+        let format = Format::from_media_type(media)?;
+        let request = IriMapRequest {
+            explicit: BTreeMap::new(),
+            equivalent_classes: q.equivalent_classes.unwrap_or(false),
+        };
+        (body.to_vec(), format, request)
+    };
     if q.dry_run.unwrap_or(false) {
         let p = state
             .service
-            .preview_ontology(body.to_vec(), format, &state.ontology_limits)
+            .preview_ontology(document, format, &request, &state.ontology_limits)
             .await?;
         let dto = UploadPreviewDto {
             dry_run: true,
-            format: crate::service::ontology::format_slug(format).to_string(),
+            format: format_slug(format).to_string(),
             classes: p.classes,
             subclass_edges: p.subclass_edges,
             max_depth: p.max_depth,
@@ -160,17 +317,75 @@ async fn upload_ontology(
             orphaned_pairs: p.orphaned_pairs,
             orphaned_outcomes: p.orphaned_outcomes,
             orphaned_states: p.orphaned_states,
+            iri_map: p.carried.as_ref().map(CarriedDto::from),
         };
         return Ok((StatusCode::OK, ApiJson(UploadAnswer::Preview(dto))));
     }
-    let record = state
+    let uploaded = state
         .service
-        .upload_ontology(body.to_vec(), format, &state.ontology_limits)
+        .upload_ontology(document, format, &request, &state.ontology_limits)
         .await?;
-    Ok((
-        StatusCode::CREATED,
-        ApiJson(UploadAnswer::Stored(OntologyDto::from(&record))),
-    ))
+    let mut dto = OntologyDto::from(&uploaded.record);
+    if let Some(c) = &uploaded.carried {
+        dto.iri_mappings = c.entries as u64;
+        dto.iri_map_applied = Some(CarriedDto::from(c));
+    }
+    Ok((StatusCode::CREATED, ApiJson(UploadAnswer::Stored(dto))))
+}
+
+/// Whether a media type is JSON (parameters and case ignored).
+fn is_json(media: &str) -> bool {
+    media
+        .split(';')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .eq_ignore_ascii_case("application/json")
+}
+
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct IriMapQuery {
+    /// 1 to 1000, default 100.
+    pub limit: Option<i64>,
+    /// `next_cursor` of the previous page.
+    pub cursor: Option<String>,
+}
+
+/// The IRI mapping applied when a version was uploaded.
+///
+/// By old IRI in byte order, in pages; empty for a version uploaded
+/// without one. Activating a version again applies nothing: experience
+/// stays under the IRIs it was carried to.
+#[utoipa::path(
+    get,
+    path = "/v1/ontologies/{id}/iri-map",
+    tag = "ontologies",
+    params(("id" = i64, Path, description = "Ontology version id"), IriMapQuery),
+    responses(
+        (status = 200, body = Page<IriMappingDto>),
+        (status = 404, description = "No such version", body = super::Problem),
+    )
+)]
+#[tracing::instrument(skip(state))]
+async fn ontology_iri_map(
+    State(state): State<SharedState>,
+    ApiPath(id): ApiPath<i64>,
+    ApiQuery(q): ApiQuery<IriMapQuery>,
+) -> Result<ApiJson<Page<IriMappingDto>>, ApiError> {
+    let limit = page_limit(q.limit)?;
+    let after = decode_cursor(q.cursor.as_deref())?;
+    let items = state
+        .service
+        .iri_mappings(id, after.as_deref(), limit)
+        .await?;
+    let next_cursor = (items.len() as i64 == limit)
+        .then(|| items.last().map(|m| encode_cursor(&m.old_iri)))
+        .flatten();
+    Ok(ApiJson(Page {
+        items: items.iter().map(IriMappingDto::from).collect(),
+        next_cursor,
+    }))
 }
 
 /// Make an earlier stored version the active one again.
@@ -198,7 +413,9 @@ async fn activate_ontology(
         .service
         .activate_ontology(id, &state.ontology_limits)
         .await?;
-    Ok(ApiJson(OntologyDto::from(&record)))
+    let mut dto = OntologyDto::from(&record);
+    dto.iri_mappings = state.service.iri_mapping_count(record.id).await?;
+    Ok(ApiJson(dto))
 }
 
 /// Every stored ontology version, newest first, in the `{items, next_cursor}`
@@ -214,9 +431,16 @@ async fn activate_ontology(
 async fn list_ontologies(
     State(state): State<SharedState>,
 ) -> Result<ApiJson<Page<OntologyDto>>, ApiError> {
-    let list = state.service.ontologies().await?;
+    let (list, counts) = state.service.ontologies_with_mappings().await?;
     Ok(ApiJson(Page {
-        items: list.iter().map(OntologyDto::from).collect(),
+        items: list
+            .iter()
+            .map(|r| {
+                let mut dto = OntologyDto::from(r);
+                dto.iri_mappings = counts.get(&r.id).copied().unwrap_or(0);
+                dto
+            })
+            .collect(),
         next_cursor: None,
     }))
 }
@@ -229,9 +453,15 @@ async fn list_ontologies(
     responses((status = 200, body = OntologyDto))
 )]
 #[tracing::instrument(skip_all)]
-async fn active_ontology(State(state): State<SharedState>) -> ApiJson<OntologyDto> {
+async fn active_ontology(
+    State(state): State<SharedState>,
+) -> Result<ApiJson<OntologyDto>, ApiError> {
     let catalog = state.service.catalog();
     let mut dto = OntologyDto::from(&catalog.ontology.record);
     dto.active = true;
-    ApiJson(dto)
+    dto.iri_mappings = state
+        .service
+        .iri_mapping_count(catalog.ontology.record.id)
+        .await?;
+    Ok(ApiJson(dto))
 }

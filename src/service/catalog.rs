@@ -85,6 +85,50 @@ where
     E: From<StoreError>,
 {
     let _changing = knowledge.lock_changes().await;
+    let mut tx = begin(store, knowledge, limits).await?;
+    let current = knowledge.snapshot();
+    let (value, next) = write(&mut tx, current).await?;
+    let swap = Arc::clone(knowledge);
+    // A task of its own, so that a request dropped while the commit runs
+    // (the client went away, its deadline passed) cannot leave a committed
+    // change without its swap.
+    tokio::spawn(tx.0.commit(Box::new(move |version| {
+        swap.publish(next, version);
+    })))
+    .await
+    .map_err(|e| StoreError::Database(format!("the catalog commit task failed: {e}")))??;
+    Ok(value)
+}
+
+impl Service {
+    /// Runs `write` like a catalog change and rolls it back: a dry run that
+    /// goes through the very statements of the change it previews, so the
+    /// two cannot disagree. It excludes other changes (and, on SQLite,
+    /// selections) while it runs, as a change does.
+    pub async fn rehearse<T, E>(
+        &self,
+        write: impl AsyncFnOnce(&mut ChangeTx, Arc<Catalog>) -> Result<T, E>,
+    ) -> Result<T, E>
+    where
+        E: From<StoreError>,
+    {
+        let _changing = self.knowledge.lock_changes().await;
+        let mut tx = begin(&*self.store, &self.knowledge, &self.ontology_limits).await?;
+        let current = self.knowledge.snapshot();
+        let value = write(&mut tx, current).await;
+        // Dropping the change without committing rolls it back.
+        drop(tx);
+        value
+    }
+}
+
+/// Opens a catalog change, first catching the catalog up with every change
+/// another replica committed before it began. The caller holds the lock.
+async fn begin(
+    store: &dyn CatalogStore,
+    knowledge: &Arc<Knowledge>,
+    limits: &ontology::Limits,
+) -> Result<ChangeTx, StoreError> {
     let mut tx = ChangeTx(store.begin_change().await?);
     if store.shared() {
         // The next catalog is this one plus the change, so this one must
@@ -101,18 +145,7 @@ where
             knowledge.publish(rebuilt, started);
         }
     }
-    let current = knowledge.snapshot();
-    let (value, next) = write(&mut tx, current).await?;
-    let swap = Arc::clone(knowledge);
-    // A task of its own, so that a request dropped while the commit runs
-    // (the client went away, its deadline passed) cannot leave a committed
-    // change without its swap.
-    tokio::spawn(tx.0.commit(Box::new(move |version| {
-        swap.publish(next, version);
-    })))
-    .await
-    .map_err(|e| StoreError::Database(format!("the catalog commit task failed: {e}")))??;
-    Ok(value)
+    Ok(tx)
 }
 
 impl Service {

@@ -16,6 +16,8 @@ pub mod explain;
 pub mod heuristics;
 /// `Idempotency-Key` handling of outcome reports.
 pub mod idempotency;
+/// Carrying experience across a change of class IRIs on an upload.
+pub mod irimap;
 /// Registering, replacing, retiring and reading models.
 pub mod models;
 /// Uploading and listing ontology versions.

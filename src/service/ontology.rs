@@ -5,11 +5,13 @@ use std::sync::Arc;
 
 use sha2::{Digest, Sha256};
 
+use super::catalog::ChangeTx;
+use super::irimap::{self, Carried, IriMap, IriMapRequest};
 use super::views::EXPORT_PAGE;
 use super::{Service, ServiceError};
 use crate::catalog::{ActiveOntology, Catalog};
 use crate::ontology::{self, Format, Taxonomy};
-use crate::store::{NewOntology, OntologyRecord, PairFilter};
+use crate::store::{ModelRecord, NewOntology, OntologyRecord, PairFilter};
 
 /// How a format is stored in `ontologies.format`.
 pub fn format_slug(f: Format) -> &'static str {
@@ -76,6 +78,64 @@ pub struct UploadPreview {
     pub orphaned_outcomes: u64,
     /// P_t rows whose object class the new version lacks.
     pub orphaned_states: u64,
+    /// With an IRI mapping: what it would carry over. The orphan counts
+    /// above are then those left after the mapping.
+    pub carried: Option<Carried>,
+}
+
+/// A stored upload.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Uploaded {
+    pub record: OntologyRecord,
+    /// With an IRI mapping: what it carried over.
+    pub carried: Option<Carried>,
+}
+
+/// Everything an upload does inside its catalog change, shared by the
+/// upload and its dry run (which rolls it back): check the mapping, store
+/// the version, carry the experience over. Returns the record, what was
+/// carried and the active models afterwards.
+#[allow(clippy::too_many_arguments)]
+async fn install(
+    tx: &mut ChangeTx,
+    current: &Catalog,
+    taxonomy: &Taxonomy,
+    equivalents: &[(String, String)],
+    request: &IriMapRequest,
+    bytes: Vec<u8>,
+    format: Format,
+    mut warnings: Vec<String>,
+) -> Result<(OntologyRecord, Carried, IriMap, Vec<ModelRecord>), ServiceError> {
+    let (map, unknown) = irimap::resolve(request, equivalents, taxonomy, current.taxonomy())?;
+    if !unknown.is_empty() {
+        let missing = tx.without_experience(&unknown).await?;
+        if let Some(first) = missing.first() {
+            return Err(ServiceError::Invalid(format!(
+                "iri_map maps {first}, which is neither a class of the active ontology nor \
+                 in stored experience (models, pair counts, P_t)"
+            )));
+        }
+    }
+    let models = tx.active_models().await?;
+    irimap::check_models(&models, &map)?;
+    for m in &models {
+        let class = map.apply(&m.object_class);
+        if taxonomy.find(class).is_none() {
+            warnings.push(format!(
+                "model {} ('{}', action '{}', mode '{}') is for class {}, which this ontology does not contain; it is kept but cannot be selected",
+                m.id, m.name, m.action, m.mode, class
+            ));
+        }
+    }
+    let new = new_ontology(bytes, format, taxonomy, warnings);
+    let record = tx.insert_active_ontology(&new).await?;
+    let carried = irimap::apply(tx, record.id, &map).await?;
+    let models = if carried.models.is_empty() {
+        models
+    } else {
+        tx.active_models().await?
+    };
+    Ok((record, carried, map, models))
 }
 
 impl Service {
@@ -86,6 +146,7 @@ impl Service {
         &self,
         bytes: Vec<u8>,
         format: Format,
+        request: &IriMapRequest,
         limits: &ontology::Limits,
     ) -> Result<UploadPreview, ServiceError> {
         let limits = limits.clone();
@@ -97,9 +158,32 @@ impl Service {
         .map_err(|e| ServiceError::Internal(format!("ontology parser task failed: {e}")))?;
         let loaded = loaded?;
         let new = loaded.taxonomy;
+        let (carried, map) = if request.is_empty() {
+            (None, IriMap::default())
+        } else {
+            let (carried, map) = self
+                .rehearse(async |tx, current| -> Result<_, ServiceError> {
+                    let (_, carried, map, _) = install(
+                        tx,
+                        &current,
+                        &new,
+                        &loaded.equivalent_classes,
+                        request,
+                        bytes.clone(),
+                        format,
+                        Vec::new(),
+                    )
+                    .await?;
+                    Ok((carried, map))
+                })
+                .await?;
+            (Some(carried), map)
+        };
         let catalog = self.knowledge.snapshot();
         let old = catalog.taxonomy();
-        let knows = |t: &Taxonomy, iri: &str| t.find(iri).is_some();
+        // Experience counts as orphaned when its IRI, after the mapping,
+        // is not a class of the new version.
+        let knows = |t: &Taxonomy, iri: &str| t.find(map.apply(iri)).is_some();
         let mut added: Vec<&str> = new
             .classes()
             .map(|c| new.iri(c))
@@ -175,6 +259,7 @@ impl Service {
             orphaned_pairs,
             orphaned_outcomes,
             orphaned_states,
+            carried,
         })
     }
 
@@ -220,7 +305,9 @@ impl Service {
         Ok(record)
     }
 
-    /// Parses, checks and stores an ontology, and makes it the active one.
+    /// Parses, checks and stores an ontology, and makes it the active one;
+    /// with a mapping, carries experience from the IRIs it maps in the same
+    /// catalog change.
     ///
     /// Returns the stored record with the upload's warnings, which also name
     /// active models whose class the new version does not contain.
@@ -228,8 +315,9 @@ impl Service {
         &self,
         bytes: Vec<u8>,
         format: Format,
+        request: &IriMapRequest,
         limits: &ontology::Limits,
-    ) -> Result<OntologyRecord, ServiceError> {
+    ) -> Result<Uploaded, ServiceError> {
         let limits = limits.clone();
         // Parsing a large ontology takes CPU time; keep it off the async
         // workers. The bytes come back to be stored.
@@ -241,24 +329,22 @@ impl Service {
         .map_err(|e| ServiceError::Internal(format!("ontology parser task failed: {e}")))?;
         let loaded = loaded?;
         let taxonomy = loaded.taxonomy;
-        let mut warnings = loaded.warnings;
+        let warnings = loaded.warnings;
+        let equivalents = loaded.equivalent_classes;
 
-        let record = self
-            .change(async |tx, _current| -> Result<_, ServiceError> {
-                let models = tx.active_models().await?;
-                for m in &models {
-                    let known = taxonomy
-                        .lookup(&m.object_class)
-                        .is_ok_and(|c| taxonomy.iri(c) == m.object_class);
-                    if !known {
-                        warnings.push(format!(
-                            "model {} ('{}', action '{}', mode '{}') is for class {}, which this ontology does not contain; it is kept but cannot be selected",
-                            m.id, m.name, m.action, m.mode, m.object_class
-                        ));
-                    }
-                }
-                let new = new_ontology(bytes, format, &taxonomy, warnings);
-                let record = tx.insert_active_ontology(&new).await?;
+        let (record, carried) = self
+            .change(async |tx, current| -> Result<_, ServiceError> {
+                let (record, carried, _, models) = install(
+                    tx,
+                    &current,
+                    &taxonomy,
+                    &equivalents,
+                    request,
+                    bytes,
+                    format,
+                    warnings,
+                )
+                .await?;
                 let actions = tx.actions().await?;
                 let catalog = Catalog::new(
                     Arc::new(ActiveOntology {
@@ -268,20 +354,57 @@ impl Service {
                     models,
                     actions,
                 );
-                Ok((record, catalog))
+                Ok(((record, carried), catalog))
             })
             .await?;
         tracing::info!(
             id = record.id,
             classes = record.classes,
             sha256 = %record.sha256,
+            mapped = carried.entries,
+            models_remapped = carried.models.len(),
+            pairs_moved = carried.pairs.rows,
             "ontology installed"
         );
-        Ok(record)
+        Ok(Uploaded {
+            record,
+            carried: (!request.is_empty()).then_some(carried),
+        })
     }
 
     /// Every stored ontology version, newest first.
     pub async fn ontologies(&self) -> Result<Vec<OntologyRecord>, ServiceError> {
         Ok(self.store.list_ontologies().await?)
+    }
+
+    /// [`Service::ontologies`] with how many mapping entries each upload
+    /// applied, by version id (absent: none).
+    pub async fn ontologies_with_mappings(
+        &self,
+    ) -> Result<(Vec<OntologyRecord>, std::collections::HashMap<i64, u64>), ServiceError> {
+        let list = self.store.list_ontologies().await?;
+        let counts = self.store.iri_mapping_counts().await?;
+        Ok((list, counts))
+    }
+
+    /// How many mapping entries the upload of version `id` applied.
+    pub async fn iri_mapping_count(&self, id: i64) -> Result<u64, ServiceError> {
+        let counts = self.store.iri_mapping_counts().await?;
+        Ok(counts.get(&id).copied().unwrap_or(0))
+    }
+
+    /// A page of the IRI mapping applied when version `id` was uploaded;
+    /// a 404 for an unknown version.
+    pub async fn iri_mappings(
+        &self,
+        id: i64,
+        after: Option<&str>,
+        limit: i64,
+    ) -> Result<Vec<crate::store::IriMapping>, ServiceError> {
+        let known = self.store.list_ontologies().await?.iter().any(|r| r.id == id);
+        if !known {
+            return Err(ServiceError::NotFound(format!("no ontology version {id}")));
+        }
+        Ok(self.store.iri_mappings(id, after, limit).await?)
     }
 }

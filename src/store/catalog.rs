@@ -259,6 +259,14 @@ pub trait CatalogTx: Send {
         entries: &'a [IriMapping],
     ) -> BoxFuture<'a, Result<(), StoreError>>;
 
+    /// Those of `iris` that occur nowhere in the experience a mapping moves:
+    /// no active model's class, no pair count's object or model class, no
+    /// P_t row's object class. In the order given.
+    fn without_experience<'a>(
+        &'a mut self,
+        iris: &'a [String],
+    ) -> BoxFuture<'a, Result<Vec<String>, StoreError>>;
+
     /// Rewrites the object class of every active model per the mapping
     /// recorded for `ontology_id`; the ids rewritten, ascending. Retired
     /// models keep their IRI, as history does. The caller checks first that

@@ -198,6 +198,13 @@ impl CatalogTx for Change {
         })
     }
 
+    fn without_experience<'a>(
+        &'a mut self,
+        iris: &'a [String],
+    ) -> BoxFuture<'a, Result<Vec<String>, StoreError>> {
+        Box::pin(async move { remap::without_experience(self.conn()?, iris).await })
+    }
+
     fn remap_models(&mut self, ontology_id: i64) -> BoxFuture<'_, Result<Vec<i64>, StoreError>> {
         Box::pin(async move {
             let ids = remap::remap_models(self.conn()?, ontology_id).await?;

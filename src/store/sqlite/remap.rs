@@ -205,3 +205,31 @@ pub(super) async fn iri_mapping_counts(
         .map(|(id, n)| (id, n.max(0) as u64))
         .collect())
 }
+
+pub(super) async fn without_experience(
+    conn: &mut SqliteConnection,
+    iris: &[String],
+) -> Result<Vec<String>, StoreError> {
+    let mut missing = Vec::new();
+    for chunk in iris.chunks(MAPPING_BATCH) {
+        let mut q = sqlx::QueryBuilder::<sqlx::Sqlite>::new("WITH c(n, iri) AS (");
+        let mut first = true;
+        for (n, iri) in chunk.iter().enumerate() {
+            q.push(if first { "VALUES (" } else { ", (" });
+            first = false;
+            q.push_bind(n as i64).push(", ").push_bind(iri).push(")");
+        }
+        q.push(
+            ") SELECT iri FROM c \
+             WHERE NOT EXISTS (SELECT 1 FROM models m \
+                 WHERE m.object_class = c.iri AND m.retired_at IS NULL) \
+               AND NOT EXISTS (SELECT 1 FROM pair_counts p \
+                 WHERE p.object_class = c.iri OR p.model_class = c.iri) \
+               AND NOT EXISTS (SELECT 1 FROM suitability_state s WHERE s.object_class = c.iri) \
+             ORDER BY n",
+        );
+        let found: Vec<String> = q.build_query_scalar().fetch_all(&mut *conn).await?;
+        missing.extend(found);
+    }
+    Ok(missing)
+}
