@@ -645,7 +645,10 @@ mod tests {
         assert_eq!(
             l.equivalent_classes,
             [
-                (format!("{EX}Apple"), "http://old.example/o#Apple".to_string()),
+                (
+                    format!("{EX}Apple"),
+                    "http://old.example/o#Apple".to_string()
+                ),
                 ("http://old.example/o#Pear".to_string(), format!("{EX}Pear")),
             ]
         );
@@ -658,7 +661,10 @@ mod tests {
         let l = ok(&xml, Format::RdfXml);
         assert_eq!(
             l.equivalent_classes,
-            [(format!("{EX}Apple"), "http://old.example/o#Apple".to_string())]
+            [(
+                format!("{EX}Apple"),
+                "http://old.example/o#Apple".to_string()
+            )]
         );
     }
 

@@ -401,7 +401,12 @@ impl Service {
         after: Option<&str>,
         limit: i64,
     ) -> Result<Vec<crate::store::IriMapping>, ServiceError> {
-        let known = self.store.list_ontologies().await?.iter().any(|r| r.id == id);
+        let known = self
+            .store
+            .list_ontologies()
+            .await?
+            .iter()
+            .any(|r| r.id == id);
         if !known {
             return Err(ServiceError::NotFound(format!("no ontology version {id}")));
         }

@@ -295,8 +295,7 @@ pub trait CatalogTx: Send {
     ) -> BoxFuture<'a, Result<(), StoreError>>;
 
     /// Deletes the P_t row of `key` (the object restarts from the prior).
-    fn delete_state<'a>(&'a mut self, key: &'a ObjectKey)
-    -> BoxFuture<'a, Result<(), StoreError>>;
+    fn delete_state<'a>(&'a mut self, key: &'a ObjectKey) -> BoxFuture<'a, Result<(), StoreError>>;
 
     /// Creates or replaces an action's hyperparameters and policy.    /// Creates or replaces an action's hyperparameters and policy.
     fn put_action<'a>(

@@ -16,6 +16,7 @@ mod contract;
 mod dashboards;
 mod export;
 mod heuristics;
+mod irimap;
 mod models;
 mod ontologies;
 mod ops;

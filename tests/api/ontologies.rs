@@ -62,7 +62,8 @@ async fn bad_ontologies_are_rejected_without_a_change() {
             "cycle",
         ),
         ("application/rdf+xml", laughs.into_bytes(), StatusCode::UNPROCESSABLE_ENTITY, "DTD"),
-        ("application/json", b"{}".to_vec(), StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported"),
+        ("application/owl+xml", b"<x/>".to_vec(), StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported"),
+        ("application/json", b"{}".to_vec(), StatusCode::UNPROCESSABLE_ENTITY, "format"),
     ];
     for (ct, body, status, needle) in cases {
         problem(

@@ -497,10 +497,7 @@ impl CatalogTx for Change {
         Box::pin(async move { remap::put_state(&mut self.tx, key, state).await })
     }
 
-    fn delete_state<'a>(
-        &'a mut self,
-        key: &'a ObjectKey,
-    ) -> BoxFuture<'a, Result<(), StoreError>> {
+    fn delete_state<'a>(&'a mut self, key: &'a ObjectKey) -> BoxFuture<'a, Result<(), StoreError>> {
         Box::pin(async move { remap::delete_state(&mut self.tx, key).await })
     }
 

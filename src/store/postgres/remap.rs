@@ -190,7 +190,10 @@ pub(super) async fn put_state(
     Ok(())
 }
 
-pub(super) async fn delete_state(conn: &mut PgConnection, key: &ObjectKey) -> Result<(), StoreError> {
+pub(super) async fn delete_state(
+    conn: &mut PgConnection,
+    key: &ObjectKey,
+) -> Result<(), StoreError> {
     sqlx::query(
         "DELETE FROM suitability_state WHERE action = $1 AND mode = $2 AND object_class = $3",
     )
@@ -268,7 +271,11 @@ pub(super) async fn without_experience(
                AND NOT EXISTS (SELECT 1 FROM suitability_state s WHERE s.object_class = c.iri) \
              ORDER BY n",
         );
-        let found: Vec<String> = q.build_query_scalar().fetch_all(&mut *conn).await.map_err(classify)?;
+        let found: Vec<String> = q
+            .build_query_scalar()
+            .fetch_all(&mut *conn)
+            .await
+            .map_err(classify)?;
         missing.extend(found);
     }
     Ok(missing)

@@ -17,8 +17,8 @@ use futures_util::future::BoxFuture;
 use sqlx::pool::PoolConnection;
 use sqlx::{Sqlite, SqliteConnection};
 
-use super::{SqliteStore, StoreError};
 use super::remap;
+use super::{SqliteStore, StoreError};
 use crate::store::ObjectKey;
 use crate::store::catalog::{
     ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, IriMapping, ModelFilter,
@@ -231,14 +231,18 @@ impl CatalogTx for Change {
         state: &'a SuitabilityState,
     ) -> BoxFuture<'a, Result<(), StoreError>> {
         Box::pin(async move {
-            super::put_state(self.conn()?, &key.action, &key.mode, &key.object_class, state).await
+            super::put_state(
+                self.conn()?,
+                &key.action,
+                &key.mode,
+                &key.object_class,
+                state,
+            )
+            .await
         })
     }
 
-    fn delete_state<'a>(
-        &'a mut self,
-        key: &'a ObjectKey,
-    ) -> BoxFuture<'a, Result<(), StoreError>> {
+    fn delete_state<'a>(&'a mut self, key: &'a ObjectKey) -> BoxFuture<'a, Result<(), StoreError>> {
         Box::pin(async move { remap::delete_state(self.conn()?, key).await })
     }
 
