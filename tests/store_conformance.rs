@@ -2052,11 +2052,12 @@ mod catalog {
     use suitgraph::ontology::{Format, Limits};
     use suitgraph::service::catalog::{InitialOntology, load};
     use suitgraph::store::{
-        CatalogTx, Inserted, ModelFilter, ModelRecord, NewModel, NewOntology, OutcomeOp, Store,
+        CatalogTx, Inserted, IriMapping, MappingOrigin, ModelFilter, ModelRecord, NewModel,
+        NewOntology, OutcomeOp, PairsMoved, Store,
     };
-    use suitgraph::suitability::{Hyperparameters, Policy, PosteriorForm};
+    use suitgraph::suitability::{Hyperparameters, Policy, PosteriorForm, SuitabilityState};
 
-    use super::report;
+    use super::{key, report, select};
 
     const CUP: &str = "urn:test#Cup";
     const MUG: &str = "urn:test#Mug";
@@ -2550,6 +2551,188 @@ mod catalog {
         commit(tx).await;
     }
 
+    fn mapping(old: &str, new: &str, origin: MappingOrigin) -> IriMapping {
+        IriMapping {
+            old_iri: format!("urn:test#{old}"),
+            new_iri: format!("urn:test#{new}"),
+            origin,
+        }
+    }
+
+    /// An upload's IRI mapping: stored with its version, then active models
+    /// and pair counts follow it by joins on it; rows meeting on one key are
+    /// summed, retired models and history keep their IRIs, and a dropped
+    /// change leaves everything as it was.
+    pub async fn an_iri_mapping_moves_models_and_pair_counts(store: &dyn Store) {
+        let (cup, _) = register(store, CUP, "cup").await;
+        let (glass, _) = register(store, "urn:test#Glass", "glass").await;
+        let (old_mug, _) = register(store, MUG, "old mug").await;
+        let mut tx = store.begin_change().await.unwrap();
+        tx.retire_model(old_mug.id).await.unwrap();
+        commit(tx).await;
+        for (object, success) in [
+            ("Cup", true),
+            ("Cup", true),
+            ("Mug", false),
+            ("Beaker", true),
+        ] {
+            let (plan, _) = report(object, None, success);
+            store.report(OutcomeOp { claim: None, plan }).await.unwrap();
+        }
+        // The SQLite writer now caches Beaker's counts.
+        let (_, seen) = select(store, "Beaker").await;
+        assert_eq!(seen.counts["urn:test#Model"].successes, 1);
+        let entries = vec![
+            mapping("Cup", "Beaker", MappingOrigin::Map),
+            mapping("Mug", "Beaker", MappingOrigin::EquivalentClass),
+            mapping("Glass", "Jar", MappingOrigin::Map),
+        ];
+
+        // Rolled back: nothing moves.
+        let mut tx = store.begin_change().await.unwrap();
+        let v = tx
+            .insert_active_ontology(&new_ontology("@prefix : <urn:m#> .", &[]))
+            .await
+            .unwrap();
+        tx.record_iri_map(v.id, &entries).await.unwrap();
+        assert_eq!(tx.remap_models(v.id).await.unwrap(), vec![cup.id, glass.id]);
+        tx.remap_pairs(v.id).await.unwrap();
+        drop(tx);
+        let on_cup = store.object_counts("grasp", "default", CUP).await.unwrap();
+        assert_eq!(
+            on_cup["urn:test#Model"].successes, 2,
+            "a dropped change moves nothing"
+        );
+        assert_eq!(
+            store.get_model(cup.id).await.unwrap().unwrap().object_class,
+            CUP
+        );
+
+        let mut tx = store.begin_change().await.unwrap();
+        let v = tx
+            .insert_active_ontology(&new_ontology("@prefix : <urn:m#> .", &[]))
+            .await
+            .unwrap();
+        let unknown = vec![
+            "urn:test#Cup".to_string(),
+            "urn:test#Nowhere".to_string(),
+            "urn:test#Glass".to_string(),
+            "urn:test#Elsewhere".to_string(),
+        ];
+        assert_eq!(
+            tx.without_experience(&unknown).await.unwrap(),
+            vec![
+                "urn:test#Nowhere".to_string(),
+                "urn:test#Elsewhere".to_string()
+            ],
+            "a pair count and an active model are experience"
+        );
+        tx.record_iri_map(v.id, &entries).await.unwrap();
+        assert_eq!(tx.remap_models(v.id).await.unwrap(), vec![cup.id, glass.id]);
+        let moved = tx.remap_pairs(v.id).await.unwrap();
+        assert_eq!(
+            moved,
+            PairsMoved {
+                rows: 2,
+                outcomes: 3,
+                merged: 1
+            },
+            "Cup and Mug meet on Beaker, which had a row"
+        );
+        let again = tx.remap_pairs(v.id).await.unwrap();
+        assert_eq!(
+            again,
+            PairsMoved::default(),
+            "nothing is left under an old IRI"
+        );
+        commit(tx).await;
+
+        let on_beaker = store
+            .object_counts("grasp", "default", "urn:test#Beaker")
+            .await
+            .unwrap();
+        let c = on_beaker["urn:test#Model"];
+        assert_eq!((c.successes, c.failures), (3, 1), "summed");
+        let (_, seen) = select(store, "Beaker").await;
+        let c = seen.counts["urn:test#Model"];
+        assert_eq!(
+            (c.successes, c.failures),
+            (3, 1),
+            "a selection sees the moved counts, not a cached copy"
+        );
+        assert!(
+            store
+                .object_counts("grasp", "default", CUP)
+                .await
+                .unwrap()
+                .is_empty()
+        );
+        assert!(
+            store
+                .object_counts("grasp", "default", MUG)
+                .await
+                .unwrap()
+                .is_empty()
+        );
+        let classes: Vec<String> = active(store)
+            .await
+            .into_iter()
+            .map(|m| m.object_class)
+            .collect();
+        assert_eq!(
+            classes,
+            vec!["urn:test#Beaker".to_string(), "urn:test#Jar".to_string()]
+        );
+        let retired = store.get_model(old_mug.id).await.unwrap().unwrap();
+        assert_eq!(retired.object_class, MUG, "a retired model keeps its IRI");
+        assert_eq!(
+            store.iri_mappings(v.id, None, 10).await.unwrap(),
+            vec![entries[0].clone(), entries[2].clone(), entries[1].clone()],
+            "by old IRI"
+        );
+        assert_eq!(
+            store
+                .iri_mappings(v.id, Some("urn:test#Cup"), 1)
+                .await
+                .unwrap(),
+            vec![entries[2].clone()]
+        );
+        let counts = store.iri_mapping_counts().await.unwrap();
+        assert_eq!(counts.get(&v.id), Some(&3));
+        assert_eq!(counts.len(), 1);
+    }
+
+    /// P_t rows come in pages in byte order of their key; a change may
+    /// write and delete them.
+    pub async fn p_t_rows_are_paged_put_and_deleted(store: &dyn Store) {
+        for object in ["Mug", "Cup", "Glass"] {
+            select(store, object).await;
+        }
+        let mut tx = store.begin_change().await.unwrap();
+        let first = tx.states_page(None, 2).await.unwrap();
+        let names: Vec<&str> = first.iter().map(|(k, _)| k.object_class.as_str()).collect();
+        assert_eq!(names, vec!["urn:test#Cup", "urn:test#Glass"]);
+        assert_eq!(first[0].1.t, 1);
+        assert_eq!(first[0].1.log_p, vec![("urn:test#Model".to_string(), 0.0)]);
+        let rest = tx.states_page(Some(&first[1].0), 2).await.unwrap();
+        assert_eq!(rest.len(), 1);
+        assert_eq!(rest[0].0, key("Mug"));
+        let carried = SuitabilityState {
+            t: 5,
+            log_p: vec![("urn:test#Tool".into(), 0.0)],
+        };
+        tx.put_state(&key("Jar"), &carried).await.unwrap();
+        tx.put_state(&key("Mug"), &carried).await.unwrap();
+        tx.delete_state(&key("Cup")).await.unwrap();
+        commit(tx).await;
+        let (_, jar) = select(store, "Jar").await;
+        assert_eq!(jar.state, carried);
+        let (_, mug) = select(store, "Mug").await;
+        assert_eq!(mug.state.t, 5, "put replaces");
+        let (_, cup) = select(store, "Cup").await;
+        assert_eq!(cup.state.t, 0, "a deleted row restarts from the prior");
+    }
+
     type AnyError = Box<dyn std::error::Error + Send + Sync>;
 
     fn bundled() -> Result<InitialOntology, AnyError> {
@@ -2684,6 +2867,18 @@ mod catalog {
                         &e.store,
                     ))
                     .await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn an_iri_mapping_moves_models_and_pair_counts() {
+                    let Some(e) = engine().await else { return };
+                    super::an_iri_mapping_moves_models_and_pair_counts(&*e.store).await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn p_t_rows_are_paged_put_and_deleted() {
+                    let Some(e) = engine().await else { return };
+                    super::p_t_rows_are_paged_put_and_deleted(&*e.store).await;
                 }
 
                 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -2823,9 +3018,14 @@ async fn postgres_catalog_changes_reach_the_other_replica() {
         ),
     );
     assert!(b.catalog().taxonomy().lookup("Quince").is_err());
-    a.upload_ontology(extended.into_bytes(), Format::RdfXml, &Limits::default())
-        .await
-        .unwrap();
+    a.upload_ontology(
+        extended.into_bytes(),
+        Format::RdfXml,
+        &Default::default(),
+        &Limits::default(),
+    )
+    .await
+    .unwrap();
     b.refresh_catalog().await.unwrap();
     assert!(b.catalog().taxonomy().lookup("Quince").is_ok());
     assert_eq!(

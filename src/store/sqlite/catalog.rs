@@ -12,6 +12,8 @@
 //! Nothing else in suitgraph uses it; sqlx's migrator keeps its own table.
 
 use std::collections::HashMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use futures_util::future::BoxFuture;
 use sqlx::pool::PoolConnection;
@@ -60,6 +62,17 @@ struct Change {
     conn: Option<PoolConnection<Sqlite>>,
     /// Something was written: the commit bumps the version.
     dirty: bool,
+    /// The writer's flag for a cache of P_t and pair counts that this
+    /// change makes stale (see `writer::Handle::stale`).
+    stale: Arc<AtomicBool>,
+}
+
+impl Change {
+    /// Marks the writer's cache stale before P_t or pair counts are
+    /// rewritten; dropping it after a rollback costs only reloads.
+    fn touch_experience(&self) {
+        self.stale.store(true, Ordering::Release);
+    }
 }
 
 impl Change {
@@ -214,7 +227,10 @@ impl CatalogTx for Change {
     }
 
     fn remap_pairs(&mut self, ontology_id: i64) -> BoxFuture<'_, Result<PairsMoved, StoreError>> {
-        Box::pin(async move { remap::remap_pairs(self.conn()?, ontology_id).await })
+        Box::pin(async move {
+            self.touch_experience();
+            remap::remap_pairs(self.conn()?, ontology_id).await
+        })
     }
 
     fn states_page<'a>(
@@ -243,7 +259,10 @@ impl CatalogTx for Change {
     }
 
     fn delete_state<'a>(&'a mut self, key: &'a ObjectKey) -> BoxFuture<'a, Result<(), StoreError>> {
-        Box::pin(async move { remap::delete_state(self.conn()?, key).await })
+        Box::pin(async move {
+            self.touch_experience();
+            remap::delete_state(self.conn()?, key).await
+        })
     }
 
     fn put_action<'a>(
@@ -300,6 +319,7 @@ impl CatalogStore for SqliteStore {
             Ok(Box::new(Change {
                 conn: Some(conn),
                 dirty: false,
+                stale: Arc::clone(&self.writer.stale),
             }) as Box<dyn CatalogTx>)
         })
     }

@@ -21,7 +21,7 @@
 
 use std::collections::HashMap;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 use sqlx::sqlite::SqliteConnectOptions;
@@ -129,6 +129,12 @@ impl Op {
 pub(super) struct Handle {
     tx: mpsc::Sender<Op>,
     pub(super) stats: Arc<Stats>,
+    /// Set by a catalog change that rewrites P_t or pair counts on the
+    /// write connection (an upload's IRI mapping): `data_version` does not
+    /// move for a commit on this very connection, so the cache is dropped
+    /// at the next batch instead. The change holds the connection, so no
+    /// batch runs between its writes and that check.
+    pub(super) stale: Arc<AtomicBool>,
 }
 
 impl Handle {
@@ -144,11 +150,13 @@ impl Handle {
     pub(super) fn spawn(pool: SqlitePool, config: WriterConfig) -> Result<Handle, StoreError> {
         let (tx, rx) = mpsc::channel(config.queue.max(1));
         let stats = Arc::new(Stats::default());
+        let stale = Arc::new(AtomicBool::new(false));
         let writer = Writer {
             pool,
             config,
             stats: Arc::clone(&stats),
             cache: Cache::default(),
+            stale: Arc::clone(&stale),
         };
         let unavailable = |e: std::io::Error| {
             StoreError::Unavailable(format!("cannot start the writer thread: {e}"))
@@ -168,7 +176,7 @@ impl Handle {
                 })
             })
             .map_err(unavailable)?;
-        Ok(Handle { tx, stats })
+        Ok(Handle { tx, stats, stale })
     }
 
     pub(super) async fn submit<T>(
@@ -212,6 +220,7 @@ struct Writer {
     config: WriterConfig,
     stats: Arc<Stats>,
     cache: Cache,
+    stale: Arc<AtomicBool>,
 }
 
 /// An answer held back until the batch is durable; indexes point into
@@ -381,7 +390,7 @@ impl Writer {
         // One query per batch; the write lock is held, so nothing else
         // commits until this batch does.
         let (version, mut next_selection, mut next_outcome) = batch_start(conn).await?;
-        if self.cache.data_version != Some(version) {
+        if self.stale.swap(false, Ordering::AcqRel) || self.cache.data_version != Some(version) {
             self.cache.objects.clear();
             self.cache.data_version = Some(version);
         }
