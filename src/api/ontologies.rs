@@ -219,7 +219,7 @@ impl From<&OntologyRecord> for OntologyDto {
 /// Upload a new ontology version and make it active.
 ///
 /// The body is RDF/XML (`application/rdf+xml`) or Turtle (`text/turtle`),
-/// or JSON (`application/json`, [`JsonUpload`]) holding the document with
+/// or JSON (`application/json`, the `JsonUpload` schema) holding the document with
 /// an IRI mapping. Experience is keyed by class IRI, so every outcome is
 /// kept; a mapping (`iri_map`, `equivalent_classes`) also carries models,
 /// pair counts and P_t from IRIs the new version lacks to their new IRIs in
