@@ -23,6 +23,8 @@ from .types import (
     ClassRef,
     Cluster,
     Generalisation,
+    IriMapApplied,
+    IriMapping,
     Model,
     ObjectSuitability,
     OntologyVersion,
@@ -39,6 +41,7 @@ from .types import (
     SpecificationCandidate,
     Suitability,
     Training,
+    UploadPreview,
 )
 
 __all__ = [
@@ -49,6 +52,8 @@ __all__ = [
     "Client",
     "Cluster",
     "Generalisation",
+    "IriMapApplied",
+    "IriMapping",
     "Model",
     "ObjectSuitability",
     "OntologyVersion",
@@ -68,5 +73,6 @@ __all__ = [
     "SuitgraphError",
     "Training",
     "TransportError",
+    "UploadPreview",
 ]
 __version__ = "0.1.0"

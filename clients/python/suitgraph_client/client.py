@@ -15,6 +15,7 @@ from .types import (
     ClassRef,
     Cluster,
     Generalisation,
+    IriMapping,
     Model,
     OntologyVersion,
     Outcome,
@@ -26,6 +27,7 @@ from .types import (
     SimilarityResult,
     Specification,
     Suitability,
+    UploadPreview,
 )
 
 RETRY_STATUSES = frozenset({429, 502, 503, 504})
@@ -190,11 +192,68 @@ class Client:
 
     # -- ontology and classes ---------------------------------------------
 
-    def upload_ontology(self, document: bytes, content_type: str = "application/rdf+xml") -> OntologyVersion:
-        """Stores a new ontology version (RDF/XML or Turtle) and makes it active."""
+    def upload_ontology(
+        self,
+        document: Union[bytes, str],
+        content_type: str = "application/rdf+xml",
+        iri_map: Optional[Dict[str, str]] = None,
+        equivalent_classes: bool = False,
+    ) -> OntologyVersion:
+        """Stores a new ontology version (RDF/XML or Turtle) and makes it active.
+
+        ``iri_map`` (old class IRI -> new class IRI) and ``equivalent_classes``
+        (use the document's ``owl:equivalentClass`` axioms) carry models, pair
+        counts and P_t from IRIs the new version lacks to their new IRIs; the
+        answer's ``iri_map_applied`` says what was carried.
+        """
         return OntologyVersion.from_json(
-            self._request("POST", "/v1/ontologies", data=document, headers={"Content-Type": content_type}).json()
+            self._upload(document, content_type, iri_map, equivalent_classes, dry_run=False)
         )
+
+    def preview_ontology(
+        self,
+        document: Union[bytes, str],
+        content_type: str = "application/rdf+xml",
+        iri_map: Optional[Dict[str, str]] = None,
+        equivalent_classes: bool = False,
+    ) -> UploadPreview:
+        """What :meth:`upload_ontology` would change, storing nothing (``dry_run``)."""
+        return UploadPreview.from_json(
+            self._upload(document, content_type, iri_map, equivalent_classes, dry_run=True)
+        )
+
+    def _upload(
+        self,
+        document: Union[bytes, str],
+        content_type: str,
+        iri_map: Optional[Dict[str, str]],
+        equivalent_classes: bool,
+        dry_run: bool,
+    ) -> Any:
+        params: Dict[str, Any] = {"dry_run": "true" if dry_run else None}
+        if iri_map is None:
+            # A raw body, as before; the equivalence switch is a query parameter.
+            if equivalent_classes:
+                params["equivalent_classes"] = "true"
+            data = document.encode("utf-8") if isinstance(document, str) else document
+            response = self._request(
+                "POST", "/v1/ontologies", params=params, data=data, headers={"Content-Type": content_type}
+            )
+            return response.json()
+        text = document.decode("utf-8") if isinstance(document, bytes) else document
+        essence = content_type.split(";")[0].strip().lower()
+        body = {
+            "format": "turtle" if essence in ("text/turtle", "application/x-turtle") else "rdfxml",
+            "document": text,
+            "iri_map": dict(iri_map),
+            "equivalent_classes": bool(equivalent_classes),
+        }
+        return self._request("POST", "/v1/ontologies", params=params, json=body).json()
+
+    def ontology_iri_map(self, ontology_id: int, limit: Optional[int] = None) -> Iterator[IriMapping]:
+        """The IRI mapping applied when version ``ontology_id`` was uploaded, following the pages."""
+        path = f"/v1/ontologies/{int(ontology_id)}/iri-map"
+        return (IriMapping.from_json(m) for m in self._paged(path, limit=limit))
 
     def active_ontology(self) -> OntologyVersion:
         return OntologyVersion.from_json(self._get("/v1/ontologies/active"))

@@ -271,6 +271,36 @@ class SelectionSummary(_Typed):
 
 
 @dataclass(frozen=True)
+class IriMapping(_Typed):
+    """One old class IRI an upload carried to a new one."""
+
+    old_iri: str
+    new_iri: str
+    #: ``map`` (the upload's ``iri_map``) or ``equivalent_class``.
+    origin: str
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+
+@dataclass(frozen=True)
+class IriMapApplied(_Typed):
+    """What an upload's IRI mapping carried over (or, in a dry run, would)."""
+
+    entries: int
+    from_equivalent_classes: int
+    sample: List[IriMapping] = field(default_factory=list)
+    models_remapped: List[int] = field(default_factory=list)
+    pairs_carried: int = 0
+    outcomes_carried: int = 0
+    pairs_merged: int = 0
+    states_carried: int = 0
+    states_dropped: int = 0
+    states_rekeyed: int = 0
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"sample": _list(IriMapping.from_json)}
+
+
+@dataclass(frozen=True)
 class OntologyVersion(_Typed):
     id: int
     format: str
@@ -282,7 +312,36 @@ class OntologyVersion(_Typed):
     active: bool
     warnings: List[Any] = field(default_factory=list)
     created_at: Optional[str] = None
+    #: How many IRI mapping entries this version's upload applied.
+    iri_mappings: int = 0
+    #: Only in the answer to an upload with a mapping.
+    iri_map_applied: Optional[IriMapApplied] = None
     raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"iri_map_applied": IriMapApplied.from_json}
+
+
+@dataclass(frozen=True)
+class UploadPreview(_Typed):
+    """What an upload would change (``dry_run``); nothing was stored."""
+
+    format: str
+    classes: int
+    sha256: str
+    classes_added: int
+    classes_removed: int
+    classes_added_sample: List[str] = field(default_factory=list)
+    classes_removed_sample: List[str] = field(default_factory=list)
+    warnings: List[Any] = field(default_factory=list)
+    orphaned_models: List[int] = field(default_factory=list)
+    orphaned_pairs: int = 0
+    orphaned_outcomes: int = 0
+    orphaned_states: int = 0
+    #: With a mapping: what it would carry over.
+    iri_map: Optional[IriMapApplied] = None
+    raw: Dict[str, Any] = field(repr=False, default_factory=dict)
+
+    _nested = {"iri_map": IriMapApplied.from_json}
 
 
 @dataclass(frozen=True)

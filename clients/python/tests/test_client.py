@@ -1,6 +1,7 @@
 """The client against a real server (no mocks of the service)."""
 
 import http.server
+from pathlib import Path
 import socket
 import threading
 
@@ -295,3 +296,49 @@ def test_every_call_returns_a_typed_result(client):
     assert len(jsonl.strip().splitlines()) == len(rows)
     retired = client.retire_model(m.id)
     assert isinstance(retired, Model) and not retired.active and retired.retired_at
+
+
+KITCHEN = Path(__file__).resolve().parents[3] / "tests" / "data" / "kitchen-equivalent.ttl"
+K = "http://example.org/kitchen#"
+
+
+def test_an_upload_with_an_iri_map_carries_experience(client):
+    from suitgraph_client import IriMapApplied, IriMapping, OntologyVersion, UploadPreview
+
+    apple = client.register_model("grasp", "Apple", name="grasp-apple")
+    sel = client.select("grasp", "Banana", robot_id="hsr-1", seed=1)
+    client.report(sel, True)
+    document = KITCHEN.read_text()
+
+    preview = client.preview_ontology(document, "text/turtle", iri_map={HH + "Banana": K + "Citrus"},
+                                      equivalent_classes=True)
+    assert isinstance(preview, UploadPreview) and isinstance(preview.iri_map, IriMapApplied)
+    assert preview.iri_map.models_remapped == [apple.id] and preview.orphaned_models == []
+    assert preview.iri_map.pairs_carried == 1 and preview.iri_map.outcomes_carried == 1
+    assert len(client.ontologies()) == 1, "a dry run stores nothing"
+
+    with pytest.raises(ProblemError) as bad:
+        client.upload_ontology(document, "text/turtle", iri_map={HH + "Apple": K + "Nope"})
+    assert bad.value.status == 422 and K + "Nope" in bad.value.detail
+    assert len(client.ontologies()) == 1
+
+    up = client.upload_ontology(document, "text/turtle", iri_map={HH + "Banana": K + "Citrus"},
+                                equivalent_classes=True)
+    assert isinstance(up, OntologyVersion) and up.iri_mappings == 10
+    applied = up.iri_map_applied
+    assert isinstance(applied, IriMapApplied)
+    assert applied.entries == 10 and applied.from_equivalent_classes == 9
+    assert applied.models_remapped == [apple.id] and applied.states_carried == 1
+    assert all(isinstance(m, IriMapping) for m in applied.sample)
+    entries = list(client.ontology_iri_map(up.id, limit=3))
+    assert len(entries) == 10
+    banana = next(m for m in entries if m.old_iri == HH + "Banana")
+    assert (banana.new_iri, banana.origin) == (K + "Citrus", "map")
+    assert client.get_model(apple.id).object_class.iri == K + "Apple"
+    again = client.select("grasp", K + "Citrus", robot_id="hsr-1")
+    assert again.t == sel.t + 1
+    assert [(c.model_id, c.successes, c.failures) for c in again.candidates] == [(apple.id, 1, 0)]
+
+    # A raw body with the equivalence switch as a query parameter.
+    raw = client.preview_ontology(KITCHEN.read_bytes(), "text/turtle", equivalent_classes=True)
+    assert raw.iri_map is not None and raw.iri_map.entries == 0
