@@ -13,7 +13,7 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 
 use super::ServiceError;
 use super::catalog::ChangeTx;
-use crate::ontology::Taxonomy;
+use crate::ontology::{Taxonomy, excerpt};
 use crate::store::{IriMapping, MappingOrigin, ModelRecord, ObjectKey, PairsMoved};
 
 /// Most entries one upload's mapping may have (explicit and derived from
@@ -106,13 +106,16 @@ pub fn resolve(
     for (old, target) in &request.explicit {
         if new.find(target).is_none() {
             return Err(ServiceError::Invalid(format!(
-                "iri_map maps {old} to {target}, which is not a class of the uploaded ontology"
+                "iri_map maps {} to {}, which is not a class of the uploaded ontology",
+                excerpt(old),
+                excerpt(target)
             )));
         }
         if new.find(old).is_some() {
             return Err(ServiceError::Invalid(format!(
-                "iri_map maps {old}, which is still a class of the uploaded ontology: \
-                 a mapping only carries IRIs that disappear"
+                "iri_map maps {}, which is still a class of the uploaded ontology: \
+                 a mapping only carries IRIs that disappear",
+                excerpt(old)
             )));
         }
         if active.find(old).is_none() {
@@ -149,11 +152,18 @@ pub fn resolve(
                     origin: MappingOrigin::EquivalentClass,
                 });
             } else {
+                let shown: Vec<String> = targets.iter().take(5).map(|t| excerpt(t)).collect();
                 return Err(ServiceError::Invalid(format!(
-                    "owl:equivalentClass makes {old} equivalent to {} classes of the uploaded \
-                     ontology ({}); give its new IRI in iri_map",
+                    "owl:equivalentClass makes {} equivalent to {} classes of the uploaded \
+                     ontology ({}{}); give its new IRI in iri_map",
+                    excerpt(old),
                     targets.len(),
-                    targets.join(", ")
+                    shown.join(", "),
+                    if targets.len() > shown.len() {
+                        ", …"
+                    } else {
+                        ""
+                    }
                 )));
             }
         }
@@ -205,7 +215,9 @@ pub fn check_models(models: &[ModelRecord], map: &IriMap) -> Result<(), ServiceE
             return Err(ServiceError::Conflict(format!(
                 "the IRI mapping would give models {first} and {second} the same slot \
                  (action '{}', mode '{}', class {}); retire one first or map it elsewhere",
-                m.action, m.mode, slot.2
+                m.action,
+                m.mode,
+                excerpt(slot.2)
             )));
         }
     }
@@ -304,4 +316,158 @@ async fn remap_states(
         after = page.last().map(|(k, _)| k.clone());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ontology::{Format, Limits, load};
+
+    fn taxonomy(body: &str) -> crate::ontology::Loaded {
+        let text = format!(
+            "@prefix owl: <http://www.w3.org/2002/07/owl#> .\n\
+             @prefix rdfs: <http://www.w3.org/2000/01/rdf-schema#> .\n\
+             @prefix o: <urn:old#> .\n@prefix : <urn:new#> .\n{body}\n"
+        );
+        match load(text.as_bytes(), Format::Turtle, &Limits::default()) {
+            Ok(l) => l,
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    fn invalid(r: Result<(IriMap, Vec<String>), ServiceError>) -> String {
+        match r {
+            Err(ServiceError::Invalid(m)) => m,
+            other => panic!("expected a 422, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn equivalences_map_disappearing_iris_and_explicit_entries_win() {
+        let active =
+            taxonomy("o:A a owl:Class . o:B a owl:Class . o:C a owl:Class . :Kept a owl:Class .");
+        let new = taxonomy(
+            ":A a owl:Class ; owl:equivalentClass o:A .\n\
+             o:B owl:equivalentClass :B .\n:B a owl:Class .\n\
+             :C a owl:Class ; owl:equivalentClass o:C .\n\
+             :Kept a owl:Class ; owl:equivalentClass :A .\n\
+             :X a owl:Class ; owl:equivalentClass o:Unknown .",
+        );
+        let request = IriMapRequest {
+            explicit: [("urn:old#C".to_string(), "urn:new#A".to_string())].into(),
+            equivalent_classes: true,
+        };
+        let (map, unknown) = resolve(
+            &request,
+            &new.equivalent_classes,
+            &new.taxonomy,
+            &active.taxonomy,
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert!(unknown.is_empty());
+        let got: Vec<(&str, &str, MappingOrigin)> = map
+            .entries()
+            .iter()
+            .map(|m| (m.old_iri.as_str(), m.new_iri.as_str(), m.origin))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                ("urn:old#A", "urn:new#A", MappingOrigin::EquivalentClass),
+                ("urn:old#B", "urn:new#B", MappingOrigin::EquivalentClass),
+                ("urn:old#C", "urn:new#A", MappingOrigin::Map),
+            ]
+        );
+        assert_eq!(map.apply("urn:old#B"), "urn:new#B");
+        assert_eq!(map.apply("urn:new#Kept"), "urn:new#Kept");
+        // Without the switch the axioms are not used.
+        let (map, _) = resolve(
+            &IriMapRequest::default(),
+            &new.equivalent_classes,
+            &new.taxonomy,
+            &active.taxonomy,
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert!(map.is_empty());
+    }
+
+    #[test]
+    fn bad_entries_are_refused_by_iri() {
+        let active = taxonomy("o:A a owl:Class .");
+        let new = taxonomy(
+            ":A a owl:Class ; owl:equivalentClass o:A .\n:B a owl:Class ; owl:equivalentClass o:A .",
+        );
+        let explicit = |old: &str, new_iri: &str| IriMapRequest {
+            explicit: [(old.to_string(), new_iri.to_string())].into(),
+            equivalent_classes: false,
+        };
+        let r = |req: &IriMapRequest| {
+            resolve(
+                req,
+                &new.equivalent_classes,
+                &new.taxonomy,
+                &active.taxonomy,
+            )
+        };
+        assert!(invalid(r(&explicit("urn:old#A", "urn:new#Z"))).contains("urn:new#Z"));
+        assert!(
+            invalid(r(&explicit("urn:new#B", "urn:new#A"))).contains("urn:new#B, which is still")
+        );
+        let ambiguous = invalid(r(&IriMapRequest {
+            equivalent_classes: true,
+            ..IriMapRequest::default()
+        }));
+        assert!(
+            ambiguous.contains("urn:old#A equivalent to 2 classes"),
+            "{ambiguous}"
+        );
+        // An explicit entry settles it.
+        assert!(
+            r(&IriMapRequest {
+                equivalent_classes: true,
+                ..explicit("urn:old#A", "urn:new#B")
+            })
+            .is_ok()
+        );
+        // A source the active version lacks is for the store to look up.
+        let (_, unknown) =
+            r(&explicit("urn:old#Gone", "urn:new#A")).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(unknown, ["urn:old#Gone"]);
+    }
+
+    #[test]
+    fn two_models_on_one_mapped_slot_conflict_by_id() {
+        let model = |id: i64, action: &str, class: &str| ModelRecord {
+            id,
+            action: action.into(),
+            mode: "default".into(),
+            object_class: class.into(),
+            name: String::new(),
+            parameters: serde_json::Value::Null,
+            uri: None,
+            training_executions: 0,
+            training_successes: 0,
+            promoted_from: None,
+            created_at: String::new(),
+            retired_at: None,
+        };
+        let map = IriMap::new(vec![IriMapping {
+            old_iri: "urn:old#A".into(),
+            new_iri: "urn:new#A".into(),
+            origin: MappingOrigin::Map,
+        }]);
+        let apart = [
+            model(1, "grasp", "urn:old#A"),
+            model(2, "push", "urn:new#A"),
+        ];
+        assert!(check_models(&apart, &map).is_ok());
+        let meet = [
+            model(7, "grasp", "urn:new#A"),
+            model(3, "grasp", "urn:old#A"),
+        ];
+        match check_models(&meet, &map) {
+            Err(ServiceError::Conflict(m)) => assert!(m.contains("models 3 and 7"), "{m}"),
+            other => panic!("{other:?}"),
+        }
+    }
 }

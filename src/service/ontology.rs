@@ -111,8 +111,9 @@ async fn install(
         let missing = tx.without_experience(&unknown).await?;
         if let Some(first) = missing.first() {
             return Err(ServiceError::Invalid(format!(
-                "iri_map maps {first}, which is neither a class of the active ontology nor \
-                 in stored experience (models, pair counts, P_t)"
+                "iri_map maps {}, which is neither a class of the active ontology nor \
+                 in stored experience (models, pair counts, P_t)",
+                ontology::excerpt(first)
             )));
         }
     }
