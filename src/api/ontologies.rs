@@ -58,13 +58,49 @@ pub struct JsonUpload {
     /// active version (or an IRI stored experience uses) that this document
     /// lacks. An entry wins over an `owl:equivalentClass` pair for the same
     /// old IRI.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "unique_entries")]
     #[schema(value_type = Option<BTreeMap<String, String>>)]
     pub iri_map: Option<BTreeMap<String, String>>,
     /// Also map by the document's `owl:equivalentClass` axioms between
     /// named classes (as the query parameter does for a raw body).
     #[serde(default)]
     pub equivalent_classes: Option<bool>,
+}
+
+/// `iri_map` as a map that names each old IRI once: JSON allows a repeated
+/// key, and silently keeping the last of two targets would carry experience
+/// somewhere the client may not have meant.
+fn unique_entries<'de, D>(d: D) -> Result<Option<BTreeMap<String, String>>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+{
+    struct Entries;
+    impl<'de> serde::de::Visitor<'de> for Entries {
+        type Value = Option<BTreeMap<String, String>>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("an object from old class IRI to new class IRI")
+        }
+        fn visit_unit<E: serde::de::Error>(self) -> Result<Self::Value, E> {
+            Ok(None)
+        }
+        fn visit_map<A: serde::de::MapAccess<'de>>(
+            self,
+            mut m: A,
+        ) -> Result<Self::Value, A::Error> {
+            let mut out = BTreeMap::new();
+            while let Some((old, new)) = m.next_entry::<String, String>()? {
+                if out.contains_key(&old) {
+                    return Err(serde::de::Error::custom(format!(
+                        "iri_map names {} twice",
+                        crate::ontology::excerpt(&old)
+                    )));
+                }
+                out.insert(old, new);
+            }
+            Ok(Some(out))
+        }
+    }
+    d.deserialize_any(Entries)
 }
 
 /// One applied mapping entry.

@@ -407,6 +407,21 @@ async fn invalid_mappings_are_422s_that_store_nothing() {
         problem(upload_json(&app, query, &body).await, status, &needle).await;
         assert_eq!(stored(&app).await, before, "{needle}: nothing stored");
     }
+    let twice = format!(
+        "{{\"format\": \"turtle\", \"document\": {}, \"iri_map\": {{\"{a}\": \"{ka}\", \"{a}\": \"{kf}\"}}}}",
+        serde_json::to_string(KITCHEN).unwrap(),
+        a = hh("Apple"),
+        ka = k("Apple"),
+        kf = k("Fruit"),
+    );
+    problem(
+        app.post_raw("/v1/ontologies", "application/json", twice.into_bytes())
+            .await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        &format!("iri_map names {} twice", hh("Apple")),
+    )
+    .await;
+    assert_eq!(stored(&app).await, before);
     problem(
         app.post_raw(
             "/v1/ontologies",
