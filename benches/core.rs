@@ -183,6 +183,7 @@ fn catalog_and_lookup(c: &mut Criterion) {
     let active = Arc::new(ActiveOntology {
         record,
         taxonomy: t,
+        carried: Default::default(),
     });
     let catalog = Catalog::new(Arc::clone(&active), models.clone(), Vec::new());
     let mut g = c.benchmark_group("catalog_1m");

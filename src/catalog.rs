@@ -18,6 +18,19 @@ use crate::suitability::{Hyperparameters, Policy};
 pub struct ActiveOntology {
     pub record: OntologyRecord,
     pub taxonomy: Taxonomy,
+    /// The IRI mapping the upload of this version applied (old IRI -> new
+    /// IRI; empty without one), so that an outcome reported now for a
+    /// selection made before that upload counts under the new IRI. At most
+    /// an upload's bound of entries (100,000).
+    pub carried: HashMap<String, String>,
+}
+
+impl ActiveOntology {
+    /// `iri` as this version's upload carried it: the new IRI of a mapped
+    /// old one, any other IRI unchanged.
+    pub fn carried<'a>(&'a self, iri: &'a str) -> &'a str {
+        self.carried.get(iri).map_or(iri, String::as_str)
+    }
 }
 
 /// Active models of one (action, mode).
@@ -374,6 +387,7 @@ mod tests {
             .expect("household loads")
             .taxonomy;
         Arc::new(ActiveOntology {
+            carried: HashMap::new(),
             record: OntologyRecord {
                 id: 1,
                 sha256: String::new(),

@@ -1756,6 +1756,7 @@ mod reads {
                 .unwrap()
                 .taxonomy;
             let ontology = Arc::new(ActiveOntology {
+                carried: Default::default(),
                 record: OntologyRecord {
                     id: 1,
                     sha256: String::new(),

@@ -18,6 +18,7 @@
 //! several processes starting on an empty database one installs the initial
 //! ontology and the others load it.
 
+use std::collections::HashMap;
 use std::sync::Arc;
 
 use thiserror::Error;
@@ -26,7 +27,7 @@ use super::ontology::{new_ontology, stored_format};
 use super::{Service, ServiceError};
 use crate::catalog::{ActiveOntology, Catalog, Knowledge};
 use crate::ontology::{self, Format, OntologyError};
-use crate::store::{CatalogSource, CatalogStore, CatalogTx, StoreError};
+use crate::store::{CatalogSource, CatalogStore, CatalogTx, IriMapping, StoreError};
 
 /// The open change a catalog write works in: the store's [`CatalogTx`].
 ///
@@ -141,7 +142,12 @@ async fn begin(
                 actions: tx.actions().await?,
                 version: started,
             };
-            let rebuilt = rebuild(source, knowledge.snapshot(), limits.clone()).await?;
+            let current = knowledge.snapshot();
+            let carried = match new_version(&source, &current) {
+                Some(id) => carried_map(tx.iri_map_of(id).await?),
+                None => HashMap::new(),
+            };
+            let rebuilt = rebuild(source, current, limits.clone(), carried).await?;
             knowledge.publish(rebuilt, started);
         }
     }
@@ -172,12 +178,14 @@ impl Service {
         }
         let source = self.store.catalog_source().await?;
         let version = source.version;
-        let rebuilt = rebuild(
-            source,
-            self.knowledge.snapshot(),
-            self.ontology_limits.clone(),
-        )
-        .await?;
+        let current = self.knowledge.snapshot();
+        // A version's mapping never changes once its upload committed, so
+        // reading it outside the snapshot of the rows is still consistent.
+        let carried = match new_version(&source, &current) {
+            Some(id) => carried_map(self.store.iri_mappings(id, None, i64::MAX).await?),
+            None => HashMap::new(),
+        };
+        let rebuilt = rebuild(source, current, self.ontology_limits.clone(), carried).await?;
         if self.knowledge.publish(rebuilt, version) {
             tracing::info!(version, "catalog reloaded: changed by another replica");
         }
@@ -192,8 +200,9 @@ async fn rebuild(
     source: CatalogSource,
     current: Arc<Catalog>,
     limits: ontology::Limits,
+    carried: HashMap<String, String>,
 ) -> Result<Catalog, StoreError> {
-    tokio::task::spawn_blocking(move || build(source, &current, &limits))
+    tokio::task::spawn_blocking(move || build(source, &current, &limits, carried))
         .await
         .map_err(|e| StoreError::Database(format!("the catalog rebuild failed: {e}")))?
 }
@@ -205,6 +214,7 @@ fn build(
     source: CatalogSource,
     current: &Catalog,
     limits: &ontology::Limits,
+    carried: HashMap<String, String>,
 ) -> Result<Catalog, StoreError> {
     let Some(stored) = source.ontology else {
         return Err(StoreError::Corrupt(
@@ -226,9 +236,27 @@ fn build(
         Arc::new(ActiveOntology {
             record: stored.record,
             taxonomy: loaded.taxonomy,
+            carried,
         })
     };
     Ok(Catalog::new(active, source.models, source.actions))
+}
+
+/// The id of the active version `source` names when it is not the one
+/// `current` was built on (whose mapping the rebuild must then read).
+fn new_version(source: &CatalogSource, current: &Catalog) -> Option<i64> {
+    let stored = source.ontology.as_ref()?;
+    let same = stored.record.id == current.ontology.record.id
+        && stored.record.sha256 == current.ontology.record.sha256;
+    (!same).then_some(stored.record.id)
+}
+
+/// A version's applied mapping as [`ActiveOntology::carried`] holds it.
+pub(crate) fn carried_map(entries: Vec<IriMapping>) -> HashMap<String, String> {
+    entries
+        .into_iter()
+        .map(|m| (m.old_iri, m.new_iri))
+        .collect()
 }
 
 /// The ontology to install when the database has none yet.
@@ -277,9 +305,11 @@ where
                     origin: format!("version {} stored in the database", stored.record.id),
                     source,
                 })?;
+            let carried = carried_map(tx.iri_map_of(stored.record.id).await?);
             let active = ActiveOntology {
                 record: stored.record,
                 taxonomy: loaded.taxonomy,
+                carried,
             };
             (active, false)
         }
@@ -299,6 +329,7 @@ where
             let active = ActiveOntology {
                 record,
                 taxonomy: loaded.taxonomy,
+                carried: HashMap::new(),
             };
             (active, true)
         }

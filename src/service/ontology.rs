@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use sha2::{Digest, Sha256};
 
-use super::catalog::ChangeTx;
+use super::catalog::{ChangeTx, carried_map};
 use super::irimap::{self, Carried, IriMap, IriMapRequest};
 use super::views::EXPORT_PAGE;
 use super::{Service, ServiceError};
@@ -291,10 +291,14 @@ impl Service {
                 let models = tx.active_models().await?;
                 let actions = tx.actions().await?;
                 let record = stored.record;
+                // The version's own mapping, for outcomes of selections made
+                // before its upload; activating applies nothing.
+                let carried = carried_map(tx.iri_map_of(record.id).await?);
                 let catalog = Catalog::new(
                     Arc::new(ActiveOntology {
                         record: record.clone(),
                         taxonomy: loaded.taxonomy,
+                        carried,
                     }),
                     models,
                     actions,
@@ -335,7 +339,7 @@ impl Service {
 
         let (record, carried) = self
             .change(async |tx, current| -> Result<_, ServiceError> {
-                let (record, carried, _, models) = install(
+                let (record, carried, map, models) = install(
                     tx,
                     &current,
                     &taxonomy,
@@ -351,6 +355,7 @@ impl Service {
                     Arc::new(ActiveOntology {
                         record: record.clone(),
                         taxonomy,
+                        carried: carried_map(map.entries().to_vec()),
                     }),
                     models,
                     actions,

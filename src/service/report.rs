@@ -137,12 +137,17 @@ impl OutcomePlan for Plan {
                     ))
                     .into());
                 }
+                // A selection made before the upload of the active version
+                // names IRIs that upload may have carried to new ones: the
+                // outcome counts, and is recorded, under the new IRIs (the
+                // selection keeps its own).
+                let carried = &catalog.ontology;
                 OutcomeRow {
                     selection_id: Some(*id),
                     action: s.action.clone(),
                     mode: s.mode.clone(),
-                    object_class: s.object_class.clone(),
-                    model_class: model_class.clone(),
+                    object_class: carried.carried(&s.object_class).to_string(),
+                    model_class: carried.carried(model_class).to_string(),
                     model_id: s.model_id,
                     success: r.success,
                     robot_id: r.robot_id.clone().or_else(|| s.robot_id.clone()),

@@ -259,6 +259,13 @@ pub trait CatalogTx: Send {
         entries: &'a [IriMapping],
     ) -> BoxFuture<'a, Result<(), StoreError>>;
 
+    /// Every entry of the mapping the upload of version `ontology_id`
+    /// applied (at most an upload's bound), by old IRI.
+    fn iri_map_of(
+        &mut self,
+        ontology_id: i64,
+    ) -> BoxFuture<'_, Result<Vec<IriMapping>, StoreError>>;
+
     /// Those of `iris` that occur nowhere in the experience a mapping moves:
     /// no active model's class, no pair count's object or model class, no
     /// P_t row's object class. In the order given.

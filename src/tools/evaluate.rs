@@ -316,6 +316,8 @@ pub async fn cases_from_database(
         Arc::new(ActiveOntology {
             record: stored.record,
             taxonomy: loaded.taxonomy,
+            // The evaluation reports no outcome.
+            carried: Default::default(),
         }),
         source.models,
         source.actions,

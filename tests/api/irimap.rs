@@ -5,7 +5,7 @@ use reqwest::StatusCode;
 use serde_json::{Value, json};
 
 use crate::helpers::{
-    HH, TestApp, add_model, enc, json, problem, report_many, select, shared_ontology, spawn,
+    HH, TestApp, add_model, enc, json, problem, report, report_many, select, shared_ontology, spawn,
 };
 
 const KITCHEN: &str = include_str!("../data/kitchen-equivalent.ttl");
@@ -210,6 +210,7 @@ async fn equivalent_classes_carry_experience_and_merge_what_meets() {
     report_many(&app, "grasp", "CrackerBox", "ChipsCan", 2, 1).await;
     report_many(&app, "grasp", "SugarBox", "ChipsCan", 1, 2).await;
     report_many(&app, "grasp", "Banana", "Apple", 1, 0).await;
+    let mut pending = Value::Null;
     for object in ["CrackerBox", "SugarBox", "Banana"] {
         let s = select(
             &app,
@@ -217,7 +218,9 @@ async fn equivalent_classes_carry_experience_and_merge_what_meets() {
         )
         .await;
         assert_eq!(s["t"], 1, "{s}");
+        pending = s;
     }
+    assert_eq!(pending["model"]["id"], apple, "{pending}");
     let up = json(
         app.post_raw(
             "/v1/ontologies?equivalent_classes=true",
@@ -256,6 +259,35 @@ async fn equivalent_classes_carry_experience_and_merge_what_meets() {
     .await;
     assert_eq!(banana["t"], 2, "{banana}");
     assert_eq!(counts(&candidate(&banana, apple)), (1, 0));
+    // The outcome of a selection made before the upload counts under the
+    // carried IRIs; the selection keeps its own.
+    let late = report(
+        &app,
+        json!({"selection_id": pending["selection_id"], "success": true}),
+    )
+    .await;
+    assert_eq!(late["pair"]["object_class"]["iri"], k("Banana"), "{late}");
+    assert_eq!(late["pair"]["model_class"]["iri"], k("Apple"));
+    assert_eq!(
+        (
+            late["pair"]["successes"].as_u64(),
+            late["pair"]["failures"].as_u64()
+        ),
+        (Some(2), Some(0))
+    );
+    let kept = json(
+        app.get(&format!("/v1/selections/{}", pending["selection_id"]))
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(kept["object_class"]["iri"], hh("Banana"), "{kept}");
+    let again = select(
+        &app,
+        json!({"action": "grasp", "object_class": k("Banana"), "seed": 5}),
+    )
+    .await;
+    assert_eq!(counts(&candidate(&again, apple)), (2, 0));
     let id = up["id"].as_i64().unwrap();
     let recorded = json(
         app.get(&format!("/v1/ontologies/{id}/iri-map?limit=5"))
@@ -581,4 +613,42 @@ async fn a_source_known_only_from_stored_experience_may_be_mapped() {
     )
     .await;
     assert!(c.to_string().contains("\"successes\":2"), "{c}");
+}
+
+#[tokio::test]
+async fn a_late_outcome_counts_under_the_carried_iri_after_a_restart() {
+    let app = spawn().await;
+    let apple = add_model(&app, "grasp", "Apple").await;
+    let s = select(
+        &app,
+        json!({"action": "grasp", "object_class": "Banana", "seed": 1}),
+    )
+    .await;
+    assert_eq!(s["model"]["id"], apple);
+    json(
+        app.post_raw(
+            "/v1/ontologies?equivalent_classes=true",
+            "text/turtle",
+            KITCHEN.as_bytes().to_vec(),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    // The catalog a restarted process loads has the active version's map.
+    let app = app.restart().await;
+    let late = report(
+        &app,
+        json!({"selection_id": s["selection_id"], "success": false}),
+    )
+    .await;
+    assert_eq!(late["pair"]["object_class"]["iri"], k("Banana"), "{late}");
+    assert_eq!(late["pair"]["failures"], 1);
+    let again = select(
+        &app,
+        json!({"action": "grasp", "object_class": k("Banana"), "seed": 2}),
+    )
+    .await;
+    assert_eq!(counts(&candidate(&again, apple)), (0, 1));
+    assert_eq!(again["t"], 2);
 }

@@ -462,6 +462,15 @@ impl CatalogTx for Change {
         })
     }
 
+    fn iri_map_of(
+        &mut self,
+        ontology_id: i64,
+    ) -> BoxFuture<'_, Result<Vec<IriMapping>, StoreError>> {
+        Box::pin(
+            async move { remap::iri_mappings(&mut self.tx, ontology_id, None, i64::MAX).await },
+        )
+    }
+
     fn without_experience<'a>(
         &'a mut self,
         iris: &'a [String],

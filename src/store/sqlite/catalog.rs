@@ -211,6 +211,15 @@ impl CatalogTx for Change {
         })
     }
 
+    fn iri_map_of(
+        &mut self,
+        ontology_id: i64,
+    ) -> BoxFuture<'_, Result<Vec<IriMapping>, StoreError>> {
+        Box::pin(
+            async move { remap::iri_mappings(self.conn()?, ontology_id, None, i64::MAX).await },
+        )
+    }
+
     fn without_experience<'a>(
         &'a mut self,
         iris: &'a [String],
