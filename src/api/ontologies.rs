@@ -32,8 +32,8 @@ pub struct UploadQuery {
     pub dry_run: Option<bool>,
     /// `true`: carry experience from each IRI of the active version that
     /// the new one lacks to the class the document declares
-    /// `owl:equivalentClass` to it. For a raw RDF/XML or Turtle body; a
-    /// JSON body has its own field.
+    /// `owl:equivalentClass` to it. A JSON body may give it as its own
+    /// field instead (both given must agree).
     pub equivalent_classes: Option<bool>,
 }
 
@@ -295,11 +295,6 @@ async fn upload_ontology(
             )
         })?;
     let (document, format, request) = if is_json(media) {
-        if q.equivalent_classes.is_some() {
-            return Err(ApiError::bad_request(
-                "with a JSON body, give equivalent_classes in the body, not in the query",
-            ));
-        }
         let upload: JsonUpload = serde_json::from_slice(&body).map_err(|e| {
             if e.is_syntax() || e.is_eof() {
                 ApiError::bad_request(format!("malformed JSON: {e}"))
@@ -318,9 +313,19 @@ async fn upload_ontology(
             DocumentFormat::Rdfxml => Format::RdfXml,
             DocumentFormat::Turtle => Format::Turtle,
         };
+        // The switch may come in the body or the query; given in both, the
+        // two must agree.
+        let equivalent_classes = match (upload.equivalent_classes, q.equivalent_classes) {
+            (Some(body), Some(query)) if body != query => {
+                return Err(ApiError::unprocessable(format!(
+                    "equivalent_classes is {body} in the body and {query} in the query"
+                )));
+            }
+            (body, query) => body.or(query).unwrap_or(false),
+        };
         let request = IriMapRequest {
             explicit,
-            equivalent_classes: upload.equivalent_classes.unwrap_or(false),
+            equivalent_classes,
         };
         (upload.document.into_bytes(), format, request)
     } else {
@@ -382,9 +387,11 @@ fn is_json(media: &str) -> bool {
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct IriMapQuery {
-    /// 1 to 1000, default 100.
+    /// Page size, 1 to 1000 (default 100).
+    #[param(minimum = 1, maximum = 1000)]
     pub limit: Option<i64>,
-    /// `next_cursor` of the previous page.
+    /// The `next_cursor` of the previous page.
+    #[param(value_type = Option<super::contract::CursorSchema>)]
     pub cursor: Option<String>,
 }
 

@@ -422,10 +422,10 @@ async fn invalid_mappings_are_422s_that_store_nothing() {
             "extra".into(),
         ),
         (
-            json!({"format": "turtle", "document": KITCHEN}),
+            json!({"format": "turtle", "document": KITCHEN, "equivalent_classes": false}),
             "?equivalent_classes=true",
-            StatusCode::BAD_REQUEST,
-            "in the body".into(),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "false in the body and true in the query".into(),
         ),
         // Dry runs refuse the same mappings.
         (
@@ -550,6 +550,18 @@ async fn a_dry_run_with_a_mapping_reports_carry_over_and_stores_nothing() {
     )
     .await;
     assert_eq!(preview["dry_run"], true);
+    // A JSON body may take the switch from the query as well.
+    let same = json(
+        upload_json(
+            &app,
+            "?dry_run=true&equivalent_classes=true",
+            &json!({"format": "turtle", "document": KITCHEN}),
+        )
+        .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(same["iri_map"], preview["iri_map"]);
     let carried = &preview["iri_map"];
     assert_eq!(carried["entries"], 10, "{preview}");
     assert_eq!(carried["models_remapped"], json!([apple]));
