@@ -182,19 +182,21 @@ impl Service {
         };
         let catalog = self.knowledge.snapshot();
         let old = catalog.taxonomy();
+        let has = |t: &Taxonomy, iri: &str| t.find(iri).is_some();
         // Experience counts as orphaned when its IRI, after the mapping,
-        // is not a class of the new version.
-        let knows = |t: &Taxonomy, iri: &str| t.find(map.apply(iri)).is_some();
+        // is not a class of the new version (a mapped class is still a
+        // class removed).
+        let knows = |t: &Taxonomy, iri: &str| has(t, map.apply(iri));
         let mut added: Vec<&str> = new
             .classes()
             .map(|c| new.iri(c))
-            .filter(|iri| !knows(old, iri))
+            .filter(|iri| !has(old, iri))
             .collect();
         added.sort_unstable();
         let mut removed: Vec<&str> = old
             .classes()
             .map(|c| old.iri(c))
-            .filter(|iri| !knows(&new, iri))
+            .filter(|iri| !has(&new, iri))
             .collect();
         removed.sort_unstable();
         let mut orphaned_models: Vec<i64> = catalog

@@ -562,6 +562,18 @@ async fn a_dry_run_with_a_mapping_reports_carry_over_and_stores_nothing() {
     )
     .await;
     assert_eq!(same["iri_map"], preview["iri_map"]);
+    // Mapped classes are still classes the new version removes.
+    assert_eq!(preview["classes_removed"], plain["classes_removed"]);
+    assert_eq!(
+        preview["classes_removed_sample"],
+        plain["classes_removed_sample"]
+    );
+    assert!(
+        preview["classes_removed_sample"]
+            .as_array()
+            .unwrap()
+            .contains(&json!(hh("Apple")))
+    );
     let carried = &preview["iri_map"];
     assert_eq!(carried["entries"], 10, "{preview}");
     assert_eq!(carried["models_remapped"], json!([apple]));
