@@ -17,12 +17,14 @@ use futures_util::future::BoxFuture;
 use sqlx::pool::PoolConnection;
 use sqlx::{Sqlite, SqliteConnection};
 
+use super::remap;
 use super::{SqliteStore, StoreError};
+use crate::store::ObjectKey;
 use crate::store::catalog::{
-    ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, ModelFilter, ModelRecord,
-    NewModel, NewOntology, OntologyRecord, Publish, StoredOntology,
+    ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, IriMapping, ModelFilter,
+    ModelRecord, NewModel, NewOntology, OntologyRecord, PairsMoved, Publish, StoredOntology,
 };
-use crate::suitability::{Counts, Hyperparameters, Policy};
+use crate::suitability::{Counts, Hyperparameters, Policy, SuitabilityState};
 
 /// The active model of a slot, if any.
 async fn active_in_slot(
@@ -64,6 +66,16 @@ struct Change {
     ),
     /// Something was written: the commit bumps the version.
     dirty: bool,
+    /// P_t or pair counts were rewritten (an upload's IRI mapping): the
+    /// writer remembers both, and `data_version` does not move for a commit
+    /// on its own connection, so the commit tells it through the gate.
+    rewrote: bool,
+}
+
+impl Change {
+    fn touch_experience(&mut self) {
+        self.rewrote = true;
+    }
 }
 
 impl Change {
@@ -190,6 +202,81 @@ impl CatalogTx for Change {
         })
     }
 
+    fn record_iri_map<'a>(
+        &'a mut self,
+        ontology_id: i64,
+        entries: &'a [IriMapping],
+    ) -> BoxFuture<'a, Result<(), StoreError>> {
+        Box::pin(async move {
+            remap::record_iri_map(self.conn()?, ontology_id, entries).await?;
+            self.dirty |= !entries.is_empty();
+            Ok(())
+        })
+    }
+
+    fn iri_map_of(
+        &mut self,
+        ontology_id: i64,
+    ) -> BoxFuture<'_, Result<Vec<IriMapping>, StoreError>> {
+        Box::pin(
+            async move { remap::iri_mappings(self.conn()?, ontology_id, None, i64::MAX).await },
+        )
+    }
+
+    fn without_experience<'a>(
+        &'a mut self,
+        iris: &'a [String],
+    ) -> BoxFuture<'a, Result<Vec<String>, StoreError>> {
+        Box::pin(async move { remap::without_experience(self.conn()?, iris).await })
+    }
+
+    fn remap_models(&mut self, ontology_id: i64) -> BoxFuture<'_, Result<Vec<i64>, StoreError>> {
+        Box::pin(async move {
+            let ids = remap::remap_models(self.conn()?, ontology_id).await?;
+            self.dirty |= !ids.is_empty();
+            Ok(ids)
+        })
+    }
+
+    fn remap_pairs(&mut self, ontology_id: i64) -> BoxFuture<'_, Result<PairsMoved, StoreError>> {
+        Box::pin(async move {
+            self.touch_experience();
+            remap::remap_pairs(self.conn()?, ontology_id).await
+        })
+    }
+
+    fn states_page<'a>(
+        &'a mut self,
+        after: Option<&'a ObjectKey>,
+        limit: i64,
+    ) -> BoxFuture<'a, Result<Vec<(ObjectKey, SuitabilityState)>, StoreError>> {
+        Box::pin(async move { remap::states_page(self.conn()?, after, limit).await })
+    }
+
+    fn put_state<'a>(
+        &'a mut self,
+        key: &'a ObjectKey,
+        state: &'a SuitabilityState,
+    ) -> BoxFuture<'a, Result<(), StoreError>> {
+        Box::pin(async move {
+            super::put_state(
+                self.conn()?,
+                &key.action,
+                &key.mode,
+                &key.object_class,
+                state,
+            )
+            .await
+        })
+    }
+
+    fn delete_state<'a>(&'a mut self, key: &'a ObjectKey) -> BoxFuture<'a, Result<(), StoreError>> {
+        Box::pin(async move {
+            self.touch_experience();
+            remap::delete_state(self.conn()?, key).await
+        })
+    }
+
     fn put_action<'a>(
         &'a mut self,
         action: &'a str,
@@ -223,7 +310,7 @@ impl CatalogTx for Change {
             }
             // On failure the change is dropped, which rolls back.
             sqlx::query("COMMIT").execute(&mut *conn).await?;
-            if dirty {
+            if dirty || self.rewrote {
                 self.gate.0.committed();
             }
             let held = self.conn.take();
@@ -251,6 +338,7 @@ impl CatalogStore for SqliteStore {
                 conn: Some(conn),
                 gate: (std::sync::Arc::clone(&self.gate), guard),
                 dirty: false,
+                rewrote: false,
             }) as Box<dyn CatalogTx>)
         })
     }
@@ -302,6 +390,25 @@ impl CatalogStore for SqliteStore {
         Box::pin(async move {
             let mut conn = self.read.acquire().await?;
             super::list_ontologies(&mut conn).await
+        })
+    }
+
+    fn iri_mappings<'a>(
+        &'a self,
+        ontology_id: i64,
+        after: Option<&'a str>,
+        limit: i64,
+    ) -> BoxFuture<'a, Result<Vec<IriMapping>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read.acquire().await?;
+            remap::iri_mappings(&mut conn, ontology_id, after, limit).await
+        })
+    }
+
+    fn iri_mapping_counts(&self) -> BoxFuture<'_, Result<HashMap<i64, u64>, StoreError>> {
+        Box::pin(async move {
+            let mut conn = self.read.acquire().await?;
+            remap::iri_mapping_counts(&mut conn).await
         })
     }
 
