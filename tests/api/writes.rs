@@ -336,3 +336,54 @@ async fn a_selection_queued_behind_a_catalog_change_sees_the_change() {
     assert_eq!(s["decision"], "own_model", "{s}");
     assert_eq!(s["model"]["name"], "orange");
 }
+
+/// A catalog change is let in between batches while the writer is kept
+/// busy (the gate is fair): it does not wait for the load to stop, and the
+/// selections after it see it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_catalog_change_gets_in_under_load_and_later_selections_see_it() {
+    let app = spawn().await;
+    app.add_model("grasp", "Apple").await;
+    let busy: Vec<_> = (0..16)
+        .map(|_| {
+            let base = app.base.clone();
+            tokio::spawn(async move {
+                let client = reqwest::Client::new();
+                let mut statuses = Vec::new();
+                for _ in 0..60 {
+                    let r = client
+                        .post(format!("{base}/v1/selections"))
+                        .json(&json!({"action": "grasp", "object_class": "Banana"}))
+                        .send()
+                        .await
+                        .unwrap();
+                    statuses.push(r.status());
+                }
+                statuses
+            })
+        })
+        .collect();
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    // Starvation would hang here; the bound only turns a hang into a failure.
+    let change = tokio::time::timeout(
+        Duration::from_secs(60),
+        send(
+            app.base.clone(),
+            "/v1/models",
+            None,
+            json!({"action": "grasp", "object_class": "Orange", "name": "orange"}),
+        ),
+    )
+    .await
+    .expect("the change got in while selections kept coming");
+    assert_eq!(change.0, StatusCode::CREATED, "{}", change.2);
+    let s = app
+        .select(&json!({"action": "grasp", "object_class": "Orange"}))
+        .await;
+    assert_eq!(s["decision"], "own_model", "{s}");
+    for t in busy {
+        for status in t.await.unwrap() {
+            assert_eq!(status, StatusCode::CREATED);
+        }
+    }
+}
