@@ -20,7 +20,7 @@ use suitgraph::store::{
     SelectionDecided, SelectionPlan, SelectionRef, SelectionRow, SelectionTarget, SqliteStore,
     Store, WriterConfig,
 };
-use suitgraph::suitability::{Counts, SuitabilityState};
+use suitgraph::suitability::{Counts, Decision, SuitabilityState};
 
 const CLIENTS: u64 = 16;
 
@@ -54,7 +54,7 @@ impl SelectionPlan for Select {
         };
         Ok(SelectionDecided {
             row: SelectionRow {
-                decision: "none",
+                decision: Decision::None,
                 robot_id: None,
                 model_id: None,
                 model_class: Some("urn:bench#Model".into()),

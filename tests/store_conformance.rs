@@ -115,7 +115,7 @@ impl SelectionPlan for Select {
         };
         Ok(SelectionDecided {
             row: SelectionRow {
-                decision: "none",
+                decision: Decision::None,
                 robot_id: Some("robot-1".into()),
                 model_id: None,
                 model_class: Some("urn:test#Model".into()),
@@ -792,9 +792,9 @@ mod reads {
             Ok(SelectionDecided {
                 row: SelectionRow {
                     decision: if self.model_id.is_some() {
-                        "generalised"
+                        Decision::Generalised
                     } else {
-                        "none"
+                        Decision::None
                     },
                     robot_id: self.robot,
                     model_id: self.model_id,
@@ -1832,7 +1832,7 @@ mod reads {
                     .unwrap();
                 let doc: serde_json::Value = serde_json::from_str(&answer.response).unwrap();
                 let id = doc["selection_id"].as_i64().unwrap();
-                if i < 5 && answer.decision != "none" {
+                if i < 5 && answer.decision != Decision::None {
                     svc.report(
                         ReportRequest {
                             target: suitgraph::service::report::OutcomeTarget::Selection(id),

@@ -228,7 +228,7 @@ async fn create_selection(
         exclude: body.exclude,
     };
     let answer = state.service.select(request, render_selection).await?;
-    state.metrics.observe_selection(answer.decision);
+    state.metrics.observe_selection(answer.decision.as_str());
     Ok(raw_json(StatusCode::CREATED, answer.response))
 }
 

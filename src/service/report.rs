@@ -116,7 +116,7 @@ impl OutcomePlan for Plan {
                 else {
                     return Err(ServiceError::Conflict(format!(
                         "selection {id} found no model (decision '{}'); there is no execution to report",
-                        s.decision
+                        s.decision.as_str()
                     ))
                     .into());
                 };

@@ -85,7 +85,7 @@ pub type RenderSelection = fn(&Taxonomy, &Selected<'_>) -> Result<String, Servic
 #[derive(Debug, Clone)]
 pub struct SelectionAnswer {
     pub response: String,
-    pub decision: &'static str,
+    pub decision: Decision,
 }
 
 impl Service {
@@ -227,7 +227,7 @@ impl SelectionPlan for Plan {
         };
         let response = (self.render)(t, &selected)?;
         let row = SelectionRow {
-            decision: answer.decision.as_str(),
+            decision: answer.decision,
             robot_id: r.robot_id.clone(),
             model_id: answer.model.map(|m| m.id),
             model_class: answer.model.map(|m| m.object_class.clone()),

@@ -23,7 +23,7 @@ use std::fmt;
 use futures_util::future::BoxFuture;
 use thiserror::Error;
 
-use crate::suitability::{Counts, Policy, SuitabilityState};
+use crate::suitability::{Counts, Decision, Policy, SuitabilityState};
 
 pub use catalog::*;
 pub use postgres::{PgConfig, PgStore};
@@ -147,7 +147,7 @@ pub struct SelectionTarget {
 #[derive(Debug, Clone)]
 pub struct SelectionRow {
     /// `own_model`, `generalised` or `none`.
-    pub decision: &'static str,
+    pub decision: Decision,
     pub robot_id: Option<String>,
     pub model_id: Option<i64>,
     pub model_class: Option<String>,
@@ -190,7 +190,7 @@ pub struct SelectionRef {
     pub mode: String,
     pub object_class: String,
     pub robot_id: Option<String>,
-    pub decision: String,
+    pub decision: Decision,
     pub model_id: Option<i64>,
     pub model_class: Option<String>,
     /// The outcome already reported for it, if any.

@@ -8,7 +8,8 @@
 use sqlx::FromRow;
 
 use super::{
-    ActionRecord, ExportRow, ModelRecord, OutcomeRecord, OutcomeRow, SelectionRecord, StoreError,
+    ActionRecord, ExportRow, ModelRecord, OutcomeRecord, OutcomeRow, SelectionRecord, SelectionRef,
+    StoreError,
 };
 use crate::suitability::{Decision, Hyperparameters, Policy, PolicyKind, PosteriorForm};
 
@@ -37,6 +38,43 @@ fn decision_column(text: &str) -> Result<Decision, StoreError> {
     Decision::parse(text)
         .ok_or_else(|| StoreError::Corrupt(format!("selections.decision: '{text}'")))
 }
+
+/// What an outcome report reads of its selection, with the id of the
+/// outcome already reported for it (`LEFT JOIN outcomes ... AS outcome_id`).
+#[derive(FromRow)]
+pub(crate) struct SelectionRefRow {
+    id: i64,
+    action: String,
+    mode: String,
+    object_class: String,
+    robot_id: Option<String>,
+    decision: String,
+    model_id: Option<i64>,
+    model_class: Option<String>,
+    outcome_id: Option<i64>,
+}
+
+impl TryFrom<SelectionRefRow> for SelectionRef {
+    type Error = StoreError;
+    fn try_from(r: SelectionRefRow) -> Result<Self, StoreError> {
+        Ok(SelectionRef {
+            decision: decision_column(&r.decision)?,
+            id: r.id,
+            action: r.action,
+            mode: r.mode,
+            object_class: r.object_class,
+            robot_id: r.robot_id,
+            model_id: r.model_id,
+            model_class: r.model_class,
+            outcome_id: r.outcome_id,
+        })
+    }
+}
+
+/// The columns of [`SelectionRefRow`], for `FROM selections s LEFT JOIN
+/// outcomes o ON o.selection_id = s.id`.
+pub(crate) const SELECTION_REF_COLUMNS: &str = "s.id, s.action, s.mode, s.object_class, \
+     s.robot_id, s.decision, s.model_id, s.model_class, o.id AS outcome_id";
 
 /// A selection with the id of its outcome (`LEFT JOIN outcomes`).
 #[derive(FromRow)]

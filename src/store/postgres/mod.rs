@@ -31,6 +31,7 @@ use futures_util::future::BoxFuture;
 use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
 use sqlx::{PgConnection, Postgres, Transaction};
 
+use super::rows::{SELECTION_REF_COLUMNS, SelectionRefRow};
 use super::{
     IdempotencyRecord, ObjectKey, OutcomeOp, Reported, SelectionPlan, SelectionRef, SelectionRow,
     Store, StoreError, WriteStats, guarded, now,
@@ -413,7 +414,7 @@ async fn insert_selection(
     .bind(&key.mode)
     .bind(&key.object_class)
     .bind(&row.robot_id)
-    .bind(row.decision)
+    .bind(row.decision.as_str())
     .bind(row.model_id)
     .bind(&row.model_class)
     .bind(i64::try_from(row.t).unwrap_or(i64::MAX))
@@ -466,41 +467,15 @@ async fn selection_ref(
     }
     // A new statement, so in READ COMMITTED it sees an outcome committed
     // while this transaction waited for the lock.
-    #[allow(clippy::type_complexity)]
-    let row: Option<(
-        i64,
-        String,
-        String,
-        String,
-        Option<String>,
-        String,
-        Option<i64>,
-        Option<String>,
-        Option<i64>,
-    )> = sqlx::query_as(
-        "SELECT s.id, s.action, s.mode, s.object_class, s.robot_id, s.decision, s.model_id, \
-         s.model_class, o.id FROM selections s LEFT JOIN outcomes o ON o.selection_id = s.id \
-         WHERE s.id = $1",
-    )
+    let row: Option<SelectionRefRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {SELECTION_REF_COLUMNS} FROM selections s \
+         LEFT JOIN outcomes o ON o.selection_id = s.id WHERE s.id = $1"
+    )))
     .bind(id)
     .fetch_optional(&mut *conn)
     .await
     .map_err(classify)?;
-    Ok(row.map(
-        |(id, action, mode, object_class, robot_id, decision, model_id, model_class, o)| {
-            SelectionRef {
-                id,
-                action,
-                mode,
-                object_class,
-                robot_id,
-                decision,
-                model_id,
-                model_class,
-                outcome_id: o,
-            }
-        },
-    ))
+    row.map(SelectionRef::try_from).transpose()
 }
 
 async fn idempotency_record(

@@ -43,6 +43,7 @@ use super::super::{
     SelectionRow, StoreError, WriteStats, guarded, now,
 };
 use super::{IdempotencyRecord, get_state};
+use crate::store::rows::{SELECTION_REF_COLUMNS, SelectionRefRow};
 use crate::suitability::{Counts, SuitabilityState};
 
 /// Batch settings.
@@ -704,7 +705,7 @@ impl Writer {
                                         mode: target.key.mode.clone(),
                                         object_class: target.key.object_class.clone(),
                                         robot_id: row.robot_id.clone(),
-                                        decision: row.decision.to_string(),
+                                        decision: row.decision,
                                         model_id: row.model_id,
                                         model_class: row.model_class.clone(),
                                         outcome_id: None,
@@ -970,7 +971,7 @@ async fn write(conn: &mut SqliteConnection, rows: &Rows) -> Result<(), StoreErro
                 .push_bind(key.mode.as_str())
                 .push_bind(key.object_class.as_str())
                 .push_bind(row.robot_id.as_deref())
-                .push_bind(row.decision)
+                .push_bind(row.decision.as_str())
                 .push_bind(row.model_id)
                 .push_bind(row.model_class.as_deref())
                 .push_bind(i64::try_from(row.t).unwrap_or(i64::MAX))
@@ -1183,43 +1184,19 @@ async fn selection_refs(
 ) -> Result<HashMap<i64, SelectionRef>, StoreError> {
     let mut found = HashMap::with_capacity(ids.len());
     for chunk in ids.chunks(ROWS_PER_STATEMENT) {
-        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
-            "SELECT s.id, s.action, s.mode, s.object_class, s.robot_id, s.decision, s.model_id, \
-             s.model_class, o.id FROM selections s LEFT JOIN outcomes o ON o.selection_id = s.id \
-             WHERE s.id IN (",
-        );
+        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(format!(
+            "SELECT {SELECTION_REF_COLUMNS} FROM selections s \
+             LEFT JOIN outcomes o ON o.selection_id = s.id WHERE s.id IN ("
+        ));
         let mut list = q.separated(", ");
         for id in chunk {
             list.push_bind(*id);
         }
         q.push(")");
-        #[allow(clippy::type_complexity)]
-        let rows: Vec<(
-            i64,
-            String,
-            String,
-            String,
-            Option<String>,
-            String,
-            Option<i64>,
-            Option<String>,
-            Option<i64>,
-        )> = q.build_query_as().fetch_all(&mut *conn).await?;
-        for (id, action, mode, object_class, robot_id, decision, model_id, model_class, o) in rows {
-            found.insert(
-                id,
-                SelectionRef {
-                    id,
-                    action,
-                    mode,
-                    object_class,
-                    robot_id,
-                    decision,
-                    model_id,
-                    model_class,
-                    outcome_id: o,
-                },
-            );
+        let rows: Vec<SelectionRefRow> = q.build_query_as().fetch_all(&mut *conn).await?;
+        for row in rows {
+            let r = SelectionRef::try_from(row)?;
+            found.insert(r.id, r);
         }
     }
     Ok(found)
@@ -1278,7 +1255,7 @@ mod tests {
             let t = state.t + 1;
             Ok(SelectionDecided {
                 row: SelectionRow {
-                    decision: "none",
+                    decision: crate::suitability::Decision::None,
                     robot_id: None,
                     model_id: None,
                     model_class: None,
