@@ -376,7 +376,8 @@ impl Rows {
     }
 
     /// About how many bytes the rows add to the database: the documents,
-    /// which are most of it (an outcome's is stored twice with a key).
+    /// which are most of it, with an outcome's counted for its row and the
+    /// key's copy.
     fn bytes(&self) -> usize {
         let selections: usize = self
             .selections
@@ -569,14 +570,14 @@ impl Writer {
         let planned = self
             .apply(&mut conn, seq, batch, &mut rows, &mut pending)
             .await;
-        self.lookups = Some(conn);
         if let Err(e) = planned {
-            // Part of the batch may have changed the memory.
+            // Part of the batch may have changed the memory, and the lookup
+            // connection may be what failed: both start afresh.
             self.forget();
-            self.lookups = None;
             fail_pending(pending, &e);
             return;
         }
+        self.lookups = Some(conn);
         let (began, begun) = oneshot::channel();
         let commit = Commit {
             generation: self.generation,
