@@ -34,7 +34,7 @@ pub(crate) fn keyset_bound(after_id: i64, newest_first: bool) -> i64 {
 
 /// A decision as the audit log stores it; only `Decision::as_str` writes
 /// that column, so anything else is damage, not input.
-fn decision_column(text: &str) -> Result<Decision, StoreError> {
+pub(crate) fn decision_column(text: &str) -> Result<Decision, StoreError> {
     Decision::parse(text)
         .ok_or_else(|| StoreError::Corrupt(format!("selections.decision: '{text}'")))
 }

@@ -7,7 +7,7 @@ use sqlx::SqliteConnection;
 use super::{StoreError, json_column, now};
 use crate::suitability::{Counts, SuitabilityState};
 
-fn counts(successes: i64, failures: i64) -> Counts {
+pub(super) fn counts(successes: i64, failures: i64) -> Counts {
     // CHECK constraints keep both >= 0.
     Counts::new(successes.max(0) as u64, failures.max(0) as u64)
 }

@@ -5,46 +5,54 @@
 //! writer keeps in memory (P_t and pair counts per object, loaded on a miss;
 //! the next ids), so two selections of one object see each other's P_t and
 //! an operation that fails is refused before it writes anything: it does
-//! not undo the others. The rows of the whole batch are then written with
-//! one multi-row statement per table, and each request is answered once
-//! the commit is durable.
+//! not undo the others. The rows of the whole batch are then written in one
+//! transaction, and each request is answered once the commit is durable.
 //!
-//! The two stages overlap: while the committer writes and fsyncs batch N,
-//! the planner already runs batch N + 1 on the state batch N left in
-//! memory. Its lookups (selections being reported, idempotency keys,
-//! objects not cached) go to a read connection of its own, which cannot see
-//! batch N yet; what batch N claimed (a selection's outcome, a key) stays in
-//! an overlay until N is durable. Batches commit in order, and a batch that
-//! fails to commit fails every later batch planned on it (a generation);
-//! the planner then forgets its memory and reloads. The memory is only a
-//! cache of committed rows plus the batches in flight. A commit by another
-//! process (seen in `data_version`) fails the batch planned on stale state,
-//! which is then retried by its caller.
+//! The two stages overlap. While the committer writes and fsyncs batch N,
+//! the planner keeps batch N + 1 open and plans each operation as it
+//! arrives; the moment N is done, N + 1 goes to the committer whole. (A
+//! batch that was closed when its predecessor began, as an earlier version
+//! did, caught only what had arrived by then: the rest waited a whole
+//! period more, and the committer sat idle while they arrived.) Its lookups
+//! (selections being reported, idempotency keys, objects not cached) go to
+//! a read connection of its own, which cannot see batch N yet; what batch N
+//! claimed (a selection's outcome, a key) stays in an overlay until N is
+//! durable. A batch that fails to commit fails the batch planned on it (a
+//! generation); the planner then forgets its memory and reloads. The memory
+//! is only a cache of committed rows plus the batches in flight. A commit
+//! by another process (seen in `data_version`) fails the batch planned on
+//! stale state, which is then retried by its caller.
+//!
+//! Both stages drive their SQLite connections directly on their own
+//! threads (sql.rs), not through sqlx's worker threads.
 //!
 //! Catalog changes and batches exclude each other through a gate: a batch
-//! holds it shared from before its plans take their catalog snapshot until
-//! its commit, a change holds it exclusively from before its write until
-//! its catalog swap. A plan therefore sees every committed change, and no
-//! change commits between a batch's plans and its commit. A waiting change
-//! is let in before the next batch (the gate is fair), so load does not
-//! starve it.
+//! holds it shared from when it opens, before its plans take their catalog
+//! snapshot, until its commit; a change holds it exclusively from before
+//! its write until its catalog swap. A plan therefore sees every committed
+//! change, and no change commits between a batch's plans and its commit. A
+//! waiting change is let in before the next batch opens (the gate is fair),
+//! so load does not starve it.
 
 use std::collections::HashMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use sqlx::sqlite::SqliteConnectOptions;
-use sqlx::{QueryBuilder, Sqlite, SqliteConnection, SqlitePool};
-use tokio::sync::{Notify, OwnedRwLockReadGuard, RwLock, mpsc, oneshot};
+use std::path::PathBuf;
+
+use rusqlite::Connection;
+use sqlx::SqlitePool;
+use tokio::sync::{OwnedRwLockReadGuard, OwnedSemaphorePermit, RwLock, Semaphore, mpsc, oneshot};
 
 use super::super::{
     IdempotencyClaim, ObjectKey, OutcomeOp, OutcomeRow, Reported, SelectionPlan, SelectionRef,
     SelectionRow, StoreError, WriteStats, guarded, now,
 };
-use super::{IdempotencyRecord, get_state};
-use crate::store::rows::{SELECTION_REF_COLUMNS, SelectionRefRow};
+use super::IdempotencyRecord;
 use crate::suitability::{Counts, SuitabilityState};
+
+mod sql;
 
 /// Batch settings.
 #[derive(Debug, Clone, Copy)]
@@ -73,9 +81,6 @@ const BATCH_BUCKETS: [u64; 10] = [1, 2, 4, 8, 16, 32, 64, 128, 256, 1024];
 /// Objects whose P_t and counts stay cached; past this the cache is dropped
 /// after a commit, so memory stays bounded by the settings, not the data.
 const MAX_CACHED_OBJECTS: usize = 100_000;
-
-/// Rows per multi-row INSERT, under SQLite's 32766 bound variables.
-const ROWS_PER_STATEMENT: usize = 500;
 
 #[derive(Debug, Default)]
 pub(super) struct Stats {
@@ -138,34 +143,39 @@ impl Op {
 /// The sending side; cheap to clone.
 #[derive(Debug, Clone)]
 pub(super) struct Handle {
-    tx: mpsc::Sender<Op>,
+    tx: mpsc::Sender<Queued>,
+    /// Places in the queue: operations waiting, in the channel or planned
+    /// into the open batch.
+    admit: Arc<Semaphore>,
     pub(super) stats: Arc<Stats>,
 }
 
 impl Handle {
     /// Starts the planner and the committer, each on a thread of its own.
     ///
-    /// Every batch is a chain of round trips to a connection's worker
-    /// thread: on a shared runtime each wake-up would wait behind the
-    /// request tasks queued on the same workers, which made batches take
-    /// several times their own work under load. With current-thread
-    /// runtimes of their own both stages run as soon as a statement is done,
-    /// and the planner's CPU work overlaps the committer's fsync. Both
-    /// threads end when the last [`Handle`] is dropped.
+    /// On the request runtime each stage would wait behind the request
+    /// tasks queued on the same workers, which made batches take several
+    /// times their own work under load. On threads of their own both run
+    /// as soon as there is work, and the planner's CPU work overlaps the
+    /// committer's fsync. A third thread runs the background checkpoints.
+    /// The threads end when the last [`Handle`] is dropped.
     pub(super) fn spawn(
         pool: SqlitePool,
         gate: Arc<Gate>,
         config: WriterConfig,
     ) -> Result<Handle, StoreError> {
         let (tx, rx) = mpsc::channel(config.queue.max(1));
+        let admit = Arc::new(Semaphore::new(config.queue.max(1)));
         let stats = Arc::new(Stats::default());
-        let options = (*pool.connect_options()).clone();
-        // The planner plans a batch only once the one before it has begun
-        // its transaction, so one message at a time is enough.
+        // The writer's connections are its own (sql.rs); the pool is only
+        // where the file's name comes from, and it stays with the catalog.
+        let path = pool.connect_options().get_filename().to_path_buf();
+        // The planner hands a batch over only once the one before it is
+        // done, so one message at a time is enough.
         let (to_commit, commits) = mpsc::channel(1);
         let (done, results) = mpsc::unbounded_channel();
         let writer = Writer {
-            lookup_options: options.clone().read_only(true),
+            path: path.clone(),
             lookups: None,
             config,
             stats: Arc::clone(&stats),
@@ -181,7 +191,7 @@ impl Handle {
             results,
         };
         let committer = Committer {
-            pool,
+            conn: sql::open(&path, false)?,
             done,
             poisoned: None,
             data_version: None,
@@ -195,30 +205,38 @@ impl Handle {
                 .build()
                 .map_err(unavailable)
         };
-        let (planner_rt, committer_rt) = (runtime()?, runtime()?);
+        let planner_rt = runtime()?;
+        // A wake-up for the checkpointer; one pending is enough.
+        let (checkpoints, wake) = std::sync::mpsc::sync_channel(1);
+        let checkpoint_conn = sql::open(&path, false)?;
+        std::thread::Builder::new()
+            .name("suitgraph-checkpoint".into())
+            .spawn(move || checkpointer(&checkpoint_conn, &wake))
+            .map_err(unavailable)?;
         std::thread::Builder::new()
             .name("suitgraph-commit".into())
-            .spawn(move || {
-                committer_rt.block_on(async move {
-                    let checkpoints = Arc::new(Notify::new());
-                    tokio::spawn(checkpointer(options, Arc::clone(&checkpoints)));
-                    committer.run(commits, &checkpoints).await;
-                })
-            })
+            .spawn(move || committer.run(commits, &checkpoints))
             .map_err(unavailable)?;
         std::thread::Builder::new()
             .name("suitgraph-writer".into())
             .spawn(move || planner_rt.block_on(writer.run(rx)))
             .map_err(unavailable)?;
-        Ok(Handle { tx, stats })
+        Ok(Handle { tx, admit, stats })
     }
 
     pub(super) async fn submit<T>(
         &self,
         make: impl FnOnce(oneshot::Sender<Result<T, StoreError>>) -> Op,
     ) -> Result<T, StoreError> {
+        let admitted = Arc::clone(&self.admit)
+            .try_acquire_owned()
+            .map_err(|_| StoreError::Busy("the write queue is full".into()))?;
         let (reply, answer) = oneshot::channel();
-        self.tx.try_send(make(reply)).map_err(|e| match e {
+        let queued = Queued {
+            op: make(reply),
+            admitted,
+        };
+        self.tx.try_send(queued).map_err(|e| match e {
             mpsc::error::TrySendError::Full(_) => {
                 StoreError::Busy("the write queue is full".into())
             }
@@ -294,9 +312,10 @@ impl Overlay {
 
 /// The planning stage: runs on the writer thread.
 struct Writer {
-    lookup_options: SqliteConnectOptions,
+    /// The database file.
+    path: PathBuf,
     /// Reads of committed rows, beside the committer's connection.
-    lookups: Option<SqliteConnection>,
+    lookups: Option<Connection>,
     config: WriterConfig,
     stats: Arc<Stats>,
     cache: Cache,
@@ -331,8 +350,29 @@ struct Commit {
     pending: Vec<Pending>,
     /// Keeps catalog changes out until this batch is durable.
     gate: OwnedRwLockReadGuard<()>,
-    /// Told when the batch's transaction has begun (dropped if it cannot).
-    began: oneshot::Sender<()>,
+}
+
+/// The batch being planned while the one before it commits.
+struct Open {
+    generation: u64,
+    seq: u64,
+    opened: tokio::time::Instant,
+    /// Operations taken in, refused ones included.
+    ops: usize,
+    rows: Rows,
+    pending: Vec<Pending>,
+    /// Taken when the batch opens, before its plans read the catalog.
+    gate: OwnedRwLockReadGuard<()>,
+    /// The queue places of its operations, given back when it is handed over.
+    admitted: Vec<OwnedSemaphorePermit>,
+}
+
+/// An operation in the queue, with its place in the queue's bound.
+pub(super) struct Queued {
+    pub(super) op: Op,
+    /// Held until the operation's batch goes to the committer: operations
+    /// planned into the open batch still count as waiting.
+    pub(super) admitted: OwnedSemaphorePermit,
 }
 
 /// What became of a [`Commit`].
@@ -425,43 +465,100 @@ impl Rows {
     }
 }
 
+fn planned_on_failure() -> StoreError {
+    StoreError::Unavailable("an earlier write this one was planned on failed to commit".into())
+}
+
+/// Sleeps until `at`; never, without one.
+async fn sleep_until(at: Option<tokio::time::Instant>) {
+    match at {
+        Some(at) => tokio::time::sleep_until(at).await,
+        None => std::future::pending().await,
+    }
+}
+
 fn lost() -> StoreError {
     StoreError::Database("the writer lost an answer of its batch".into())
 }
 
 impl Writer {
-    async fn run(mut self, mut rx: mpsc::Receiver<Op>) {
+    async fn run(mut self, mut rx: mpsc::Receiver<Queued>) {
         let max = self.config.batch_max.max(1);
-        let mut batch = Vec::with_capacity(max);
+        let mut incoming = Vec::with_capacity(max);
+        let mut open: Option<Open> = None;
+        let mut closed = false;
         loop {
-            // Idle: wait for work, taking in what the committer reports.
-            let first = loop {
-                tokio::select! {
-                    biased;
-                    r = self.results.recv(), if self.in_flight > 0 => self.settle(r),
-                    op = rx.recv() => break op,
+            // The committer is free: the open batch goes now, unless it may
+            // still wait for company.
+            if self.in_flight == 0
+                && let Some(o) = open.take()
+            {
+                let due = o.ops >= max
+                    || closed
+                    || tokio::time::Instant::now() >= o.opened + self.config.batch_wait;
+                if due {
+                    self.hand_over(o).await;
+                    continue;
                 }
-            };
-            let Some(first) = first else { break };
-            batch.push(first);
-            while batch.len() < max {
-                match rx.try_recv() {
-                    Ok(op) => batch.push(op),
-                    Err(_) => break,
-                }
+                open = Some(o);
             }
-            if !self.config.batch_wait.is_zero() && batch.len() < max {
-                let deadline = tokio::time::Instant::now() + self.config.batch_wait;
-                while batch.len() < max {
-                    match tokio::time::timeout_at(deadline, rx.recv()).await {
-                        Ok(Some(op)) => batch.push(op),
-                        _ => break,
+            if closed && open.is_none() {
+                break;
+            }
+            let room = open.as_ref().map_or(max, |o| max.saturating_sub(o.ops));
+            let wait_until = open
+                .as_ref()
+                .filter(|_| self.in_flight == 0)
+                .map(|o| o.opened + self.config.batch_wait);
+            tokio::select! {
+                biased;
+                r = self.results.recv(), if self.in_flight > 0 => {
+                    self.settle(r);
+                    if open.as_ref().is_some_and(|o| o.generation != self.generation) {
+                        // Planned on state that will never be durable.
+                        if let Some(o) = open.take() {
+                            fail_pending(o.pending, &planned_on_failure());
+                        }
                     }
                 }
+                () = sleep_until(wait_until), if wait_until.is_some() => {}
+                op = rx.recv(), if room > 0 && !closed => {
+                    let Some(first) = op else {
+                        closed = true;
+                        continue;
+                    };
+                    incoming.push(first);
+                    while incoming.len() < room {
+                        match rx.try_recv() {
+                            Ok(op) => incoming.push(op),
+                            Err(_) => break,
+                        }
+                    }
+                    if open.is_none() {
+                        match self.open().await {
+                            Ok(o) => open = Some(o),
+                            Err(e) => {
+                                fail_all(incoming.drain(..).map(|q| q.op), &e);
+                                continue;
+                            }
+                        }
+                    }
+                    if let Some(o) = open.as_mut() {
+                        o.ops += incoming.len();
+                        if let Err(e) = self.plan(o, &mut incoming) {
+                            // Part of the batch may have changed the memory,
+                            // and the lookup connection may be what failed:
+                            // both start afresh.
+                            self.forget();
+                            fail_all(incoming.drain(..).map(|q| q.op), &e);
+                            if let Some(o) = open.take() {
+                                fail_pending(o.pending, &e);
+                            }
+                        }
+                    }
+                    incoming.clear();
+                }
             }
-            self.stats.observe(batch.len());
-            self.run_batch(&mut batch).await;
-            batch.clear();
         }
     }
 
@@ -496,8 +593,9 @@ impl Writer {
         }
     }
 
-    /// Plans one batch and hands it to the committer.
-    async fn run_batch(&mut self, batch: &mut Vec<Op>) {
+    /// Starts a batch: takes the gate, and makes sure the memory it is
+    /// planned on is not behind the file.
+    async fn open(&mut self) -> Result<Open, StoreError> {
         let gate = self.gate.shared().await;
         while let Ok(r) = self.results.try_recv() {
             self.settle(Some(r));
@@ -522,83 +620,79 @@ impl Writer {
         if self.in_flight == 0 {
             // Nothing of ours is uncommitted, so a commit the write
             // connection has not seen is another process's: what is
-            // remembered may be behind the file. Under load, batches in
+            // remembered may be behind the file. Under load, a batch in
             // flight, the committer finds it at its next transaction.
             let (reply, answer) = oneshot::channel();
+            let stopped = || StoreError::Unavailable("the committer has stopped".into());
             let changed = match self.to_commit.send(ToCommitter::Check(reply)).await {
-                Ok(()) => answer.await.unwrap_or_else(|_| {
-                    Err(StoreError::Unavailable("the committer has stopped".into()))
-                }),
-                Err(_) => Err(StoreError::Unavailable("the committer has stopped".into())),
-            };
-            match changed {
-                Ok(false) => {}
-                Ok(true) => self.forget(),
-                Err(e) => {
-                    fail_all(batch.drain(..), &e);
-                    return;
-                }
+                Ok(()) => answer.await.unwrap_or_else(|_| Err(stopped())),
+                Err(_) => Err(stopped()),
+            }?;
+            if changed {
+                self.forget();
             }
         }
-        let mut conn = match self.lookups.take() {
-            Some(c) => c,
-            None => {
-                match <SqliteConnection as sqlx::Connection>::connect_with(&self.lookup_options)
-                    .await
-                {
-                    Ok(c) => c,
-                    Err(e) => {
-                        fail_all(batch.drain(..), &StoreError::from(e));
-                        return;
-                    }
-                }
-            }
-        };
-        if self.next.is_none() {
-            match next_ids(&mut conn).await {
-                Ok(ids) => self.next = Some(ids),
-                Err(e) => {
-                    fail_all(batch.drain(..), &e);
-                    return;
-                }
-            }
+        if self.lookups.is_none() {
+            self.lookups = Some(sql::open(&self.path, true)?);
+        }
+        if self.next.is_none()
+            && let Some(conn) = self.lookups.as_ref()
+        {
+            self.next = Some(sql::next_ids(conn)?);
         }
         let seq = self.seq;
         self.seq += 1;
-        let mut rows = Rows::default();
-        let mut pending = Vec::with_capacity(batch.len());
-        let planned = self
-            .apply(&mut conn, seq, batch, &mut rows, &mut pending)
-            .await;
-        if let Err(e) = planned {
-            // Part of the batch may have changed the memory, and the lookup
-            // connection may be what failed: both start afresh.
-            self.forget();
-            fail_pending(pending, &e);
-            return;
-        }
-        self.lookups = Some(conn);
-        let (began, begun) = oneshot::channel();
-        let commit = Commit {
+        Ok(Open {
             generation: self.generation,
             seq,
-            rows,
-            pending,
+            opened: tokio::time::Instant::now(),
+            ops: 0,
+            rows: Rows::default(),
+            pending: Vec::new(),
             gate,
-            began,
+            admitted: Vec::new(),
+        })
+    }
+
+    /// Plans operations into the open batch as they arrive.
+    fn plan(&mut self, open: &mut Open, incoming: &mut Vec<Queued>) -> Result<(), StoreError> {
+        // The connection is put back only after a plan without error: one
+        // that failed may be what failed.
+        let conn = self
+            .lookups
+            .take()
+            .ok_or_else(|| StoreError::Database("the writer lost its lookup connection".into()))?;
+        let mut ops = Vec::with_capacity(incoming.len());
+        for q in incoming.drain(..) {
+            open.admitted.push(q.admitted);
+            ops.push(q.op);
+        }
+        self.apply(&conn, open.seq, &mut ops, &mut open.rows, &mut open.pending)?;
+        self.lookups = Some(conn);
+        Ok(())
+    }
+
+    /// Hands the open batch to the committer, which is free.
+    async fn hand_over(&mut self, mut open: Open) {
+        self.stats.observe(open.ops);
+        if let Err(e) = self.serialise_states(&mut open.rows) {
+            self.forget();
+            fail_pending(open.pending, &e);
+            return;
+        }
+        let commit = Commit {
+            generation: open.generation,
+            seq: open.seq,
+            rows: open.rows,
+            pending: open.pending,
+            gate: open.gate,
         };
         match self
             .to_commit
             .send(ToCommitter::Commit(Box::new(commit)))
             .await
         {
-            Ok(()) => {
-                self.in_flight += 1;
-                // The next batch is planned while this one writes and
-                // fsyncs, not while it waits for the write lock: what queues
-                // meanwhile forms one batch, and the queue's bound holds.
-                let _ = begun.await;
-            }
+            Ok(()) => self.in_flight += 1,
             Err(mpsc::error::SendError(ToCommitter::Commit(c))) => {
                 fail_pending(
                     c.pending,
@@ -613,9 +707,9 @@ impl Writer {
     /// Runs every operation of the batch in order and collects its rows.
     /// Operations refused on their own are answered at once; the others
     /// come back to be answered after the commit.
-    async fn apply(
+    fn apply(
         &mut self,
-        conn: &mut SqliteConnection,
+        conn: &Connection,
         seq: u64,
         batch: &mut Vec<Op>,
         rows: &mut Rows,
@@ -633,7 +727,7 @@ impl Writer {
                 Op::Select { .. } => None,
             })
             .collect();
-        let mut selections = selection_refs(conn, &wanted).await?;
+        let mut selections = sql::selection_refs(conn, &wanted)?;
         let claimed: Vec<&str> = batch
             .iter()
             .filter_map(|op| match op {
@@ -641,7 +735,7 @@ impl Writer {
                 Op::Select { .. } => None,
             })
             .collect();
-        let mut keys = idempotency_records(conn, &claimed).await?;
+        let mut keys = sql::idempotency_records(conn, &claimed)?;
         // What the batches in flight claimed, not yet visible to `conn`.
         for (id, s) in selections.iter_mut() {
             if let Some((outcome, _)) = self.overlay.outcomes.get(id) {
@@ -673,7 +767,7 @@ impl Writer {
                             continue;
                         }
                     };
-                    let object = match self.object(conn, &target.key).await {
+                    let object = match self.object(conn, &target.key) {
                         Ok(o) => o,
                         Err(e) => {
                             let _ = reply.send(Err(e));
@@ -742,7 +836,7 @@ impl Writer {
                         mode: row.mode.clone(),
                         object_class: row.object_class.clone(),
                     };
-                    let object = match self.object(conn, &key).await {
+                    let object = match self.object(conn, &key) {
                         Ok(o) => o,
                         Err(e) => {
                             let _ = reply.send(Err(e));
@@ -806,10 +900,11 @@ impl Writer {
             }
         }
         self.next = Some((next_selection, next_outcome));
-        self.serialise_states(rows)
+        Ok(())
     }
 
-    /// The P_t rows of the batch, from the memory as the batch left it.
+    /// The P_t rows of the batch, from the memory as the batch left it: the
+    /// batch is complete, and the next one starts after it.
     fn serialise_states(&self, rows: &mut Rows) -> Result<(), StoreError> {
         let mut seen = std::collections::HashSet::new();
         for key in &rows.dirty_states {
@@ -833,15 +928,13 @@ impl Writer {
     }
 
     /// The object's cached state, loaded from the database on a miss.
-    async fn object(
+    fn object(
         &mut self,
-        conn: &mut SqliteConnection,
+        conn: &Connection,
         key: &ObjectKey,
     ) -> Result<&mut ObjectState, StoreError> {
         if !self.cache.objects.contains_key(key) {
-            let state = get_state(conn, &key.action, &key.mode, &key.object_class).await?;
-            let counts =
-                super::counts_for_object(conn, &key.action, &key.mode, &key.object_class).await?;
+            let (state, counts) = sql::object(conn, key)?;
             self.cache
                 .objects
                 .insert(key.clone(), ObjectState { state, counts });
@@ -855,24 +948,29 @@ impl Writer {
 
 /// The commit stage: runs on the committer thread, batches in order.
 struct Committer {
-    pool: SqlitePool,
+    conn: Connection,
     done: mpsc::UnboundedSender<Committed>,
     /// A generation whose batch failed: its later batches fail unrun.
     poisoned: Option<u64>,
     /// The write connection's `data_version` at its last batch: it changes
-    /// only when another connection (another process) commits.
+    /// only when another connection (a catalog change, another process)
+    /// commits.
     data_version: Option<i64>,
 }
 
 impl Committer {
-    async fn run(mut self, mut rx: mpsc::Receiver<ToCommitter>, checkpoints: &Notify) {
+    fn run(
+        mut self,
+        mut rx: mpsc::Receiver<ToCommitter>,
+        checkpoints: &std::sync::mpsc::SyncSender<()>,
+    ) {
         // Bytes committed since the last background checkpoint was asked.
         let mut written = 0;
-        while let Some(message) = rx.recv().await {
+        while let Some(message) = rx.blocking_recv() {
             let c = match message {
                 ToCommitter::Commit(c) => c,
                 ToCommitter::Check(reply) => {
-                    let _ = reply.send(self.check().await);
+                    let _ = reply.send(self.data_version_moved(None));
                     continue;
                 }
             };
@@ -882,25 +980,17 @@ impl Committer {
                 rows,
                 pending,
                 gate,
-                began,
             } = *c;
             let durable = if self.poisoned == Some(generation) {
-                drop(began);
-                fail_pending(
-                    pending,
-                    &StoreError::Unavailable(
-                        "an earlier write this one was planned on failed to commit".into(),
-                    ),
-                );
+                fail_pending(pending, &planned_on_failure());
                 false
             } else if rows.is_empty() {
                 // Only refusals and repeated keys: nothing to write, and
                 // batches before it are durable, so it can be answered.
-                let _ = began.send(());
                 rows.answer(pending);
                 true
             } else {
-                match self.commit(&rows, began).await {
+                match self.commit(&rows) {
                     Ok(()) => {
                         written += rows.bytes();
                         rows.answer(pending);
@@ -921,167 +1011,35 @@ impl Committer {
             });
             if written >= CHECKPOINT_BYTES {
                 written = 0;
-                checkpoints.notify_one();
+                let _ = checkpoints.try_send(());
             }
         }
     }
 
-    /// Reads the write connection's `data_version`; whether it moved.
-    async fn data_version_moved(
-        &mut self,
-        conn: &mut SqliteConnection,
-    ) -> Result<bool, StoreError> {
-        let version: i64 = sqlx::query_scalar("SELECT data_version FROM pragma_data_version")
-            .fetch_one(&mut *conn)
-            .await?;
+    /// Reads `data_version` (on `conn`, inside a transaction, or on the
+    /// committer's connection); whether it moved since the last read.
+    fn data_version_moved(&mut self, conn: Option<&Connection>) -> Result<bool, StoreError> {
+        let version = sql::data_version(conn.unwrap_or(&self.conn))?;
         let previous = self.data_version.replace(version);
         Ok(previous.is_some_and(|v| v != version))
     }
 
-    async fn check(&mut self) -> Result<bool, StoreError> {
-        let mut conn = self.pool.acquire().await?;
-        self.data_version_moved(&mut conn).await
-    }
-
-    async fn commit(&mut self, rows: &Rows, began: oneshot::Sender<()>) -> Result<(), StoreError> {
-        let mut conn = self.pool.acquire().await?;
-        let mut tx = sqlx::Connection::begin_with(&mut *conn, "BEGIN IMMEDIATE").await?;
-        if self.data_version_moved(&mut tx).await? {
-            return Err(StoreError::Unavailable(
-                "another process wrote to the database file while this write was planned \
-                 (one suitgraph process per SQLite file); retry it"
-                    .into(),
-            ));
-        }
-        let _ = began.send(());
-        write(&mut tx, rows).await?;
-        tx.commit().await?;
-        Ok(())
-    }
-}
-
-async fn write(conn: &mut SqliteConnection, rows: &Rows) -> Result<(), StoreError> {
-    for chunk in rows.selections.chunks(ROWS_PER_STATEMENT) {
-        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
-            "INSERT INTO selections (id, action, mode, object_class, robot_id, decision, \
-                 model_id, model_class, t, policy, response, created_at) ",
-        );
-        q.push_values(chunk, |mut b, (id, key, row)| {
-            b.push_bind(*id)
-                .push_bind(key.action.as_str())
-                .push_bind(key.mode.as_str())
-                .push_bind(key.object_class.as_str())
-                .push_bind(row.robot_id.as_deref())
-                .push_bind(row.decision.as_str())
-                .push_bind(row.model_id)
-                .push_bind(row.model_class.as_deref())
-                .push_bind(i64::try_from(row.t).unwrap_or(i64::MAX))
-                .push_bind(row.policy.to_string())
-                .push_bind(row.response.as_str())
-                .push_bind(row.created_at.as_str());
+    fn commit(&mut self, rows: &Rows) -> Result<(), StoreError> {
+        let mut seen = self.data_version;
+        let result = sql::commit(&mut self.conn, rows, |tx| {
+            let version = sql::data_version(tx)?;
+            if seen.replace(version).is_some_and(|v| v != version) {
+                return Err(StoreError::Unavailable(
+                    "another process wrote to the database file while this write was planned \
+                     (one suitgraph process per SQLite file); retry it"
+                        .into(),
+                ));
+            }
+            Ok(())
         });
-        q.build().execute(&mut *conn).await?;
+        self.data_version = seen;
+        result
     }
-
-    let stamp = now();
-    for chunk in rows.states.chunks(ROWS_PER_STATEMENT) {
-        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
-            "INSERT INTO suitability_state (action, mode, object_class, t, log_p, updated_at) ",
-        );
-        q.push_values(chunk, |mut b, (key, log_p, t)| {
-            b.push_bind(key.action.as_str())
-                .push_bind(key.mode.as_str())
-                .push_bind(key.object_class.as_str())
-                .push_bind(*t)
-                .push_bind(log_p.as_str())
-                .push_bind(stamp.as_str());
-        });
-        q.push(
-            " ON CONFLICT (action, mode, object_class) DO UPDATE SET t = excluded.t, \
-                 log_p = excluded.log_p, updated_at = excluded.updated_at",
-        );
-        q.build().execute(&mut *conn).await?;
-    }
-
-    let mut details = Vec::with_capacity(rows.outcomes.len());
-    for (_, _, row, _) in &rows.outcomes {
-        details.push(
-            serde_json::to_string(&row.details)
-                .map_err(|e| StoreError::Corrupt(format!("details: {e}")))?,
-        );
-    }
-    let outcomes: Vec<_> = rows.outcomes.iter().zip(&details).collect();
-    for chunk in outcomes.chunks(ROWS_PER_STATEMENT) {
-        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
-            "INSERT INTO outcomes (id, selection_id, action, mode, object_class, model_class, \
-                 model_id, success, robot_id, details, created_at) ",
-        );
-        q.push_values(chunk, |mut b, ((id, created_at, row, _), details)| {
-            b.push_bind(*id)
-                .push_bind(row.selection_id)
-                .push_bind(row.action.as_str())
-                .push_bind(row.mode.as_str())
-                .push_bind(row.object_class.as_str())
-                .push_bind(row.model_class.as_str())
-                .push_bind(row.model_id)
-                .push_bind(i64::from(row.success))
-                .push_bind(row.robot_id.as_deref())
-                .push_bind(details.as_str())
-                .push_bind(created_at.as_str());
-        });
-        q.build().execute(&mut *conn).await?;
-    }
-
-    // Increments, not absolute values: the statement stays right even
-    // if the cache were ever behind the table.
-    let deltas: Vec<_> = rows.count_deltas.iter().collect();
-    for chunk in deltas.chunks(ROWS_PER_STATEMENT) {
-        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
-            "INSERT INTO pair_counts (action, mode, object_class, model_class, successes, \
-                 failures) ",
-        );
-        q.push_values(chunk, |mut b, ((key, model), (s, f))| {
-            b.push_bind(key.action.as_str())
-                .push_bind(key.mode.as_str())
-                .push_bind(key.object_class.as_str())
-                .push_bind(model.as_str())
-                .push_bind(*s)
-                .push_bind(*f);
-        });
-        q.push(
-            " ON CONFLICT (action, mode, object_class, model_class) DO UPDATE SET \
-                 successes = successes + excluded.successes, \
-                 failures = failures + excluded.failures",
-        );
-        q.build().execute(&mut *conn).await?;
-    }
-
-    for chunk in rows.keys.chunks(ROWS_PER_STATEMENT) {
-        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
-            "INSERT INTO idempotency_keys (key, request_hash, outcome_id, response, \
-                 created_at) ",
-        );
-        let mut missing = false;
-        q.push_values(chunk, |mut b, (claim, at)| {
-            let (id, response) = match rows.outcomes.get(*at) {
-                Some((id, _, _, response)) => (*id, response.as_str()),
-                None => {
-                    missing = true;
-                    (0, "")
-                }
-            };
-            b.push_bind(claim.key.as_str())
-                .push_bind(claim.request_hash.as_str())
-                .push_bind(id)
-                .push_bind(response)
-                .push_bind(stamp.as_str());
-        });
-        if missing {
-            return Err(lost());
-        }
-        q.build().execute(&mut *conn).await?;
-    }
-    Ok(())
 }
 
 /// Shortest pause between two background checkpoints.
@@ -1101,30 +1059,14 @@ const CHECKPOINT_BYTES: usize = 1 << 20;
 /// this connection's own thread, beside the writer, and takes no lock a
 /// writer or reader waits for. The writer's automatic checkpoint stays as
 /// the bound on the WAL's size (a passive checkpoint under steady load
-/// never lets the WAL restart); it then finds little left to copy.
-async fn checkpointer(options: SqliteConnectOptions, batches: Arc<Notify>) {
-    let mut conn: Option<SqliteConnection> = None;
-    loop {
-        batches.notified().await;
-        let c = match conn.as_mut() {
-            Some(c) => c,
-            None => match <SqliteConnection as sqlx::Connection>::connect_with(&options).await {
-                Ok(c) => conn.insert(c),
-                Err(e) => {
-                    tracing::warn!(error = %e, "the checkpoint connection failed to open");
-                    tokio::time::sleep(Duration::from_secs(1)).await;
-                    continue;
-                }
-            },
-        };
-        if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
-            .execute(&mut *c)
-            .await
-        {
+/// never lets the WAL restart); it then finds little left to copy. The
+/// thread ends with the committer, which holds the sending side.
+fn checkpointer(conn: &Connection, wake: &std::sync::mpsc::Receiver<()>) {
+    while wake.recv().is_ok() {
+        if let Err(e) = sql::checkpoint(conn) {
             tracing::warn!(error = %e, "a background checkpoint failed");
-            conn = None;
         }
-        tokio::time::sleep(CHECKPOINT_PAUSE).await;
+        std::thread::sleep(CHECKPOINT_PAUSE);
     }
 }
 
@@ -1165,65 +1107,6 @@ fn copy_error(e: &StoreError) -> StoreError {
         StoreError::Unavailable(m) => StoreError::Unavailable(m.clone()),
         other => StoreError::Database(other.to_string()),
     }
-}
-
-/// The ids the next selection and outcome get. The ids
-/// are allocated here rather than by INSERT because the stored response
-/// contains its own id; MAX on a rowid is a b-tree edge, not a scan.
-async fn next_ids(conn: &mut SqliteConnection) -> Result<(i64, i64), StoreError> {
-    Ok(sqlx::query_as(
-        "SELECT (SELECT COALESCE(MAX(id), 0) + 1 FROM selections), \
-         (SELECT COALESCE(MAX(id), 0) + 1 FROM outcomes)",
-    )
-    .fetch_one(&mut *conn)
-    .await?)
-}
-
-async fn selection_refs(
-    conn: &mut SqliteConnection,
-    ids: &[i64],
-) -> Result<HashMap<i64, SelectionRef>, StoreError> {
-    let mut found = HashMap::with_capacity(ids.len());
-    for chunk in ids.chunks(ROWS_PER_STATEMENT) {
-        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(format!(
-            "SELECT {SELECTION_REF_COLUMNS} FROM selections s \
-             LEFT JOIN outcomes o ON o.selection_id = s.id WHERE s.id IN ("
-        ));
-        let mut list = q.separated(", ");
-        for id in chunk {
-            list.push_bind(*id);
-        }
-        q.push(")");
-        let rows: Vec<SelectionRefRow> = q.build_query_as().fetch_all(&mut *conn).await?;
-        for row in rows {
-            let r = SelectionRef::try_from(row)?;
-            found.insert(r.id, r);
-        }
-    }
-    Ok(found)
-}
-
-async fn idempotency_records(
-    conn: &mut SqliteConnection,
-    keys: &[&str],
-) -> Result<HashMap<String, IdempotencyRecord>, StoreError> {
-    let mut found = HashMap::new();
-    for chunk in keys.chunks(ROWS_PER_STATEMENT) {
-        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(
-            "SELECT key, request_hash, outcome_id, response, created_at FROM idempotency_keys \
-             WHERE key IN (",
-        );
-        let mut list = q.separated(", ");
-        for k in chunk {
-            list.push_bind(*k);
-        }
-        q.push(")");
-        let rows: Vec<IdempotencyRecord> = q.build_query_as().fetch_all(&mut *conn).await?;
-        for r in rows {
-            found.insert(r.key.clone(), r);
-        }
-    }
-    Ok(found)
 }
 
 #[cfg(test)]
@@ -1304,9 +1187,12 @@ mod tests {
         drop(answer);
         handle
             .tx
-            .try_send(Op::Select {
-                plan: Box::new(Plan),
-                reply,
+            .try_send(Queued {
+                op: Op::Select {
+                    plan: Box::new(Plan),
+                    reply,
+                },
+                admitted: Arc::clone(&handle.admit).try_acquire_owned().unwrap(),
             })
             .unwrap();
         // A live caller after it: once it is answered, the writer has been
