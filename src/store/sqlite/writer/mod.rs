@@ -190,8 +190,12 @@ impl Handle {
             to_commit,
             results,
         };
+        let mut conn = sql::open(&path, false)?;
+        let wal_frames = Arc::new(std::sync::atomic::AtomicI64::new(0));
+        sql::count_wal_frames(&mut conn, Arc::clone(&wal_frames))?;
         let committer = Committer {
-            conn: sql::open(&path, false)?,
+            conn,
+            wal_frames,
             done,
             poisoned: None,
             data_version: None,
@@ -949,6 +953,8 @@ impl Writer {
 /// The commit stage: runs on the committer thread, batches in order.
 struct Committer {
     conn: Connection,
+    /// Frames in the WAL after the last commit (sql::count_wal_frames).
+    wal_frames: Arc<std::sync::atomic::AtomicI64>,
     done: mpsc::UnboundedSender<Committed>,
     /// A generation whose batch failed: its later batches fail unrun.
     poisoned: Option<u64>,
@@ -1013,6 +1019,15 @@ impl Committer {
                 written = 0;
                 let _ = checkpoints.try_send(());
             }
+            if self.wal_frames.load(Ordering::Relaxed) > WAL_BOUND_FRAMES {
+                // The bound on the WAL's size, once the batch is answered:
+                // under steady load the background checkpoints never catch
+                // up completely, so the WAL only starts over after this.
+                self.wal_frames.store(0, Ordering::Relaxed);
+                if let Err(e) = sql::checkpoint(&self.conn) {
+                    tracing::warn!(error = %e, "a checkpoint of the WAL failed");
+                }
+            }
         }
     }
 
@@ -1042,6 +1057,10 @@ impl Committer {
     }
 }
 
+/// WAL frames (4 KiB pages, 16 MiB) past which the committer checkpoints
+/// between two batches: SQLite's automatic checkpoint had the same bound.
+const WAL_BOUND_FRAMES: i64 = 4000;
+
 /// Shortest pause between two background checkpoints.
 const CHECKPOINT_PAUSE: Duration = Duration::from_millis(20);
 
@@ -1053,13 +1072,12 @@ const CHECKPOINT_BYTES: usize = 1 << 20;
 /// Copies committed WAL frames into the database file from a connection of
 /// its own, so that the writer's commits rarely do it themselves.
 ///
-/// SQLite's automatic checkpoint runs inside the commit that crosses
-/// `wal_autocheckpoint` pages: it writes and fsyncs the database file while
-/// every request of that batch waits. A PASSIVE checkpoint here runs on
-/// this connection's own thread, beside the writer, and takes no lock a
-/// writer or reader waits for. The writer's automatic checkpoint stays as
-/// the bound on the WAL's size (a passive checkpoint under steady load
-/// never lets the WAL restart); it then finds little left to copy. The
+/// A checkpoint copies frames and fsyncs the database file. A PASSIVE one
+/// here runs on this connection's own thread, beside the writer, and takes
+/// no lock a writer or reader waits for. The committer's own checkpoint
+/// past [`WAL_BOUND_FRAMES`] stays as the bound on the WAL's size (a
+/// passive checkpoint under steady load never lets the WAL restart); it
+/// then finds little left to copy. The
 /// thread ends with the committer, which holds the sending side.
 fn checkpointer(conn: &Connection, wake: &std::sync::mpsc::Receiver<()>) {
     while wake.recv().is_ok() {

@@ -61,6 +61,24 @@ pub(super) fn open(path: &Path, read_only: bool) -> Result<Connection, StoreErro
     Ok(conn)
 }
 
+/// Keeps the WAL's frame count after each commit of `conn` in `frames`.
+///
+/// This replaces SQLite's automatic checkpoint on the connection (both are
+/// the same hook): that one runs inside the commit that crosses the bound,
+/// copying frames and fsyncing the database file while every request of
+/// the batch waits for its answer. The committer runs it itself once the
+/// batch is answered (see `Committer::run`).
+pub(super) fn count_wal_frames(
+    conn: &mut Connection,
+    frames: std::sync::Arc<std::sync::atomic::AtomicI64>,
+) -> Result<(), StoreError> {
+    conn.wal_hook(Some(move |_: &mut rusqlite::hooks::Wal, pages: i32| {
+        frames.store(i64::from(pages), std::sync::atomic::Ordering::Relaxed);
+        Ok(())
+    }))?;
+    Ok(())
+}
+
 /// The connection's `data_version`: it moves only when another connection
 /// commits.
 pub(super) fn data_version(conn: &Connection) -> Result<i64, StoreError> {
@@ -316,4 +334,43 @@ pub(super) fn object(
 pub(super) fn checkpoint(conn: &Connection) -> Result<(), StoreError> {
     conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicI64, Ordering};
+
+    use super::*;
+
+    #[test]
+    fn the_committer_bounds_the_wal_itself_and_it_starts_over_after() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("w.db");
+        Connection::open(&path)
+            .unwrap()
+            .execute_batch("PRAGMA journal_mode = WAL; CREATE TABLE t (x BLOB);")
+            .unwrap();
+        let mut conn = open(&path, false).unwrap();
+        // Were the automatic checkpoint still on, it would start the WAL
+        // over every ten frames.
+        conn.execute_batch("PRAGMA wal_autocheckpoint = 10")
+            .unwrap();
+        let frames = Arc::new(AtomicI64::new(0));
+        count_wal_frames(&mut conn, Arc::clone(&frames)).unwrap();
+        for _ in 0..50 {
+            conn.execute("INSERT INTO t VALUES (zeroblob(3000))", [])
+                .unwrap();
+        }
+        let grown = frames.load(Ordering::Relaxed);
+        assert!(grown >= 50, "every commit adds its frames: {grown}");
+
+        checkpoint(&conn).unwrap();
+        conn.execute("INSERT INTO t VALUES (zeroblob(3000))", [])
+            .unwrap();
+        let after = frames.load(Ordering::Relaxed);
+        assert!(after < 10, "the WAL started over: {after} frames");
+    }
 }
