@@ -1062,12 +1062,18 @@ impl Committer {
 const WAL_BOUND_FRAMES: i64 = 4000;
 
 /// Shortest pause between two background checkpoints.
-const CHECKPOINT_PAUSE: Duration = Duration::from_millis(20);
+const CHECKPOINT_PAUSE: Duration = Duration::from_millis(5);
 
-/// Committed bytes (about 256 pages) after which the writer asks for a
-/// background checkpoint: each one fsyncs the database file, which a lone
-/// client's commits should not wait behind after every batch.
-const CHECKPOINT_BYTES: usize = 1 << 20;
+/// Committed bytes (about 64 pages of documents) after which the writer
+/// asks for a background checkpoint. Each one writes the pages copied and
+/// fsyncs the database file, and a commit's fsync of the WAL waits behind
+/// that on the disk: with 1 MiB between them, the fewer, larger flushes
+/// held commits up to 30-140 ms and p99 of 64 clients at 9-38 ms; with
+/// 256 KiB and 5 ms between them, p99 stayed at 7.2-7.5 ms over three runs,
+/// at the same throughput, and one client's p50 did not move (README,
+/// "Load"). Not every batch: a lone client's commits would wait behind
+/// every flush.
+const CHECKPOINT_BYTES: usize = 256 << 10;
 
 /// Copies committed WAL frames into the database file from a connection of
 /// its own, so that the writer's commits rarely do it themselves.
