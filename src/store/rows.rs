@@ -7,6 +7,7 @@
 
 use sqlx::FromRow;
 
+use super::catalog::OntologyRecord;
 use super::{
     ActionRecord, ExportRow, ModelRecord, OutcomeRecord, OutcomeRow, SelectionRecord, SelectionRef,
     StoreError,
@@ -261,6 +262,40 @@ impl TryFrom<ActionRow> for ActionRecord {
             hyper,
             policy,
             updated_at: r.updated_at,
+        })
+    }
+}
+
+/// A stored ontology version without its source. SQLite keeps `active` as
+/// 0 or 1, which sqlx decodes as a bool like PostgreSQL's boolean.
+#[derive(FromRow)]
+pub(crate) struct OntologyRow {
+    id: i64,
+    sha256: String,
+    format: String,
+    classes: i64,
+    subclass_edges: i64,
+    max_depth: i64,
+    multi_parent_classes: i64,
+    warnings: String,
+    active: bool,
+    created_at: String,
+}
+
+impl TryFrom<OntologyRow> for OntologyRecord {
+    type Error = StoreError;
+    fn try_from(r: OntologyRow) -> Result<Self, StoreError> {
+        Ok(OntologyRecord {
+            warnings: json_column("ontologies.warnings", &r.warnings)?,
+            id: r.id,
+            sha256: r.sha256,
+            format: r.format,
+            classes: r.classes,
+            subclass_edges: r.subclass_edges,
+            max_depth: r.max_depth,
+            multi_parent_classes: r.multi_parent_classes,
+            active: r.active,
+            created_at: r.created_at,
         })
     }
 }

@@ -9,14 +9,14 @@
 use std::collections::HashMap;
 
 use futures_util::future::BoxFuture;
-use sqlx::{FromRow, PgConnection, Postgres, Transaction};
+use sqlx::{PgConnection, Postgres, Transaction};
 
 use super::{PgStore, classify, remap};
 use crate::store::catalog::{
     ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, IriMapping, ModelFilter,
     ModelRecord, NewModel, NewOntology, OntologyRecord, PairsMoved, Publish, StoredOntology,
 };
-use crate::store::rows::{ActionRow, ModelRow, keyset_bound};
+use crate::store::rows::{ActionRow, ModelRow, OntologyRow, keyset_bound};
 use crate::store::{ObjectKey, StoreError, now};
 use crate::suitability::{Counts, Hyperparameters, Policy, SuitabilityState};
 
@@ -25,39 +25,6 @@ const MODEL_COLUMNS: &str = "id, action, mode, object_class, name, parameters, u
 
 const ONTOLOGY_COLUMNS: &str = "id, sha256, format, classes, subclass_edges, max_depth, \
      multi_parent_classes, warnings, active, created_at";
-
-#[derive(FromRow)]
-struct OntologyRow {
-    id: i64,
-    sha256: String,
-    format: String,
-    classes: i64,
-    subclass_edges: i64,
-    max_depth: i64,
-    multi_parent_classes: i64,
-    warnings: String,
-    active: bool,
-    created_at: String,
-}
-
-impl TryFrom<OntologyRow> for OntologyRecord {
-    type Error = StoreError;
-    fn try_from(r: OntologyRow) -> Result<Self, StoreError> {
-        Ok(OntologyRecord {
-            warnings: serde_json::from_str(&r.warnings)
-                .map_err(|e| StoreError::Corrupt(format!("ontologies.warnings: {e}")))?,
-            id: r.id,
-            sha256: r.sha256,
-            format: r.format,
-            classes: r.classes,
-            subclass_edges: r.subclass_edges,
-            max_depth: r.max_depth,
-            multi_parent_classes: r.multi_parent_classes,
-            active: r.active,
-            created_at: r.created_at,
-        })
-    }
-}
 
 fn models(rows: Vec<ModelRow>) -> Result<Vec<ModelRecord>, StoreError> {
     rows.into_iter().map(ModelRecord::try_from).collect()

@@ -1,41 +1,10 @@
 //! Stored ontology versions.
 
-use sqlx::{FromRow, SqliteConnection};
+use sqlx::SqliteConnection;
 
-use super::{StoreError, json_column, now};
+use super::{StoreError, now};
 use crate::store::catalog::{NewOntology, OntologyRecord, StoredOntology};
-
-#[derive(FromRow)]
-struct OntologyRow {
-    id: i64,
-    sha256: String,
-    format: String,
-    classes: i64,
-    subclass_edges: i64,
-    max_depth: i64,
-    multi_parent_classes: i64,
-    warnings: String,
-    active: i64,
-    created_at: String,
-}
-
-impl TryFrom<OntologyRow> for OntologyRecord {
-    type Error = StoreError;
-    fn try_from(r: OntologyRow) -> Result<Self, StoreError> {
-        Ok(OntologyRecord {
-            id: r.id,
-            sha256: r.sha256,
-            format: r.format,
-            classes: r.classes,
-            subclass_edges: r.subclass_edges,
-            max_depth: r.max_depth,
-            multi_parent_classes: r.multi_parent_classes,
-            warnings: json_column("ontologies.warnings", &r.warnings)?,
-            active: r.active == 1,
-            created_at: r.created_at,
-        })
-    }
-}
+use crate::store::rows::OntologyRow;
 
 /// Stores a version and makes it the active one.
 #[tracing::instrument(skip_all, fields(sha256 = %new.sha256))]
