@@ -182,8 +182,10 @@ impl IntoResponse for ApiError {
             header::CONTENT_TYPE,
             HeaderValue::from_static("application/problem+json"),
         );
-        if let ApiError::Overloaded(_) = &self {
-            // The writer drains a full queue in a few batches.
+        if let ApiError::Overloaded(_) | ApiError::Unavailable(_) = &self {
+            // The writer drains a full queue in a few batches, and a write
+            // refused as planned on stale state runs on reloaded state when
+            // retried: either way a second later is a good time.
             response
                 .headers_mut()
                 .insert(header::RETRY_AFTER, HeaderValue::from_static("1"));

@@ -166,7 +166,7 @@ fn render_outcome(catalog: &Catalog, r: &Recorded<'_>) -> Result<String, Service
         (status = 404, description = "Unknown selection or class, or unknown action (not in use: no stored hyperparameters, no active model; `suggestions` lists close names)", body = super::Problem),
         (status = 409, description = "The selection already has an outcome, or has no model", body = super::Problem),
         (status = 422, description = "Invalid field, or the key was used with another body", body = super::Problem),
-        (status = 503, description = "Too many writes are waiting; retry after `Retry-After` seconds (with the same key)", body = super::Problem,
+        (status = 503, description = "Too many writes are waiting, or the write was planned on state another process changed; nothing was stored: retry after `Retry-After` seconds (with the same key)", body = super::Problem,
             headers(("Retry-After" = u32, description = "Seconds to wait before retrying"))),
     )
 )]

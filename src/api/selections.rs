@@ -204,7 +204,7 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
         (status = 400, description = "Malformed JSON", body = super::Problem),
         (status = 404, description = "Unknown class, or unknown action (not in use: no stored hyperparameters, no active model; `suggestions` lists close names)", body = super::Problem),
         (status = 422, description = "Invalid field or ambiguous class name", body = super::Problem),
-        (status = 503, description = "Too many writes are waiting; retry after `Retry-After` seconds", body = super::Problem,
+        (status = 503, description = "Too many writes are waiting, or the write was planned on state another process changed; nothing was stored: retry after `Retry-After` seconds", body = super::Problem,
             headers(("Retry-After" = u32, description = "Seconds to wait before retrying"))),
     )
 )]

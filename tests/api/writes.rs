@@ -301,6 +301,80 @@ async fn a_commit_by_another_connection_is_seen_by_the_next_selection() {
     );
 }
 
+/// Another process commits while a batch waits for the write lock and the
+/// next one is planned on the same state: both are refused with 503 and
+/// `Retry-After`, store nothing, and the retries run on the reloaded state.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn batches_planned_before_another_process_committed_are_refused_and_retried() {
+    if sqlite_only(
+        "it commits to the SQLite file from a second connection while the writer waits for its lock",
+    ) {
+        return;
+    }
+    let app = spawn().await;
+    app.add_model("grasp", "Apple").await;
+    let sel = json!({"action": "grasp", "object_class": "Orange"});
+    let first = app.select(&sel).await;
+    assert_eq!(pair_counts(&first), (0, 0));
+
+    // The other process takes the write lock; the plug's batch waits for it
+    // in the committer, and the next batch is planned meanwhile.
+    let mut other = SqliteConnection::connect(&format!("sqlite:{}", db_path(&app.dir)))
+        .await
+        .unwrap();
+    sqlx::query("BEGIN IMMEDIATE")
+        .execute(&mut other)
+        .await
+        .unwrap();
+    let plug = spawn_send(&app, "/v1/selections", None, sel.clone());
+    tokio::time::sleep(SETTLE).await;
+    let queued: Vec<_> = (0..3)
+        .map(|_| spawn_send(&app, "/v1/selections", None, sel.clone()))
+        .collect();
+    tokio::time::sleep(SETTLE).await;
+    // ... and commits behind the writer's back.
+    sqlx::query(
+        "INSERT INTO pair_counts (action, mode, object_class, model_class, successes, failures) \
+         VALUES ('grasp', 'default', ?1, ?2, 5, 2)",
+    )
+    .bind(format!("{}Orange", crate::helpers::HH))
+    .bind(format!("{}Apple", crate::helpers::HH))
+    .execute(&mut other)
+    .await
+    .unwrap();
+    sqlx::query("COMMIT").execute(&mut other).await.unwrap();
+    other.close().await.unwrap();
+
+    let mut answers = vec![plug.await.unwrap()];
+    for t in queued {
+        answers.push(t.await.unwrap());
+    }
+    for (i, (status, retry, text)) in answers.iter().enumerate() {
+        assert_eq!(*status, StatusCode::SERVICE_UNAVAILABLE, "{text}");
+        assert_eq!(retry.as_deref(), Some("1"), "{text}");
+        // The plug's batch finds the other commit; the next one was planned
+        // on the plug's.
+        let why = if i == 0 {
+            "another process"
+        } else {
+            "planned on failed to commit"
+        };
+        assert!(text.contains(why), "{text}");
+    }
+    let page = json(app.get("/v1/selections?limit=100").await, StatusCode::OK).await;
+    assert_eq!(
+        page["items"].as_array().unwrap().len(),
+        1,
+        "the refused selections stored nothing: {page}"
+    );
+
+    // The retry runs on the reloaded state: the other process's counts, and
+    // t continues from the one stored selection.
+    let retried = app.select(&sel).await;
+    assert_eq!(pair_counts(&retried), (5, 2), "{retried}");
+    assert_eq!(retried["t"].as_u64(), Some(2));
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_selection_queued_behind_a_catalog_change_sees_the_change() {
     if sqlite_only(
