@@ -314,6 +314,18 @@ mod tests {
     }
 
     #[tokio::test]
+    async fn an_in_memory_sqlite_database_is_refused_with_the_reason() {
+        for database in ["sqlite::memory:", "sqlite://x.db?mode=memory"] {
+            let e = start_error(database).await;
+            assert!(
+                matches!(e, AppError::Store(StoreError::InMemory(ref s)) if s == database),
+                "{e:?}"
+            );
+            assert!(e.to_string().contains("give a file path"), "{e}");
+        }
+    }
+
+    #[tokio::test]
     async fn a_postgres_url_is_not_taken_for_a_path() {
         // Port 1 refuses at once: the engine was PostgreSQL's, not a folder.
         let e = start_error("postgres://postgres:secret@127.0.0.1:1/x").await;

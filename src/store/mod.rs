@@ -63,6 +63,14 @@ pub enum StoreError {
          or a postgres:// URL (PostgreSQL)"
     )]
     UnsupportedEngine(String),
+    /// An SQLite database in memory: the writer, its lookups and the readers
+    /// each open the database on their own, which needs a file.
+    #[error(
+        "an in-memory SQLite database ('{0}') is not supported: the writer and the readers \
+         open the database on connections of their own, which needs a file; give a file path \
+         (a temporary folder will do)"
+    )]
+    InMemory(String),
     #[error("migration failed: {0}")]
     Migrate(String),
     #[error("cannot create the database folder {path}: {source}")]

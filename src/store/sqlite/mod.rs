@@ -89,6 +89,10 @@ impl SqliteStore {
     /// an `sqlite:` URL, applies pending migrations and starts the writer.
     #[tracing::instrument(skip_all, fields(location))]
     pub async fn connect(location: &str, writes: WriterConfig) -> Result<SqliteStore, StoreError> {
+        let lower = location.to_ascii_lowercase();
+        if lower.contains(":memory:") || lower.contains("mode=memory") {
+            return Err(StoreError::InMemory(location.to_string()));
+        }
         let options = if location.starts_with("sqlite:") {
             SqliteConnectOptions::from_str(location)?
         } else {
