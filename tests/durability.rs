@@ -108,6 +108,66 @@ async fn sigterm_shuts_down_gracefully() {
     child.kill();
 }
 
+/// After a graceful stop the database file alone holds every write: the
+/// WAL was copied into it and emptied, so a copy of the file is a backup.
+#[tokio::test]
+async fn after_sigterm_the_database_file_alone_holds_everything() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("suitgraph.db").display().to_string();
+    let (mut child, base) = start(&db);
+    let http = reqwest::Client::new();
+    let created = http
+        .post(format!("{base}/v1/models"))
+        .json(&json!({"action": "grasp", "object_class": "Apple", "name": "grasp-apple"}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(created.status(), 201);
+    let selection: Value = http
+        .post(format!("{base}/v1/selections"))
+        .json(&json!({"action": "grasp", "object_class": "Orange"}))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let id = selection["selection_id"].as_i64().unwrap();
+    let reported = http
+        .post(format!("{base}/v1/outcomes"))
+        .json(&json!({"selection_id": id, "success": true}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(reported.status(), 201);
+    child.terminate();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while child.child.try_wait().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "server did not stop on SIGTERM");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let wal = std::fs::metadata(format!("{db}-wal")).map_or(0, |m| m.len());
+    assert_eq!(wal, 0, "the WAL was emptied into the database file");
+
+    // Only the file, without its WAL, in another folder.
+    let copy_dir = tempfile::tempdir().unwrap();
+    let copy = copy_dir.path().join("copy.db");
+    std::fs::copy(&db, &copy).unwrap();
+    let (mut child, base) = start(&copy.display().to_string());
+    let got = reqwest::get(format!("{base}/v1/selections/{id}"))
+        .await
+        .unwrap();
+    assert_eq!(got.status(), 200, "the selection is in the copy");
+    let outcomes: Value = reqwest::get(format!("{base}/v1/outcomes"))
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(outcomes["items"].as_array().unwrap().len(), 1, "{outcomes}");
+    child.kill();
+}
+
 /// Issue 7: SIGTERM with a request that never finishes used to wait for
 /// ever; now the process exits once the shutdown deadline has passed.
 #[cfg(unix)]

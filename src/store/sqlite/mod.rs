@@ -157,10 +157,27 @@ impl SqliteStore {
             .is_ok()
     }
 
-    /// Closes both pools, waiting for in-flight queries; the WAL is
-    /// checkpointed when the last connection closes.
+    /// Closes both pools, waiting for in-flight queries, after copying the
+    /// whole WAL into the database file and emptying it (TRUNCATE). SQLite
+    /// does that itself when the last connection closes, but the writer's
+    /// own connections live until its threads end, so without this the
+    /// file alone would lack the latest writes: a copy of it would not be
+    /// a backup.
     pub async fn close(&self) {
         self.read.close().await;
+        match self.write.acquire().await {
+            Ok(mut conn) => {
+                if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+                    .execute(&mut *conn)
+                    .await
+                {
+                    tracing::warn!(error = %e, "the closing checkpoint failed; the WAL keeps the latest writes");
+                }
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "no connection for the closing checkpoint; the WAL keeps the latest writes");
+            }
+        }
         self.write.close().await;
     }
 }
