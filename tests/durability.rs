@@ -84,6 +84,18 @@ async fn acknowledged_outcomes_survive_kill_9() {
     child.kill();
 }
 
+/// Waits up to 30 s for the server to exit after SIGTERM.
+fn wait_for_exit(server: &mut Server) -> std::process::ExitStatus {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        if let Some(exit) = server.child.try_wait().unwrap() {
+            return exit;
+        }
+        assert!(Instant::now() < deadline, "server did not stop on SIGTERM");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 #[tokio::test]
 async fn sigterm_shuts_down_gracefully() {
     let dir = tempfile::tempdir().unwrap();
@@ -92,15 +104,8 @@ async fn sigterm_shuts_down_gracefully() {
     let ok = reqwest::get(format!("{base}/healthz")).await.unwrap();
     assert_eq!(ok.status(), 200);
     child.terminate();
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        if let Some(exit) = child.child.try_wait().unwrap() {
-            assert!(exit.success(), "exit status {exit}");
-            break;
-        }
-        assert!(Instant::now() < deadline, "server did not stop on SIGTERM");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let exit = wait_for_exit(&mut child);
+    assert!(exit.success(), "exit status {exit}");
     // The database closed cleanly: it opens again with everything in place.
     let (mut child, base) = start(&db);
     let ready = reqwest::get(format!("{base}/readyz")).await.unwrap();
@@ -141,11 +146,7 @@ async fn after_sigterm_the_database_file_alone_holds_everything() {
         .unwrap();
     assert_eq!(reported.status(), 201);
     child.terminate();
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while child.child.try_wait().unwrap().is_none() {
-        assert!(Instant::now() < deadline, "server did not stop on SIGTERM");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_exit(&mut child);
     let wal = std::fs::metadata(format!("{db}-wal")).map_or(0, |m| m.len());
     assert_eq!(wal, 0, "the WAL was emptied into the database file");
 

@@ -255,6 +255,20 @@ async fn without_batching_every_write_is_its_own_transaction() {
     assert_eq!(ops, after, "one operation per batch");
 }
 
+/// What another process adds: 5 successes and 2 failures of Apple's model
+/// on Orange.
+async fn add_counts_behind_the_writer(other: &mut SqliteConnection) {
+    sqlx::query(
+        "INSERT INTO pair_counts (action, mode, object_class, model_class, successes, failures) \
+         VALUES ('grasp', 'default', ?1, ?2, 5, 2)",
+    )
+    .bind(format!("{}Orange", crate::helpers::HH))
+    .bind(format!("{}Apple", crate::helpers::HH))
+    .execute(other)
+    .await
+    .unwrap();
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_commit_by_another_connection_is_seen_by_the_next_selection() {
     if sqlite_only(
@@ -271,15 +285,7 @@ async fn a_commit_by_another_connection_is_seen_by_the_next_selection() {
     let mut other = SqliteConnection::connect(&format!("sqlite:{}", db_path(&app.dir)))
         .await
         .unwrap();
-    sqlx::query(
-        "INSERT INTO pair_counts (action, mode, object_class, model_class, successes, failures) \
-         VALUES ('grasp', 'default', ?1, ?2, 5, 2)",
-    )
-    .bind(format!("{}Orange", crate::helpers::HH))
-    .bind(format!("{}Apple", crate::helpers::HH))
-    .execute(&mut other)
-    .await
-    .unwrap();
+    add_counts_behind_the_writer(&mut other).await;
     let next_id = first["selection_id"].as_i64().unwrap() + 1;
     sqlx::query(
         "INSERT INTO selections (id, action, mode, object_class, decision, t, response, created_at) \
@@ -333,15 +339,7 @@ async fn batches_planned_before_another_process_committed_are_refused_and_retrie
         .collect();
     tokio::time::sleep(SETTLE).await;
     // ... and commits behind the writer's back.
-    sqlx::query(
-        "INSERT INTO pair_counts (action, mode, object_class, model_class, successes, failures) \
-         VALUES ('grasp', 'default', ?1, ?2, 5, 2)",
-    )
-    .bind(format!("{}Orange", crate::helpers::HH))
-    .bind(format!("{}Apple", crate::helpers::HH))
-    .execute(&mut other)
-    .await
-    .unwrap();
+    add_counts_behind_the_writer(&mut other).await;
     sqlx::query("COMMIT").execute(&mut other).await.unwrap();
     other.close().await.unwrap();
 

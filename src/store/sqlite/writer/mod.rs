@@ -976,7 +976,7 @@ impl Committer {
             let c = match message {
                 ToCommitter::Commit(c) => c,
                 ToCommitter::Check(reply) => {
-                    let _ = reply.send(self.data_version_moved(None));
+                    let _ = reply.send(data_version_moved(&self.conn, &mut self.data_version));
                     continue;
                 }
             };
@@ -1031,19 +1031,10 @@ impl Committer {
         }
     }
 
-    /// Reads `data_version` (on `conn`, inside a transaction, or on the
-    /// committer's connection); whether it moved since the last read.
-    fn data_version_moved(&mut self, conn: Option<&Connection>) -> Result<bool, StoreError> {
-        let version = sql::data_version(conn.unwrap_or(&self.conn))?;
-        let previous = self.data_version.replace(version);
-        Ok(previous.is_some_and(|v| v != version))
-    }
-
     fn commit(&mut self, rows: &Rows) -> Result<(), StoreError> {
-        let mut seen = self.data_version;
-        let result = sql::commit(&mut self.conn, rows, |tx| {
-            let version = sql::data_version(tx)?;
-            if seen.replace(version).is_some_and(|v| v != version) {
+        let last = &mut self.data_version;
+        sql::commit(&mut self.conn, rows, |tx| {
+            if data_version_moved(tx, last)? {
                 return Err(StoreError::Unavailable(
                     "another process wrote to the database file while this write was planned \
                      (one suitgraph process per SQLite file); retry it"
@@ -1051,10 +1042,14 @@ impl Committer {
                 ));
             }
             Ok(())
-        });
-        self.data_version = seen;
-        result
+        })
     }
+}
+
+/// Reads `conn`'s `data_version` into `last`; whether it moved since.
+fn data_version_moved(conn: &Connection, last: &mut Option<i64>) -> Result<bool, StoreError> {
+    let version = sql::data_version(conn)?;
+    Ok(last.replace(version).is_some_and(|v| v != version))
 }
 
 /// WAL frames (4 KiB pages, 16 MiB) past which the committer checkpoints
