@@ -17,8 +17,8 @@ use std::time::{Duration, Instant};
 use criterion::{Criterion, criterion_group, criterion_main};
 use suitgraph::store::{
     ObjectKey, OutcomeOp, OutcomePlan, OutcomeRow, PgConfig, PgStore, Rejection, Reported,
-    SelectionDecided, SelectionPlan, SelectionRef, SelectionRow, SelectionTarget, SqliteStore,
-    Store, WriterConfig,
+    SelectionDecided, SelectionOp, SelectionPlan, SelectionRef, SelectionRow, SelectionStored,
+    SelectionTarget, SqliteStore, Store, WriterConfig,
 };
 use suitgraph::suitability::{Counts, Decision, SuitabilityState};
 
@@ -111,7 +111,13 @@ async fn cycles(stores: &[Arc<dyn Store>], iters: u64) -> Duration {
             tokio::spawn(async move {
                 for i in 0..n {
                     let object = (c + i) % 10;
-                    let row = store.select(Box::new(Select(object))).await.unwrap();
+                    let stored = store
+                        .select(SelectionOp::new(Box::new(Select(object))))
+                        .await
+                        .unwrap();
+                    let SelectionStored::Recorded(row) = stored else {
+                        panic!("no key, so recorded");
+                    };
                     let id: i64 = row.response["{\"selection_id\":".len()..row.response.len() - 1]
                         .parse()
                         .unwrap();

@@ -339,6 +339,12 @@ impl Knowledge {
         self.read().version
     }
 
+    /// The current catalog with the version it was built at, read together.
+    pub fn snapshot_at(&self) -> (Arc<Catalog>, u64) {
+        let current = self.read();
+        (Arc::clone(&current.catalog), current.version)
+    }
+
     fn read(&self) -> std::sync::RwLockReadGuard<'_, Current> {
         // A panic while swapping cannot leave a half-written value.
         match self.current.read() {

@@ -91,7 +91,10 @@ pub struct ServeConfig {
           value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
     pub write_queue: u32,
     /// Longest time, in seconds, a request may take to produce its response;
-    /// past it the client gets 503 problem+json.
+    /// past it the client gets 503 problem+json (nothing was stored). A
+    /// write that began to commit gets as long again to be answered with
+    /// what happened; past that, 504 `outcome-unknown` (retry with the same
+    /// Idempotency-Key).
     #[arg(long, env = "SUITGRAPH_REQUEST_TIMEOUT", default_value = "30", value_parser = seconds)]
     pub request_timeout: Duration,
     /// Longest time, in seconds, graceful shutdown waits for open requests

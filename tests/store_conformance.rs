@@ -9,9 +9,9 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 use suitgraph::store::{
-    IdempotencyClaim, ObjectKey, OutcomeOp, OutcomePlan, OutcomeRow, PgConfig, PgStore, Rejection,
-    Reported, SelectionDecided, SelectionPlan, SelectionRef, SelectionRow, SelectionTarget,
-    SqliteStore, Store, StoreError, WriterConfig,
+    IdempotencyClaim, KeyUse, ObjectKey, OutcomeOp, OutcomePlan, OutcomeRow, PgConfig, PgStore,
+    Rejection, Reported, SelectionDecided, SelectionOp, SelectionPlan, SelectionRef, SelectionRow,
+    SelectionStored, SelectionTarget, SqliteStore, Store, StoreError, WriterConfig,
 };
 use suitgraph::suitability::{Counts, Decision, Policy, SuitabilityState};
 
@@ -216,9 +216,17 @@ fn claim(k: &str, hash: &str) -> Option<IdempotencyClaim> {
 
 async fn select(store: &dyn Store, object: &str) -> (SelectionRow, Seen) {
     let (plan, seen) = Select::new(object);
-    let row = store.select(plan).await.unwrap();
+    let row = recorded(store.select(SelectionOp::new(plan)).await.unwrap());
     let seen = seen.lock().unwrap().clone().unwrap();
     (row, seen)
+}
+
+/// The row of a selection made without a key (so never a replay).
+fn recorded(stored: SelectionStored) -> SelectionRow {
+    match stored {
+        SelectionStored::Recorded(row) => row,
+        SelectionStored::KeyUsed(used) => panic!("no key was sent, yet {used:?}"),
+    }
 }
 
 mod cases {
@@ -249,7 +257,7 @@ mod cases {
     pub async fn a_refused_selection_stores_nothing(store: &dyn Store) {
         let (mut plan, seen) = Select::new("Cup");
         plan.refuse = true;
-        let err = store.select(plan).await.unwrap_err();
+        let err = store.select(SelectionOp::new(plan)).await.unwrap_err();
         assert!(matches!(err, StoreError::Rejected(_)), "{err:?}");
         let refused_id = seen.lock().unwrap().clone().unwrap().id;
         assert_eq!(store.selection_response(refused_id).await.unwrap(), None);
@@ -339,6 +347,106 @@ mod cases {
         );
         let (_, seen) = select(store, "Cup").await;
         assert_eq!(seen.counts["urn:test#Model"].successes, 1);
+    }
+
+    pub async fn a_used_selection_key_returns_the_first_selection(store: &dyn Store) {
+        let (plan, first_seen) = Select::new("Cup");
+        let op = SelectionOp {
+            claim: claim("s1", "h1"),
+            plan,
+        };
+        let first = recorded(store.select(op).await.unwrap());
+        let first_id = first_seen.lock().unwrap().clone().unwrap().id;
+        let (plan, seen) = Select::new("Cup");
+        let op = SelectionOp {
+            claim: claim("s1", "h1"),
+            plan,
+        };
+        let SelectionStored::KeyUsed(used) = store.select(op).await.unwrap() else {
+            panic!("the key was used");
+        };
+        assert_eq!(used.used_for, KeyUse::Selection(first_id));
+        assert_eq!(used.request_hash, "h1");
+        assert_eq!(
+            used.response, first.response,
+            "the first response, read from the selection's row"
+        );
+        assert!(seen.lock().unwrap().is_none(), "nothing planned");
+
+        // One namespace: an outcome with that key finds the selection, and
+        // a selection with an outcome's key finds the outcome.
+        let (plan, given) = report("Cup", None, true);
+        let op = OutcomeOp {
+            claim: claim("s1", "h2"),
+            plan,
+        };
+        let Reported::KeyUsed(used) = store.report(op).await.unwrap() else {
+            panic!("the key was used");
+        };
+        assert_eq!(used.used_for, KeyUse::Selection(first_id));
+        assert!(!given.lock().unwrap().resolved);
+        let (plan, _) = report("Cup", None, true);
+        let op = OutcomeOp {
+            claim: claim("o1", "h3"),
+            plan,
+        };
+        let Reported::Recorded(outcome) = store.report(op).await.unwrap() else {
+            panic!("recorded");
+        };
+        let (plan, seen) = Select::new("Cup");
+        let op = SelectionOp {
+            claim: claim("o1", "h3"),
+            plan,
+        };
+        let SelectionStored::KeyUsed(used) = store.select(op).await.unwrap() else {
+            panic!("the key was used");
+        };
+        assert!(matches!(used.used_for, KeyUse::Outcome(_)), "{used:?}");
+        assert_eq!(used.response, outcome);
+        assert!(seen.lock().unwrap().is_none());
+
+        let (_, next) = select(store, "Cup").await;
+        assert_eq!(next.state.t, 1, "only the first keyed selection moved t");
+    }
+
+    pub async fn concurrent_copies_of_a_keyed_selection_store_one(store: Arc<dyn Store>) {
+        let tasks: Vec<_> = (0..48)
+            .map(|i| {
+                let store = Arc::clone(&store);
+                tokio::spawn(async move {
+                    let (plan, _) = Select::new("Cup");
+                    // Every third is a selection of its own (no key).
+                    let claim = (i % 3 != 0).then(|| IdempotencyClaim {
+                        key: "copies".into(),
+                        request_hash: "h".into(),
+                    });
+                    store.select(SelectionOp { claim, plan }).await.unwrap()
+                })
+            })
+            .collect();
+        let mut recorded_keyed = Vec::new();
+        let mut replayed = Vec::new();
+        let mut t = Vec::new();
+        for (i, task) in tasks.into_iter().enumerate() {
+            match task.await.unwrap() {
+                SelectionStored::Recorded(row) => {
+                    t.push(row.t);
+                    if i % 3 != 0 {
+                        recorded_keyed.push(row.response);
+                    }
+                }
+                SelectionStored::KeyUsed(used) => replayed.push(used.response),
+            }
+        }
+        assert_eq!(recorded_keyed.len(), 1, "one key, one selection");
+        assert_eq!(replayed.len(), 31);
+        assert!(replayed.iter().all(|r| *r == recorded_keyed[0]));
+        t.sort_unstable();
+        assert_eq!(
+            t,
+            (1..=17).collect::<Vec<u64>>(),
+            "t moved once per selection"
+        );
     }
 
     pub async fn concurrent_writes_are_serialised(store: Arc<dyn Store>) {
@@ -436,6 +544,22 @@ macro_rules! engine {
                     return;
                 };
                 cases::a_used_key_returns_its_record_and_stores_nothing(&*e.store).await;
+            }
+
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn a_used_selection_key_returns_the_first_selection() {
+                let Some(e) = super::$engine().await else {
+                    return;
+                };
+                cases::a_used_selection_key_returns_the_first_selection(&*e.store).await;
+            }
+
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn concurrent_copies_of_a_keyed_selection_store_one() {
+                let Some(e) = super::$engine().await else {
+                    return;
+                };
+                cases::concurrent_copies_of_a_keyed_selection_store_one(Arc::clone(&e.store)).await;
             }
 
             #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -557,7 +681,11 @@ async fn postgres_concurrent_starts_apply_migrations_once() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn postgres_survives_a_panicking_plan() {
     let Some(e) = postgres().await else { return };
-    let err = e.store.select(Box::new(Panics)).await.unwrap_err();
+    let err = e
+        .store
+        .select(SelectionOp::new(Box::new(Panics)))
+        .await
+        .unwrap_err();
     assert!(matches!(err, StoreError::Database(_)), "{err:?}");
     let (row, seen) = select(&*e.store, "Cup").await;
     assert_eq!((seen.state.t, row.t), (0, 1));
@@ -601,7 +729,7 @@ async fn postgres_unreachable_server_fails_fast_as_unavailable() {
     .unwrap();
     let started = std::time::Instant::now();
     let (plan, _) = Select::new("Cup");
-    let err = store.select(plan).await.unwrap_err();
+    let err = store.select(SelectionOp::new(plan)).await.unwrap_err();
     assert!(matches!(err, StoreError::Unavailable(_)), "{err:?}");
     assert!(!Store::ping(&store).await, "not ready while it is gone");
     assert!(
@@ -646,7 +774,11 @@ impl SelectionPlan for Panics {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sqlite_writer_survives_a_panicking_plan() {
     let e = sqlite().await.unwrap();
-    let err = e.store.select(Box::new(Panics)).await.unwrap_err();
+    let err = e
+        .store
+        .select(SelectionOp::new(Box::new(Panics)))
+        .await
+        .unwrap_err();
     assert!(matches!(err, StoreError::Database(_)), "{err:?}");
     let (row, seen) = select(&*e.store, "Cup").await;
     assert_eq!(
@@ -840,16 +972,18 @@ mod reads {
     ) -> i64 {
         let mut key = key(object);
         key.mode = mode.into();
-        let row = store
-            .select(Box::new(Pick {
-                key,
-                robot: robot.map(str::to_string),
-                model_id,
-                created_at: created_at.into(),
-                policy,
-            }))
-            .await
-            .unwrap();
+        let row = recorded(
+            store
+                .select(SelectionOp::new(Box::new(Pick {
+                    key,
+                    robot: robot.map(str::to_string),
+                    model_id,
+                    created_at: created_at.into(),
+                    policy,
+                })))
+                .await
+                .unwrap(),
+        );
         let doc: serde_json::Value = serde_json::from_str(&row.response).unwrap();
         doc["selection_id"].as_i64().unwrap()
     }
@@ -1732,7 +1866,7 @@ mod reads {
         use suitgraph::catalog::{ActiveOntology, Catalog, Knowledge};
         use suitgraph::ontology::{Format, Limits, Taxonomy, load};
         use suitgraph::service::report::{Recorded, ReportRequest};
-        use suitgraph::service::select::{SelectRequest, Selected};
+        use suitgraph::service::select::{SelectRequest, Selected, SelectionAnswer};
         use suitgraph::service::views::{OutcomeQuery, Paging, SelectionQuery};
         use suitgraph::service::{Service, ServiceError};
         use suitgraph::store::{ModelRecord, OntologyRecord};
@@ -1826,13 +1960,17 @@ mod reads {
                             seed: 7 + i as u64,
                             exclude: Vec::new(),
                         },
+                        None,
                         render_selection,
                     )
                     .await
                     .unwrap();
-                let doc: serde_json::Value = serde_json::from_str(&answer.response).unwrap();
+                let SelectionAnswer::Created { response, decision } = answer else {
+                    panic!("no key, so created");
+                };
+                let doc: serde_json::Value = serde_json::from_str(&response).unwrap();
                 let id = doc["selection_id"].as_i64().unwrap();
-                if i < 5 && answer.decision != Decision::None {
+                if i < 5 && decision != Decision::None {
                     svc.report(
                         ReportRequest {
                             target: suitgraph::service::report::OutcomeTarget::Selection(id),
@@ -3042,4 +3180,138 @@ async fn postgres_catalog_changes_reach_the_other_replica() {
         a.catalog().ontology.record.id
     );
     assert_eq!(classes(&b), all[1..].to_vec(), "models survive the rebuild");
+}
+
+/// Finding 16: a selection or report on a PostgreSQL replica uses the
+/// catalog its own transaction sees. Replica a's catalog is current when
+/// the request arrives (the `/v1` refresh ran); replica b then commits a
+/// change before a's transaction begins. The write notices the newer
+/// version inside its transaction, stores nothing, and is planned again on
+/// the new catalog: the selection finds Orange's new model, the report
+/// names Banana's.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgres_a_write_plans_on_the_catalog_its_transaction_sees() {
+    use suitgraph::catalog::{Catalog, Knowledge};
+    use suitgraph::ontology::{Format, Limits, Taxonomy};
+    use suitgraph::service::Service;
+    use suitgraph::service::ServiceError;
+    use suitgraph::service::catalog::{BadOntology, InitialOntology, load};
+    use suitgraph::service::models::Registration;
+    use suitgraph::service::report::{OutcomeTarget, Recorded, ReportAnswer, ReportRequest};
+    use suitgraph::service::select::{SelectRequest, Selected, SelectionAnswer};
+
+    #[derive(Debug)]
+    struct LoadFailed;
+    impl From<StoreError> for LoadFailed {
+        fn from(_: StoreError) -> Self {
+            LoadFailed
+        }
+    }
+    impl From<BadOntology> for LoadFailed {
+        fn from(_: BadOntology) -> Self {
+            LoadFailed
+        }
+    }
+    async fn replica(url: &str) -> Service {
+        let store: Arc<dyn Store> =
+            Arc::new(PgStore::connect(url, PgConfig::default()).await.unwrap());
+        let loaded = load(&*store, &Limits::default(), || {
+            Ok::<_, LoadFailed>(InitialOntology {
+                bytes: include_bytes!("../ontologies/household.owl").to_vec(),
+                format: Format::RdfXml,
+                origin: "household".into(),
+            })
+        })
+        .await
+        .unwrap();
+        Service::new(
+            store,
+            Arc::new(Knowledge::at(loaded.catalog, loaded.version)),
+        )
+    }
+    fn model(class: &str) -> Registration {
+        Registration {
+            action: "grasp".into(),
+            mode: "default".into(),
+            object_class: class.into(),
+            name: format!("grasp-{class}"),
+            parameters: serde_json::Value::Null,
+            uri: None,
+            training_executions: 0,
+            training_successes: 0,
+            replace: false,
+        }
+    }
+    fn render_selection(_: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceError> {
+        Ok(format!(
+            "{{\"decision\":\"{}\",\"model_id\":{}}}",
+            s.decision.as_str(),
+            s.model.map_or(-1, |m| m.id)
+        ))
+    }
+    fn render_outcome(_: &Catalog, r: &Recorded<'_>) -> Result<String, ServiceError> {
+        Ok(format!("{{\"model_id\":{}}}", r.row.model_id.unwrap_or(-1)))
+    }
+
+    let Some(db) = pg::TestDb::create().await else {
+        return;
+    };
+    let a = replica(&db.url).await;
+    let b = replica(&db.url).await;
+    b.register_model(model("Apple")).await.unwrap();
+    a.refresh_catalog().await.unwrap();
+
+    // The request has reached a, and a's catalog is current; b commits.
+    let orange = b.register_model(model("Orange")).await.unwrap().model;
+    let before = a.knowledge().version();
+    let answer = a
+        .select(
+            SelectRequest {
+                action: "grasp".into(),
+                mode: "default".into(),
+                object_class: "Orange".into(),
+                robot_id: None,
+                seed: 1,
+                exclude: Vec::new(),
+            },
+            None,
+            render_selection,
+        )
+        .await
+        .unwrap();
+    let SelectionAnswer::Created { response, .. } = answer else {
+        panic!("no key, so created");
+    };
+    assert_eq!(
+        response,
+        format!("{{\"decision\":\"own_model\",\"model_id\":{}}}", orange.id),
+        "the selection used the model b registered before its transaction"
+    );
+    assert!(a.knowledge().version() > before, "a caught up on the way");
+
+    // The same for a report naming a pair directly.
+    let banana = b.register_model(model("Banana")).await.unwrap().model;
+    let answer = a
+        .report(
+            ReportRequest {
+                target: OutcomeTarget::Pair {
+                    action: "grasp".into(),
+                    mode: "default".into(),
+                    object_class: "Orange".into(),
+                    model_class: "Banana".into(),
+                },
+                success: true,
+                robot_id: None,
+                details: serde_json::Value::Null,
+            },
+            None,
+            render_outcome,
+        )
+        .await
+        .unwrap();
+    assert_eq!(
+        answer,
+        ReportAnswer::Created(format!("{{\"model_id\":{}}}", banana.id)),
+        "the outcome names the model b registered"
+    );
 }

@@ -67,7 +67,16 @@ const COMMON: &[(u16, &str, &str)] = &[
     (
         503,
         "Unavailable",
-        "Not ready, the write queue is full, or the request ran past its deadline; retry later",
+        "Not ready, the write queue is full, or the request reached its deadline before it stored \
+         anything; nothing was stored: retry after `Retry-After` seconds",
+    ),
+    (
+        504,
+        "OutcomeUnknown",
+        "Outcome unknown (problem type `https://suitgraph.dev/problems/outcome-unknown`): the write \
+         began to commit but was not answered within the request timeout and as long again, or \
+         the database connection broke during its commit; it may or may not be stored. A retry \
+         with the same `Idempotency-Key` is safe",
     ),
 ];
 
@@ -100,6 +109,15 @@ fn common_response(status: u16, description: &str) -> Response {
     let mut builder = ResponseBuilder::new()
         .description(description)
         .content(PROBLEM_JSON, problem_content());
+    if status == 503 || status == 504 {
+        builder = builder.header(
+            "Retry-After",
+            HeaderBuilder::new()
+                .schema(Some(Object::with_type(Type::Integer)))
+                .description(Some("Seconds to wait before retrying"))
+                .build(),
+        );
+    }
     if status == 401 {
         builder = builder.header(
             "WWW-Authenticate",
@@ -184,7 +202,10 @@ fn complete(path: &str, method: &Method, op: &mut Operation) {
             response.description = summary.clone().or_else(|| reason(code)).unwrap_or_default();
         }
     }
-    for code in statuses(path, method, op) {
+    for code in statuses(path, method, op)
+        .into_iter()
+        .chain(write_statuses(method).iter().copied())
+    {
         let key = code.to_string();
         if op.responses.responses.contains_key(&key) {
             continue;
@@ -194,6 +215,16 @@ fn complete(path: &str, method: &Method, op: &mut Operation) {
                 .responses
                 .insert(key, RefOr::Ref(Ref::from_response_name(*name)));
         }
+    }
+}
+
+/// The shared statuses only a write can answer: a write that began to
+/// commit at the request deadline may end with its outcome unknown.
+fn write_statuses(method: &Method) -> &'static [u16] {
+    if method == Method::GET || method == Method::HEAD {
+        &[]
+    } else {
+        &[504]
     }
 }
 

@@ -53,6 +53,12 @@ pub enum ApiError {
     Unavailable(String),
     /// 503 with `Retry-After`: too many writes are waiting.
     Overloaded(String),
+    /// 504 with `Retry-After`: a write began to commit and its outcome is
+    /// not known in time (the deadline and its grace passed mid-commit, or
+    /// the database connection broke during COMMIT). Retrying with the same
+    /// `Idempotency-Key` is safe: it answers the write's first response if
+    /// it committed, and makes it if it did not.
+    OutcomeUnknown(String),
     /// Any other error status the framework answers (408, 431, ...).
     Status(StatusCode, String),
     /// 500: a bug or an infrastructure failure. The cause is logged; the
@@ -106,6 +112,7 @@ impl ApiError {
             ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::Unprocessable(..) => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::Unavailable(_) | ApiError::Overloaded(_) => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::OutcomeUnknown(_) => StatusCode::GATEWAY_TIMEOUT,
             ApiError::Status(s, _) => *s,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
@@ -124,6 +131,7 @@ impl ApiError {
             ApiError::Unprocessable(..) => "unprocessable",
             ApiError::Unavailable(_) => "unavailable",
             ApiError::Overloaded(_) => "overloaded",
+            ApiError::OutcomeUnknown(_) => "outcome-unknown",
             ApiError::Status(..) => "http-error",
             ApiError::Internal(_) => "internal",
         }
@@ -150,6 +158,7 @@ impl ApiError {
             | ApiError::UnsupportedMediaType(d)
             | ApiError::Unavailable(d)
             | ApiError::Overloaded(d)
+            | ApiError::OutcomeUnknown(d)
             | ApiError::Status(_, d) => (d.clone(), Map::new()),
         };
         Problem {
@@ -182,10 +191,13 @@ impl IntoResponse for ApiError {
             header::CONTENT_TYPE,
             HeaderValue::from_static("application/problem+json"),
         );
-        if let ApiError::Overloaded(_) | ApiError::Unavailable(_) = &self {
+        if let ApiError::Overloaded(_) | ApiError::Unavailable(_) | ApiError::OutcomeUnknown(_) =
+            &self
+        {
             // The writer drains a full queue in a few batches, and a write
             // refused as planned on stale state runs on reloaded state when
-            // retried: either way a second later is a good time.
+            // retried; a write whose commit was still under way has usually
+            // settled by then: a second later is a good time.
             response
                 .headers_mut()
                 .insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
@@ -205,6 +217,11 @@ impl From<StoreError> for ApiError {
             StoreError::Conflict(m) => ApiError::Conflict(m),
             StoreError::Busy(m) => ApiError::Overloaded(m),
             StoreError::Unavailable(m) => ApiError::Unavailable(m),
+            StoreError::Unknown(m) => ApiError::OutcomeUnknown(format!(
+                "{m}; the write may or may not have been stored: retry it with the same \
+                 Idempotency-Key, which answers its first response if it was"
+            )),
+            e @ StoreError::CatalogMoved => ApiError::Overloaded(e.to_string()),
             StoreError::Rejected(r) => ServiceError::from(StoreError::Rejected(r)).into(),
             other => ApiError::Internal(other.to_string()),
         }

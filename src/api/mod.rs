@@ -69,6 +69,7 @@ pub use extract::{ApiJson, ApiPath, ApiQuery, ClassDto, Name};
 use crate::catalog::Knowledge;
 use crate::ontology::Limits as OntologyLimits;
 use crate::service::Service;
+use crate::store::WriteTicket;
 use auth::SecurityAddon;
 
 /// Request size limits.
@@ -231,7 +232,9 @@ pub fn router(state: SharedState) -> Router {
 /// handler becomes a logged 500 problem instead of a dropped connection;
 /// an error the framework answers in plain text (a body over its limit,
 /// for example) becomes a problem document with the same status; a request
-/// still running after `request_timeout` is stopped and answered 503.
+/// still running after `request_timeout` is stopped and answered 503 when
+/// nothing of it was stored, or given one more `request_timeout` to finish
+/// a write that began to commit (see [`deadline`]).
 ///
 /// Public so that a test can wrap handlers of its own with exactly the
 /// production guards.
@@ -248,15 +251,45 @@ where
         .layer(CatchPanicLayer::custom(answer_panic))
 }
 
-/// Stops a request at its deadline. The deadline bounds the time to the
-/// response head; a streamed body (the export) is bounded by its own pages.
+/// Answers a request at its deadline with what happened to it. The
+/// deadline bounds the time to the response head; a streamed body (the
+/// export) is bounded by its own pages.
+///
+/// The request runs with a [`WriteTicket`]: every write it makes claims it
+/// at its point of no return (the SQLite writer before it plans the
+/// operation, PostgreSQL before COMMIT, a catalog change before its
+/// commit). At the deadline this layer tries to give the ticket up. If it
+/// can, no write started and none will: the request is stopped and
+/// answered 503 "nothing was stored, retry". If a write started, the
+/// request gets a grace period as long as the timeout to be answered with
+/// what happened (a 2xx just after the deadline, typically); if even that
+/// passes, the answer is 504 `outcome-unknown`, which says that a retry
+/// with the same `Idempotency-Key` is safe.
 async fn deadline(State(limit): State<Duration>, req: Request, next: Next) -> Response {
-    match tokio::time::timeout(limit, next.run(req)).await {
+    let ticket = WriteTicket::new(Some(std::time::Instant::now() + limit));
+    let run = ticket.clone().scope(next.run(req));
+    tokio::pin!(run);
+    tokio::select! {
+        biased;
+        response = &mut run => return response,
+        () = tokio::time::sleep(limit) => {}
+    }
+    if ticket.abandon() {
+        tracing::warn!(timeout = ?limit, "request stopped at its deadline; nothing was stored");
+        return ApiError::Unavailable(format!(
+            "the request did not finish within the request timeout ({limit:?}) and was stopped \
+             before it stored anything: nothing was stored, retry it"
+        ))
+        .into_response();
+    }
+    match tokio::time::timeout(limit, run).await {
         Ok(response) => response,
         Err(_) => {
-            tracing::warn!(timeout = ?limit, "request stopped at its deadline");
-            ApiError::Unavailable(format!(
-                "the request did not finish within the request timeout ({limit:?}) and was stopped"
+            tracing::warn!(timeout = ?limit, "a write still committing after its deadline and grace");
+            ApiError::OutcomeUnknown(format!(
+                "the write began to commit but did not finish within the request timeout \
+                 ({limit:?}) and as long again; it may or may not have been stored: retry it \
+                 with the same Idempotency-Key, which answers its first response if it was"
             ))
             .into_response()
         }
@@ -342,6 +375,25 @@ mod tests {
                 "/plain",
                 get(|| async { (StatusCode::PAYLOAD_TOO_LARGE, "length limit exceeded") }),
             )
+            // A write whose commit began before the deadline and ends
+            // after it (within the grace period).
+            .route(
+                "/committing",
+                get(|| async {
+                    assert!(WriteTicket::current().start());
+                    tokio::time::sleep(Duration::from_millis(150)).await;
+                    "committed"
+                }),
+            )
+            // A write whose commit began and never ends.
+            .route(
+                "/stuck",
+                get(|| async {
+                    assert!(WriteTicket::current().start());
+                    tokio::time::sleep(Duration::from_secs(600)).await;
+                    "too late"
+                }),
+            )
             .route("/fine", get(|| async { "fine" }));
         guard(routes, request_timeout)
     }
@@ -383,6 +435,47 @@ mod tests {
         assert_eq!(ct, "application/problem+json");
         let detail = body["detail"].as_str().unwrap_or_default();
         assert!(detail.contains("request timeout (50ms)"), "{body}");
+        // It never reached a point of no return, so it says so.
+        assert!(detail.contains("nothing was stored"), "{body}");
+    }
+
+    #[tokio::test]
+    async fn a_write_is_answered_with_what_happened_to_it() {
+        // Its commit began before the deadline (100 ms) and ended within the
+        // grace period: the answer is its own, a little late.
+        let (status, _, _) = call(guarded(Duration::from_millis(100)), "/committing").await;
+        assert_eq!(status, StatusCode::OK);
+
+        // Its commit began and did not end in time: the outcome is unknown.
+        let router = guarded(Duration::from_millis(50));
+        let req = Request::builder()
+            .uri("/stuck")
+            .body(Body::empty())
+            .expect("request");
+        let response = router.oneshot(req).await.expect("infallible");
+        assert_eq!(response.status(), StatusCode::GATEWAY_TIMEOUT);
+        assert_eq!(
+            response
+                .headers()
+                .get(header::RETRY_AFTER)
+                .and_then(|v| v.to_str().ok()),
+            Some("1")
+        );
+        let bytes = axum::body::to_bytes(response.into_body(), 1 << 20)
+            .await
+            .expect("body");
+        let body: serde_json::Value = serde_json::from_slice(&bytes).expect("json");
+        assert_eq!(
+            body["type"],
+            "https://suitgraph.dev/problems/outcome-unknown"
+        );
+        assert!(
+            body["detail"]
+                .as_str()
+                .unwrap_or_default()
+                .contains("same Idempotency-Key"),
+            "{body}"
+        );
     }
 
     #[tokio::test]

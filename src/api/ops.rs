@@ -38,6 +38,11 @@ pub struct Ready {
 }
 
 /// Readiness: the database answers and an ontology is loaded.
+///
+/// The ontology is the one the database has active: on a fleet, an upload
+/// made on another replica shows here at once (this replica's next `/v1`
+/// request rebuilds its catalog to it before it answers). The probe itself
+/// never waits for that rebuild.
 #[utoipa::path(
     get,
     path = "/readyz",
@@ -46,16 +51,34 @@ pub struct Ready {
     responses((status = 200, body = Ready), (status = 503, body = super::Problem))
 )]
 async fn readyz(State(state): State<SharedState>) -> Result<ApiJson<Ready>, ApiError> {
-    if !state.service.store().ping().await {
+    let store = state.service.store();
+    if !store.ping().await {
         return Err(ApiError::Unavailable("the database does not answer".into()));
     }
     let catalog = state.knowledge.snapshot();
-    Ok(ApiJson(Ready {
+    let mut ready = Ready {
         status: "ready".into(),
         database: true,
         ontology_id: catalog.ontology.record.id,
         classes: catalog.taxonomy().len(),
-    }))
+    };
+    if store.shared() {
+        // Other replicas change the catalog: what is active is in the
+        // database, which this replica's catalog may not have caught up
+        // with yet (nothing has asked it to).
+        let versions = state
+            .service
+            .ontologies()
+            .await
+            .map_err(|e| ApiError::Unavailable(format!("the database does not answer: {e}")))?;
+        if let Some(active) = versions.into_iter().find(|v| v.active)
+            && active.id != ready.ontology_id
+        {
+            ready.ontology_id = active.id;
+            ready.classes = usize::try_from(active.classes).unwrap_or(0);
+        }
+    }
+    Ok(ApiJson(ready))
 }
 
 /// Prometheus metrics (text exposition format).

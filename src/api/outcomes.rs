@@ -23,7 +23,7 @@ pub fn router() -> OpenApiRouter<SharedState> {
     OpenApiRouter::new().routes(routes!(list_outcomes, create_outcome))
 }
 
-/// The header that makes a retried report count once.
+/// The header that makes a retried write (a selection, a report) count once.
 const IDEMPOTENCY_KEY: &str = "idempotency-key";
 
 /// An execution outcome: either for a selection (`selection_id`), or for a
@@ -116,7 +116,7 @@ impl OutcomeDto {
 }
 
 /// The checked `Idempotency-Key` header, if sent.
-fn idempotency_key(headers: &HeaderMap) -> Result<Option<IdempotencyKey>, ApiError> {
+pub(super) fn idempotency_key(headers: &HeaderMap) -> Result<Option<IdempotencyKey>, ApiError> {
     let Some(value) = headers.get(IDEMPOTENCY_KEY) else {
         return Ok(None);
     };
@@ -152,7 +152,9 @@ fn render_outcome(catalog: &Catalog, r: &Recorded<'_>) -> Result<String, Service
 /// It updates the pair's counts, and so its Beta posterior, in the same
 /// transaction as it is stored. A selection accepts exactly one outcome,
 /// however late. With an `Idempotency-Key`, a retry of the same request
-/// answers 200 with the first response and counts once.
+/// answers 200 with the first response and counts once, also when the
+/// copies overlap or reach different replicas. Selection and outcome keys
+/// share one namespace: a key used for a selection is refused here (422).
 #[utoipa::path(
     post,
     path = "/v1/outcomes",
@@ -165,8 +167,10 @@ fn render_outcome(catalog: &Catalog, r: &Recorded<'_>) -> Result<String, Service
         (status = 400, description = "Malformed JSON or Idempotency-Key", body = super::Problem),
         (status = 404, description = "Unknown selection or class, or unknown action (not in use: no stored hyperparameters, no active model; `suggestions` lists close names)", body = super::Problem),
         (status = 409, description = "The selection already has an outcome, or has no model", body = super::Problem),
-        (status = 422, description = "Invalid field, or the key was used with another body", body = super::Problem),
-        (status = 503, description = "Too many writes are waiting, or the write was planned on state another process changed; nothing was stored: retry after `Retry-After` seconds (with the same key)", body = super::Problem,
+        (status = 422, description = "Invalid field, or the key was used with another body or for a selection", body = super::Problem),
+        (status = 503, description = "Too many writes are waiting, the write was planned on state another process changed, or the request reached its deadline before it stored anything; nothing was stored: retry after `Retry-After` seconds (with the same key)", body = super::Problem,
+            headers(("Retry-After" = u32, description = "Seconds to wait before retrying"))),
+        (status = 504, description = "Outcome unknown (problem type `https://suitgraph.dev/problems/outcome-unknown`): the write began to commit but was not answered in time, or the database connection broke during its commit; it may or may not be stored. Retrying with the same `Idempotency-Key` is safe (200 with the first response if it was stored)", body = super::Problem,
             headers(("Retry-After" = u32, description = "Seconds to wait before retrying"))),
     )
 )]

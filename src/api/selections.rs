@@ -1,5 +1,5 @@
 use axum::extract::State;
-use axum::http::{HeaderValue, StatusCode, header};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
@@ -9,11 +9,12 @@ use utoipa_axum::routes;
 use super::dto::{CandidateCore, NewModelReason};
 use super::extract::{IdListParams, Page};
 use super::models::ModelDto;
+use super::outcomes::idempotency_key;
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, ClassDto, Name, SharedState};
 use crate::ontology::Taxonomy;
 use crate::service::ServiceError;
 pub use crate::service::select::{Decision, NextStep};
-use crate::service::select::{SelectRequest, Selected};
+use crate::service::select::{SelectRequest, Selected, SelectionAnswer};
 use crate::service::views::SelectionQuery;
 use crate::store::SelectionRecord;
 use crate::suitability::PolicyKind;
@@ -36,7 +37,7 @@ pub(super) fn raw_json(status: StatusCode, text: String) -> Response {
 }
 
 /// A model selection request.
-#[derive(Debug, Deserialize, ToSchema)]
+#[derive(Debug, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CreateSelection {
     #[schema(value_type = super::contract::NameSchema)]
@@ -194,25 +195,46 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
 /// candidate shows its `theta` and `score`; P_t is left as stored. With no
 /// candidate the decision is `none`. The answer, with the policy that made
 /// it, is stored and can be read again by id.
+///
+/// With an `Idempotency-Key`, a retry of the same request (the same body,
+/// whitespace and key order aside) answers 200 with the first answer byte
+/// for byte and stores nothing: t advances once, however many copies
+/// arrive, at once or on different replicas. An unseeded request's seed is
+/// drawn once, by the request the key first stored. The same key with
+/// another body, or a key already used for an outcome report (selection and
+/// outcome keys share one namespace), is a 422.
 #[utoipa::path(
     post,
     path = "/v1/selections",
     tag = "selections",
     request_body = CreateSelection,
+    params(("Idempotency-Key" = Option<String>, Header, nullable = false, min_length = 1, max_length = 255, pattern = r"^[!-~](?:[ -~]*[!-~])?$", description = "1 to 255 characters; a retry with the same key and body is answered with the first selection and stores nothing")),
     responses(
         (status = 201, description = "Selected (the decision may be `none`)", body = SelectionDto),
-        (status = 400, description = "Malformed JSON", body = super::Problem),
+        (status = 200, description = "A retry: the first answer, byte for byte", body = SelectionDto),
+        (status = 400, description = "Malformed JSON or Idempotency-Key", body = super::Problem),
         (status = 404, description = "Unknown class, or unknown action (not in use: no stored hyperparameters, no active model; `suggestions` lists close names)", body = super::Problem),
-        (status = 422, description = "Invalid field or ambiguous class name", body = super::Problem),
-        (status = 503, description = "Too many writes are waiting, or the write was planned on state another process changed; nothing was stored: retry after `Retry-After` seconds", body = super::Problem,
+        (status = 422, description = "Invalid field or ambiguous class name, or the key was used with another body or for an outcome report", body = super::Problem),
+        (status = 503, description = "Too many writes are waiting, the write was planned on state another process changed, or the request reached its deadline before it stored anything; nothing was stored: retry after `Retry-After` seconds (with the same key)", body = super::Problem,
+            headers(("Retry-After" = u32, description = "Seconds to wait before retrying"))),
+        (status = 504, description = "Outcome unknown (problem type `https://suitgraph.dev/problems/outcome-unknown`): the selection began to commit but was not answered in time, or the database connection broke during its commit; it may or may not be stored. Retrying with the same `Idempotency-Key` is safe (200 with the first answer if it was stored)", body = super::Problem,
             headers(("Retry-After" = u32, description = "Seconds to wait before retrying"))),
     )
 )]
 #[tracing::instrument(skip_all)]
 async fn create_selection(
     State(state): State<SharedState>,
+    headers: HeaderMap,
     ApiJson(body): ApiJson<CreateSelection>,
 ) -> Result<Response, ApiError> {
+    let key = idempotency_key(&headers)?;
+    // The request as sent is what a retry must repeat: an unseeded one is
+    // the same request every time, whatever seed its first copy drew.
+    let canonical = match &key {
+        Some(_) => serde_json::to_value(&body)
+            .map_err(|e| ApiError::Internal(format!("serialising the request: {e}")))?,
+        None => serde_json::Value::Null,
+    };
     let action = Name::parse("action", &body.action)?;
     let mode = Name::mode(body.mode.as_deref())?;
     let robot_id = Name::optional("robot_id", body.robot_id.as_deref())?;
@@ -227,9 +249,14 @@ async fn create_selection(
         seed,
         exclude: body.exclude,
     };
-    let answer = state.service.select(request, render_selection).await?;
-    state.metrics.observe_selection(answer.decision.as_str());
-    Ok(raw_json(StatusCode::CREATED, answer.response))
+    let key = key.map(|k| (k, &canonical));
+    match state.service.select(request, key, render_selection).await? {
+        SelectionAnswer::Created { response, decision } => {
+            state.metrics.observe_selection(decision.as_str());
+            Ok(raw_json(StatusCode::CREATED, response))
+        }
+        SelectionAnswer::Replayed(response) => Ok(raw_json(StatusCode::OK, response)),
+    }
 }
 
 /// One selection in a list.

@@ -27,7 +27,7 @@ use super::ontology::{new_ontology, stored_format};
 use super::{Service, ServiceError};
 use crate::catalog::{ActiveOntology, Catalog, Knowledge};
 use crate::ontology::{self, Format, OntologyError};
-use crate::store::{CatalogSource, CatalogStore, CatalogTx, IriMapping, StoreError};
+use crate::store::{CatalogSource, CatalogStore, CatalogTx, IriMapping, StoreError, WriteTicket};
 
 /// The open change a catalog write works in: the store's [`CatalogTx`].
 ///
@@ -89,6 +89,15 @@ where
     let mut tx = begin(store, knowledge, limits).await?;
     let current = knowledge.snapshot();
     let (value, next) = write(&mut tx, current).await?;
+    // The point of no return: a request that gave up at its deadline
+    // before this was told that nothing was stored, so nothing is.
+    if !WriteTicket::current().start() {
+        drop(tx);
+        return Err(StoreError::Unavailable(
+            "the request gave up before its change committed; nothing was stored".into(),
+        )
+        .into());
+    }
     let swap = Arc::clone(knowledge);
     // A task of its own, so that a request dropped while the commit runs
     // (the client went away, its deadline passed) cannot leave a committed

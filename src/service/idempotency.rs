@@ -1,16 +1,49 @@
-//! `Idempotency-Key`: a retried outcome report counts once and answers the
-//! first response; the same key with another request is refused.
+//! `Idempotency-Key`: a retried selection or outcome report is stored once
+//! and answers the first response; the same key with another request is
+//! refused.
 //!
 //! The key is claimed inside the store's transaction together with the
-//! outcome it stands for ([`crate::store::IdempotencyClaim`]), so two
-//! identical reports racing each other (even in one batch) store one
-//! outcome. This module decides what a used key means for a request.
+//! selection or outcome it stands for ([`crate::store::IdempotencyClaim`]),
+//! so two identical requests racing each other (even in one batch, or on
+//! two replicas) store one. Selection and outcome keys share one namespace:
+//! a key names one request, so a key used on one endpoint is refused on the
+//! other. This module decides what a used key means for a request.
 
 use serde_json::Value;
 use sha2::{Digest, Sha256};
 
 use super::ServiceError;
-use crate::store::{IdempotencyClaim, IdempotencyRecord};
+use crate::store::{IdempotencyClaim, IdempotencyRecord, KeyUse};
+
+/// The endpoint a keyed request was sent to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Endpoint {
+    Selection,
+    Outcome,
+}
+
+impl Endpoint {
+    fn of(used: KeyUse) -> Endpoint {
+        match used {
+            KeyUse::Selection(_) => Endpoint::Selection,
+            KeyUse::Outcome(_) => Endpoint::Outcome,
+        }
+    }
+
+    fn request(self) -> &'static str {
+        match self {
+            Endpoint::Selection => "a selection (POST /v1/selections)",
+            Endpoint::Outcome => "an outcome report (POST /v1/outcomes)",
+        }
+    }
+
+    fn noun(self) -> &'static str {
+        match self {
+            Endpoint::Selection => "selection",
+            Endpoint::Outcome => "report",
+        }
+    }
+}
 
 /// The longest key accepted.
 pub const MAX_KEY_LEN: usize = 255;
@@ -46,10 +79,23 @@ impl IdempotencyKey {
     }
 }
 
-/// The answer for a request whose key was used before: the first response
-/// when it is the same request, otherwise a 422.
-pub fn replay(claim: &IdempotencyClaim, used: IdempotencyRecord) -> Result<String, ServiceError> {
-    if used.request_hash == claim.request_hash {
+/// The answer for a request to `endpoint` whose key was used before: the
+/// first response when it is the same request, otherwise a 422.
+pub fn replay(
+    claim: &IdempotencyClaim,
+    used: IdempotencyRecord,
+    endpoint: Endpoint,
+) -> Result<String, ServiceError> {
+    let used_for = Endpoint::of(used.used_for);
+    if used_for != endpoint {
+        Err(ServiceError::Invalid(format!(
+            "Idempotency-Key '{}' was already used for {}; selection and outcome keys share \
+             one namespace, so send this {} with a new key",
+            claim.key,
+            used_for.request(),
+            endpoint.noun()
+        )))
+    } else if used.request_hash == claim.request_hash {
         Ok(used.response)
     } else {
         Err(ServiceError::Invalid(format!(
@@ -131,22 +177,32 @@ mod tests {
         let used = IdempotencyRecord {
             key: "k".into(),
             request_hash: claim.request_hash.clone(),
-            outcome_id: 7,
+            used_for: KeyUse::Outcome(7),
             response: "{\"outcome_id\":7}".into(),
             created_at: "2026-01-01T00:00:00.000Z".into(),
         };
         assert_eq!(
-            replay(&claim, used.clone()).ok().as_deref(),
+            replay(&claim, used.clone(), Endpoint::Outcome)
+                .ok()
+                .as_deref(),
             Some("{\"outcome_id\":7}")
         );
         let other = IdempotencyRecord {
             request_hash: request_hash(&serde_json::json!({"success": false})),
-            ..used
+            ..used.clone()
         };
         assert!(matches!(
-            replay(&claim, other),
+            replay(&claim, other, Endpoint::Outcome),
             Err(ServiceError::Invalid(_))
         ));
+        // One namespace: the same key on the other endpoint is refused, and
+        // the answer says what the key was used for.
+        match replay(&claim, used, Endpoint::Selection) {
+            Err(ServiceError::Invalid(m)) => {
+                assert!(m.contains("an outcome report (POST /v1/outcomes)"), "{m}");
+            }
+            other => panic!("{other:?}"),
+        }
         assert!(IdempotencyKey::parse(Some("")).is_err());
         assert!(IdempotencyKey::parse(None).is_err());
         assert!(IdempotencyKey::parse(Some(&"x".repeat(MAX_KEY_LEN + 1))).is_err());

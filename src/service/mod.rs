@@ -16,7 +16,7 @@ pub mod catalog;
 pub mod explain;
 /// The generalisation and specification heuristics as read views.
 pub mod heuristics;
-/// `Idempotency-Key` handling of outcome reports.
+/// `Idempotency-Key` handling of selections and outcome reports.
 pub mod idempotency;
 /// Carrying experience across a change of class IRIs on an upload.
 pub mod irimap;
@@ -98,6 +98,19 @@ impl From<ServiceError> for Rejection {
     fn from(e: ServiceError) -> Self {
         Rejection(Box::new(e))
     }
+}
+
+/// How many times a selection or report is planned when other replicas
+/// keep changing the catalog under it (each time nothing was stored).
+const CATALOG_ATTEMPTS: u32 = 3;
+
+/// The answer when the catalog changed under every attempt.
+fn catalog_kept_moving() -> ServiceError {
+    ServiceError::Busy(
+        "the catalog kept changing while this write was planned (other replicas' changes); \
+         nothing was stored: retry"
+            .into(),
+    )
 }
 
 /// The use cases, over a store and the in-memory catalog.

@@ -7,10 +7,12 @@ use std::sync::Arc;
 use serde_json::Value;
 
 use super::actions::require_action;
-use super::idempotency::{self, IdempotencyKey};
-use super::{Service, ServiceError, resolve};
+use super::idempotency::{self, Endpoint, IdempotencyKey};
+use super::{CATALOG_ATTEMPTS, Service, ServiceError, catalog_kept_moving, resolve};
 use crate::catalog::{Catalog, Knowledge};
-use crate::store::{OutcomeOp, OutcomePlan, OutcomeRow, Rejection, Reported, SelectionRef};
+use crate::store::{
+    OutcomeOp, OutcomePlan, OutcomeRow, Rejection, Reported, SelectionRef, StoreError,
+};
 use crate::suitability::Counts;
 
 /// What an outcome is about.
@@ -68,36 +70,55 @@ impl Service {
         render: RenderOutcome,
     ) -> Result<ReportAnswer, ServiceError> {
         let claim = key.map(|(k, canonical)| k.claim(canonical));
-        let plan = Plan {
-            knowledge: Arc::clone(&self.knowledge),
-            request,
-            render,
-            catalog: None,
-        };
-        let op = OutcomeOp {
-            claim: claim.clone(),
-            plan: Box::new(plan),
-        };
-        match self.store.report(op).await? {
-            Reported::Recorded(text) => Ok(ReportAnswer::Created(text)),
-            Reported::KeyUsed(used) => match &claim {
-                Some(claim) => idempotency::replay(claim, used).map(ReportAnswer::Replayed),
-                None => Err(ServiceError::Internal(
-                    "the store found a key for a report without one".into(),
-                )),
-            },
+        let request = Arc::new(request);
+        let mut attempt = 1;
+        loop {
+            let plan = Plan {
+                knowledge: Arc::clone(&self.knowledge),
+                request: Arc::clone(&request),
+                render,
+                catalog: None,
+            };
+            let op = OutcomeOp {
+                claim: claim.clone(),
+                plan: Box::new(plan),
+            };
+            match self.store.report(op).await {
+                Ok(Reported::Recorded(text)) => return Ok(ReportAnswer::Created(text)),
+                Ok(Reported::KeyUsed(used)) => {
+                    let Some(claim) = &claim else {
+                        return Err(ServiceError::Internal(
+                            "the store found a key for a report without one".into(),
+                        ));
+                    };
+                    return idempotency::replay(claim, used, Endpoint::Outcome)
+                        .map(ReportAnswer::Replayed);
+                }
+                // As for a selection: nothing was stored; plan again.
+                Err(StoreError::CatalogMoved) if attempt < CATALOG_ATTEMPTS => {
+                    attempt += 1;
+                    self.refresh_catalog().await?;
+                }
+                Err(StoreError::CatalogMoved) => return Err(catalog_kept_moving()),
+                Err(e) => return Err(e.into()),
+            }
         }
     }
 }
 
 struct Plan {
     knowledge: Arc<Knowledge>,
-    request: ReportRequest,
+    request: Arc<ReportRequest>,
     render: RenderOutcome,
-    catalog: Option<Arc<Catalog>>,
+    /// The catalog `resolve` used, with its version.
+    catalog: Option<(Arc<Catalog>, u64)>,
 }
 
 impl OutcomePlan for Plan {
+    fn catalog_version(&self) -> Option<u64> {
+        self.catalog.as_ref().map(|(_, v)| *v)
+    }
+
     fn selection_id(&self) -> Option<i64> {
         match self.request.target {
             OutcomeTarget::Selection(id) => Some(id),
@@ -106,7 +127,7 @@ impl OutcomePlan for Plan {
     }
 
     fn resolve(&mut self, selection: Option<&SelectionRef>) -> Result<OutcomeRow, Rejection> {
-        let catalog = self.knowledge.snapshot();
+        let (catalog, version) = self.knowledge.snapshot_at();
         let r = &self.request;
         let row = match &r.target {
             OutcomeTarget::Selection(id) => {
@@ -177,7 +198,7 @@ impl OutcomePlan for Plan {
                 }
             }
         };
-        self.catalog = Some(catalog);
+        self.catalog = Some((catalog, version));
         Ok(row)
     }
 
@@ -188,7 +209,9 @@ impl OutcomePlan for Plan {
         row: &OutcomeRow,
         counts: Counts,
     ) -> Result<String, Rejection> {
-        let catalog = self.catalog.unwrap_or_else(|| self.knowledge.snapshot());
+        let catalog = self
+            .catalog
+            .map_or_else(|| self.knowledge.snapshot(), |(c, _)| c);
         let recorded = Recorded {
             outcome_id,
             created_at,

@@ -14,16 +14,19 @@ use std::sync::Arc;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use serde_json::Value;
+
 use super::actions::require_action;
 use super::answer::Assessed;
 pub use super::answer::{Decision, NextStep, ScoredCandidate};
 use super::explain;
-use super::{Service, ServiceError, resolve};
+use super::idempotency::{self, Endpoint, IdempotencyKey};
+use super::{CATALOG_ATTEMPTS, Service, ServiceError, catalog_kept_moving, resolve};
 use crate::catalog::{Catalog, Knowledge, ModelGroup};
 use crate::ontology::{ClassId, ClusterMember, Taxonomy};
 use crate::store::{
-    ModelRecord, ObjectKey, Rejection, SelectionDecided, SelectionPlan, SelectionRow,
-    SelectionTarget, now,
+    ModelRecord, ObjectKey, Rejection, SelectionDecided, SelectionOp, SelectionPlan, SelectionRow,
+    SelectionStored, SelectionTarget, StoreError, now,
 };
 use crate::suitability::{
     self, BetaParams, Candidate, Counts, Hyperparameters, Policy, PolicySelection,
@@ -81,18 +84,26 @@ impl Selected<'_> {
 /// Renders the stored response document of a selection.
 pub type RenderSelection = fn(&Taxonomy, &Selected<'_>) -> Result<String, ServiceError>;
 
-/// A stored selection: its response document and decision.
-#[derive(Debug, Clone)]
-pub struct SelectionAnswer {
-    pub response: String,
-    pub decision: Decision,
+/// The answer to a selection request.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SelectionAnswer {
+    /// Stored now: its response document and decision.
+    Created {
+        response: String,
+        decision: Decision,
+    },
+    /// A retry with a used key: the first response, nothing stored.
+    Replayed(String),
 }
 
 impl Service {
     /// Selects a model, stores the answer with P_{t+1}, and returns it.
+    /// With a key, `canonical` is the request as the client sent it,
+    /// hashed to tell a retry from a different request.
     pub async fn select(
         &self,
         request: SelectRequest,
+        key: Option<(IdempotencyKey, &Value)>,
         render: RenderSelection,
     ) -> Result<SelectionAnswer, ServiceError> {
         if request.exclude.len() > MAX_EXCLUDE {
@@ -100,38 +111,76 @@ impl Service {
                 "'exclude' lists more than {MAX_EXCLUDE} classes"
             )));
         }
-        let plan = Plan {
-            knowledge: Arc::clone(&self.knowledge),
-            request,
-            render,
-            resolved: None,
-        };
-        let row = self.store.select(Box::new(plan)).await?;
-        Ok(SelectionAnswer {
-            response: row.response,
-            decision: row.decision,
-        })
+        let claim = key.map(|(k, canonical)| k.claim(canonical));
+        let request = Arc::new(request);
+        let mut attempt = 1;
+        loop {
+            let plan = Plan {
+                knowledge: Arc::clone(&self.knowledge),
+                request: Arc::clone(&request),
+                render,
+                resolved: None,
+            };
+            let op = SelectionOp {
+                claim: claim.clone(),
+                plan: Box::new(plan),
+            };
+            match self.store.select(op).await {
+                Ok(SelectionStored::Recorded(row)) => {
+                    return Ok(SelectionAnswer::Created {
+                        response: row.response,
+                        decision: row.decision,
+                    });
+                }
+                Ok(SelectionStored::KeyUsed(used)) => {
+                    let Some(claim) = &claim else {
+                        return Err(ServiceError::Internal(
+                            "the store found a key for a selection without one".into(),
+                        ));
+                    };
+                    return idempotency::replay(claim, used, Endpoint::Selection)
+                        .map(SelectionAnswer::Replayed);
+                }
+                // Another replica changed the catalog after this plan
+                // resolved its names: nothing was stored; plan again on
+                // the new catalog.
+                Err(StoreError::CatalogMoved) if attempt < CATALOG_ATTEMPTS => {
+                    attempt += 1;
+                    self.refresh_catalog().await?;
+                }
+                Err(StoreError::CatalogMoved) => return Err(catalog_kept_moving()),
+                Err(e) => return Err(e.into()),
+            }
+        }
     }
 }
 
 struct Resolved {
     catalog: Arc<Catalog>,
+    /// The catalog version `catalog` was built at.
+    version: u64,
     object: ClassId,
     excluded: Vec<ClassId>,
 }
 
 struct Plan {
     knowledge: Arc<Knowledge>,
-    request: SelectRequest,
+    request: Arc<SelectRequest>,
     render: RenderSelection,
     resolved: Option<Resolved>,
 }
 
 impl SelectionPlan for Plan {
+    fn catalog_version(&self) -> Option<u64> {
+        self.resolved.as_ref().map(|r| r.version)
+    }
+
     fn target(&mut self) -> Result<SelectionTarget, Rejection> {
         // Taken now, inside the store's serialisation, not when the request
-        // arrived: a catalog change committed before this point is visible.
-        let catalog = self.knowledge.snapshot();
+        // arrived: a catalog change committed before this point is visible
+        // (on PostgreSQL the store checks the version again inside its
+        // transaction).
+        let (catalog, version) = self.knowledge.snapshot_at();
         let r = &self.request;
         require_action(&catalog, &r.action)?;
         let object = resolve(&catalog, "object_class", &r.object_class)?;
@@ -150,6 +199,7 @@ impl SelectionPlan for Plan {
         };
         self.resolved = Some(Resolved {
             catalog,
+            version,
             object,
             excluded,
         });

@@ -16,6 +16,7 @@ pub mod postgres;
 pub mod reads;
 mod rows;
 pub mod sqlite;
+pub mod ticket;
 
 use std::collections::HashMap;
 use std::fmt;
@@ -29,6 +30,7 @@ pub use catalog::*;
 pub use postgres::{PgConfig, PgStore};
 pub use reads::*;
 pub use sqlite::*;
+pub use ticket::WriteTicket;
 
 /// A storage failure, classified so the API can answer 409 for constraint
 /// conflicts, 503 for back-pressure and 500 (logged, not shown) for the rest.
@@ -53,6 +55,16 @@ pub enum StoreError {
     /// The store is shut down or its writer is gone.
     #[error("the store is unavailable: {0}")]
     Unavailable(String),
+    /// A commit was under way when the connection failed: it may or may
+    /// not have happened. Only a retry with the same idempotency key is
+    /// safe.
+    #[error("the outcome of the write is unknown: {0}")]
+    Unknown(String),
+    /// Another replica changed the catalog after the plan resolved its
+    /// names: nothing was stored, and the caller plans again on the new
+    /// catalog.
+    #[error("the catalog changed while the write was planned")]
+    CatalogMoved,
     /// A plan refused to go on (the request is invalid against the current
     /// state); nothing of it was stored.
     #[error("{0}")]
@@ -182,6 +194,12 @@ pub struct SelectionDecided {
 /// and P_{t+1} atomically. An error from either call stores nothing.
 pub trait SelectionPlan: Send {
     fn target(&mut self) -> Result<SelectionTarget, Rejection>;
+    /// The catalog version [`SelectionPlan::target`] resolved on, for an
+    /// engine shared by replicas to check inside its transaction (`None`:
+    /// no check).
+    fn catalog_version(&self) -> Option<u64> {
+        None
+    }
     fn decide(
         self: Box<Self>,
         id: i64,
@@ -228,6 +246,11 @@ pub struct OutcomeRow {
 pub trait OutcomePlan: Send {
     fn selection_id(&self) -> Option<i64>;
     fn resolve(&mut self, selection: Option<&SelectionRef>) -> Result<OutcomeRow, Rejection>;
+    /// The catalog version [`OutcomePlan::resolve`] resolved on (`None`:
+    /// no check); see [`SelectionPlan::catalog_version`].
+    fn catalog_version(&self) -> Option<u64> {
+        None
+    }
     /// The response document to answer and remember for the key.
     fn render(
         self: Box<Self>,
@@ -244,6 +267,58 @@ pub struct IdempotencyClaim {
     pub key: String,
     /// SHA-256 (hex) of the canonical request body.
     pub request_hash: String,
+}
+
+/// What an `Idempotency-Key` was used for. Selection and outcome keys
+/// share one namespace: a key names one request.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KeyUse {
+    Selection(i64),
+    Outcome(i64),
+}
+
+/// A used `Idempotency-Key`: the request it was used with and the first
+/// response. A selection's key stores only a reference to the selection,
+/// whose row holds the response; an outcome's key stores its response.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IdempotencyRecord {
+    pub key: String,
+    /// SHA-256 (hex) of the canonical request body.
+    pub request_hash: String,
+    pub used_for: KeyUse,
+    /// The first response, JSON text.
+    pub response: String,
+    pub created_at: String,
+}
+
+/// A selection request for the store.
+pub struct SelectionOp {
+    pub claim: Option<IdempotencyClaim>,
+    pub plan: Box<dyn SelectionPlan>,
+}
+
+impl fmt::Debug for SelectionOp {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("SelectionOp")
+            .field("claim", &self.claim)
+            .finish_non_exhaustive()
+    }
+}
+
+impl SelectionOp {
+    /// A selection without an idempotency key.
+    pub fn new(plan: Box<dyn SelectionPlan>) -> Self {
+        SelectionOp { claim: None, plan }
+    }
+}
+
+/// What became of a selection request.
+#[derive(Debug, Clone)]
+pub enum SelectionStored {
+    /// Stored: the row, with the response document.
+    Recorded(SelectionRow),
+    /// The key was used before (nothing stored now): what it was used with.
+    KeyUsed(IdempotencyRecord),
 }
 
 /// An outcome report for the store.
@@ -285,12 +360,10 @@ pub struct WriteStats {
 /// is noise next to a transaction. The futures are boxed by hand
 /// ([`BoxFuture`]) so that no macro crate is needed.
 pub trait Store: ReadStore + CatalogStore + Send + Sync + fmt::Debug {
-    /// Runs a selection plan and stores its decision atomically; the
-    /// response text the plan rendered.
-    fn select(
-        &self,
-        plan: Box<dyn SelectionPlan>,
-    ) -> BoxFuture<'_, Result<SelectionRow, StoreError>>;
+    /// Runs a selection plan and stores its decision atomically (the row
+    /// holds the response text the plan rendered), unless its idempotency
+    /// key was used before.
+    fn select(&self, op: SelectionOp) -> BoxFuture<'_, Result<SelectionStored, StoreError>>;
 
     /// Records an outcome, unless its idempotency key was used before.
     fn report(&self, op: OutcomeOp) -> BoxFuture<'_, Result<Reported, StoreError>>;

@@ -9,8 +9,8 @@ use sqlx::FromRow;
 
 use super::catalog::OntologyRecord;
 use super::{
-    ActionRecord, ExportRow, ModelRecord, OutcomeRecord, OutcomeRow, SelectionRecord, SelectionRef,
-    StoreError,
+    ActionRecord, ExportRow, IdempotencyRecord, KeyUse, ModelRecord, OutcomeRecord, OutcomeRow,
+    SelectionRecord, SelectionRef, StoreError,
 };
 use crate::suitability::{Decision, Hyperparameters, Policy, PolicyKind, PosteriorForm};
 
@@ -38,6 +38,50 @@ pub(crate) fn keyset_bound(after_id: i64, newest_first: bool) -> i64 {
 pub(crate) fn decision_column(text: &str) -> Result<Decision, StoreError> {
     Decision::parse(text)
         .ok_or_else(|| StoreError::Corrupt(format!("selections.decision: '{text}'")))
+}
+
+/// The columns both engines read a used key with: the key's row, and the
+/// first response from the key (an outcome's) or from the selection it
+/// names (`LEFT JOIN selections s ON s.id = k.selection_id`).
+pub(crate) const IDEMPOTENCY_COLUMNS: &str = "k.key, k.request_hash, k.outcome_id, \
+    k.selection_id, COALESCE(k.response, s.response) AS response, k.created_at";
+
+/// A used `Idempotency-Key` as stored.
+#[derive(FromRow)]
+pub(crate) struct IdempotencyRow {
+    pub(crate) key: String,
+    pub(crate) request_hash: String,
+    pub(crate) outcome_id: Option<i64>,
+    pub(crate) selection_id: Option<i64>,
+    pub(crate) response: Option<String>,
+    pub(crate) created_at: String,
+}
+
+impl TryFrom<IdempotencyRow> for IdempotencyRecord {
+    type Error = StoreError;
+    fn try_from(r: IdempotencyRow) -> Result<Self, StoreError> {
+        // The schema's CHECK makes exactly one of the two set.
+        let used_for = match (r.outcome_id, r.selection_id) {
+            (Some(id), None) => KeyUse::Outcome(id),
+            (None, Some(id)) => KeyUse::Selection(id),
+            _ => {
+                return Err(StoreError::Corrupt(format!(
+                    "idempotency_keys: key '{}' names neither one outcome nor one selection",
+                    r.key
+                )));
+            }
+        };
+        let response = r.response.ok_or_else(|| {
+            StoreError::Corrupt(format!("idempotency_keys: key '{}' has no response", r.key))
+        })?;
+        Ok(IdempotencyRecord {
+            key: r.key,
+            request_hash: r.request_hash,
+            used_for,
+            response,
+            created_at: r.created_at,
+        })
+    }
 }
 
 /// What an outcome report reads of its selection, with the id of the

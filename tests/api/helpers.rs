@@ -102,6 +102,15 @@ impl TestApp {
         start(original, config, self.pg.clone()).await
     }
 
+    /// A second server on this app's database: on PostgreSQL another
+    /// replica of the fleet (SQLite allows one process per file, so callers
+    /// use the app itself there).
+    pub async fn replica(&self) -> TestApp {
+        assert!(on_postgres(), "replicas share a PostgreSQL database");
+        let dir = tempfile::tempdir().expect("temp dir");
+        start(dir, self.config.clone(), self.pg.clone()).await
+    }
+
     pub async fn stop_gracefully(&mut self) {
         if let Some(tx) = self.stop.take() {
             let _ = tx.send(());
@@ -148,6 +157,19 @@ impl TestApp {
             .send()
             .await
             .expect("request sent")
+    }
+
+    /// POSTs JSON with an `Idempotency-Key`.
+    pub async fn post_keyed(&self, path: &str, key: &str, body: &Value) -> Response {
+        self.auth(
+            self.client
+                .post(self.url(path))
+                .header("Idempotency-Key", key)
+                .json(body),
+        )
+        .send()
+        .await
+        .expect("request sent")
     }
 
     /// POSTs a raw body with a content type.

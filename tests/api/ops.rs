@@ -69,3 +69,31 @@ async fn openapi_is_served_and_matches_the_committed_file() {
         }
     }
 }
+
+/// Finding 13: `/readyz` on a PostgreSQL replica reports the ontology the
+/// database has active, not the one the replica last had a `/v1` request
+/// for: an upload on another replica shows at once.
+#[tokio::test]
+async fn postgres_readyz_reports_another_replicas_upload() {
+    if !crate::helpers::on_postgres() {
+        eprintln!("skipped on SQLite: it needs two replicas on one database");
+        return;
+    }
+    let a = spawn().await;
+    let b = a.replica().await;
+    let before = json(a.get("/readyz").await, StatusCode::OK).await;
+    let uploaded = json(
+        b.post_raw(
+            "/v1/ontologies",
+            "text/turtle",
+            crate::heuristics::SMALL.as_bytes().to_vec(),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    assert_ne!(uploaded["id"], before["ontology_id"]);
+    let after = json(a.get("/readyz").await, StatusCode::OK).await;
+    assert_eq!(after["ontology_id"], uploaded["id"], "{after}");
+    assert_eq!(after["classes"], uploaded["classes"], "{after}");
+}

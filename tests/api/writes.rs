@@ -17,10 +17,10 @@ use crate::helpers::{TestApp, db_path, json, spawn, spawn_with, sqlite_only};
 const SETTLE: Duration = Duration::from_millis(300);
 
 /// Holds the SQLite write lock from outside the app.
-struct Stall(SqliteConnection);
+pub struct Stall(SqliteConnection);
 
 impl Stall {
-    async fn hold(app: &TestApp) -> Stall {
+    pub async fn hold(app: &TestApp) -> Stall {
         let mut conn = SqliteConnection::connect(&format!("sqlite:{}", db_path(&app.dir)))
             .await
             .expect("second connection");
@@ -31,7 +31,7 @@ impl Stall {
         Stall(conn)
     }
 
-    async fn release(mut self) {
+    pub async fn release(mut self) {
         sqlx::query("ROLLBACK")
             .execute(&mut self.0)
             .await

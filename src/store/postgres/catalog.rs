@@ -460,7 +460,8 @@ impl CatalogTx for Change {
                 .await
                 .map_err(classify)?;
             }
-            tx.commit().await.map_err(classify)?;
+            // A broken connection during COMMIT leaves the change unknown.
+            tx.commit().await.map_err(super::commit_failed)?;
             // No process-wide exclusion of selections here: every replica
             // learns of the change through the version, not through memory.
             publish(version(v));

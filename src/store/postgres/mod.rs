@@ -9,10 +9,22 @@
 //!   selections of other objects do not wait;
 //! - pair counts are incremented in SQL (`ON CONFLICT DO UPDATE SET
 //!   successes = pair_counts.successes + excluded.successes`);
-//! - an `Idempotency-Key` is a primary key, so the second replica to store
-//!   it fails, rolls back and answers the first response;
+//! - an `Idempotency-Key` (a selection's or an outcome's: one namespace) is
+//!   a primary key. It is looked up when the transaction starts and again
+//!   once it holds the row lock a copy of the same request holds until it
+//!   commits (the object's P_t row, the reported selection), so an
+//!   overlapping copy waits for the first and answers its response; a copy
+//!   that shares no lock with it (another body) finds the key taken when it
+//!   inserts it, rolls back and answers the first response;
 //! - the selection an outcome names is locked before its outcome is looked
-//!   up, so two reports for it cannot both see "no outcome yet".
+//!   up, so two reports for it cannot both see "no outcome yet";
+//! - after its last row lock, a write reads `catalog_version`: when another
+//!   replica changed the catalog since the plan resolved its names, nothing
+//!   is stored and the service plans again on the new catalog
+//!   ([`StoreError::CatalogMoved`]);
+//! - COMMIT is sent only once the request's [`WriteTicket`] is taken, so a
+//!   request that gave up at its deadline stores nothing; a connection that
+//!   breaks during COMMIT leaves the outcome unknown ([`StoreError::Unknown`]).
 //!
 //! Every transaction takes its locks in one order (selection, P_t or pair
 //! counts, key), so replicas cannot deadlock one another; a deadlock or
@@ -31,10 +43,11 @@ use futures_util::future::BoxFuture;
 use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
 use sqlx::{PgConnection, Postgres, Transaction};
 
-use super::rows::{SELECTION_REF_COLUMNS, SelectionRefRow};
+use super::rows::{IDEMPOTENCY_COLUMNS, IdempotencyRow, SELECTION_REF_COLUMNS, SelectionRefRow};
 use super::{
-    IdempotencyRecord, ObjectKey, OutcomeOp, Reported, SelectionPlan, SelectionRef, SelectionRow,
-    Store, StoreError, WriteStats, guarded, now,
+    IdempotencyClaim, IdempotencyRecord, ObjectKey, OutcomeOp, Reported, SelectionOp,
+    SelectionPlan, SelectionRef, SelectionRow, SelectionStored, SelectionTarget, Store, StoreError,
+    WriteStats, WriteTicket, guarded, now,
 };
 use crate::suitability::{Counts, SuitabilityState};
 
@@ -101,14 +114,43 @@ impl PgStore {
 
     async fn select_once(
         &self,
-        key: &ObjectKey,
-        needs_counts: bool,
+        target: &SelectionTarget,
+        planned_on: Option<u64>,
+        claim: Option<&IdempotencyClaim>,
+        ticket: &WriteTicket,
         plan: &mut Option<Box<dyn SelectionPlan>>,
-    ) -> Result<SelectionRow, Attempt> {
+    ) -> Result<SelectionStored, Attempt> {
+        let key = &target.key;
         let mut tx = self.begin().await.map_err(Attempt::Before)?;
-        let (state, counts, id) = lock_object(&mut tx, key, needs_counts)
+        if let Some(c) = claim
+            && let Some(first) = idempotency_record(&mut tx, &c.key)
+                .await
+                .map_err(Attempt::Before)?
+        {
+            return Ok(SelectionStored::KeyUsed(first));
+        }
+        let (state, counts, id) = lock_object(&mut tx, key, target.needs_counts)
             .await
             .map_err(Attempt::Before)?;
+        // The object's lock is the one a copy of this request (same key,
+        // same body) held until it committed: looked up again now, in a new
+        // statement, its key is visible, and nothing is planned twice.
+        if let Some(c) = claim
+            && let Some(first) = idempotency_record(&mut tx, &c.key)
+                .await
+                .map_err(Attempt::Before)?
+        {
+            return Ok(SelectionStored::KeyUsed(first));
+        }
+        // After the object's lock: a catalog change that rewrote this
+        // object's row (an upload's IRI mapping) has committed by now, so
+        // its version is visible here.
+        if catalog_moved(&mut tx, planned_on)
+            .await
+            .map_err(Attempt::Before)?
+        {
+            return Err(Attempt::Before(StoreError::CatalogMoved));
+        }
         let Some(plan) = plan.take() else {
             return Err(Attempt::After(StoreError::Database(
                 "the selection plan ran already".into(),
@@ -124,18 +166,40 @@ impl PgStore {
                 .await
                 .map_err(Attempt::After)?;
         }
-        tx.commit().await.map_err(|e| Attempt::After(classify(e)))?;
-        Ok(row)
+        if let Some(c) = claim {
+            let stored = sqlx::query(
+                "INSERT INTO idempotency_keys (key, request_hash, selection_id, created_at) \
+                 VALUES ($1, $2, $3, $4) ON CONFLICT (key) DO NOTHING",
+            )
+            .bind(&c.key)
+            .bind(&c.request_hash)
+            .bind(id)
+            .bind(now())
+            .execute(&mut *tx)
+            .await
+            .map_err(|e| Attempt::After(classify(e)))?;
+            if stored.rows_affected() == 0 {
+                // The key was used for another request (another body, or an
+                // outcome) that committed meanwhile.
+                return self
+                    .key_used_after_conflict(tx, &c.key)
+                    .await
+                    .map(SelectionStored::KeyUsed);
+            }
+        }
+        commit(tx, ticket).await.map_err(Attempt::After)?;
+        Ok(SelectionStored::Recorded(row))
     }
 
     async fn report_once(
         &self,
         op: &mut Option<OutcomeOp>,
+        claim: Option<&IdempotencyClaim>,
         selection_id: Option<i64>,
+        ticket: &WriteTicket,
     ) -> Result<Reported, Attempt> {
         let mut tx = self.begin().await.map_err(Attempt::Before)?;
-        let claim = op.as_ref().and_then(|o| o.claim.clone());
-        if let Some(c) = &claim
+        if let Some(c) = claim
             && let Some(previous) = idempotency_record(&mut tx, &c.key)
                 .await
                 .map_err(Attempt::Before)?
@@ -143,7 +207,21 @@ impl PgStore {
             return Ok(Reported::KeyUsed(previous));
         }
         let selection = match selection_id {
-            Some(id) => selection_ref(&mut tx, id).await.map_err(Attempt::Before)?,
+            Some(id) => {
+                let selection = selection_ref(&mut tx, id).await.map_err(Attempt::Before)?;
+                // The selection's lock is the one a copy of this report held
+                // until it committed: its key is visible now, so the copy is
+                // answered with the first response instead of "already has
+                // an outcome".
+                if let Some(c) = claim
+                    && let Some(previous) = idempotency_record(&mut tx, &c.key)
+                        .await
+                        .map_err(Attempt::Before)?
+                {
+                    return Ok(Reported::KeyUsed(previous));
+                }
+                selection
+            }
             None => None,
         };
         let Some(OutcomeOp { mut plan, .. }) = op.take() else {
@@ -152,6 +230,7 @@ impl PgStore {
             )));
         };
         let row = guarded(|| plan.resolve(selection.as_ref())).map_err(Attempt::After)?;
+        let planned_on = plan.catalog_version();
         let created_at = now();
         let details = serde_json::to_string(&row.details)
             .map_err(|e| Attempt::After(StoreError::Corrupt(format!("details: {e}"))))?;
@@ -191,10 +270,17 @@ impl PgStore {
         .fetch_one(&mut *tx)
         .await
         .map_err(|e| Attempt::After(classify(e)))?;
+        // After the pair's lock, for the reason given in `select_once`.
+        if catalog_moved(&mut tx, planned_on)
+            .await
+            .map_err(Attempt::After)?
+        {
+            return Err(Attempt::After(StoreError::CatalogMoved));
+        }
         let counts = Counts::new(successes.max(0) as u64, failures.max(0) as u64);
         let response = guarded(move || plan.render(outcome_id, &created_at, &row, counts))
             .map_err(Attempt::After)?;
-        if let Some(c) = &claim {
+        if let Some(c) = claim {
             let stored = sqlx::query(
                 "INSERT INTO idempotency_keys (key, request_hash, outcome_id, response, \
                  created_at) VALUES ($1, $2, $3, $4, $5) ON CONFLICT (key) DO NOTHING",
@@ -210,27 +296,83 @@ impl PgStore {
             if stored.rows_affected() == 0 {
                 // Another replica stored the key (and its outcome) first:
                 // undo this outcome and answer with the first one.
-                tx.rollback()
+                return self
+                    .key_used_after_conflict(tx, &c.key)
                     .await
-                    .map_err(|e| Attempt::After(classify(e)))?;
-                let mut conn = self
-                    .pool
-                    .acquire()
-                    .await
-                    .map_err(|e| Attempt::After(classify(e)))?;
-                return match idempotency_record(&mut conn, &c.key)
-                    .await
-                    .map_err(Attempt::After)?
-                {
-                    Some(first) => Ok(Reported::KeyUsed(first)),
-                    None => Err(Attempt::After(StoreError::Database(
-                        "an idempotency key vanished after a conflict".into(),
-                    ))),
-                };
+                    .map(Reported::KeyUsed);
             }
         }
-        tx.commit().await.map_err(|e| Attempt::After(classify(e)))?;
+        commit(tx, ticket).await.map_err(Attempt::After)?;
         Ok(Reported::Recorded(response))
+    }
+
+    /// Rolls back a transaction whose key insert found the key taken, and
+    /// reads what the key was used for (committed: the insert waited for it).
+    async fn key_used_after_conflict(
+        &self,
+        tx: Transaction<'static, Postgres>,
+        key: &str,
+    ) -> Result<IdempotencyRecord, Attempt> {
+        tx.rollback()
+            .await
+            .map_err(|e| Attempt::After(classify(e)))?;
+        let mut conn = self
+            .pool
+            .acquire()
+            .await
+            .map_err(|e| Attempt::After(classify(e)))?;
+        match idempotency_record(&mut conn, key)
+            .await
+            .map_err(Attempt::After)?
+        {
+            Some(first) => Ok(first),
+            None => Err(Attempt::After(StoreError::Database(
+                "an idempotency key vanished after a conflict".into(),
+            ))),
+        }
+    }
+}
+
+/// Whether the catalog version is past the one a plan resolved on.
+async fn catalog_moved(
+    conn: &mut PgConnection,
+    planned_on: Option<u64>,
+) -> Result<bool, StoreError> {
+    let Some(planned_on) = planned_on else {
+        return Ok(false);
+    };
+    let version: i64 = sqlx::query_scalar("SELECT version FROM catalog_version WHERE id")
+        .fetch_one(&mut *conn)
+        .await
+        .map_err(classify)?;
+    Ok(u64::try_from(version).unwrap_or(0) > planned_on)
+}
+
+/// Commits a write, unless its request gave up first (then nothing is
+/// stored, as the request's answer says). A failure of COMMIT itself
+/// that is not the server's refusal (the connection broke while it was
+/// under way) leaves the outcome unknown.
+pub(crate) async fn commit(
+    tx: Transaction<'static, Postgres>,
+    ticket: &WriteTicket,
+) -> Result<(), StoreError> {
+    if !ticket.start() {
+        // Dropping the transaction rolls it back.
+        drop(tx);
+        return Err(StoreError::Unavailable(
+            "the request gave up before its write committed; nothing was stored".into(),
+        ));
+    }
+    tx.commit().await.map_err(commit_failed)
+}
+
+/// The error of a failed COMMIT: the server's answer (a serialization
+/// failure, a deferred constraint) means it rolled back; no answer means
+/// it may have committed.
+pub(crate) fn commit_failed(e: sqlx::Error) -> StoreError {
+    match &e {
+        sqlx::Error::Database(_) => classify(e),
+        _ => StoreError::Unknown(format!("the connection failed during COMMIT: {e}")),
     }
 }
 
@@ -272,20 +414,20 @@ pub(crate) fn classify(e: sqlx::Error) -> StoreError {
 }
 
 impl Store for PgStore {
-    fn select(
-        &self,
-        mut plan: Box<dyn SelectionPlan>,
-    ) -> BoxFuture<'_, Result<SelectionRow, StoreError>> {
+    fn select(&self, op: SelectionOp) -> BoxFuture<'_, Result<SelectionStored, StoreError>> {
         Box::pin(async move {
+            let ticket = WriteTicket::current();
+            let SelectionOp { claim, mut plan } = op;
             let target = guarded(|| plan.target())?;
+            let planned_on = plan.catalog_version();
             let mut plan = Some(plan);
             let mut attempt = 1;
             loop {
                 match self
-                    .select_once(&target.key, target.needs_counts, &mut plan)
+                    .select_once(&target, planned_on, claim.as_ref(), &ticket, &mut plan)
                     .await
                 {
-                    Ok(row) => return Ok(row),
+                    Ok(stored) => return Ok(stored),
                     Err(Attempt::Before(e)) if transient(&e) && attempt < ATTEMPTS => {
                         tracing::warn!(error = %e, attempt, "selection retried");
                         attempt += 1;
@@ -298,11 +440,16 @@ impl Store for PgStore {
 
     fn report(&self, op: OutcomeOp) -> BoxFuture<'_, Result<Reported, StoreError>> {
         Box::pin(async move {
+            let ticket = WriteTicket::current();
             let selection_id = op.plan.selection_id();
+            let claim = op.claim.clone();
             let mut op = Some(op);
             let mut attempt = 1;
             loop {
-                match self.report_once(&mut op, selection_id).await {
+                match self
+                    .report_once(&mut op, claim.as_ref(), selection_id, &ticket)
+                    .await
+                {
                     Ok(r) => return Ok(r),
                     Err(Attempt::Before(e)) if transient(&e) && attempt < ATTEMPTS => {
                         tracing::warn!(error = %e, attempt, "outcome report retried");
@@ -482,12 +629,13 @@ async fn idempotency_record(
     conn: &mut PgConnection,
     key: &str,
 ) -> Result<Option<IdempotencyRecord>, StoreError> {
-    sqlx::query_as::<_, IdempotencyRecord>(
-        "SELECT key, request_hash, outcome_id, response, created_at FROM idempotency_keys \
-         WHERE key = $1",
-    )
+    let row: Option<IdempotencyRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {IDEMPOTENCY_COLUMNS} FROM idempotency_keys k \
+         LEFT JOIN selections s ON s.id = k.selection_id WHERE k.key = $1"
+    )))
     .bind(key)
     .fetch_optional(&mut *conn)
     .await
-    .map_err(classify)
+    .map_err(classify)?;
+    row.map(IdempotencyRecord::try_from).transpose()
 }

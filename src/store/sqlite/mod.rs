@@ -185,11 +185,11 @@ impl SqliteStore {
 impl super::Store for SqliteStore {
     fn select(
         &self,
-        plan: Box<dyn super::SelectionPlan>,
-    ) -> BoxFuture<'_, Result<super::SelectionRow, StoreError>> {
+        op: super::SelectionOp,
+    ) -> BoxFuture<'_, Result<super::SelectionStored, StoreError>> {
         Box::pin(
             self.writer
-                .submit(move |reply| writer::Op::Select { plan, reply }),
+                .submit(move |reply| writer::Op::Select { op, reply }),
         )
     }
 

@@ -1,7 +1,6 @@
-//! The outcome history (append-only) and the responses remembered for
-//! `Idempotency-Key` retries.
+//! The outcome history (append-only).
 
-use sqlx::{FromRow, SqliteConnection};
+use sqlx::SqliteConnection;
 
 use super::{StoreError, now};
 use crate::store::rows::{OutcomeDbRow, keyset_bound};
@@ -103,54 +102,4 @@ pub(super) async fn list_outcomes(
         .fetch_all(&mut *conn)
         .await?;
     rows.into_iter().map(OutcomeRecord::try_from).collect()
-}
-
-/// A remembered response to an `Idempotency-Key`.
-#[derive(Debug, Clone, PartialEq, FromRow)]
-pub struct IdempotencyRecord {
-    pub key: String,
-    /// SHA-256 (hex) of the canonical request body.
-    pub request_hash: String,
-    pub outcome_id: i64,
-    /// The first response, JSON text.
-    pub response: String,
-    pub created_at: String,
-}
-
-#[tracing::instrument(skip(conn))]
-pub async fn get_idempotency_key(
-    conn: &mut SqliteConnection,
-    key: &str,
-) -> Result<Option<IdempotencyRecord>, StoreError> {
-    Ok(sqlx::query_as::<_, IdempotencyRecord>(
-        "SELECT key, request_hash, outcome_id, response, created_at FROM idempotency_keys \
-         WHERE key = ?",
-    )
-    .bind(key)
-    .fetch_optional(&mut *conn)
-    .await?)
-}
-
-/// Remembers the response to a key; a key already stored is a
-/// [`StoreError::Conflict`].
-#[tracing::instrument(skip(conn, response))]
-pub async fn put_idempotency_key(
-    conn: &mut SqliteConnection,
-    key: &str,
-    request_hash: &str,
-    outcome_id: i64,
-    response: &str,
-) -> Result<(), StoreError> {
-    sqlx::query(
-        "INSERT INTO idempotency_keys (key, request_hash, outcome_id, response, created_at) \
-         VALUES (?, ?, ?, ?, ?)",
-    )
-    .bind(key)
-    .bind(request_hash)
-    .bind(outcome_id)
-    .bind(response)
-    .bind(now())
-    .execute(&mut *conn)
-    .await?;
-    Ok(())
 }

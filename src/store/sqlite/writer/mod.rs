@@ -45,11 +45,12 @@ use rusqlite::Connection;
 use sqlx::SqlitePool;
 use tokio::sync::{OwnedRwLockReadGuard, OwnedSemaphorePermit, RwLock, Semaphore, mpsc, oneshot};
 
+use super::super::ticket::AbandonOnDrop;
 use super::super::{
-    IdempotencyClaim, ObjectKey, OutcomeOp, OutcomeRow, Reported, SelectionPlan, SelectionRef,
-    SelectionRow, StoreError, WriteStats, guarded, now,
+    IdempotencyClaim, IdempotencyRecord, KeyUse, ObjectKey, OutcomeOp, OutcomeRow, Reported,
+    SelectionOp, SelectionRef, SelectionRow, SelectionStored, StoreError, WriteStats, WriteTicket,
+    guarded, now,
 };
-use super::IdempotencyRecord;
 use crate::suitability::{Counts, SuitabilityState};
 
 mod sql;
@@ -121,8 +122,8 @@ impl Stats {
 
 pub(super) enum Op {
     Select {
-        plan: Box<dyn SelectionPlan>,
-        reply: oneshot::Sender<Result<SelectionRow, StoreError>>,
+        op: SelectionOp,
+        reply: oneshot::Sender<Result<SelectionStored, StoreError>>,
     },
     Report {
         op: OutcomeOp,
@@ -136,6 +137,13 @@ impl Op {
         match self {
             Op::Select { reply, .. } => reply.is_closed(),
             Op::Report { reply, .. } => reply.is_closed(),
+        }
+    }
+
+    fn claim(&self) -> Option<&IdempotencyClaim> {
+        match self {
+            Op::Select { op, .. } => op.claim.as_ref(),
+            Op::Report { op, .. } => op.claim.as_ref(),
         }
     }
 }
@@ -228,6 +236,10 @@ impl Handle {
         Ok(Handle { tx, admit, stats })
     }
 
+    /// Queues an operation under the caller's [`WriteTicket`] and waits for
+    /// its answer. The planner claims the ticket before it plans the
+    /// operation; a caller that gives it up first (its deadline) or goes
+    /// away (dropping this future gives it up) finds it skipped.
     pub(super) async fn submit<T>(
         &self,
         make: impl FnOnce(oneshot::Sender<Result<T, StoreError>>) -> Op,
@@ -236,8 +248,11 @@ impl Handle {
             .try_acquire_owned()
             .map_err(|_| StoreError::Busy("the write queue is full".into()))?;
         let (reply, answer) = oneshot::channel();
+        let ticket = WriteTicket::current();
+        let _gone = AbandonOnDrop(ticket.clone());
         let queued = Queued {
             op: make(reply),
+            ticket,
             admitted,
         };
         self.tx.try_send(queued).map_err(|e| match e {
@@ -360,7 +375,10 @@ struct Commit {
 struct Open {
     generation: u64,
     seq: u64,
-    opened: tokio::time::Instant,
+    /// When it goes to the committer at the latest: `batch_wait` after it
+    /// opened, or sooner when an operation's caller gives up sooner (the
+    /// wait for company must not make a request miss its deadline).
+    due: tokio::time::Instant,
     /// Operations taken in, refused ones included.
     ops: usize,
     rows: Rows,
@@ -374,6 +392,8 @@ struct Open {
 /// An operation in the queue, with its place in the queue's bound.
 pub(super) struct Queued {
     pub(super) op: Op,
+    /// Its caller's claim on the point of no return.
+    pub(super) ticket: WriteTicket,
     /// Held until the operation's batch goes to the committer: operations
     /// planned into the open batch still count as waiting.
     pub(super) admitted: OwnedSemaphorePermit,
@@ -389,7 +409,11 @@ struct Committed {
 /// An answer held back until the batch is durable; indexes point into
 /// [`Rows`].
 enum Pending {
-    Select(oneshot::Sender<Result<SelectionRow, StoreError>>, usize),
+    Select(oneshot::Sender<Result<SelectionStored, StoreError>>, usize),
+    SelectKeyUsed(
+        oneshot::Sender<Result<SelectionStored, StoreError>>,
+        IdempotencyRecord,
+    ),
     Recorded(oneshot::Sender<Result<Reported, StoreError>>, usize),
     KeyUsed(
         oneshot::Sender<Result<Reported, StoreError>>,
@@ -412,6 +436,8 @@ struct Rows {
     count_deltas: HashMap<(ObjectKey, String), (i64, i64)>,
     /// Claimed keys with the index of their outcome.
     keys: Vec<(IdempotencyClaim, usize)>,
+    /// Claimed keys with the index of their selection.
+    selection_keys: Vec<(IdempotencyClaim, usize)>,
 }
 
 impl Rows {
@@ -450,8 +476,12 @@ impl Rows {
                     let answer = selections
                         .get_mut(i)
                         .and_then(Option::take)
+                        .map(SelectionStored::Recorded)
                         .ok_or_else(lost);
                     let _ = reply.send(answer);
+                }
+                Pending::SelectKeyUsed(reply, record) => {
+                    let _ = reply.send(Ok(SelectionStored::KeyUsed(record)));
                 }
                 Pending::Recorded(reply, i) => {
                     let answer = outcomes
@@ -497,9 +527,7 @@ impl Writer {
             if self.in_flight == 0
                 && let Some(o) = open.take()
             {
-                let due = o.ops >= max
-                    || closed
-                    || tokio::time::Instant::now() >= o.opened + self.config.batch_wait;
+                let due = o.ops >= max || closed || tokio::time::Instant::now() >= o.due;
                 if due {
                     self.hand_over(o).await;
                     continue;
@@ -510,10 +538,7 @@ impl Writer {
                 break;
             }
             let room = open.as_ref().map_or(max, |o| max.saturating_sub(o.ops));
-            let wait_until = open
-                .as_ref()
-                .filter(|_| self.in_flight == 0)
-                .map(|o| o.opened + self.config.batch_wait);
+            let wait_until = open.as_ref().filter(|_| self.in_flight == 0).map(|o| o.due);
             tokio::select! {
                 biased;
                 r = self.results.recv(), if self.in_flight > 0 => {
@@ -649,7 +674,7 @@ impl Writer {
         Ok(Open {
             generation: self.generation,
             seq,
-            opened: tokio::time::Instant::now(),
+            due: tokio::time::Instant::now() + self.config.batch_wait,
             ops: 0,
             rows: Rows::default(),
             pending: Vec::new(),
@@ -668,8 +693,11 @@ impl Writer {
             .ok_or_else(|| StoreError::Database("the writer lost its lookup connection".into()))?;
         let mut ops = Vec::with_capacity(incoming.len());
         for q in incoming.drain(..) {
+            if let Some(deadline) = q.ticket.deadline() {
+                open.due = open.due.min(tokio::time::Instant::from_std(deadline));
+            }
             open.admitted.push(q.admitted);
-            ops.push(q.op);
+            ops.push((q.op, q.ticket));
         }
         self.apply(&conn, open.seq, &mut ops, &mut open.rows, &mut open.pending)?;
         self.lookups = Some(conn);
@@ -715,7 +743,7 @@ impl Writer {
         &mut self,
         conn: &Connection,
         seq: u64,
-        batch: &mut Vec<Op>,
+        batch: &mut Vec<(Op, WriteTicket)>,
         rows: &mut Rows,
         pending: &mut Vec<Pending>,
     ) -> Result<(), StoreError> {
@@ -726,7 +754,7 @@ impl Writer {
         // Everything the reports of this batch look up, in two queries.
         let wanted: Vec<i64> = batch
             .iter()
-            .filter_map(|op| match op {
+            .filter_map(|(op, _)| match op {
                 Op::Report { op, .. } => op.plan.selection_id(),
                 Op::Select { .. } => None,
             })
@@ -734,10 +762,7 @@ impl Writer {
         let mut selections = sql::selection_refs(conn, &wanted)?;
         let claimed: Vec<&str> = batch
             .iter()
-            .filter_map(|op| match op {
-                Op::Report { op, .. } => op.claim.as_ref().map(|c| c.key.as_str()),
-                Op::Select { .. } => None,
-            })
+            .filter_map(|(op, _)| op.claim().map(|c| c.key.as_str()))
             .collect();
         let mut keys = sql::idempotency_records(conn, &claimed)?;
         // What the batches in flight claimed, not yet visible to `conn`.
@@ -754,16 +779,25 @@ impl Writer {
             }
         }
 
-        for op in batch.drain(..) {
+        for (op, ticket) in batch.drain(..) {
             // A caller that has gone (its request timed out or was dropped
             // while queued) gets no answer, so nothing of it is stored: it
-            // would otherwise commit an outcome no one was told about.
-            if op.abandoned() {
+            // would otherwise commit a write no one was told about. The
+            // ticket makes it race-free: from here on the caller cannot
+            // give up and be told that nothing was stored.
+            if op.abandoned() || !ticket.start() {
                 tracing::debug!("a queued write was skipped: its caller had gone");
                 continue;
             }
             match op {
-                Op::Select { mut plan, reply } => {
+                Op::Select { op, reply } => {
+                    let SelectionOp { claim, mut plan } = op;
+                    if let Some(c) = &claim
+                        && let Some(previous) = keys.get(&c.key)
+                    {
+                        pending.push(Pending::SelectKeyUsed(reply, previous.clone()));
+                        continue;
+                    }
                     let target = match guarded(|| plan.target()) {
                         Ok(t) => t,
                         Err(e) => {
@@ -810,6 +844,20 @@ impl Writer {
                                         outcome_id: None,
                                     },
                                 );
+                            }
+                            if let Some(c) = claim {
+                                let record = IdempotencyRecord {
+                                    key: c.key.clone(),
+                                    request_hash: c.request_hash.clone(),
+                                    used_for: KeyUse::Selection(id),
+                                    response: row.response.clone(),
+                                    created_at: row.created_at.clone(),
+                                };
+                                self.overlay
+                                    .keys
+                                    .insert(c.key.clone(), (record.clone(), seq));
+                                keys.insert(c.key.clone(), record);
+                                rows.selection_keys.push((c, rows.selections.len()));
                             }
                             pending.push(Pending::Select(reply, rows.selections.len()));
                             rows.selections.push((id, target.key, row));
@@ -888,7 +936,7 @@ impl Writer {
                         let record = IdempotencyRecord {
                             key: c.key.clone(),
                             request_hash: c.request_hash.clone(),
-                            outcome_id: id,
+                            used_for: KeyUse::Outcome(id),
                             response: response.clone(),
                             created_at: created_at.clone(),
                         };
@@ -1106,7 +1154,7 @@ fn fail_pending(pending: Vec<Pending>, e: &StoreError) {
     tracing::error!(error = %e, operations = pending.len(), "a write batch failed");
     for p in pending {
         match p {
-            Pending::Select(reply, _) => {
+            Pending::Select(reply, _) | Pending::SelectKeyUsed(reply, _) => {
                 let _ = reply.send(Err(copy_error(e)));
             }
             Pending::Recorded(reply, _) | Pending::KeyUsed(reply, _) => {
@@ -1133,7 +1181,7 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
 
     use super::*;
-    use crate::store::{SelectionDecided, SelectionTarget};
+    use crate::store::{SelectionDecided, SelectionPlan, SelectionTarget};
 
     struct Plan;
 
@@ -1208,21 +1256,50 @@ mod tests {
             .tx
             .try_send(Queued {
                 op: Op::Select {
-                    plan: Box::new(Plan),
+                    op: SelectionOp {
+                        claim: None,
+                        plan: Box::new(Plan),
+                    },
                     reply,
                 },
+                ticket: WriteTicket::new(None),
                 admitted: Arc::clone(&handle.admit).try_acquire_owned().unwrap(),
             })
             .unwrap();
-        // A live caller after it: once it is answered, the writer has been
-        // past the abandoned one.
-        let row = handle
+        // Queued with a live answer channel, but its caller gave up first
+        // (its deadline passed): it is skipped just the same.
+        let (reply, _kept) = oneshot::channel();
+        let given_up = WriteTicket::new(None);
+        assert!(given_up.abandon());
+        handle
+            .tx
+            .try_send(Queued {
+                op: Op::Select {
+                    op: SelectionOp {
+                        claim: None,
+                        plan: Box::new(Plan),
+                    },
+                    reply,
+                },
+                ticket: given_up,
+                admitted: Arc::clone(&handle.admit).try_acquire_owned().unwrap(),
+            })
+            .unwrap();
+        // A live caller after them: once it is answered, the writer has been
+        // past the abandoned ones.
+        let answered = handle
             .submit(|reply| Op::Select {
-                plan: Box::new(Plan),
+                op: SelectionOp {
+                    claim: None,
+                    plan: Box::new(Plan),
+                },
                 reply,
             })
             .await
             .unwrap();
+        let SelectionStored::Recorded(row) = answered else {
+            panic!("no key, so recorded");
+        };
 
         assert_eq!(row.t, 1, "the abandoned selection did not advance t");
         assert_eq!(

@@ -20,7 +20,7 @@ use rusqlite::{Connection, OpenFlags, OptionalExtension, TransactionBehavior, pa
 
 use super::super::super::{IdempotencyRecord, ObjectKey, SelectionRef, StoreError, now};
 use super::Rows;
-use crate::store::rows::{decision_column, json_column};
+use crate::store::rows::{IDEMPOTENCY_COLUMNS, IdempotencyRow, decision_column, json_column};
 use crate::suitability::{Counts, SuitabilityState};
 
 /// Statements each connection keeps prepared; a batch uses under a dozen.
@@ -188,6 +188,18 @@ fn write(conn: &Connection, rows: &Rows) -> Result<(), StoreError> {
         };
         claim.execute(params![c.key, c.request_hash, id, response, stamp])?;
     }
+
+    // A reference to the selection, whose row holds the response.
+    let mut claim = conn.prepare_cached(
+        "INSERT INTO idempotency_keys (key, request_hash, selection_id, created_at) \
+         VALUES (?1, ?2, ?3, ?4)",
+    )?;
+    for (c, at) in &rows.selection_keys {
+        let Some((id, _, _)) = rows.selections.get(*at) else {
+            return Err(super::lost());
+        };
+        claim.execute(params![c.key, c.request_hash, id, stamp])?;
+    }
     Ok(())
 }
 
@@ -257,7 +269,8 @@ pub(super) fn selection_refs(
     Ok(found)
 }
 
-/// The stored records of the keys a batch claims.
+/// The stored records of the keys a batch claims, with the first response
+/// (a selection's from its row).
 pub(super) fn idempotency_records(
     conn: &Connection,
     keys: &[&str],
@@ -266,24 +279,26 @@ pub(super) fn idempotency_records(
     if keys.is_empty() {
         return Ok(found);
     }
-    let mut q = conn.prepare_cached(
-        "SELECT key, request_hash, outcome_id, response, created_at FROM idempotency_keys \
-         WHERE key = ?1",
-    )?;
+    let mut q = conn.prepare_cached(&format!(
+        "SELECT {IDEMPOTENCY_COLUMNS} FROM idempotency_keys k \
+         LEFT JOIN selections s ON s.id = k.selection_id WHERE k.key = ?1"
+    ))?;
     for key in keys {
-        let record = q
+        let row = q
             .query_row([key], |r| {
-                Ok(IdempotencyRecord {
+                Ok(IdempotencyRow {
                     key: r.get(0)?,
                     request_hash: r.get(1)?,
                     outcome_id: r.get(2)?,
-                    response: r.get(3)?,
-                    created_at: r.get(4)?,
+                    selection_id: r.get(3)?,
+                    response: r.get(4)?,
+                    created_at: r.get(5)?,
                 })
             })
             .optional()?;
-        if let Some(r) = record {
-            found.insert(r.key.clone(), r);
+        if let Some(r) = row {
+            let record = IdempotencyRecord::try_from(r)?;
+            found.insert(record.key.clone(), record);
         }
     }
     Ok(found)
