@@ -182,6 +182,70 @@ async fn one_batch_keeps_order_isolates_failures_and_counts_retries_once() {
     assert_eq!(now["t"].as_u64(), Some(t_before + 3));
 }
 
+/// Keyed selections in one batch (queued behind a stalled commit) and in
+/// the next one while that batch is in flight: one key, one selection.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn keyed_selection_copies_in_one_batch_and_in_flight_store_one() {
+    if sqlite_only("it holds the SQLite write lock to make the group-commit writer batch") {
+        return;
+    }
+    let app = spawn().await;
+    app.add_model("grasp", "Apple").await;
+    let orange = json!({"action": "grasp", "object_class": "Orange"});
+    let banana = json!({"action": "grasp", "object_class": "Banana"});
+    let (batches_before, _) = batches(&app).await;
+
+    let stall = Stall::hold(&app).await;
+    // The plug (batch 1, in the committer); its copy queues into batch 2,
+    // planned while batch 1 is in flight.
+    let plug = spawn_send(&app, "/v1/selections", Some("plug"), orange.clone());
+    tokio::time::sleep(SETTLE).await;
+    let queued = vec![
+        spawn_send(&app, "/v1/selections", Some("plug"), orange.clone()),
+        spawn_send(&app, "/v1/selections", Some("k"), orange.clone()),
+        spawn_send(&app, "/v1/selections", Some("k"), orange.clone()),
+        spawn_send(&app, "/v1/selections", Some("k"), banana.clone()),
+        spawn_send(&app, "/v1/selections", Some("k"), orange.clone()),
+    ];
+    tokio::time::sleep(SETTLE).await;
+    stall.release().await;
+    let (status, _, first) = plug.await.unwrap();
+    assert_eq!(status, StatusCode::CREATED, "{first}");
+    let mut results = Vec::new();
+    for t in queued {
+        results.push(t.await.unwrap());
+    }
+    let (batches_after, _) = batches(&app).await;
+    assert_eq!(batches_after - batches_before, 2, "{results:?}");
+
+    assert_eq!(
+        results[0].0,
+        StatusCode::OK,
+        "the plug's copy, while it was in flight"
+    );
+    assert_eq!(results[0].2, first);
+    let mut k: Vec<(StatusCode, String)> = [1, 2, 4]
+        .iter()
+        .map(|&i| (results[i].0, results[i].2.clone()))
+        .collect();
+    k.sort_by_key(|r| r.0);
+    assert_eq!(
+        k.iter().map(|r| r.0).collect::<Vec<_>>(),
+        [StatusCode::OK, StatusCode::OK, StatusCode::CREATED]
+    );
+    assert!(k.iter().all(|r| r.1 == k[2].1), "one answer for every copy");
+    assert_eq!(
+        results[3].0,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "{}",
+        results[3].2
+    );
+    let t = |text: &str| serde_json::from_str::<Value>(text).unwrap()["t"].as_u64();
+    assert_eq!((t(&first), t(&k[2].1)), (Some(1), Some(2)));
+    let page = json(app.get("/v1/selections?limit=1000").await, StatusCode::OK).await;
+    assert_eq!(page["items"].as_array().unwrap().len(), 2);
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_full_write_queue_answers_503_with_retry_after() {
     if sqlite_only("it fills the SQLite writer's queue behind its write lock") {

@@ -1,8 +1,10 @@
 """The HTTP client."""
 
+import email.utils
 import random
 import time
 import uuid
+from datetime import datetime, timezone
 from typing import Any, Dict, Iterable, Iterator, List, Optional, Union
 from urllib.parse import quote
 
@@ -32,14 +34,24 @@ from .types import (
 
 RETRY_STATUSES = frozenset({429, 502, 503, 504})
 
+# Methods whose repetition changes nothing on the server.
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+
 
 class Client:
     """A suitgraph client for a robot controller or a dashboard.
 
-    ``timeout`` bounds each attempt (seconds). Connection errors, timeouts
-    and 5xx/429 answers are retried up to ``retries`` times with exponential
-    backoff and jitter; a report carries an ``Idempotency-Key`` so a retried
-    report is counted once. Problem answers raise :class:`ProblemError`.
+    ``timeout`` bounds each attempt (seconds). A read, and a write that
+    carries an ``Idempotency-Key`` (every selection and report: a fresh key
+    per call, the same on each of its retries), is retried up to ``retries``
+    times on connection errors, timeouts and 5xx/429 answers, with
+    exponential backoff and jitter, and never sooner than the answer's
+    ``Retry-After`` (at most ``max_retry_after`` seconds). The server answers
+    a retry of a keyed write with the first answer, so it is stored once;
+    that includes 504 ``outcome-unknown`` (the write began to commit but was
+    not answered in time). A write without a key (registering a model,
+    setting an action, an upload...) is sent once: its answer may have been
+    lost after it was stored. Problem answers raise :class:`ProblemError`.
     """
 
     def __init__(
@@ -51,12 +63,14 @@ class Client:
         backoff: float = 0.2,
         max_backoff: float = 5.0,
         session: Optional[requests.Session] = None,
+        max_retry_after: float = 30.0,
     ):
         self.base_url = base_url.rstrip("/")
         self.timeout = timeout
         self.retries = max(0, int(retries))
         self.backoff = backoff
         self.max_backoff = max_backoff
+        self.max_retry_after = max(0.0, float(max_retry_after))
         self._session = session or requests.Session()
         if token:
             self._session.headers["Authorization"] = f"Bearer {token}"
@@ -86,8 +100,13 @@ class Client:
         url = self.base_url + path
         if params:
             params = {k: v for k, v in params.items() if v is not None}
+        # A write is retried only with a key: the server then answers a
+        # repeat with the first answer instead of storing it again.
+        keyed = any(k.lower() == "idempotency-key" for k in (headers or {}))
+        retryable = method.upper() in SAFE_METHODS or keyed
         attempt = 0
         while True:
+            retry_after = None
             try:
                 response = self._session.request(
                     method,
@@ -100,21 +119,34 @@ class Client:
                     stream=stream,
                 )
             except (requests.ConnectionError, requests.Timeout) as e:
+                if not retryable:
+                    raise TransportError(
+                        f"{method} {url} failed: {e} (a write without an Idempotency-Key is not "
+                        "retried: it may have been stored)"
+                    ) from e
                 if attempt >= self.retries:
                     raise TransportError(f"{method} {url} failed after {attempt + 1} attempt(s): {e}") from e
             else:
                 if response.status_code < 400:
                     return response
+                if not retryable:
+                    raise _problem(response)
                 if response.status_code not in RETRY_STATUSES and response.status_code < 500:
                     raise _problem(response)
                 if attempt >= self.retries:
                     raise _problem(response)
-            self._sleep(attempt)
+                retry_after = _retry_after(response)
+            self._sleep(attempt, retry_after)
             attempt += 1
 
-    def _sleep(self, attempt: int) -> None:
+    def _sleep(self, attempt: int, retry_after: Optional[float] = None) -> None:
         delay = min(self.max_backoff, self.backoff * (2 ** attempt))
-        time.sleep(delay * (0.5 + random.random() / 2))
+        delay *= 0.5 + random.random() / 2
+        if retry_after is not None:
+            # The server said when; a bound keeps a wrong header from
+            # stalling the robot.
+            delay = max(delay, min(retry_after, self.max_retry_after))
+        time.sleep(delay)
 
     def _get(self, path: str, **params: Any) -> Any:
         return self._request("GET", path, params=params).json()
@@ -129,8 +161,15 @@ class Client:
         robot_id: Optional[str] = None,
         seed: Optional[int] = None,
         exclude: Optional[Iterable[str]] = None,
+        idempotency_key: Optional[str] = None,
     ) -> Selection:
-        """Asks which execution model to use for ``action`` on ``object_class``."""
+        """Asks which execution model to use for ``action`` on ``object_class``.
+
+        A fresh ``Idempotency-Key`` is generated unless one is given, and it
+        is reused across this call's retries, so a selection whose answer was
+        lost is answered again instead of being made twice (P_t's t moves
+        once).
+        """
         body: Dict[str, Any] = {"action": action, "object_class": object_class}
         if mode is not None:
             body["mode"] = mode
@@ -140,7 +179,9 @@ class Client:
             body["seed"] = seed
         if exclude:
             body["exclude"] = list(exclude)
-        return Selection.from_json(self._request("POST", "/v1/selections", json=body).json())
+        key = idempotency_key or str(uuid.uuid4())
+        response = self._request("POST", "/v1/selections", json=body, headers={"Idempotency-Key": key})
+        return Selection.from_json(response.json())
 
     def report(
         self,
@@ -390,6 +431,25 @@ def _items(body: Any) -> List[Any]:
     if isinstance(body, dict):
         return list(body.get("items", []))
     return list(body)
+
+
+def _retry_after(response: requests.Response) -> Optional[float]:
+    """The answer's ``Retry-After`` in seconds (delay or HTTP date), if any."""
+    value = response.headers.get("Retry-After")
+    if not value:
+        return None
+    value = value.strip()
+    try:
+        return max(0.0, float(value))
+    except ValueError:
+        pass
+    try:
+        when = email.utils.parsedate_to_datetime(value)
+    except (TypeError, ValueError):
+        return None
+    if when.tzinfo is None:
+        when = when.replace(tzinfo=timezone.utc)
+    return max(0.0, (when - datetime.now(timezone.utc)).total_seconds())
 
 
 def _problem(response: requests.Response) -> ProblemError:

@@ -28,3 +28,11 @@ class ProblemError(SuitgraphError):
     @property
     def suggestions(self):
         return self.body.get("suggestions", [])
+
+    @property
+    def outcome_unknown(self) -> bool:
+        """The write began to commit and was not answered in time (504
+        ``outcome-unknown``): it may or may not be stored. A selection or
+        report is retried with its key by the client; for a write without
+        a key, look before sending it again."""
+        return self.status == 504 and str(self.body.get("type", "")).endswith("/outcome-unknown")
