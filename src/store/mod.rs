@@ -359,6 +359,10 @@ pub struct WriteStats {
 /// engines share no code, a test can wrap one, and the boxed future per call
 /// is noise next to a transaction. The futures are boxed by hand
 /// ([`BoxFuture`]) so that no macro crate is needed.
+///
+/// [`Store::select`] and [`Store::report`] claim the calling task's
+/// [`WriteTicket`] at their point of no return, and store nothing when
+/// the request gave it up first.
 pub trait Store: ReadStore + CatalogStore + Send + Sync + fmt::Debug {
     /// Runs a selection plan and stores its decision atomically (the row
     /// holds the response text the plan rendered), unless its idempotency

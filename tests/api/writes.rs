@@ -200,13 +200,25 @@ async fn keyed_selection_copies_in_one_batch_and_in_flight_store_one() {
     // planned while batch 1 is in flight.
     let plug = spawn_send(&app, "/v1/selections", Some("plug"), orange.clone());
     tokio::time::sleep(SETTLE).await;
-    let queued = vec![
+    let mut queued = vec![
         spawn_send(&app, "/v1/selections", Some("plug"), orange.clone()),
         spawn_send(&app, "/v1/selections", Some("k"), orange.clone()),
         spawn_send(&app, "/v1/selections", Some("k"), orange.clone()),
-        spawn_send(&app, "/v1/selections", Some("k"), banana.clone()),
-        spawn_send(&app, "/v1/selections", Some("k"), orange.clone()),
     ];
+    tokio::time::sleep(SETTLE).await;
+    // After the copies (so that one of them holds the key), in the same batch.
+    queued.push(spawn_send(
+        &app,
+        "/v1/selections",
+        Some("k"),
+        banana.clone(),
+    ));
+    queued.push(spawn_send(
+        &app,
+        "/v1/selections",
+        Some("k"),
+        orange.clone(),
+    ));
     tokio::time::sleep(SETTLE).await;
     stall.release().await;
     let (status, _, first) = plug.await.unwrap();
