@@ -12,7 +12,7 @@ import argparse
 import random
 import sys
 
-from suitgraph_client import Client, ProblemError, TransportError
+from suitgraph_client import Client, Model, ProblemError, TransportError
 
 
 def detect_object(requested: str) -> str:
@@ -20,7 +20,7 @@ def detect_object(requested: str) -> str:
     return requested
 
 
-def execute_grasp_on_robot(model, object_class: str) -> bool:
+def execute_grasp_on_robot(model: Model, object_class: str) -> bool:
     """STUB: execute the model's policy on the robot and judge the outcome.
 
     A real controller samples grasp parameters from ``model.parameters`` (or
@@ -35,23 +35,24 @@ def grasp(client: Client, object_class: str, robot_id: str) -> None:
     detected = detect_object(object_class)
     selection = client.select("grasp", detected, robot_id=robot_id)
     print(f"  {selection.explanation}")
-    if selection.next_step == "learn":
-        print(f"  no model fits {detected}: learn a new one ({selection.decision})")
+    model = selection.model
+    if selection.next_step == "learn" or model is None:
+        print(f"  no model fits {detected}: learn a new one ({selection.new_model_reason})")
         return
-    print(f"  decision {selection.decision}: model {selection.model.name}")
-    success = execute_grasp_on_robot(selection.model, detected)
+    print(f"  decision {selection.decision}: model {model.name}")
+    success = execute_grasp_on_robot(model, detected)
     outcome = client.report(selection, success, details={"robot": robot_id})
     pair = outcome.pair
     lo, hi = pair.interval
     print(f"  reported {'success' if success else 'failure'}: "
           f"{pair.successes}/{pair.successes + pair.failures} so far, "
-          f"posterior mean {pair.mean:.2f} (95% {lo:.2f}-{hi:.2f})")
+          f"posterior mean {pair.mean:.2f} (90% interval {lo:.2f}-{hi:.2f})")
     if selection.next_step == "execute_and_learn":
         print(f"  no model is suitable enough for {detected} ({selection.new_model_reason}): learn one too")
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--url", default="http://127.0.0.1:8080")
     parser.add_argument("--token", default=None)
     parser.add_argument("--robot-id", default="hsr-1")

@@ -1,6 +1,8 @@
 """Exceptions raised by the client."""
 
-from typing import Any, Dict, Optional
+from __future__ import annotations
+
+from typing import Any, Dict, List, Optional
 
 
 class SuitgraphError(Exception):
@@ -9,6 +11,19 @@ class SuitgraphError(Exception):
 
 class TransportError(SuitgraphError):
     """The service could not be reached (after the configured retries)."""
+
+
+class InvalidResponseError(SuitgraphError):
+    """A successful answer does not have the shape openapi/openapi.json
+    documents: ``path`` names the value (``Selection.candidates[0].mean``),
+    ``problem`` says what is wrong with it (a missing required field, a
+    wrong JSON type, a value outside a closed enum). The client and the
+    service disagree about the API: update one of them."""
+
+    def __init__(self, path: str, problem: str):
+        super().__init__(f"{path}: {problem}")
+        self.path = path
+        self.problem = problem
 
 
 class ProblemError(SuitgraphError):
@@ -23,11 +38,13 @@ class ProblemError(SuitgraphError):
         self.status = status
         self.title = title
         self.detail = detail
-        self.body = body or {}
+        self.body: Dict[str, Any] = body or {}
 
     @property
-    def suggestions(self):
-        return self.body.get("suggestions", [])
+    def suggestions(self) -> List[str]:
+        """For an unknown action or class: the names the service suggests."""
+        found = self.body.get("suggestions", [])
+        return [str(s) for s in found] if isinstance(found, list) else []
 
     @property
     def outcome_unknown(self) -> bool:

@@ -5,8 +5,8 @@ from pathlib import Path
 import socket
 import threading
 
+import httpx
 import pytest
-import requests
 
 from suitgraph_client import Client, ProblemError, TransportError
 
@@ -85,26 +85,26 @@ def test_unknown_class_is_a_typed_404(client):
     assert e.value.title
 
 
-class _DropFirstResponse(requests.adapters.HTTPAdapter):
+class _DropFirstResponse(httpx.HTTPTransport):
     """Sends the first outcome report, then loses its response, as flaky Wi-Fi would."""
 
     def __init__(self):
         super().__init__()
         self.dropped = False
 
-    def send(self, request, *args, **kwargs):
-        response = super().send(request, *args, **kwargs)
-        if request.path_url.startswith("/v1/outcomes") and not self.dropped:
+    def handle_request(self, request):
+        response = super().handle_request(request)
+        if request.url.path.startswith("/v1/outcomes") and not self.dropped:
             self.dropped = True
-            raise requests.ConnectionError("connection reset after the server answered")
+            response.read()
+            response.close()
+            raise httpx.ReadError("connection reset after the server answered", request=request)
         return response
 
 
 def test_a_retried_report_is_counted_once(server):
-    session = requests.Session()
     adapter = _DropFirstResponse()
-    session.mount("http://", adapter)
-    with Client(server.base_url, retries=3, backoff=0.01, session=session) as c:
+    with Client(server.base_url, retries=3, backoff=0.01, transport=adapter) as c:
         register_training_models(c)
         sel = c.select("grasp", "Orange", seed=1)
         out = c.report(sel, False)
@@ -139,6 +139,11 @@ def test_dashboards_and_heuristics(client):
     assert client.similarity("Apple", "Orange")["similarity"] == pytest.approx(0.8)
 
 
+ONTOLOGY_JSON = ('{"id":1,"format":"rdfxml","classes":3,"subclass_edges":2,"max_depth":2,'
+                 '"multi_parent_classes":0,"sha256":"00","warnings":[],"active":true,'
+                 '"created_at":"2026-01-01T00:00:00.000Z","iri_mappings":0}')
+
+
 class _Flaky(http.server.BaseHTTPRequestHandler):
     failures_left = 2
     calls = 0
@@ -155,7 +160,7 @@ class _Flaky(http.server.BaseHTTPRequestHandler):
         self.send_response(200)
         self.send_header("Content-Type", "application/json")
         self.end_headers()
-        self.wfile.write(b'{"id": 1}')
+        self.wfile.write(ONTOLOGY_JSON.encode())
 
     def log_message(self, *args):
         pass
@@ -442,7 +447,7 @@ def test_a_selection_whose_answer_is_lost_is_made_once(server):
         assert [o.selection_id for o in stored] == [sel.selection_id]
         assert list(direct.pending_selections()) == [], "no selection was left behind"
         assert direct.select("grasp", "Orange").t == 2, "t moved once for the retried selection"
-        assert len(list(direct._paged("/v1/selections"))) == 2
+        assert len(list(direct.selections())) == 2
 
 
 class _Recorder(http.server.BaseHTTPRequestHandler):
@@ -545,14 +550,11 @@ def test_a_lost_connection_is_retried_only_for_keyed_writes(monkeypatch):
     monkeypatch.setattr("suitgraph_client.client.time.sleep", lambda s: None)
     calls = []
 
-    class Lost(requests.adapters.HTTPAdapter):
-        def send(self, request, *args, **kwargs):
-            calls.append((request.method, request.headers.get("Idempotency-Key")))
-            raise requests.ConnectionError("connection reset")
+    def lost(request):
+        calls.append((request.method, request.headers.get("Idempotency-Key")))
+        raise httpx.ConnectError("connection reset", request=request)
 
-    session = requests.Session()
-    session.mount("http://", Lost())
-    c = Client("http://127.0.0.1:9", retries=2, backoff=0.01, session=session)
+    c = Client("http://127.0.0.1:9", retries=2, backoff=0.01, transport=httpx.MockTransport(lost))
     with pytest.raises(TransportError) as e:
         c.promote_model(3)
     assert "not retried" in str(e.value)
