@@ -9,7 +9,11 @@ import threading
 import time
 from pathlib import Path
 
+import http.server
+
 import pytest
+
+import support
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -92,3 +96,12 @@ def client(server):
 
     with Client(server.base_url, timeout=10.0, retries=2, backoff=0.05) as c:
         yield c
+
+
+@pytest.fixture
+def fake():
+    support.Recorder.script, support.Recorder.seen = [], []
+    srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), support.Recorder)
+    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    yield f"http://127.0.0.1:{srv.server_address[1]}"
+    srv.shutdown()

@@ -10,13 +10,8 @@ import pytest
 
 from suitgraph_client import Client, ProblemError, TransportError
 
-HH = "https://suitgraph.dev/ontologies/household#"
-
-
-def register_training_models(client, action="grasp"):
-    for cls in ("Apple", "ChipsCan", "SugarBox", "Mug", "TennisBall"):
-        client.register_model(action, cls, name=f"{action}-{cls.lower()}", parameters={"approach": "side"},
-                              uri=f"file:///models/{action}/{cls}.gp", training={"executions": 25, "successes": 10})
+from support import (HH, K, KITCHEN, ONTOLOGY_JSON, SELECTION_JSON, DropFirstAnswerProxy, Recorder,
+                     problem_text, register_training_models)
 
 
 def test_select_execute_report_loop(client):
@@ -137,11 +132,6 @@ def test_dashboards_and_heuristics(client):
     assert gen["general"] is False  # Banana and Strawberry are untried
     assert any(cls["name"] == "Apple" for cls in client.classes(search="apple"))
     assert client.similarity("Apple", "Orange")["similarity"] == pytest.approx(0.8)
-
-
-ONTOLOGY_JSON = ('{"id":1,"format":"rdfxml","classes":3,"subclass_edges":2,"max_depth":2,'
-                 '"multi_parent_classes":0,"sha256":"00","warnings":[],"active":true,'
-                 '"created_at":"2026-01-01T00:00:00.000Z","iri_mappings":0}')
 
 
 class _Flaky(http.server.BaseHTTPRequestHandler):
@@ -303,10 +293,6 @@ def test_every_call_returns_a_typed_result(client):
     assert isinstance(retired, Model) and not retired.active and retired.retired_at
 
 
-KITCHEN = Path(__file__).resolve().parents[3] / "tests" / "data" / "kitchen-equivalent.ttl"
-K = "http://example.org/kitchen#"
-
-
 def test_an_upload_with_an_iri_map_carries_experience(client):
     from suitgraph_client import IriMapApplied, IriMapping, OntologyVersion, UploadPreview
 
@@ -349,82 +335,6 @@ def test_an_upload_with_an_iri_map_carries_experience(client):
     assert raw.iri_map is not None and raw.iri_map.entries == 0
 
 
-class _DropFirstAnswerProxy:
-    """A TCP proxy in front of the real server that forwards every request
-    and passes its answer back, except the first answer to ``POST
-    /v1/selections``: that one it reads from the server and then drops,
-    closing the client's connection, as a proxy or Wi-Fi losing the answer
-    would. The server has stored the selection by then."""
-
-    def __init__(self, upstream: str):
-        host, port = upstream.rsplit("//", 1)[1].split(":")
-        self.upstream = (host, int(port))
-        self.dropped = 0
-        self.forwarded = 0
-        self.sock = socket.socket()
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.listen(16)
-        self.base_url = f"http://127.0.0.1:{self.sock.getsockname()[1]}"
-        threading.Thread(target=self._accept, daemon=True).start()
-
-    def _accept(self):
-        while True:
-            try:
-                conn, _ = self.sock.accept()
-            except OSError:
-                return
-            threading.Thread(target=self._serve, args=(conn,), daemon=True).start()
-
-    @staticmethod
-    def _read_request(conn):
-        data = b""
-        while b"\r\n\r\n" not in data:
-            chunk = conn.recv(65536)
-            if not chunk:
-                return None
-            data += chunk
-        head, body = data.split(b"\r\n\r\n", 1)
-        length = 0
-        for line in head.split(b"\r\n")[1:]:
-            name, _, value = line.partition(b":")
-            if name.strip().lower() == b"content-length":
-                length = int(value.strip())
-        while len(body) < length:
-            chunk = conn.recv(65536)
-            if not chunk:
-                return None
-            body += chunk
-        return head, body
-
-    def _serve(self, conn):
-        with conn:
-            request = self._read_request(conn)
-            if request is None:
-                return
-            head, body = request
-            lines = [l for l in head.split(b"\r\n") if not l.lower().startswith(b"connection:")]
-            # One request per connection, so the answer ends where the
-            # server closes.
-            lines.append(b"Connection: close")
-            with socket.create_connection(self.upstream) as up:
-                up.sendall(b"\r\n".join(lines) + b"\r\n\r\n" + body)
-                answer = b""
-                while True:
-                    chunk = up.recv(65536)
-                    if not chunk:
-                        break
-                    answer += chunk
-            if lines[0].startswith(b"POST /v1/selections") and self.dropped == 0:
-                self.dropped += 1
-                return  # the answer is lost; the connection closes
-            self.forwarded += 1
-            conn.sendall(answer)
-
-    def close(self):
-        self.sock.close()
-
-
 def test_a_selection_whose_answer_is_lost_is_made_once(server):
     """Issue 18's scenario: the first answer to a selection is lost between
     the server and the robot; the client's retry carries the same key, so
@@ -432,7 +342,7 @@ def test_a_selection_whose_answer_is_lost_is_made_once(server):
     (which would stay pending for ever while P_t's t moved twice)."""
     with Client(server.base_url) as direct:
         register_training_models(direct)
-    proxy = _DropFirstAnswerProxy(server.base_url)
+    proxy = DropFirstAnswerProxy(server.base_url)
     try:
         with Client(proxy.base_url, retries=3, backoff=0.01) as c:
             sel = c.select("grasp", "Orange", robot_id="hsr-1")  # unseeded
@@ -450,100 +360,53 @@ def test_a_selection_whose_answer_is_lost_is_made_once(server):
         assert len(list(direct.selections())) == 2
 
 
-class _Recorder(http.server.BaseHTTPRequestHandler):
-    """A fake server: answers each request with the next scripted answer
-    (status, headers, body) and records what it was sent."""
-
-    script = []
-    seen = []
-
-    def _answer(self):
-        length = int(self.headers.get("Content-Length") or 0)
-        body = self.rfile.read(length) if length else b""
-        type(self).seen.append((self.command, self.path, self.headers.get("Idempotency-Key"), body))
-        status, headers, text = type(self).script.pop(0) if type(self).script else (200, {}, "{}")
-        self.send_response(status)
-        self.send_header("Content-Type", "application/json" if status < 400 else "application/problem+json")
-        for k, v in headers.items():
-            self.send_header(k, v)
-        self.send_header("Content-Length", str(len(text)))
-        self.end_headers()
-        self.wfile.write(text.encode())
-
-    do_GET = do_POST = do_PUT = do_DELETE = _answer
-
-    def log_message(self, *args):
-        pass
-
-
-def _problem_text(status, kind):
-    return (f'{{"type":"https://suitgraph.dev/problems/{kind}","title":"t","status":{status},'
-            f'"detail":"d"}}')
-
-
-@pytest.fixture
-def fake():
-    _Recorder.script, _Recorder.seen = [], []
-    srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Recorder)
-    threading.Thread(target=srv.serve_forever, daemon=True).start()
-    yield f"http://127.0.0.1:{srv.server_address[1]}"
-    srv.shutdown()
-
-
-SELECTION_JSON = ('{"selection_id":7,"action":"grasp","mode":"default","object_class":'
-                  '{"iri":"urn:x#O","name":"O","label":null},"robot_id":null,"decision":"none",'
-                  '"policy":"paper","next_step":"learn","explanation":"e","model":null,"t":0,'
-                  '"candidates":[],"new_model_needed":true,"new_model_reason":"empty_cluster",'
-                  '"seed":1,"created_at":"2026-01-01T00:00:00.000Z"}')
-
-
 def test_a_keyed_write_keeps_its_key_and_honours_retry_after(fake, monkeypatch):
     slept = []
     monkeypatch.setattr("suitgraph_client.client.time.sleep", slept.append)
-    _Recorder.script = [
-        (503, {"Retry-After": "2"}, _problem_text(503, "overloaded")),
-        (504, {"Retry-After": "1"}, _problem_text(504, "outcome-unknown")),
+    Recorder.script = [
+        (503, {"Retry-After": "2"}, problem_text(503, "overloaded")),
+        (504, {"Retry-After": "1"}, problem_text(504, "outcome-unknown")),
         (200, {}, SELECTION_JSON),
     ]
     sel = Client(fake, retries=3, backoff=0.01).select("grasp", "O")
     assert sel.selection_id == 7
-    keys = [key for (_, _, key, _) in _Recorder.seen]
+    keys = [key for (_, _, key, _) in Recorder.seen]
     assert len(keys) == 3 and keys[0] and len(set(keys)) == 1, "one key on every attempt"
-    bodies = {body for (_, _, _, body) in _Recorder.seen}
+    bodies = {body for (_, _, _, body) in Recorder.seen}
     assert len(bodies) == 1, "the same body on every attempt"
     # Never sooner than the server asked; the backoff alone would be ~0.01 s.
     assert slept[0] >= 2 and slept[1] >= 1, slept
 
     # A Retry-After past the bound waits the bound, not an hour.
     slept.clear()
-    _Recorder.seen = []
-    _Recorder.script = [(503, {"Retry-After": "3600"}, _problem_text(503, "unavailable")),
+    Recorder.seen = []
+    Recorder.script = [(503, {"Retry-After": "3600"}, problem_text(503, "unavailable")),
                         (200, {}, SELECTION_JSON)]
     Client(fake, retries=1, backoff=0.01, max_retry_after=4).select("grasp", "O", idempotency_key="k1")
     assert slept == [4]
-    assert [key for (_, _, key, _) in _Recorder.seen] == ["k1", "k1"]
+    assert [key for (_, _, key, _) in Recorder.seen] == ["k1", "k1"]
 
 
 def test_a_write_without_a_key_is_never_retried(fake, monkeypatch):
     monkeypatch.setattr("suitgraph_client.client.time.sleep", lambda s: None)
-    _Recorder.script = [(504, {"Retry-After": "1"}, _problem_text(504, "outcome-unknown"))]
+    Recorder.script = [(504, {"Retry-After": "1"}, problem_text(504, "outcome-unknown"))]
     with pytest.raises(ProblemError) as e:
         Client(fake, retries=3, backoff=0.01).register_model("grasp", "Apple", name="m")
     assert e.value.status == 504 and e.value.outcome_unknown
-    assert [(m, p, k) for (m, p, k, _) in _Recorder.seen] == [("POST", "/v1/models", None)]
+    assert [(m, p, k) for (m, p, k, _) in Recorder.seen] == [("POST", "/v1/models", None)]
 
-    _Recorder.seen = []
-    _Recorder.script = [(503, {"Retry-After": "1"}, _problem_text(503, "unavailable"))]
+    Recorder.seen = []
+    Recorder.script = [(503, {"Retry-After": "1"}, problem_text(503, "unavailable"))]
     with pytest.raises(ProblemError) as e:
         Client(fake, retries=3, backoff=0.01).set_action("grasp", tau=0.5)
     assert e.value.status == 503 and not e.value.outcome_unknown
-    assert len(_Recorder.seen) == 1
+    assert len(Recorder.seen) == 1
 
     # Reads are retried as before.
-    _Recorder.seen = []
-    _Recorder.script = [(503, {}, _problem_text(503, "unavailable")), (200, {}, '{"items": []}')]
+    Recorder.seen = []
+    Recorder.script = [(503, {}, problem_text(503, "unavailable")), (200, {}, '{"items": []}')]
     assert Client(fake, retries=3, backoff=0.01).actions() == []
-    assert len(_Recorder.seen) == 2
+    assert len(Recorder.seen) == 2
 
 
 def test_a_lost_connection_is_retried_only_for_keyed_writes(monkeypatch):
