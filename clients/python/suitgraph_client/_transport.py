@@ -171,6 +171,12 @@ class Attempts:
         return delay
 
 
+def cut_off(settings: Settings, call: Call[Any], error: httpx.TransportError) -> TransportError:
+    """A streamed answer that broke off: not retried, since the lines read
+    so far were handed out already."""
+    return TransportError(f"{call.method} {settings.base_url}{call.path}: the answer broke off: {error!r}")
+
+
 def retry_after(response: httpx.Response) -> Optional[float]:
     """The answer's ``Retry-After`` in seconds (a delay or an HTTP date), if any."""
     value = response.headers.get("Retry-After")

@@ -11,7 +11,7 @@ import httpx
 from . import _api
 from ._api import Lines, Pages
 from ._parse import Page
-from ._transport import Attempts, Call, Settings
+from ._transport import Attempts, Call, Settings, cut_off
 
 if TYPE_CHECKING:
     from typing_extensions import Concatenate, ParamSpec
@@ -86,6 +86,8 @@ def _lines(operation: Callable[P, Lines[T]]) -> Callable[Concatenate[AsyncClient
             async for line in response.aiter_lines():
                 if line.strip():
                     yield lines.read_line(line)
+        except httpx.TransportError as e:
+            raise cut_off(self.settings, lines.call, e) from e
         finally:
             await response.aclose()
 

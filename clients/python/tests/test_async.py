@@ -198,3 +198,23 @@ def test_a_selection_whose_answer_is_lost_is_made_once(server):
     with Client(server.base_url) as direct:
         assert [s.selection_id for s in direct.selections()] == [sel.selection_id]
         assert direct.select("grasp", "Orange").t == 2, "t moved once for the retried selection"
+
+
+class _BreaksOff(httpx.AsyncByteStream):
+    async def __aiter__(self):
+        yield b'{"outcome_id": 1}\n'
+        raise httpx.ReadError("connection reset")
+
+
+def test_a_history_that_breaks_off_is_a_transport_error():
+    async def answer(request):
+        return httpx.Response(200, stream=_BreaksOff())
+
+    async def read():
+        rows = []
+        with pytest.raises(TransportError, match="broke off"):
+            async for row in AsyncClient("http://127.0.0.1:9", transport=httpx.MockTransport(answer)).history():
+                rows.append(row)
+        return rows
+
+    assert run(read()) == [{"outcome_id": 1}]

@@ -426,3 +426,19 @@ def test_a_lost_connection_is_retried_only_for_keyed_writes(monkeypatch):
     with pytest.raises(TransportError):
         c.report(5, True)
     assert len(calls) == 3 and len({k for _, k in calls}) == 1 and calls[0][1]
+
+
+class _BreaksOff(httpx.SyncByteStream):
+    def __iter__(self):
+        yield b'{"outcome_id": 1}\n'
+        raise httpx.ReadError("connection reset")
+
+
+def test_a_history_that_breaks_off_is_a_transport_error():
+    def answer(request):
+        return httpx.Response(200, stream=_BreaksOff())
+
+    rows = Client("http://127.0.0.1:9", transport=httpx.MockTransport(answer)).history()
+    assert next(rows) == {"outcome_id": 1}
+    with pytest.raises(TransportError, match="broke off"):
+        next(rows)
