@@ -133,7 +133,12 @@ def _single_page(path: str, cls: Type[R], params: Optional[Dict[str, str]] = Non
     read_page = Page.reader(cls.from_json, cls.__name__)
 
     def read(response: httpx.Response) -> List[R]:
-        return read_page(json_body(response), f"Page[{cls.__name__}]").items
+        where = f"Page[{cls.__name__}]"
+        page = read_page(json_body(response), where)
+        if page.next_cursor:
+            # Never a silently short list.
+            raise InvalidResponseError(f"{where}.next_cursor", "a list the service answers in one page has more")
+        return page.items
 
     return Call("GET", path, read, "Page_" + cls.openapi_schema, params=params or {})
 

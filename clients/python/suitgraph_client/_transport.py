@@ -71,7 +71,7 @@ class Settings:
     """A client's connection and retry settings (see :class:`Client`)."""
 
     base_url: str
-    token: Optional[str] = None
+    token: Optional[str] = field(default=None, repr=False)
     timeout: float = 5.0
     retries: int = 3
     backoff: float = 0.2

@@ -100,7 +100,7 @@ def client(server):
 
 @pytest.fixture
 def fake():
-    support.Recorder.script, support.Recorder.seen = [], []
+    support.Recorder.script, support.Recorder.seen, support.Recorder.headers = [], [], []
     srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), support.Recorder)
     threading.Thread(target=srv.serve_forever, daemon=True).start()
     yield f"http://127.0.0.1:{srv.server_address[1]}"

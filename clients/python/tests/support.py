@@ -110,11 +110,13 @@ class Recorder(http.server.BaseHTTPRequestHandler):
 
     script = []
     seen = []
+    headers = []
 
     def _answer(self):
         length = int(self.headers.get("Content-Length") or 0)
         body = self.rfile.read(length) if length else b""
         type(self).seen.append((self.command, self.path, self.headers.get("Idempotency-Key"), body))
+        type(self).headers.append(dict(self.headers))
         status, headers, text = type(self).script.pop(0) if type(self).script else (200, {}, "{}")
         self.send_response(status)
         self.send_header("Content-Type", "application/json" if status < 400 else "application/problem+json")

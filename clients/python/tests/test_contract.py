@@ -425,3 +425,21 @@ def test_both_clients_have_every_operation_with_one_signature():
     public = {n for n in vars(Client) if not n.startswith("_")} - {"close", "base_url"}
     assert public == set(_operations())
     assert {n for n in vars(AsyncClient) if not n.startswith("_")} - {"aclose", "base_url"} == public
+
+
+def test_a_one_page_list_with_more_pages_is_an_error_not_a_short_list(fake):
+    import support
+
+    support.Recorder.script = [(200, {}, '{"items": [], "next_cursor": "MTA"}')]
+    with pytest.raises(InvalidResponseError, match="Page\\[ActionSettings\\].next_cursor"):
+        Client(fake, retries=0).actions()
+
+
+def test_the_token_is_sent_and_never_shown(fake):
+    import support
+
+    support.Recorder.script = [(200, {}, '{"tokens_required": true, "role": "robot"}')]
+    c = Client(fake, token="s3cret", retries=0)
+    assert c.session().role == "robot"
+    assert support.Recorder.headers[-1]["Authorization"] == "Bearer s3cret"
+    assert "s3cret" not in repr(c.settings)
