@@ -6,11 +6,11 @@
 //! atomically ([`Knowledge::publish`]), so a selection never queries the
 //! hierarchy in SQL and never sees a half-applied change.
 
-use std::collections::HashMap;
+use std::collections::{BTreeSet, HashMap};
 use std::sync::{Arc, RwLock};
 
 use crate::ontology::{ClassId, ClassSet, Taxonomy};
-use crate::store::{ActionRecord, ModelRecord, OntologyRecord};
+use crate::store::{ActionRecord, ModelLineage, ModelRecord, OntologyRecord};
 use crate::suitability::{Hyperparameters, Policy};
 
 /// The active ontology version and its taxonomy.
@@ -96,18 +96,60 @@ pub struct Catalog {
     /// action -> mode -> group, so lookups by &str need no allocation.
     groups: HashMap<String, HashMap<String, Arc<ModelGroup>>>,
     actions: Arc<HashMap<String, ActionRecord>>,
+    registered: Arc<Registered>,
 }
+
+/// What the catalog keeps of every model ever registered, retired ones
+/// included: models are few (each one is a learned policy), so this is
+/// small next to the taxonomy.
+#[derive(Debug, Default, Clone, PartialEq)]
+struct Registered {
+    /// Model id -> lineage.
+    lineages: HashMap<i64, i64>,
+    /// Action -> the modes its models were registered in.
+    modes: HashMap<String, BTreeSet<String>>,
+    /// Every model as given, by id, for a rebuild.
+    models: Vec<ModelLineage>,
+}
+
+impl Registered {
+    fn add(&mut self, m: ModelLineage) {
+        if self.lineages.insert(m.id, m.lineage).is_some() {
+            return;
+        }
+        self.modes
+            .entry(m.action.clone())
+            .or_default()
+            .insert(m.mode.clone());
+        let at = self.models.partition_point(|x| x.id < m.id);
+        self.models.insert(at, m);
+    }
+}
+
+/// The mode every action in use has, whether or not a model names it.
+pub const DEFAULT_MODE: &str = "default";
 
 static EMPTY_GROUP: std::sync::LazyLock<ModelGroup> = std::sync::LazyLock::new(ModelGroup::default);
 
 impl Catalog {
-    /// The full build, for start-up and an ontology change: every model is
-    /// resolved against the taxonomy.
+    /// The full build, for start-up and an ontology change: every active
+    /// model is resolved against the taxonomy; `registered` is every model
+    /// ever registered, active or retired.
     pub fn new(
         ontology: Arc<ActiveOntology>,
         models: Vec<ModelRecord>,
         actions: Vec<ActionRecord>,
+        registered: Vec<ModelLineage>,
     ) -> Catalog {
+        let mut known = Registered::default();
+        for m in registered {
+            known.add(m);
+        }
+        // The active models are registered models; listing them here too
+        // keeps a caller that passes only those consistent.
+        for m in &models {
+            known.add(ModelLineage::from(m));
+        }
         let taxonomy = &ontology.taxonomy;
         let mut groups: HashMap<String, HashMap<String, ModelGroup>> = HashMap::new();
         for m in models {
@@ -132,7 +174,59 @@ impl Catalog {
             ontology,
             groups,
             actions: Arc::new(actions),
+            registered: Arc::new(known),
         }
+    }
+
+    /// Every model this catalog knows of, active or retired, by id: what a
+    /// rebuild on another ontology or other actions passes on.
+    pub fn registered(&self) -> Vec<ModelLineage> {
+        self.registered.models.clone()
+    }
+
+    /// The lineage of model `id`, active or retired; `None` for an id no
+    /// model has.
+    pub fn lineage_of(&self, id: i64) -> Option<i64> {
+        self.registered.lineages.get(&id).copied()
+    }
+
+    /// Whether `mode` is known for `action`: `default` always is (for an
+    /// action in use), any other mode once a model of the action, active or
+    /// retired, was registered in it.
+    pub fn mode_known(&self, action: &str, mode: &str) -> bool {
+        mode == DEFAULT_MODE
+            || self
+                .registered
+                .modes
+                .get(action)
+                .is_some_and(|modes| modes.contains(mode))
+    }
+
+    /// The known modes of `action`, `default` included, in byte order.
+    pub fn modes_of(&self, action: &str) -> BTreeSet<&str> {
+        let mut modes: BTreeSet<&str> = self
+            .registered
+            .modes
+            .get(action)
+            .map(|m| m.iter().map(String::as_str).collect())
+            .unwrap_or_default();
+        modes.insert(DEFAULT_MODE);
+        modes
+    }
+
+    /// Whether `mode` is known for some action in use.
+    pub fn mode_known_anywhere(&self, mode: &str) -> bool {
+        self.actions_in_use()
+            .into_iter()
+            .any(|a| self.mode_known(a, mode))
+    }
+
+    /// The known modes of every action in use, in byte order.
+    pub fn all_modes(&self) -> BTreeSet<&str> {
+        self.actions_in_use()
+            .into_iter()
+            .flat_map(|a| self.modes_of(a))
+            .collect()
     }
 
     /// This catalog with `model` registered, and the model `retired` in its
@@ -140,7 +234,8 @@ impl Catalog {
     /// stored models after the registration.
     pub fn with_model(&self, model: ModelRecord, retired: Option<i64>) -> Catalog {
         let (action, mode) = (model.action.clone(), model.mode.clone());
-        self.changing(&action, &mode, |group, taxonomy| {
+        let lineage = ModelLineage::from(&model);
+        let mut next = self.changing(&action, &mode, |group, taxonomy| {
             if let Some(id) = retired {
                 let class = group
                     .by_class
@@ -154,7 +249,9 @@ impl Catalog {
                 group.unresolved.retain(|m| m.id != id);
             }
             group.insert(taxonomy, Arc::new(model));
-        })
+        });
+        Arc::make_mut(&mut next.registered).add(lineage);
+        next
     }
 
     /// This catalog with several new models (each in its own group).
@@ -163,6 +260,7 @@ impl Catalog {
             ontology: Arc::clone(&self.ontology),
             groups: self.groups.clone(),
             actions: Arc::clone(&self.actions),
+            registered: Arc::clone(&self.registered),
         };
         for m in models {
             next = next.with_model(m, None);
@@ -210,6 +308,7 @@ impl Catalog {
             ontology: Arc::clone(&self.ontology),
             groups,
             actions: Arc::clone(&self.actions),
+            registered: Arc::clone(&self.registered),
         }
     }
 
@@ -422,6 +521,7 @@ mod tests {
             training_executions: 0,
             training_successes: 0,
             promoted_from: None,
+            lineage: id,
             created_at: String::new(),
             retired_at: None,
         }
@@ -448,9 +548,9 @@ mod tests {
             model(5, "grasp", "default", "NotInTheOntology"),
         ];
         let mut active = base.clone();
-        let mut c = Catalog::new(Arc::clone(&o), base, Vec::new());
+        let mut c = Catalog::new(Arc::clone(&o), base, Vec::new(), Vec::new());
         let check = |c: &Catalog, active: &[ModelRecord]| {
-            let full = Catalog::new(Arc::clone(&o), active.to_vec(), Vec::new());
+            let full = Catalog::new(Arc::clone(&o), active.to_vec(), Vec::new(), Vec::new());
             assert_eq!(groups(c), groups(&full));
             assert!(Arc::ptr_eq(&c.ontology, &full.ontology));
         };
@@ -504,6 +604,7 @@ mod tests {
                 model(2, "pour", "default", "Mug"),
             ],
             Vec::new(),
+            Vec::new(),
         );
         let next = c.with_model(model(3, "grasp", "default", "Orange"), None);
         let pour = |c: &Catalog| Arc::clone(&c.groups["pour"]["default"]);
@@ -519,13 +620,22 @@ mod tests {
     fn a_catalog_never_goes_back_to_an_older_version() {
         let o = ontology();
         let one = vec![model(1, "grasp", "default", "Apple")];
-        let k = Knowledge::at(Catalog::new(Arc::clone(&o), Vec::new(), Vec::new()), 3);
-        assert!(k.publish(Catalog::new(Arc::clone(&o), one.clone(), Vec::new()), 5));
+        let k = Knowledge::at(
+            Catalog::new(Arc::clone(&o), Vec::new(), Vec::new(), Vec::new()),
+            3,
+        );
+        assert!(k.publish(
+            Catalog::new(Arc::clone(&o), one.clone(), Vec::new(), Vec::new()),
+            5
+        ));
         // A rebuild that read version 4 finishing after the change at 5.
-        assert!(!k.publish(Catalog::new(Arc::clone(&o), Vec::new(), Vec::new()), 4));
+        assert!(!k.publish(
+            Catalog::new(Arc::clone(&o), Vec::new(), Vec::new(), Vec::new()),
+            4
+        ));
         assert_eq!(k.version(), 5);
         assert_eq!(k.snapshot().group("grasp", "default").len(), 1);
-        assert!(k.publish(Catalog::new(o, Vec::new(), Vec::new()), 5));
+        assert!(k.publish(Catalog::new(o, Vec::new(), Vec::new(), Vec::new()), 5));
         assert!(k.snapshot().group("grasp", "default").is_empty());
     }
 }

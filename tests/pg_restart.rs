@@ -38,6 +38,7 @@ impl OutcomePlan for Outcome {
             object_class: "urn:test#Cup".into(),
             model_class: "urn:test#Model".into(),
             model_id: None,
+            lineage: 0,
             success: true,
             robot_id: None,
             details: serde_json::Value::Null,

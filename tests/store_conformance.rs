@@ -9,9 +9,9 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 use suitgraph::store::{
-    IdempotencyClaim, KeyUse, ObjectKey, OutcomeOp, OutcomePlan, OutcomeRow, PgConfig, PgStore,
-    Rejection, Reported, SelectionDecided, SelectionOp, SelectionPlan, SelectionRef, SelectionRow,
-    SelectionStored, SelectionTarget, SqliteStore, Store, StoreError, WriterConfig,
+    ByLineage, IdempotencyClaim, KeyUse, ObjectKey, OutcomeOp, OutcomePlan, OutcomeRow, PgConfig,
+    PgStore, Rejection, Reported, SelectionDecided, SelectionOp, SelectionPlan, SelectionRef,
+    SelectionRow, SelectionStored, SelectionTarget, SqliteStore, Store, StoreError, WriterConfig,
 };
 use suitgraph::suitability::{Counts, Decision, Policy, SuitabilityState};
 
@@ -65,7 +65,7 @@ fn key(object: &str) -> ObjectKey {
 struct Seen {
     id: i64,
     state: SuitabilityState,
-    counts: HashMap<String, Counts>,
+    counts: HashMap<String, ByLineage>,
 }
 
 /// A selection plan that advances P_t by one and records what it saw.
@@ -99,7 +99,7 @@ impl SelectionPlan for Select {
         self: Box<Self>,
         id: i64,
         state: &SuitabilityState,
-        counts: &HashMap<String, Counts>,
+        counts: &HashMap<String, ByLineage>,
     ) -> Result<SelectionDecided, Rejection> {
         *self.seen.lock().unwrap() = Some(Seen {
             id,
@@ -144,6 +144,8 @@ struct Report {
     success: bool,
     /// Refuse a selection that already has an outcome (as the service does).
     check: bool,
+    /// The model and lineage the outcome names (none: lineage 0).
+    model: Option<(i64, i64)>,
     given: Arc<Mutex<Given>>,
 }
 
@@ -158,6 +160,7 @@ fn report(
         selection_id,
         success,
         check: true,
+        model: None,
         given: Arc::clone(&given),
     };
     (Box::new(plan), given)
@@ -185,7 +188,8 @@ impl OutcomePlan for Report {
             mode: k.mode,
             object_class: k.object_class,
             model_class: "urn:test#Model".into(),
-            model_id: None,
+            model_id: self.model.map(|(id, _)| id),
+            lineage: self.model.map_or(0, |(_, lineage)| lineage),
             success: self.success,
             robot_id: None,
             details: serde_json::json!({"note": "conformance"}),
@@ -277,9 +281,9 @@ mod cases {
             assert!(text.contains(&format!("\"successes\":{}", expected.0)));
         }
         let (_, seen) = select(store, "Cup").await;
-        let c = seen.counts["urn:test#Model"];
+        let c = &seen.counts["urn:test#Model"];
         assert_eq!(
-            (c.successes, c.failures),
+            (c.of(0).successes, c.of(0).failures),
             (2, 1),
             "selections read the counts"
         );
@@ -346,7 +350,7 @@ mod cases {
             "nothing resolved, nothing stored"
         );
         let (_, seen) = select(store, "Cup").await;
-        assert_eq!(seen.counts["urn:test#Model"].successes, 1);
+        assert_eq!(seen.counts["urn:test#Model"].of(0).successes, 1);
     }
 
     pub async fn a_used_selection_key_returns_the_first_selection(store: &dyn Store) {
@@ -496,8 +500,8 @@ mod cases {
         }
         assert_eq!(recorded, 1, "one key, one outcome");
         let (_, seen) = select(&*store, "Cup").await;
-        let c = seen.counts["urn:test#Model"];
-        assert_eq!(c.successes + c.failures, 1);
+        let c = &seen.counts["urn:test#Model"];
+        assert_eq!(c.of(0).successes + c.of(0).failures, 1);
     }
 }
 
@@ -637,11 +641,12 @@ async fn postgres_replicas_share_p_t_counts_and_keys() {
     responses.dedup();
     assert_eq!(responses.len(), 1, "every retry got the first response");
     let (_, cup) = select(&*a, "Cup").await;
-    let c = cup.counts["urn:test#Model"];
-    assert_eq!(c.successes + c.failures, 1);
+    let c = &cup.counts["urn:test#Model"];
+    assert_eq!(c.of(0).successes + c.of(0).failures, 1);
     let (_, plate) = select(&*b, "Plate").await;
     assert_eq!(
-        plate.counts["urn:test#Model"].successes, 40,
+        plate.counts["urn:test#Model"].of(0).successes,
+        40,
         "no lost increment"
     );
 }
@@ -763,7 +768,7 @@ impl SelectionPlan for Panics {
         self: Box<Self>,
         _id: i64,
         _state: &SuitabilityState,
-        _counts: &HashMap<String, Counts>,
+        _counts: &HashMap<String, ByLineage>,
     ) -> Result<SelectionDecided, Rejection> {
         panic!("a bug in a plan");
     }
@@ -873,8 +878,9 @@ mod reads {
     async fn add_model(raw: &Raw) -> i64 {
         exec(
             raw,
-            "INSERT INTO models (action, mode, object_class, name, created_at) \
-             VALUES ('grasp', 'default', 'urn:test#Model', 'm', '2026-01-01T00:00:00.000Z')",
+            "INSERT INTO models (id, action, mode, object_class, name, lineage, created_at) \
+             VALUES (1, 'grasp', 'default', 'urn:test#Model', 'm', 1, \
+             '2026-01-01T00:00:00.000Z')",
         )
         .await;
         1
@@ -915,7 +921,7 @@ mod reads {
             self: Box<Self>,
             id: i64,
             state: &SuitabilityState,
-            _counts: &HashMap<String, Counts>,
+            _counts: &HashMap<String, ByLineage>,
         ) -> Result<SelectionDecided, Rejection> {
             let next = SuitabilityState {
                 t: state.t + 1,
@@ -1013,6 +1019,8 @@ mod reads {
                 }),
                 model_class: self.model_class.clone(),
                 model_id: selection.and_then(|s| s.model_id),
+                // The models of these cases each start their own lineage.
+                lineage: selection.and_then(|s| s.model_id).unwrap_or(0),
                 success: self.success,
                 robot_id: self.robot.clone(),
                 details: serde_json::json!({"object": self.object}),
@@ -1562,7 +1570,10 @@ mod reads {
         assert!(push.counts.is_empty() && push.states.is_empty());
         let c = |o: &str, m: &str| {
             let k = (format!("urn:test#{o}"), format!("urn:test#{m}"));
-            grasp.counts.get(&k).map(|c| (c.successes, c.failures))
+            grasp
+                .counts
+                .get(&k)
+                .map(|c| (c.of(0).successes, c.of(0).failures))
         };
         assert_eq!(grasp.counts.len(), 3);
         assert_eq!(c("Cup", "Model"), Some((1, 1)));
@@ -1601,7 +1612,7 @@ mod reads {
             let n = snap
                 .counts
                 .get(&("urn:test#Cup".to_string(), "urn:test#Model".to_string()))
-                .map_or(0, |c| c.successes);
+                .map_or(0, |c| c.of(0).successes);
             assert!(
                 t == n || t == n + 1,
                 "t = {t} with {n} outcomes: two snapshots"
@@ -1621,7 +1632,7 @@ mod reads {
         let counts = store.counts_for_object(key("apple")).await.unwrap();
         let pairs: HashMap<&str, (u64, u64)> = counts
             .iter()
-            .map(|(m, c)| (m.as_str(), (c.successes, c.failures)))
+            .map(|(m, c)| (m.as_str(), (c.of(0).successes, c.of(0).failures)))
             .collect();
         assert_eq!(
             pairs,
@@ -1702,6 +1713,7 @@ mod reads {
             mode: mode.into(),
             object_class: format!("urn:test#{object}"),
             model_class: format!("urn:test#{model}"),
+            lineage: 0,
         };
         let expected = vec![
             (k("default", "Cup", "Bowl"), Counts::new(0, 1)),
@@ -1911,9 +1923,9 @@ mod reads {
                 exec(
                     &e.raw,
                     &format!(
-                        "INSERT INTO models (id, action, mode, object_class, name, created_at) \
-                         VALUES ({id}, 'grasp', 'default', '{NS}{class}', 'm{id}', \
-                         '2026-01-01T00:00:00.000Z')"
+                        "INSERT INTO models (id, action, mode, object_class, name, lineage, \
+                         created_at) VALUES ({id}, 'grasp', 'default', '{NS}{class}', 'm{id}', \
+                         {id}, '2026-01-01T00:00:00.000Z')"
                     ),
                 )
                 .await;
@@ -1928,11 +1940,12 @@ mod reads {
                     training_executions: 0,
                     training_successes: 0,
                     promoted_from: None,
+                    lineage: id,
                     created_at: "2026-01-01T00:00:00.000Z".into(),
                     retired_at: None,
                 });
             }
-            let catalog = Catalog::new(ontology, models, Vec::new());
+            let catalog = Catalog::new(ontology, models, Vec::new(), Vec::new());
             Service::new(Arc::clone(&e.store), Arc::new(Knowledge::new(catalog)))
         }
 
@@ -2220,6 +2233,7 @@ mod catalog {
             training_executions: 10,
             training_successes: 7,
             promoted_from: None,
+            carry_evidence: false,
         }
     }
 
@@ -2672,16 +2686,16 @@ mod catalog {
             store.report(OutcomeOp { claim: None, plan }).await.unwrap();
         }
         let on_cup = store.object_counts("grasp", "default", CUP).await.unwrap();
-        let c = on_cup["urn:test#Model"];
-        assert_eq!((c.successes, c.failures), (1, 1));
+        let c = &on_cup["urn:test#Model"];
+        assert_eq!((c.of(0).successes, c.of(0).failures), (1, 1));
         assert_eq!(on_cup.len(), 1);
         let of_model = store
             .model_class_counts("grasp", "default", "urn:test#Model")
             .await
             .unwrap();
         assert_eq!(of_model.len(), 2);
-        assert_eq!(of_model[MUG].successes, 1);
-        assert_eq!(of_model[CUP].failures, 1);
+        assert_eq!(of_model[MUG].of(0).successes, 1);
+        assert_eq!(of_model[CUP].of(0).failures, 1);
         assert!(
             store
                 .object_counts("grasp", "side", CUP)
@@ -2728,7 +2742,7 @@ mod catalog {
         }
         // The SQLite writer now caches Beaker's counts.
         let (_, seen) = select(store, "Beaker").await;
-        assert_eq!(seen.counts["urn:test#Model"].successes, 1);
+        assert_eq!(seen.counts["urn:test#Model"].of(0).successes, 1);
         let entries = vec![
             mapping("Cup", "Beaker", MappingOrigin::Map),
             mapping("Mug", "Beaker", MappingOrigin::EquivalentClass),
@@ -2747,7 +2761,8 @@ mod catalog {
         drop(tx);
         let on_cup = store.object_counts("grasp", "default", CUP).await.unwrap();
         assert_eq!(
-            on_cup["urn:test#Model"].successes, 2,
+            on_cup["urn:test#Model"].of(0).successes,
+            2,
             "a dropped change moves nothing"
         );
         assert_eq!(
@@ -2798,12 +2813,12 @@ mod catalog {
             .object_counts("grasp", "default", "urn:test#Beaker")
             .await
             .unwrap();
-        let c = on_beaker["urn:test#Model"];
-        assert_eq!((c.successes, c.failures), (3, 1), "summed");
+        let c = &on_beaker["urn:test#Model"];
+        assert_eq!((c.of(0).successes, c.of(0).failures), (3, 1), "summed");
         let (_, seen) = select(store, "Beaker").await;
-        let c = seen.counts["urn:test#Model"];
+        let c = &seen.counts["urn:test#Model"];
         assert_eq!(
-            (c.successes, c.failures),
+            (c.of(0).successes, c.of(0).failures),
             (3, 1),
             "a selection sees the moved counts, not a cached copy"
         );
@@ -3096,6 +3111,7 @@ async fn postgres_catalog_changes_reach_the_other_replica() {
             training_executions: 0,
             training_successes: 0,
             replace: false,
+            carry_evidence: false,
         }
     }
     /// The classes among Apple, Banana, Orange that have a model.
@@ -3240,6 +3256,7 @@ async fn postgres_a_write_plans_on_the_catalog_its_transaction_sees() {
             training_executions: 0,
             training_successes: 0,
             replace: false,
+            carry_evidence: false,
         }
     }
     fn render_selection(_: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceError> {

@@ -244,6 +244,24 @@ impl From<ServiceError> for ApiError {
                 extra.insert("suggestions".into(), suggestions.into());
                 ApiError::NotFound(detail, extra)
             }
+            ServiceError::UnknownMode {
+                action,
+                mode,
+                suggestions,
+            } => {
+                let detail = crate::service::unknown_mode(&action, &mode, &suggestions);
+                let mut extra = Map::new();
+                extra.insert("suggestions".into(), suggestions.into());
+                ApiError::NotFound(detail, extra)
+            }
+            ServiceError::NoModel {
+                detail,
+                suggestions,
+            } => {
+                let mut extra = Map::new();
+                extra.insert("suggestions".into(), suggestions.into());
+                ApiError::NotFound(detail, extra)
+            }
             ServiceError::Conflict(m) => ApiError::Conflict(m),
             ServiceError::Suitability(e) => e.into(),
             ServiceError::Ontology(e) => e.into(),

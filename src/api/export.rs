@@ -283,8 +283,10 @@ fn attachment(body: Body, format: ExportFormat, stem: &'static str) -> Response 
 /// Probability mass of the exported posterior intervals (equal-tailed).
 const POSTERIOR_LEVEL: f64 = 0.90;
 
+/// `lineage` is last (it is part of the key) so that the columns a reader
+/// of an earlier export took by position stay where they were.
 const POSTERIOR_CSV_HEADER: &str = "action,mode,object_class,model_class,successes,failures,\
-alpha,beta,mean,interval_90_low,interval_90_high\r\n";
+alpha,beta,mean,interval_90_low,interval_90_high,lineage\r\n";
 
 /// One exported pair posterior; the JSON line has the CSV's columns.
 #[derive(Debug, Serialize)]
@@ -300,6 +302,7 @@ struct PosteriorLine<'a> {
     mean: f64,
     interval_90_low: f64,
     interval_90_high: f64,
+    lineage: i64,
 }
 
 impl<'a> From<&'a PairPosterior> for PosteriorLine<'a> {
@@ -310,6 +313,7 @@ impl<'a> From<&'a PairPosterior> for PosteriorLine<'a> {
             mode: &p.key.mode,
             object_class: &p.key.object_class,
             model_class: &p.key.model_class,
+            lineage: p.key.lineage,
             successes: p.counts.successes,
             failures: p.counts.failures,
             alpha: p.beta.alpha(),
@@ -347,6 +351,8 @@ fn posterior_csv_row(out: &mut String, p: &PairPosterior) {
         out.push(',');
         csv_field(out, &x.to_string());
     }
+    out.push(',');
+    csv_field(out, &l.lineage.to_string());
     out.push_str("\r\n");
 }
 
@@ -374,8 +380,12 @@ fn render_posteriors(
 }
 
 /// The learned pair posteriors: one line per (action, mode, object class,
-/// model class) with outcomes, by those keys in byte order.
+/// model class, lineage) with outcomes, by those keys in byte order.
 ///
+/// `lineage` is the model lineage whose evidence the counts are (the id of
+/// its first model, as `lineage` in `/v1/models`; 0 for outcomes that were
+/// stored without a model, which is refused now): a model replaced without
+/// `carry_evidence` keeps its own line, and its successor starts another.
 /// `alpha` and `beta` are the posterior Beta of the pair under its action's
 /// hyperparameters (`/v1/actions`) when the export starts, `mean` its exact
 /// mean, `interval_90_low`/`interval_90_high` its equal-tailed 90% interval.

@@ -47,6 +47,10 @@ pub struct ModelDto {
     pub training: Training,
     /// The model this one was promoted from (generalisation heuristic).
     pub promoted_from: Option<i64>,
+    /// The id of the first model of this model's lineage, whose evidence
+    /// (pair counts) is this model's record: its own id, unless it replaced
+    /// a model with `carry_evidence`.
+    pub lineage: i64,
     /// False once retired; retired models are kept, never selected.
     pub active: bool,
     pub created_at: String,
@@ -68,6 +72,7 @@ impl ModelDto {
                 successes: u64::try_from(m.training_successes).unwrap_or(0),
             },
             promoted_from: m.promoted_from,
+            lineage: m.lineage,
             active: m.retired_at.is_none(),
             created_at: m.created_at.clone(),
             retired_at: m.retired_at.clone(),
@@ -99,6 +104,12 @@ pub struct CreateModel {
     /// Retire the class's current model instead of answering 409.
     #[serde(default)]
     pub replace: bool,
+    /// Only with `"replace": true`: the new model keeps the retired model's
+    /// evidence (its pair counts and its place in other objects' P_t), as
+    /// the same policy refined. By default a replacement is a new policy
+    /// and starts from the prior. 409 when the class has no active model.
+    #[serde(default)]
+    pub carry_evidence: bool,
 }
 
 /// The registered model, and the one it replaced.
@@ -108,6 +119,10 @@ pub struct CreatedModel {
     pub model: ModelDto,
     /// Id of the model retired by `"replace": true`, if there was one.
     pub retired_model_id: Option<i64>,
+    /// P_t rows of other objects (same action and mode) that the replaced
+    /// model's class was dropped from, so that their next selection takes
+    /// the new model in as any model joining C_o; 0 with `carry_evidence`.
+    pub states_reset: u64,
 }
 
 const MAX_URI_LEN: usize = 2048;
@@ -115,7 +130,11 @@ const MAX_URI_LEN: usize = 2048;
 /// Registers an execution model for (action, mode, object class).
 ///
 /// Each (action, mode, object class) has at most one active model: a second
-/// one is a 409 naming the current one, unless `replace` retires it.
+/// one is a 409 naming the current one, unless `replace` retires it. A
+/// replacement starts from the prior (its own record; the class's entries
+/// in other objects' P_t are dropped) unless `carry_evidence` keeps the
+/// retired model's evidence. Registering the first model of a mode is what
+/// makes that mode known to selections, outcomes and the reads.
 #[utoipa::path(
     post,
     path = "/v1/models",
@@ -126,8 +145,8 @@ const MAX_URI_LEN: usize = 2048;
         (status = 400, description = "Malformed JSON", body = super::Problem),
         (status = 404, description = "Unknown class", body = super::Problem),
         (status = 403, description = "`replace` needs the admin role (a robot token may register a model for a class that has none)", body = super::Problem),
-        (status = 409, description = "The class already has an active model", body = super::Problem),
-        (status = 422, description = "Invalid field or ambiguous class name", body = super::Problem),
+        (status = 409, description = "The class already has an active model, or `carry_evidence` names a class without one", body = super::Problem),
+        (status = 422, description = "Invalid field, `carry_evidence` without `replace`, or ambiguous class name", body = super::Problem),
     )
 )]
 #[tracing::instrument(skip_all)]
@@ -182,6 +201,7 @@ async fn create_model(
             training_executions: executions,
             training_successes: successes,
             replace: body.replace,
+            carry_evidence: body.carry_evidence,
         })
         .await?;
     Ok((
@@ -189,6 +209,7 @@ async fn create_model(
         ApiJson(CreatedModel {
             model: ModelDto::new(registered.catalog.taxonomy(), &registered.model),
             retired_model_id: registered.retired,
+            states_reset: registered.states_reset,
         }),
     ))
 }

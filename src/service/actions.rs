@@ -21,7 +21,8 @@ impl Service {
                 let record = tx.put_action(action, &hyper, policy).await?;
                 let models = tx.active_models().await?;
                 let actions = tx.actions().await?;
-                let next = Catalog::new(Arc::clone(&current.ontology), models, actions);
+                let registered = tx.model_lineages().await?;
+                let next = Catalog::new(Arc::clone(&current.ontology), models, actions, registered);
                 Ok((record, next))
             })
             .await?;
@@ -43,6 +44,35 @@ pub fn require_action(catalog: &Catalog, action: &str) -> Result<(), ServiceErro
     Err(ServiceError::UnknownAction {
         action: action.to_string(),
         suggestions: suggest_names(action, catalog.actions_in_use(), MAX_SUGGESTIONS),
+    })
+}
+
+/// Fails with [`ServiceError::UnknownMode`] unless `mode` is known for
+/// `action` (which is in use): `default` always is, any other mode once a
+/// model of the action was registered in it, active or retired. A mode is
+/// a key of the learning state like the action, so a typo would otherwise
+/// answer "no model here, learn one" and store experience nobody reads.
+pub fn require_mode(catalog: &Catalog, action: &str, mode: &str) -> Result<(), ServiceError> {
+    if catalog.mode_known(action, mode) {
+        return Ok(());
+    }
+    Err(ServiceError::UnknownMode {
+        action: action.to_string(),
+        mode: mode.to_string(),
+        suggestions: suggest_names(mode, catalog.modes_of(action), MAX_SUGGESTIONS),
+    })
+}
+
+/// [`require_mode`] for a read without an action: `mode` must be known
+/// for some action in use.
+pub fn require_mode_anywhere(catalog: &Catalog, mode: &str) -> Result<(), ServiceError> {
+    if catalog.mode_known_anywhere(mode) {
+        return Ok(());
+    }
+    Err(ServiceError::UnknownMode {
+        action: String::new(),
+        mode: mode.to_string(),
+        suggestions: suggest_names(mode, catalog.all_modes(), MAX_SUGGESTIONS),
     })
 }
 

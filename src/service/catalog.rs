@@ -148,6 +148,7 @@ async fn begin(
             let source = CatalogSource {
                 ontology: tx.active_ontology().await?,
                 models: tx.active_models().await?,
+                lineages: tx.model_lineages().await?,
                 actions: tx.actions().await?,
                 version: started,
             };
@@ -248,7 +249,12 @@ fn build(
             carried,
         })
     };
-    Ok(Catalog::new(active, source.models, source.actions))
+    Ok(Catalog::new(
+        active,
+        source.models,
+        source.actions,
+        source.lineages,
+    ))
 }
 
 /// The id of the active version `source` names when it is not the one
@@ -345,9 +351,10 @@ where
     };
     let models = tx.active_models().await?;
     let actions = tx.actions().await?;
+    let registered = tx.model_lineages().await?;
     let version = tx.commit(Box::new(|_| {})).await?;
     Ok(Loaded {
-        catalog: Catalog::new(Arc::new(active), models, actions),
+        catalog: Catalog::new(Arc::new(active), models, actions, registered),
         installed,
         version,
     })

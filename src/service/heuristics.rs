@@ -4,32 +4,34 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use super::actions::require_action;
+use super::actions::{require_action, require_mode};
 pub use super::answer::{Assessed, SiblingCheck};
 use super::explain;
 use super::{Service, ServiceError, resolve};
 use crate::catalog::{Catalog, ModelGroup};
 use crate::ontology::ClassId;
+use crate::store::ByLineage;
 use crate::suitability::{
     BetaParams, Counts, Generalisation, Hyperparameters, Specification, generalisation,
     specification,
 };
 
 /// C_o of `o` in `group`, each member with the Beta of its model used on o.
-/// `counts` maps a model class IRI to its counts on o.
+/// `counts` maps a model class IRI and a lineage to their counts on o; each
+/// member is judged on its active model's lineage only.
 pub fn assess_cluster(
     catalog: &Catalog,
     group: &ModelGroup,
     hyper: &Hyperparameters,
     o: ClassId,
-    mut counts: impl FnMut(&str) -> Counts,
+    mut counts: impl FnMut(&str, i64) -> Counts,
 ) -> Vec<Assessed> {
     let t = catalog.taxonomy();
     t.cluster(o, &group.classes)
         .into_iter()
         .filter_map(|member| {
             let model = group.model(member.class)?;
-            let c = counts(t.iri(member.class));
+            let c = counts(t.iri(member.class), model.lineage);
             Some(Assessed {
                 member,
                 model_id: model.id,
@@ -58,15 +60,16 @@ pub struct GeneralisationCheck {
     pub explanation: String,
 }
 
-/// Computes the generalisation heuristic for the model of `o` from the
-/// counts of that model class on each object (keyed by object IRI).
+/// Computes the generalisation heuristic for model `model_id` of `o` (of
+/// `lineage`) from the counts of that model class on each object (keyed by
+/// object IRI), that lineage's only.
 pub fn assess_generalisation(
     catalog: Arc<Catalog>,
     action: &str,
     mode: &str,
     o: ClassId,
-    model_id: i64,
-    counts: &HashMap<String, Counts>,
+    (model_id, lineage): (i64, i64),
+    counts: &HashMap<String, ByLineage>,
 ) -> GeneralisationCheck {
     let t = catalog.taxonomy();
     let hyper = catalog.hyper(action);
@@ -76,7 +79,9 @@ pub fn assess_generalisation(
     let per_sibling: Vec<(ClassId, Counts, BetaParams)> = siblings
         .iter()
         .map(|&s| {
-            let c = counts.get(t.iri(s)).copied().unwrap_or_default();
+            let c = counts
+                .get(t.iri(s))
+                .map_or_else(Counts::default, |p| p.of(lineage));
             (s, c, hyper.posterior(c))
         })
         .collect();
@@ -134,18 +139,19 @@ impl Service {
     ) -> Result<GeneralisationCheck, ServiceError> {
         let catalog = self.knowledge.snapshot();
         require_action(&catalog, action)?;
+        require_mode(&catalog, action, mode)?;
         let o = resolve(&catalog, "model_class", model_class)?;
         let model = catalog
             .group(action, mode)
             .model(o)
             .ok_or_else(|| no_model(&catalog, o, action, mode))?;
-        let model_id = model.id;
+        let model = (model.id, model.lineage);
         let counts = self
             .store
-            .model_class_counts(action, mode, model.object_class.as_str())
+            .model_class_counts(action, mode, catalog.taxonomy().iri(o))
             .await?;
         Ok(assess_generalisation(
-            catalog, action, mode, o, model_id, &counts,
+            catalog, action, mode, o, model, &counts,
         ))
     }
 
@@ -158,6 +164,7 @@ impl Service {
     ) -> Result<SpecificationCheck, ServiceError> {
         let catalog = self.knowledge.snapshot();
         require_action(&catalog, action)?;
+        require_mode(&catalog, action, mode)?;
         let o = resolve(&catalog, "object_class", object_class)?;
         let hyper = catalog.hyper(action);
         let tau = hyper.tau();
@@ -166,8 +173,10 @@ impl Service {
             .object_counts(action, mode, catalog.taxonomy().iri(o))
             .await?;
         let group = catalog.group(action, mode);
-        let candidates = assess_cluster(&catalog, group, &hyper, o, |m| {
-            counts.get(m).copied().unwrap_or_default()
+        let candidates = assess_cluster(&catalog, group, &hyper, o, |m, lineage| {
+            counts
+                .get(m)
+                .map_or_else(Counts::default, |p| p.of(lineage))
         });
         let own_model = group.model(o).map(|m| m.id);
         let betas: Vec<BetaParams> = candidates.iter().map(|a| a.beta).collect();

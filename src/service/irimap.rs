@@ -448,6 +448,7 @@ mod tests {
             training_executions: 0,
             training_successes: 0,
             promoted_from: None,
+            lineage: id,
             created_at: String::new(),
             retired_at: None,
         };

@@ -63,6 +63,23 @@ pub enum ServiceError {
         action: String,
         suggestions: Vec<String>,
     },
+    /// A mode that is not known for the action (no model of it was ever
+    /// registered in it, and it is not `default`), with the modes it may
+    /// have meant. `action` is empty for a read over every action.
+    #[error("{}", unknown_mode(.action, .mode, .suggestions))]
+    UnknownMode {
+        action: String,
+        mode: String,
+        suggestions: Vec<String>,
+    },
+    /// A class without an active model where the request needs one, with
+    /// the classes of that (action, mode) that have one and that it may
+    /// have meant.
+    #[error("{detail}")]
+    NoModel {
+        detail: String,
+        suggestions: Vec<String>,
+    },
     /// The request conflicts with what is stored.
     #[error("{0}")]
     Conflict(String),
@@ -151,6 +168,23 @@ pub(crate) fn unknown_action(action: &str, suggestions: &[String]) -> String {
     let mut text = format!(
         "unknown action '{action}': it has no stored hyperparameters and no registered model"
     );
+    if !suggestions.is_empty() {
+        let quoted: Vec<String> = suggestions.iter().map(|s| format!("'{s}'")).collect();
+        text.push_str(&format!("; did you mean {}?", quoted.join(" or ")));
+    }
+    text
+}
+
+pub(crate) fn unknown_mode(action: &str, mode: &str, suggestions: &[String]) -> String {
+    let mut text = if action.is_empty() {
+        format!("unknown mode '{mode}': no action in use has a model in it")
+    } else {
+        format!(
+            "unknown mode '{mode}' for action '{action}': no model of '{action}' was ever \
+             registered in it (a mode starts with its first model, POST /v1/models; \
+             'default' is always known)"
+        )
+    };
     if !suggestions.is_empty() {
         let quoted: Vec<String> = suggestions.iter().map(|s| format!("'{s}'")).collect();
         text.push_str(&format!("; did you mean {}?", quoted.join(" or ")));

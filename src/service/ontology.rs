@@ -292,6 +292,7 @@ impl Service {
                         })??;
                 let models = tx.active_models().await?;
                 let actions = tx.actions().await?;
+                let registered = tx.model_lineages().await?;
                 let record = stored.record;
                 // The version's own mapping, for outcomes of selections made
                 // before its upload; activating applies nothing.
@@ -304,6 +305,7 @@ impl Service {
                     }),
                     models,
                     actions,
+                    registered,
                 );
                 Ok((record, catalog))
             })
@@ -353,6 +355,7 @@ impl Service {
                 )
                 .await?;
                 let actions = tx.actions().await?;
+                let registered = tx.model_lineages().await?;
                 let catalog = Catalog::new(
                     Arc::new(ActiveOntology {
                         record: record.clone(),
@@ -361,6 +364,7 @@ impl Service {
                     }),
                     models,
                     actions,
+                    registered,
                 );
                 Ok(((record, carried), catalog))
             })

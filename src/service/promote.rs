@@ -83,8 +83,14 @@ impl Service {
                 let counts = tx
                     .counts_for_model_class(action, mode, &source.object_class)
                     .await?;
-                let check =
-                    assess_generalisation(catalog.clone(), action, mode, o, id, &counts);
+                let check = assess_generalisation(
+                    catalog.clone(),
+                    action,
+                    mode,
+                    o,
+                    (id, source.lineage),
+                    &counts,
+                );
                 if !check.verdict.general {
                     if check.siblings.is_empty() {
                         return Err(refused(
@@ -122,6 +128,9 @@ impl Service {
                         training_executions: source.training_executions,
                         training_successes: source.training_successes,
                         promoted_from: Some(id),
+                        // A promoted model is a new model of another class:
+                        // its record on objects starts from the prior.
+                        carry_evidence: false,
                     };
                     // The slot is checked inside the change; an occupied one
                     // drops the change, and with it the parents done so far.

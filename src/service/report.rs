@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use serde_json::Value;
 
-use super::actions::require_action;
+use super::actions::{MAX_SUGGESTIONS, require_action, require_mode, suggest_names};
 use super::idempotency::{self, Endpoint, IdempotencyKey};
 use super::{CATALOG_ATTEMPTS, Service, ServiceError, catalog_kept_moving, resolve};
 use crate::catalog::{Catalog, Knowledge};
@@ -163,6 +163,15 @@ impl OutcomePlan for Plan {
                 // outcome counts, and is recorded, under the new IRIs (the
                 // selection keeps its own).
                 let carried = &catalog.ontology;
+                // The executed model's lineage, even if it was replaced or
+                // retired since: the outcome is its evidence, not its
+                // successor's (unless the successor carried it).
+                let model_id = s.model_id.unwrap_or_default();
+                let lineage = catalog.lineage_of(model_id).ok_or_else(|| {
+                    ServiceError::Internal(format!(
+                        "selection {id} names model {model_id}, which the catalog does not know"
+                    ))
+                })?;
                 OutcomeRow {
                     selection_id: Some(*id),
                     action: s.action.clone(),
@@ -170,6 +179,7 @@ impl OutcomePlan for Plan {
                     object_class: carried.carried(&s.object_class).to_string(),
                     model_class: carried.carried(model_class).to_string(),
                     model_id: s.model_id,
+                    lineage,
                     success: r.success,
                     robot_id: r.robot_id.clone().or_else(|| s.robot_id.clone()),
                     details: r.details.clone(),
@@ -183,15 +193,23 @@ impl OutcomePlan for Plan {
             } => {
                 let t = catalog.taxonomy();
                 require_action(&catalog, action)?;
+                require_mode(&catalog, action, mode)?;
                 let object = resolve(&catalog, "object_class", object_class)?;
-                let model = resolve(&catalog, "model_class", model_class)?;
+                let class = resolve(&catalog, "model_class", model_class)?;
+                // Evidence for a model that does not exist would count for
+                // nothing now and for an unrelated model registered later.
+                let model = catalog
+                    .group(action, mode)
+                    .model(class)
+                    .ok_or_else(|| no_model_for_outcome(&catalog, action, mode, class))?;
                 OutcomeRow {
                     selection_id: None,
                     action: action.clone(),
                     mode: mode.clone(),
                     object_class: t.iri(object).to_string(),
-                    model_class: t.iri(model).to_string(),
-                    model_id: catalog.group(action, mode).model(model).map(|m| m.id),
+                    model_class: t.iri(class).to_string(),
+                    model_id: Some(model.id),
+                    lineage: model.lineage,
                     success: r.success,
                     robot_id: r.robot_id.clone(),
                     details: r.details.clone(),
@@ -219,5 +237,30 @@ impl OutcomePlan for Plan {
             counts,
         };
         Ok((self.render)(&catalog, &recorded)?)
+    }
+}
+
+/// The refusal of a direct outcome whose `model_class` has no active model
+/// in (action, mode), with the classes of that group it may have meant. A
+/// retired model's class is refused too: a retired model is never
+/// selected again, and its pending selections still take their outcome
+/// (`selection_id`), which counts for its own lineage.
+fn no_model_for_outcome(
+    catalog: &Catalog,
+    action: &str,
+    mode: &str,
+    class: crate::ontology::ClassId,
+) -> ServiceError {
+    let t = catalog.taxonomy();
+    let group = catalog.group(action, mode);
+    let names: Vec<&str> = group.classes.iter().map(|c| t.name(c)).collect();
+    ServiceError::NoModel {
+        detail: format!(
+            "model_class {} has no active model for action '{action}', mode '{mode}', so the \
+             outcome would be evidence for no model; name a class with one, or report a \
+             selection's outcome by its selection_id",
+            t.iri(class)
+        ),
+        suggestions: suggest_names(t.name(class), names, MAX_SUGGESTIONS),
     }
 }

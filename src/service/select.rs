@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 
 use serde_json::Value;
 
-use super::actions::require_action;
+use super::actions::{require_action, require_mode};
 use super::answer::Assessed;
 pub use super::answer::{Decision, NextStep, ScoredCandidate};
 use super::explain;
@@ -25,8 +25,8 @@ use super::{CATALOG_ATTEMPTS, Service, ServiceError, catalog_kept_moving, resolv
 use crate::catalog::{Catalog, Knowledge, ModelGroup};
 use crate::ontology::{ClassId, ClusterMember, Taxonomy};
 use crate::store::{
-    ModelRecord, ObjectKey, Rejection, SelectionDecided, SelectionOp, SelectionPlan, SelectionRow,
-    SelectionStored, SelectionTarget, StoreError, now,
+    ByLineage, ModelRecord, ObjectKey, Rejection, SelectionDecided, SelectionOp, SelectionPlan,
+    SelectionRow, SelectionStored, SelectionTarget, StoreError, now,
 };
 use crate::suitability::{
     self, BetaParams, Candidate, Counts, Hyperparameters, Policy, PolicySelection,
@@ -183,6 +183,7 @@ impl SelectionPlan for Plan {
         let (catalog, version) = self.knowledge.snapshot_at();
         let r = &self.request;
         require_action(&catalog, &r.action)?;
+        require_mode(&catalog, &r.action, &r.mode)?;
         let object = resolve(&catalog, "object_class", &r.object_class)?;
         let mut excluded = r
             .exclude
@@ -213,7 +214,7 @@ impl SelectionPlan for Plan {
         self: Box<Self>,
         id: i64,
         state: &SuitabilityState,
-        counts: &HashMap<String, Counts>,
+        counts: &HashMap<String, ByLineage>,
     ) -> Result<SelectionDecided, Rejection> {
         let Some(resolved) = &self.resolved else {
             return Err(
@@ -339,7 +340,7 @@ struct Answer<'c> {
 fn generalise<'c>(
     inputs: &Inputs<'c>,
     state: &SuitabilityState,
-    counts: &HashMap<String, Counts>,
+    counts: &HashMap<String, ByLineage>,
 ) -> Result<Answer<'c>, ServiceError> {
     let t = inputs.taxonomy;
     CLUSTER.with_borrow_mut(|members| {
@@ -355,7 +356,11 @@ fn generalise<'c>(
                 continue;
             };
             let key = t.iri(m.class);
-            let c = counts.get(key).copied().unwrap_or_default();
+            // The record of this model's lineage only: a model that
+            // replaced another without its evidence starts from the prior.
+            let c = counts
+                .get(key)
+                .map_or_else(Counts::default, |p| p.of(model.lineage));
             cands.push(Candidate {
                 key,
                 similarity: m.similarity,

@@ -9,16 +9,16 @@
 use std::collections::{BTreeSet, HashMap};
 use std::sync::Arc;
 
-use super::actions::require_action;
+use super::actions::{require_action, require_mode, require_mode_anywhere};
 use super::explain;
 use super::heuristics::{Assessed, assess_cluster};
 use super::{Service, ServiceError, resolve};
 use crate::catalog::{Catalog, ModelGroup};
 use crate::ontology::{ClassId, LookupError};
 use crate::store::{
-    Bucket, BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery,
-    ModelFilter, ModelRecord, ObjectKey, OutcomeFilter, OutcomeRecord, PairFilter, PairKey,
-    RobotActivity, RobotPage, SelectionFilter, SelectionRecord, Store,
+    Bucket, BucketCounts, ByLineage, ExportFilter, ExportRow, GroupKey, GroupSnapshot,
+    HistogramQuery, ModelFilter, ModelRecord, ObjectKey, OutcomeFilter, OutcomeRecord, PairFilter,
+    PairKey, RobotActivity, RobotPage, SelectionFilter, SelectionRecord, Store,
 };
 use crate::suitability::{
     BetaParams, Counts, Hyperparameters, SpecificationReason, SuitabilityState, best_generalising,
@@ -174,15 +174,17 @@ fn assess_in(
     group: &ModelGroup,
     hyper: &Hyperparameters,
     o: ClassId,
-    counts: &HashMap<(String, String), Counts>,
+    counts: &HashMap<(String, String), ByLineage>,
 ) -> Vec<Assessed> {
     // The map is keyed by owned pairs; one reusable key avoids an
     // allocation per lookup.
     let mut key = (catalog.taxonomy().iri(o).to_string(), String::new());
-    assess_cluster(catalog, group, hyper, o, |m| {
+    assess_cluster(catalog, group, hyper, o, |m, lineage| {
         key.1.clear();
         key.1.push_str(m);
-        counts.get(&key).copied().unwrap_or_default()
+        counts
+            .get(&key)
+            .map_or_else(Counts::default, |p| p.of(lineage))
     })
 }
 
@@ -224,7 +226,7 @@ pub fn standing(
     action: &str,
     mode: &str,
     o: ClassId,
-    counts: &HashMap<(String, String), Counts>,
+    counts: &HashMap<(String, String), ByLineage>,
     state: Option<&SuitabilityState>,
 ) -> Standing {
     let t = catalog.taxonomy();
@@ -715,6 +717,7 @@ impl Service {
     ) -> Result<SuitabilityView, ServiceError> {
         let catalog = self.knowledge.snapshot();
         require_action(&catalog, &action)?;
+        require_mode(&catalog, &action, &mode)?;
         let only = object_class
             .map(|c| resolve(&catalog, "object_class", c))
             .transpose()?;
@@ -739,6 +742,9 @@ impl Service {
         include_untried: bool,
     ) -> Result<Vec<SuitabilityView>, ServiceError> {
         let catalog = self.knowledge.snapshot();
+        if let Some(m) = &mode {
+            require_mode_anywhere(&catalog, m)?;
+        }
         let only = object_class
             .map(|c| resolve(&catalog, "object_class", c))
             .transpose()?;
@@ -811,6 +817,7 @@ impl Service {
         let catalog = self.knowledge.snapshot();
         if let Some(g) = &group {
             require_action(&catalog, &g.action)?;
+            require_mode(&catalog, &g.action, &g.mode)?;
         }
         let t = catalog.taxonomy();
         let root = match root {
@@ -876,6 +883,7 @@ impl Service {
     ) -> Result<ClusterView, ServiceError> {
         let catalog = self.knowledge.snapshot();
         require_action(&catalog, &action)?;
+        require_mode(&catalog, &action, &mode)?;
         let o = resolve(&catalog, "class", class)?;
         let counts = self
             .store
@@ -887,8 +895,10 @@ impl Service {
             .await?;
         let group = catalog.group(&action, &mode);
         let hyper = catalog.hyper(&action);
-        let candidates = assess_cluster(&catalog, group, &hyper, o, |m| {
-            counts.get(m).copied().unwrap_or_default()
+        let candidates = assess_cluster(&catalog, group, &hyper, o, |m, lineage| {
+            counts
+                .get(m)
+                .map_or_else(Counts::default, |p| p.of(lineage))
         });
         Ok(ClusterView {
             catalog,
@@ -932,7 +942,7 @@ fn class_status(
     catalog: &Catalog,
     g: &GroupKey,
     o: ClassId,
-    counts: &HashMap<(String, String), Counts>,
+    counts: &HashMap<(String, String), ByLineage>,
 ) -> ClassStatus {
     let group = catalog.group(&g.action, &g.mode);
     if let Some(own) = group.model(o) {

@@ -13,8 +13,8 @@ use std::collections::HashMap;
 
 use futures_util::future::BoxFuture;
 
-use super::{ObjectKey, StoreError};
-use crate::suitability::{Counts, Hyperparameters, Policy, SuitabilityState};
+use super::{ByLineage, ObjectKey, StoreError};
+use crate::suitability::{Hyperparameters, Policy, SuitabilityState};
 
 /// A stored execution model.
 #[derive(Debug, Clone, PartialEq)]
@@ -31,8 +31,33 @@ pub struct ModelRecord {
     pub training_successes: i64,
     /// The model this one was promoted from (generalisation heuristic).
     pub promoted_from: Option<i64>,
+    /// The lineage whose evidence is this model's record: its own id, or,
+    /// when it replaced a model with `carry_evidence`, that model's lineage.
+    pub lineage: i64,
     pub created_at: String,
     pub retired_at: Option<String>,
+}
+
+/// What the catalog keeps of every model ever registered, active or
+/// retired: the modes it makes known and the lineage an outcome that names
+/// it counts for.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ModelLineage {
+    pub id: i64,
+    pub action: String,
+    pub mode: String,
+    pub lineage: i64,
+}
+
+impl From<&ModelRecord> for ModelLineage {
+    fn from(m: &ModelRecord) -> Self {
+        ModelLineage {
+            id: m.id,
+            action: m.action.clone(),
+            mode: m.mode.clone(),
+            lineage: m.lineage,
+        }
+    }
 }
 
 /// What to store for a new model.
@@ -47,6 +72,10 @@ pub struct NewModel {
     pub training_executions: i64,
     pub training_successes: i64,
     pub promoted_from: Option<i64>,
+    /// With `replace`: the new model continues the lineage of the model it
+    /// retires, so that model's evidence is its record too. Otherwise (and
+    /// when nothing is retired) it starts a lineage of its own.
+    pub carry_evidence: bool,
 }
 
 /// What [`CatalogTx::insert_model`] did.
@@ -131,6 +160,8 @@ pub struct CatalogSource {
     pub ontology: Option<StoredOntology>,
     /// Active models, by id.
     pub models: Vec<ModelRecord>,
+    /// Every model ever registered, active or retired, by id.
+    pub lineages: Vec<ModelLineage>,
     /// Stored hyperparameters, by action.
     pub actions: Vec<ActionRecord>,
     /// The [`CatalogStore::catalog_version`] these rows are at.
@@ -216,17 +247,20 @@ pub trait CatalogTx: Send {
     /// Every active model, by id.
     fn active_models(&mut self) -> BoxFuture<'_, Result<Vec<ModelRecord>, StoreError>>;
 
+    /// Every model ever registered, active or retired, by id.
+    fn model_lineages(&mut self) -> BoxFuture<'_, Result<Vec<ModelLineage>, StoreError>>;
+
     /// Every action with stored hyperparameters, by name.
     fn actions(&mut self) -> BoxFuture<'_, Result<Vec<ActionRecord>, StoreError>>;
 
-    /// Outcome counts of the model of `model_class` on every object it was
-    /// used for, by object IRI.
+    /// Outcome counts of the models of `model_class` on every object they
+    /// were used for, by object IRI and lineage.
     fn counts_for_model_class<'a>(
         &'a mut self,
         action: &'a str,
         mode: &'a str,
         model_class: &'a str,
-    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>>;
+    ) -> BoxFuture<'a, Result<HashMap<String, ByLineage>, StoreError>>;
 
     /// Stores a model. Its slot (action, mode, class) must be vacant, which
     /// is checked here, inside the transaction; with `replace` its active
@@ -307,7 +341,7 @@ pub trait CatalogTx: Send {
     /// Deletes the P_t row of `key` (the object restarts from the prior).
     fn delete_state<'a>(&'a mut self, key: &'a ObjectKey) -> BoxFuture<'a, Result<(), StoreError>>;
 
-    /// Creates or replaces an action's hyperparameters and policy.    /// Creates or replaces an action's hyperparameters and policy.
+    /// Creates or replaces an action's hyperparameters and policy.
     fn put_action<'a>(
         &'a mut self,
         action: &'a str,
@@ -365,21 +399,21 @@ pub trait CatalogStore: Send + Sync {
     /// (versions without any are absent).
     fn iri_mapping_counts(&self) -> BoxFuture<'_, Result<HashMap<i64, u64>, StoreError>>;
 
-    /// Outcome counts of the model of `model_class` on every object it was
-    /// used for, by object IRI.
+    /// Outcome counts of the models of `model_class` on every object they
+    /// were used for, by object IRI and lineage.
     fn model_class_counts<'a>(
         &'a self,
         action: &'a str,
         mode: &'a str,
         model_class: &'a str,
-    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>>;
+    ) -> BoxFuture<'a, Result<HashMap<String, ByLineage>, StoreError>>;
 
     /// Outcome counts of every model class tried on `object_class`, by
-    /// model class IRI.
+    /// model class IRI and lineage.
     fn object_counts<'a>(
         &'a self,
         action: &'a str,
         mode: &'a str,
         object_class: &'a str,
-    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>>;
+    ) -> BoxFuture<'a, Result<HashMap<String, ByLineage>, StoreError>>;
 }

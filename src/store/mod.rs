@@ -155,6 +155,59 @@ pub struct ObjectKey {
     pub object_class: String,
 }
 
+/// Outcome counts of one pair (object class, model class) per model
+/// lineage, lowest lineage first: several only once a model of the class
+/// was replaced without carrying its evidence.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ByLineage(Vec<(i64, Counts)>);
+
+impl ByLineage {
+    /// The counts of `lineage` (none yet: zero).
+    pub fn of(&self, lineage: i64) -> Counts {
+        self.0
+            .iter()
+            .find(|(l, _)| *l == lineage)
+            .map(|(_, c)| *c)
+            .unwrap_or_default()
+    }
+
+    /// Sets the counts of `lineage`.
+    pub fn set(&mut self, lineage: i64, counts: Counts) {
+        match self.0.binary_search_by_key(&lineage, |(l, _)| *l) {
+            Ok(i) => self.0[i].1 = counts,
+            Err(i) => self.0.insert(i, (lineage, counts)),
+        }
+    }
+
+    /// Adds one outcome to `lineage`; the counts with it.
+    pub fn record(&mut self, lineage: i64, success: bool) -> Counts {
+        let c = self.of(lineage);
+        let next = if success {
+            Counts::new(c.successes + 1, c.failures)
+        } else {
+            Counts::new(c.successes, c.failures + 1)
+        };
+        self.set(lineage, next);
+        next
+    }
+
+    /// (lineage, counts), lowest lineage first.
+    pub fn iter(&self) -> impl Iterator<Item = (i64, Counts)> + '_ {
+        self.0.iter().copied()
+    }
+}
+
+/// Collects `(key, lineage, counts)` rows into counts per key.
+pub(crate) fn by_lineage(
+    rows: impl IntoIterator<Item = (String, i64, Counts)>,
+) -> HashMap<String, ByLineage> {
+    let mut out: HashMap<String, ByLineage> = HashMap::new();
+    for (key, lineage, counts) in rows {
+        out.entry(key).or_default().set(lineage, counts);
+    }
+    out
+}
+
 /// What a plan resolved a selection request to.
 #[derive(Debug, Clone)]
 pub struct SelectionTarget {
@@ -200,11 +253,13 @@ pub trait SelectionPlan: Send {
     fn catalog_version(&self) -> Option<u64> {
         None
     }
+
+    /// `counts` holds the object's pair counts by model class IRI.
     fn decide(
         self: Box<Self>,
         id: i64,
         state: &SuitabilityState,
-        counts: &HashMap<String, Counts>,
+        counts: &HashMap<String, ByLineage>,
     ) -> Result<SelectionDecided, Rejection>;
 }
 
@@ -232,6 +287,10 @@ pub struct OutcomeRow {
     pub object_class: String,
     pub model_class: String,
     pub model_id: Option<i64>,
+    /// The lineage of `model_id`, whose pair counts the outcome adds to (not
+    /// stored with the outcome: it is the model's). 0 for an outcome stored
+    /// without a model, which only happened before migration 0005.
+    pub lineage: i64,
     pub success: bool,
     pub robot_id: Option<String>,
     pub details: serde_json::Value,

@@ -10,7 +10,7 @@ use std::collections::HashMap;
 
 use futures_util::future::BoxFuture;
 
-use super::{ObjectKey, OutcomeRow, StoreError};
+use super::{ByLineage, ObjectKey, OutcomeRow, StoreError};
 use crate::suitability::{Counts, Decision, SuitabilityState};
 
 /// A stored selection with the outcome reported for it, if any.
@@ -161,7 +161,7 @@ pub struct GroupKey {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct GroupSnapshot {
     /// Keyed by (object IRI, model IRI).
-    pub counts: HashMap<(String, String), Counts>,
+    pub counts: HashMap<(String, String), ByLineage>,
     /// Keyed by object IRI.
     pub states: HashMap<String, SuitabilityState>,
 }
@@ -204,6 +204,9 @@ pub struct PairKey {
     pub object_class: String,
     /// An IRI.
     pub model_class: String,
+    /// The model lineage the counts are the evidence of (0: outcomes
+    /// stored without a model, before migration 0005).
+    pub lineage: i64,
 }
 
 /// Filters of [`ReadStore::pair_counts_page`]; `None` matches anything.
@@ -212,12 +215,13 @@ pub struct PairFilter {
     pub action: Option<String>,
     pub mode: Option<String>,
     /// Only keys after this one, in byte order of (action, mode, object
-    /// class, model class).
+    /// class, model class), then by lineage.
     pub after: Option<PairKey>,
     pub limit: i64,
 }
 
-/// The outcome counts of one (action, mode, object class, model class).
+/// The outcome counts of one (action, mode, object class, model class,
+/// lineage).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PairCounts {
     pub key: PairKey,
@@ -271,11 +275,12 @@ pub trait ReadStore: Send + Sync {
         groups: Vec<GroupKey>,
     ) -> BoxFuture<'_, Result<Vec<GroupSnapshot>, StoreError>>;
 
-    /// Outcome counts of every model class tried on the object, by model IRI.
+    /// Outcome counts of every model class tried on the object, by model
+    /// IRI and lineage.
     fn counts_for_object(
         &self,
         key: ObjectKey,
-    ) -> BoxFuture<'_, Result<HashMap<String, Counts>, StoreError>>;
+    ) -> BoxFuture<'_, Result<HashMap<String, ByLineage>, StoreError>>;
 
     /// Object classes with outcomes or suitability state for (action, mode),
     /// by IRI, ordered by IRI.
@@ -293,8 +298,8 @@ pub trait ReadStore: Send + Sync {
         limit: i64,
     ) -> BoxFuture<'_, Result<Vec<ExportRow>, StoreError>>;
 
-    /// Pair counts matching the filter, by key in byte order, at most
-    /// `filter.limit`.
+    /// Pair counts matching the filter, by key in byte order (then by
+    /// lineage), at most `filter.limit`.
     fn pair_counts_page(
         &self,
         filter: PairFilter,

@@ -171,6 +171,9 @@ pub(crate) struct OutcomeDbRow {
     object_class: String,
     model_class: String,
     model_id: Option<i64>,
+    /// The lineage of `model_id`, from a join with `models` (0 without a
+    /// model): `COALESCE(m.lineage, m.id, 0) AS lineage`.
+    lineage: i64,
     success: bool,
     robot_id: Option<String>,
     details: String,
@@ -190,6 +193,7 @@ impl TryFrom<OutcomeDbRow> for OutcomeRecord {
                 object_class: r.object_class,
                 model_class: r.model_class,
                 model_id: r.model_id,
+                lineage: r.lineage,
                 success: r.success,
                 robot_id: r.robot_id,
             },
@@ -250,6 +254,9 @@ pub(crate) struct ModelRow {
     training_executions: i64,
     training_successes: i64,
     promoted_from: Option<i64>,
+    /// Nullable on SQLite only (see its migration 0005), where every insert
+    /// writes it all the same: NULL would be the model's own lineage.
+    lineage: Option<i64>,
     created_at: String,
     retired_at: Option<String>,
 }
@@ -268,6 +275,7 @@ impl TryFrom<ModelRow> for ModelRecord {
             training_executions: r.training_executions,
             training_successes: r.training_successes,
             promoted_from: r.promoted_from,
+            lineage: r.lineage.unwrap_or(r.id),
             created_at: r.created_at,
             retired_at: r.retired_at,
         })

@@ -56,6 +56,28 @@ impl SuitabilityState {
         Some(SuitabilityState { t: self.t, log_p })
     }
 
+    /// The state without candidate `key`, renormalised over the others, t
+    /// kept; `None` when it has no such candidate. The next selection then
+    /// treats `key` as a member that joins C_o, as it treats any new one.
+    pub fn without(&self, key: &str) -> Option<SuitabilityState> {
+        if !self.log_p.iter().any(|(k, _)| k == key) {
+            return None;
+        }
+        let mut log_p: Vec<(String, f64)> = self
+            .log_p
+            .iter()
+            .filter(|(k, _)| k != key)
+            .cloned()
+            .collect();
+        let z = log_sum_exp(log_p.iter().map(|(_, v)| *v));
+        if z.is_finite() {
+            for (_, v) in &mut log_p {
+                *v -= z;
+            }
+        }
+        Some(SuitabilityState { t: self.t, log_p })
+    }
+
     /// ln of [`SuitabilityState::carried_over`].
     fn carried_log<'a>(&self, keys: impl ExactSizeIterator<Item = &'a str>) -> Vec<f64> {
         let uniform = -(keys.len() as f64).ln();
@@ -266,6 +288,45 @@ mod tests {
         assert!((renamed.log_p[0].1.exp() - (a + b)).abs() < 1e-12);
         assert_eq!(renamed.log_p[1].0, "new#C");
         assert!((renamed.log_p[1].1.exp() - c).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_candidate_dropped_rejoins_as_a_new_member() {
+        let (a, b, c) = (0.6f64, 0.3f64, 0.1f64);
+        let state = SuitabilityState {
+            t: 4,
+            log_p: vec![
+                ("A".into(), a.ln()),
+                ("B".into(), b.ln()),
+                ("C".into(), c.ln()),
+            ],
+        };
+        assert_eq!(state.without("D"), None);
+        let next = state.without("A").expect("A is a candidate");
+        assert_eq!(next.t, 4);
+        let keys: Vec<&str> = next.log_p.iter().map(|(k, _)| k.as_str()).collect();
+        assert_eq!(keys, ["B", "C"]);
+        let sum: f64 = next.log_p.iter().map(|(_, v)| v.exp()).sum();
+        assert!((sum - 1.0).abs() < 1e-12, "renormalised: {sum}");
+        assert!((next.log_p[0].1.exp() - 0.75).abs() < 1e-12);
+        // Carried over to C_o = {A, B, C}, A enters with 1/3 as any new
+        // member does, then everything is renormalised.
+        let p = next.carried_over(&["A", "B", "C"]);
+        let z = 1.0 / 3.0 + 1.0;
+        assert!((p[0] - (1.0 / 3.0) / z).abs() < 1e-12, "{p:?}");
+        assert!((p[1] - 0.75 / z).abs() < 1e-12, "{p:?}");
+        // The last candidate gone leaves an empty state, not NaN.
+        let lone = SuitabilityState {
+            t: 2,
+            log_p: vec![("A".into(), 0.0)],
+        };
+        assert_eq!(
+            lone.without("A"),
+            Some(SuitabilityState {
+                t: 2,
+                log_p: Vec::new()
+            })
+        );
     }
 
     #[test]

@@ -308,6 +308,7 @@ pub async fn cases_from_database(
         }),
         source.models,
         source.actions,
+        source.lineages,
     );
     let actions: Vec<String> = if actions.is_empty() {
         let every: std::collections::BTreeSet<&str> = catalog

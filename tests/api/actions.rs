@@ -91,6 +91,7 @@ async fn stored_hyperparameters_drive_the_posteriors() {
         StatusCode::OK,
     )
     .await;
+    app.add_model("grasp", "Apple").await;
     let o = app.report(&json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": true}),).await;
     assert_eq!(o["pair"]["alpha"], 2.0);
     assert_eq!(o["pair"]["beta"], 1.0);

@@ -213,9 +213,8 @@ async fn served_errors_are_problem_json() {
 #[tokio::test]
 async fn outcome_details_null_is_documented() {
     let app = spawn().await;
-    // An outcome needs an action in use.
-    let put = app.put_json("/v1/actions/grasp", &json!({})).await;
-    assert_eq!(put.status(), StatusCode::OK);
+    // A direct outcome needs a model of its model class.
+    app.add_model("grasp", "Apple").await;
     let r = app
         .client
         .post(app.url("/v1/outcomes"))

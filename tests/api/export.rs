@@ -320,9 +320,14 @@ async fn posteriors_export_one_row_per_pair_in_csv_and_jsonl() {
             "beta",
             "mean",
             "interval_90_low",
-            "interval_90_high"
+            "interval_90_high",
+            "lineage"
         ]
     );
+    // Each pair's counts are its model's lineage: grasp's Apple model is
+    // model 1, stow's model 2, each the first of its lineage.
+    let lineages: Vec<&str> = rows[1..].iter().map(|r| r[11].as_str()).collect();
+    assert_eq!(lineages, ["1", "1", "2"]);
     let keys: Vec<(&str, &str, &str)> = rows[1..]
         .iter()
         .map(|r| (r[0].as_str(), r[2].as_str(), r[3].as_str()))
@@ -381,6 +386,7 @@ async fn posteriors_export_one_row_per_pair_in_csv_and_jsonl() {
         assert_eq!(line["successes"].as_u64().unwrap().to_string(), csv[4]);
         assert_eq!(line["alpha"].as_f64().unwrap(), num(&csv[6]));
         assert_eq!(line["interval_90_high"].as_f64().unwrap(), num(&csv[10]));
+        assert_eq!(line["lineage"].as_i64().unwrap().to_string(), csv[11]);
     }
 
     let empty = app.get("/v1/export/posteriors?action=push").await;
@@ -400,7 +406,12 @@ async fn posteriors_export_one_row_per_pair_in_csv_and_jsonl() {
 #[tokio::test]
 async fn posterior_csv_guards_text_cells_against_formulas() {
     let app = spawn().await;
-    app.register("grasp", "Apple").await;
+    // The mode is known once a model is registered in it.
+    let model = json!({"action": "grasp", "mode": "=cmd|x", "object_class": "Apple", "name": "a"});
+    assert_eq!(
+        app.post_json("/v1/models", &model).await.status(),
+        StatusCode::CREATED
+    );
     let body = json!({"action": "grasp", "mode": "=cmd|x", "object_class": "Orange",
                       "model_class": "Apple", "success": true});
     app.report(&body).await;

@@ -103,19 +103,27 @@ async fn generalisation_holds_once_every_sibling_meets_tau() {
     let mean = g["siblings"][1]["mean"].as_f64().unwrap();
     assert!(lo < mean && mean < hi, "{lo} < {mean} < {hi}");
 
-    // Outcomes of another action or mode do not count.
-    let other = json(
-        app.get("/v1/heuristics/generalisation?action=grasp&mode=gentle&model_class=Apple")
-            .await,
+    // Outcomes of another action or mode do not count: a mode that no
+    // model names is unknown, and in a mode with models Apple has none.
+    let path = "/v1/heuristics/generalisation?action=grasp&mode=gentle&model_class=Apple";
+    problem(
+        app.get(path).await,
         StatusCode::NOT_FOUND,
+        "unknown mode 'gentle'",
     )
     .await;
-    assert!(
-        other["detail"]
-            .as_str()
-            .unwrap()
-            .contains("no active model")
-    );
+    let gentle = json!({"action": "grasp", "mode": "gentle", "object_class": "Plum", "name": "p"});
+    json(
+        app.post_json("/v1/models", &gentle).await,
+        StatusCode::CREATED,
+    )
+    .await;
+    problem(
+        app.get(path).await,
+        StatusCode::NOT_FOUND,
+        "no active model",
+    )
+    .await;
 }
 
 #[tokio::test]

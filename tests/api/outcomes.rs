@@ -161,12 +161,19 @@ async fn direct_outcomes_need_no_selection() {
         (Some(1), Some(1))
     );
     assert_eq!(orange_counts(&app).await, (1, 1));
-    // Another mode is another pair.
+    // Another mode is another pair, of that mode's model.
+    let side_model =
+        json!({"action": "grasp", "mode": "side", "object_class": "Apple", "name": "s"});
+    let side_model = json(
+        app.post_json("/v1/models", &side_model).await,
+        StatusCode::CREATED,
+    )
+    .await;
     let side = app.report(&json!({"action": "grasp", "mode": "side", "object_class": "Orange", "model_class": "Apple", "success": true}),
     )
     .await;
     assert_eq!(side["pair"]["successes"], 1);
-    assert!(side["model_id"].is_null(), "no active model for that mode");
+    assert_eq!(side["model_id"], side_model["id"]);
 }
 
 #[tokio::test]
@@ -284,6 +291,7 @@ async fn idempotent_retries_count_once() {
 async fn history_is_listed_with_filters_and_since() {
     let app = spawn().await;
     app.add_model("grasp", "Apple").await;
+    app.add_model("grasp", "SugarBox").await;
     let start = chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Millis, true);
     let pairs = [
         ("Orange", "Apple", true, "r1"),
@@ -294,12 +302,8 @@ async fn history_is_listed_with_filters_and_since() {
     for (o, m, success, robot) in pairs {
         app.report(&json!({"action": "grasp", "object_class": o, "model_class": m, "success": success, "robot_id": robot})).await;
     }
-    // stow has no model, but stored hyperparameters put it in use.
-    json(
-        app.put_json("/v1/actions/stow", &json!({})).await,
-        StatusCode::OK,
-    )
-    .await;
+    // A direct outcome counts for the model of its model class.
+    app.add_model("stow", "Apple").await;
     app.report(&json!({"action": "stow", "object_class": "Orange", "model_class": "Apple", "success": true})).await;
     let count = |q: String| {
         let app = &app;
@@ -528,6 +532,7 @@ async fn outcomes_and_state_survive_a_restart() {
         .await;
     app.report(&json!({"selection_id": s["selection_id"], "success": true}))
         .await;
+    app.add_model("grasp", "Apple").await;
     app.report(&json!({"action": "grasp", "object_class": "Orange", "model_class": "Apple", "success": false})).await;
     let before = json(app.get("/v1/outcomes").await, StatusCode::OK).await;
     let selection = app

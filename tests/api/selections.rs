@@ -134,7 +134,13 @@ async fn two_candidates_update_p_t_recursively() {
         let (a, b) = (candidate(&s1, name), candidate(&s2, name));
         assert!((a["posterior"].as_f64().unwrap() - b["prior"].as_f64().unwrap()).abs() < 1e-12);
     }
-    // Other modes and actions have their own state.
+    // Other modes and actions have their own state (side is known once a
+    // model is registered in it, here for an unrelated class).
+    let side = json!({"action": "grasp", "mode": "side", "object_class": "WineGlass", "name": "w"});
+    assert_eq!(
+        app.post_json("/v1/models", &side).await.status(),
+        StatusCode::CREATED
+    );
     let other = app
         .select(&json!({"action": "grasp", "mode": "side", "object_class": "CrackerBox"}))
         .await;

@@ -239,7 +239,16 @@ async fn each_class_carries_its_standing_for_an_action() {
         node(&tree, "WineGlass")["status"]["kind"],
         "new_model_needed"
     );
-    // Another mode has no models at all.
+    // A mode no model was registered in is unknown; once one is, its
+    // classes stand on that mode's models alone.
+    problem(
+        app.get("/v1/taxonomy?action=grasp&mode=top").await,
+        StatusCode::NOT_FOUND,
+        "unknown mode 'top'",
+    )
+    .await;
+    let top = json!({"action": "grasp", "mode": "top", "object_class": "WineGlass", "name": "w"});
+    json(app.post_json("/v1/models", &top).await, StatusCode::CREATED).await;
     let other = json(
         app.get("/v1/taxonomy?action=grasp&mode=top").await,
         StatusCode::OK,
@@ -606,6 +615,13 @@ async fn the_actions_list_counts_each_actions_selections() {
     experience(&app, "Orange", true).await;
     experience(&app, "Orange", false).await;
     // A selection in another mode counts too; one answered `none` as well.
+    let careful =
+        json!({"action": "grasp", "mode": "careful", "object_class": "WineGlass", "name": "w"});
+    json(
+        app.post_json("/v1/models", &careful).await,
+        StatusCode::CREATED,
+    )
+    .await;
     for (object, mode) in [("Banana", "careful"), ("Orange", "default")] {
         app.select(&json!({"action": "grasp", "mode": mode, "object_class": object}))
             .await;

@@ -332,11 +332,12 @@ async fn without_batching_every_write_is_its_own_transaction() {
 }
 
 /// What another process adds: 5 successes and 2 failures of Apple's model
-/// on Orange.
+/// (its lineage) on Orange.
 async fn add_counts_behind_the_writer(other: &mut SqliteConnection) {
     sqlx::query(
-        "INSERT INTO pair_counts (action, mode, object_class, model_class, successes, failures) \
-         VALUES ('grasp', 'default', ?1, ?2, 5, 2)",
+        "INSERT INTO pair_counts (action, mode, object_class, model_class, lineage, successes, \
+         failures) SELECT 'grasp', 'default', ?1, ?2, lineage, 5, 2 FROM models \
+         WHERE object_class = ?2 AND retired_at IS NULL",
     )
     .bind(format!("{}Orange", crate::helpers::HH))
     .bind(format!("{}Apple", crate::helpers::HH))

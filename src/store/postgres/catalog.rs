@@ -14,14 +14,15 @@ use sqlx::{PgConnection, Postgres, Transaction};
 use super::{PgStore, classify, remap};
 use crate::store::catalog::{
     ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, IriMapping, ModelFilter,
-    ModelRecord, NewModel, NewOntology, OntologyRecord, PairsMoved, Publish, StoredOntology,
+    ModelLineage, ModelRecord, NewModel, NewOntology, OntologyRecord, PairsMoved, Publish,
+    StoredOntology,
 };
 use crate::store::rows::{ActionRow, ModelRow, OntologyRow, keyset_bound};
-use crate::store::{ObjectKey, StoreError, now};
+use crate::store::{ByLineage, ObjectKey, StoreError, by_lineage, now};
 use crate::suitability::{Counts, Hyperparameters, Policy, SuitabilityState};
 
 const MODEL_COLUMNS: &str = "id, action, mode, object_class, name, parameters, uri, \
-     training_executions, training_successes, promoted_from, created_at, retired_at";
+     training_executions, training_successes, promoted_from, lineage, created_at, retired_at";
 
 const ONTOLOGY_COLUMNS: &str = "id, sha256, format, classes, subclass_edges, max_depth, \
      multi_parent_classes, warnings, active, created_at";
@@ -100,6 +101,23 @@ async fn active_models(conn: &mut PgConnection) -> Result<Vec<ModelRecord>, Stor
     models(rows)
 }
 
+async fn model_lineages(conn: &mut PgConnection) -> Result<Vec<ModelLineage>, StoreError> {
+    let rows: Vec<(i64, String, String, i64)> =
+        sqlx::query_as("SELECT id, action, mode, lineage FROM models ORDER BY id")
+            .fetch_all(&mut *conn)
+            .await
+            .map_err(classify)?;
+    Ok(rows
+        .into_iter()
+        .map(|(id, action, mode, lineage)| ModelLineage {
+            id,
+            action,
+            mode,
+            lineage,
+        })
+        .collect())
+}
+
 async fn list_actions(conn: &mut PgConnection) -> Result<Vec<ActionRecord>, StoreError> {
     let rows: Vec<ActionRow> = sqlx::query_as(
         "SELECT action, alpha0, beta0, tau, samples, posterior, policy, similarity_weight, \
@@ -149,25 +167,24 @@ async fn counts(
     mode: &str,
     fixed: &str,
     by_object: bool,
-) -> Result<HashMap<String, Counts>, StoreError> {
+) -> Result<HashMap<String, ByLineage>, StoreError> {
     let sql = if by_object {
-        "SELECT object_class, successes, failures FROM pair_counts \
+        "SELECT object_class, lineage, successes, failures FROM pair_counts \
          WHERE action = $1 AND mode = $2 AND model_class = $3"
     } else {
-        "SELECT model_class, successes, failures FROM pair_counts \
+        "SELECT model_class, lineage, successes, failures FROM pair_counts \
          WHERE action = $1 AND mode = $2 AND object_class = $3"
     };
-    let rows: Vec<(String, i64, i64)> = sqlx::query_as(sql)
+    let rows: Vec<(String, i64, i64, i64)> = sqlx::query_as(sql)
         .bind(action)
         .bind(mode)
         .bind(fixed)
         .fetch_all(&mut *conn)
         .await
         .map_err(classify)?;
-    Ok(rows
-        .into_iter()
-        .map(|(k, s, f)| (k, Counts::new(s.max(0) as u64, f.max(0) as u64)))
-        .collect())
+    Ok(by_lineage(rows.into_iter().map(|(k, l, s, f)| {
+        (k, l, Counts::new(s.max(0) as u64, f.max(0) as u64))
+    })))
 }
 
 fn version(v: i64) -> u64 {
@@ -209,6 +226,10 @@ impl CatalogTx for Change {
         Box::pin(async move { active_models(&mut self.tx).await })
     }
 
+    fn model_lineages(&mut self) -> BoxFuture<'_, Result<Vec<ModelLineage>, StoreError>> {
+        Box::pin(async move { model_lineages(&mut self.tx).await })
+    }
+
     fn actions(&mut self) -> BoxFuture<'_, Result<Vec<ActionRecord>, StoreError>> {
         Box::pin(async move { list_actions(&mut self.tx).await })
     }
@@ -218,7 +239,7 @@ impl CatalogTx for Change {
         action: &'a str,
         mode: &'a str,
         model_class: &'a str,
-    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>> {
+    ) -> BoxFuture<'a, Result<HashMap<String, ByLineage>, StoreError>> {
         Box::pin(async move { counts(&mut self.tx, action, mode, model_class, true).await })
     }
 
@@ -229,11 +250,11 @@ impl CatalogTx for Change {
     ) -> BoxFuture<'a, Result<Inserted, StoreError>> {
         Box::pin(async move {
             let at = now();
-            let mut retired = None;
+            let mut retired: Option<(i64, i64)> = None;
             if replace {
-                retired = sqlx::query_scalar(
+                retired = sqlx::query_as(
                     "UPDATE models SET retired_at = $1 WHERE action = $2 AND mode = $3 \
-                     AND object_class = $4 AND retired_at IS NULL RETURNING id",
+                     AND object_class = $4 AND retired_at IS NULL RETURNING id, lineage",
                 )
                 .bind(&at)
                 .bind(&new.action)
@@ -247,12 +268,20 @@ impl CatalogTx for Change {
             {
                 return Ok(Inserted::Occupied(current));
             }
+            // The predecessor's lineage when its evidence is carried; else
+            // the new model's own id, taken from the sequence first so that
+            // the row can name it.
+            let carried = retired
+                .filter(|_| new.carry_evidence)
+                .map(|(_, lineage)| lineage);
             let parameters = serde_json::to_string(&new.parameters)
                 .map_err(|e| StoreError::Corrupt(format!("parameters: {e}")))?;
             let row: ModelRow = sqlx::query_as(sqlx::AssertSqlSafe(format!(
-                "INSERT INTO models (action, mode, object_class, name, parameters, uri, \
-                 training_executions, training_successes, promoted_from, created_at) \
-                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10) RETURNING {MODEL_COLUMNS}"
+                "WITH n AS (SELECT nextval(pg_get_serial_sequence('models', 'id')) AS id) \
+                 INSERT INTO models (id, action, mode, object_class, name, parameters, uri, \
+                 training_executions, training_successes, promoted_from, lineage, created_at) \
+                 SELECT n.id, $1, $2, $3, $4, $5, $6, $7, $8, $9, COALESCE($10, n.id), $11 \
+                 FROM n RETURNING {MODEL_COLUMNS}"
             )))
             .bind(&new.action)
             .bind(&new.mode)
@@ -263,6 +292,7 @@ impl CatalogTx for Change {
             .bind(new.training_executions)
             .bind(new.training_successes)
             .bind(new.promoted_from)
+            .bind(carried)
             .bind(&at)
             .fetch_one(&mut *self.tx)
             .await
@@ -270,7 +300,7 @@ impl CatalogTx for Change {
             self.dirty = true;
             Ok(Inserted::Model {
                 model: row.try_into()?,
-                retired,
+                retired: retired.map(|(id, _)| id),
             })
         })
     }
@@ -505,11 +535,13 @@ impl CatalogStore for PgStore {
                 .map_err(classify)?;
             let ontology = active_ontology(&mut tx).await?;
             let models = active_models(&mut tx).await?;
+            let lineages = model_lineages(&mut tx).await?;
             let actions = list_actions(&mut tx).await?;
             tx.commit().await.map_err(classify)?;
             Ok(CatalogSource {
                 ontology,
                 models,
+                lineages,
                 actions,
                 version: version(v),
             })
@@ -574,7 +606,7 @@ impl CatalogStore for PgStore {
         action: &'a str,
         mode: &'a str,
         model_class: &'a str,
-    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>> {
+    ) -> BoxFuture<'a, Result<HashMap<String, ByLineage>, StoreError>> {
         Box::pin(async move {
             let mut conn = self.pool.acquire().await.map_err(classify)?;
             counts(&mut conn, action, mode, model_class, true).await
@@ -586,7 +618,7 @@ impl CatalogStore for PgStore {
         action: &'a str,
         mode: &'a str,
         object_class: &'a str,
-    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>> {
+    ) -> BoxFuture<'a, Result<HashMap<String, ByLineage>, StoreError>> {
         Box::pin(async move {
             let mut conn = self.pool.acquire().await.map_err(classify)?;
             counts(&mut conn, action, mode, object_class, false).await

@@ -45,7 +45,7 @@ use sqlx::{PgConnection, Postgres, Transaction};
 
 use super::rows::{IDEMPOTENCY_COLUMNS, IdempotencyRow, SELECTION_REF_COLUMNS, SelectionRefRow};
 use super::{
-    IdempotencyClaim, IdempotencyRecord, ObjectKey, OutcomeOp, Reported, SelectionOp,
+    ByLineage, IdempotencyClaim, IdempotencyRecord, ObjectKey, OutcomeOp, Reported, SelectionOp,
     SelectionPlan, SelectionRef, SelectionRow, SelectionStored, SelectionTarget, Store, StoreError,
     WriteStats, WriteTicket, guarded, now,
 };
@@ -254,9 +254,9 @@ impl PgStore {
         .map_err(|e| Attempt::After(classify(e)))?;
         let (s, f) = if row.success { (1i64, 0i64) } else { (0, 1) };
         let (successes, failures): (i64, i64) = sqlx::query_as(
-            "INSERT INTO pair_counts (action, mode, object_class, model_class, successes, \
-             failures) VALUES ($1, $2, $3, $4, $5, $6) \
-             ON CONFLICT (action, mode, object_class, model_class) DO UPDATE SET \
+            "INSERT INTO pair_counts (action, mode, object_class, model_class, lineage, \
+             successes, failures) VALUES ($1, $2, $3, $4, $7, $5, $6) \
+             ON CONFLICT (action, mode, object_class, model_class, lineage) DO UPDATE SET \
              successes = pair_counts.successes + excluded.successes, \
              failures = pair_counts.failures + excluded.failures \
              RETURNING successes, failures",
@@ -267,6 +267,7 @@ impl PgStore {
         .bind(&row.model_class)
         .bind(s)
         .bind(f)
+        .bind(row.lineage)
         .fetch_one(&mut *tx)
         .await
         .map_err(|e| Attempt::After(classify(e)))?;
@@ -496,7 +497,7 @@ async fn lock_object(
     conn: &mut PgConnection,
     key: &ObjectKey,
     needs_counts: bool,
-) -> Result<(SuitabilityState, HashMap<String, Counts>, i64), StoreError> {
+) -> Result<(SuitabilityState, HashMap<String, ByLineage>, i64), StoreError> {
     // The row must exist for FOR UPDATE to lock anything; two replicas
     // creating it at once both succeed (DO NOTHING), then queue on the lock.
     sqlx::query(
@@ -527,8 +528,8 @@ async fn lock_object(
     };
     let mut counts = HashMap::new();
     if needs_counts {
-        let rows: Vec<(String, i64, i64)> = sqlx::query_as(
-            "SELECT model_class, successes, failures FROM pair_counts \
+        let rows: Vec<(String, i64, i64, i64)> = sqlx::query_as(
+            "SELECT model_class, lineage, successes, failures FROM pair_counts \
              WHERE action = $1 AND mode = $2 AND object_class = $3",
         )
         .bind(&key.action)
@@ -537,10 +538,10 @@ async fn lock_object(
         .fetch_all(&mut *conn)
         .await
         .map_err(classify)?;
-        counts = rows
-            .into_iter()
-            .map(|(m, s, f)| (m, Counts::new(s.max(0) as u64, f.max(0) as u64)))
-            .collect();
+        counts = super::by_lineage(
+            rows.into_iter()
+                .map(|(m, l, s, f)| (m, l, Counts::new(s.max(0) as u64, f.max(0) as u64))),
+        );
     }
     Ok((state, counts, id))
 }

@@ -14,9 +14,9 @@ use sqlx::FromRow;
 use super::{PgStore, classify};
 use crate::store::rows::{ExportDbRow, OutcomeDbRow, SelectionDbRow, json_column, keyset_bound};
 use crate::store::{
-    BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery, ObjectKey,
-    OutcomeFilter, OutcomeRecord, PairCounts, PairFilter, PairKey, ReadStore, RobotActivity,
-    RobotPage, SelectionFilter, SelectionRecord, StoreError,
+    BucketCounts, ByLineage, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery,
+    ObjectKey, OutcomeFilter, OutcomeRecord, PairCounts, PairFilter, PairKey, ReadStore,
+    RobotActivity, RobotPage, SelectionFilter, SelectionRecord, StoreError, by_lineage,
 };
 use crate::suitability::{Counts, SuitabilityState};
 
@@ -104,23 +104,25 @@ impl ReadStore for PgStore {
             macro_rules! sql {
                 ($order:literal) => {
                     concat!(
-                        "SELECT id, selection_id, action, mode, object_class, model_class, \
-                         model_id, success, robot_id, details, created_at FROM outcomes \
-                         WHERE ($1::text IS NULL OR action = $1) \
-                         AND ($2::text IS NULL OR mode = $2) \
-                         AND ($3::text IS NULL OR object_class = $3) \
-                         AND ($4::text IS NULL OR model_class = $4) \
-                         AND ($5::text IS NULL OR robot_id = $5) \
-                         AND ($6::text IS NULL OR created_at COLLATE \"C\" >= $6) ",
+                        "SELECT o.id, o.selection_id, o.action, o.mode, o.object_class, \
+                         o.model_class, o.model_id, COALESCE(m.lineage, m.id, 0) AS lineage, \
+                         o.success, o.robot_id, o.details, o.created_at FROM outcomes o \
+                         LEFT JOIN models m ON m.id = o.model_id \
+                         WHERE ($1::text IS NULL OR o.action = $1) \
+                         AND ($2::text IS NULL OR o.mode = $2) \
+                         AND ($3::text IS NULL OR o.object_class = $3) \
+                         AND ($4::text IS NULL OR o.model_class = $4) \
+                         AND ($5::text IS NULL OR o.robot_id = $5) \
+                         AND ($6::text IS NULL OR o.created_at COLLATE \"C\" >= $6) ",
                         $order
                     )
                 };
             }
             let after = keyset_bound(f.after_id, f.newest_first);
             let query = if f.newest_first {
-                sql!("AND id < $7 ORDER BY id DESC LIMIT $8")
+                sql!("AND o.id < $7 ORDER BY o.id DESC LIMIT $8")
             } else {
-                sql!("AND id > $7 ORDER BY id LIMIT $8")
+                sql!("AND o.id > $7 ORDER BY o.id LIMIT $8")
             };
             let rows: Vec<OutcomeDbRow> = sqlx::query_as(query)
                 .bind(f.action)
@@ -247,19 +249,19 @@ impl ReadStore for PgStore {
                 .map_err(classify)?;
             let mut out = Vec::with_capacity(groups.len());
             for g in &groups {
-                let rows: Vec<(String, String, i64, i64)> = sqlx::query_as(
-                    "SELECT object_class, model_class, successes, failures FROM pair_counts \
-                     WHERE action = $1 AND mode = $2",
+                let rows: Vec<(String, String, i64, i64, i64)> = sqlx::query_as(
+                    "SELECT object_class, model_class, lineage, successes, failures \
+                     FROM pair_counts WHERE action = $1 AND mode = $2",
                 )
                 .bind(&g.action)
                 .bind(&g.mode)
                 .fetch_all(&mut *tx)
                 .await
                 .map_err(classify)?;
-                let pair_counts = rows
-                    .into_iter()
-                    .map(|(o, m, s, f)| ((o, m), counts(s, f)))
-                    .collect();
+                let mut pair_counts: HashMap<(String, String), ByLineage> = HashMap::new();
+                for (o, m, l, s, f) in rows {
+                    pair_counts.entry((o, m)).or_default().set(l, counts(s, f));
+                }
                 let rows: Vec<(String, i64, String)> = sqlx::query_as(
                     "SELECT object_class, t, log_p FROM suitability_state \
                      WHERE action = $1 AND mode = $2",
@@ -292,10 +294,10 @@ impl ReadStore for PgStore {
     fn counts_for_object(
         &self,
         key: ObjectKey,
-    ) -> BoxFuture<'_, Result<HashMap<String, Counts>, StoreError>> {
+    ) -> BoxFuture<'_, Result<HashMap<String, ByLineage>, StoreError>> {
         Box::pin(async move {
-            let rows: Vec<(String, i64, i64)> = sqlx::query_as(
-                "SELECT model_class, successes, failures FROM pair_counts \
+            let rows: Vec<(String, i64, i64, i64)> = sqlx::query_as(
+                "SELECT model_class, lineage, successes, failures FROM pair_counts \
                  WHERE action = $1 AND mode = $2 AND object_class = $3",
             )
             .bind(&key.action)
@@ -304,10 +306,9 @@ impl ReadStore for PgStore {
             .fetch_all(&self.pool)
             .await
             .map_err(classify)?;
-            Ok(rows
-                .into_iter()
-                .map(|(m, s, f)| (m, counts(s, f)))
-                .collect())
+            Ok(by_lineage(
+                rows.into_iter().map(|(m, l, s, f)| (m, l, counts(s, f))),
+            ))
         })
     }
 
@@ -338,15 +339,17 @@ impl ReadStore for PgStore {
         Box::pin(async move {
             let after = filter.after.as_ref();
             // Byte order, as SQLite compares, for the order and the keyset.
-            let rows: Vec<(String, String, String, String, i64, i64)> = sqlx::query_as(
-                "SELECT action, mode, object_class, model_class, successes, failures \
+            let rows: Vec<(String, String, String, String, i64, i64, i64)> = sqlx::query_as(
+                "SELECT action, mode, object_class, model_class, lineage, successes, failures \
                  FROM pair_counts \
                  WHERE ($1::text IS NULL OR action = $1) AND ($2::text IS NULL OR mode = $2) \
                    AND ($3::text IS NULL OR \
                         (action COLLATE \"C\", mode COLLATE \"C\", object_class COLLATE \"C\", \
-                         model_class COLLATE \"C\") > ($3, $4::text, $5::text, $6::text)) \
+                         model_class COLLATE \"C\", lineage) \
+                        > ($3, $4::text, $5::text, $6::text, $7::bigint)) \
                  ORDER BY action COLLATE \"C\", mode COLLATE \"C\", \
-                          object_class COLLATE \"C\", model_class COLLATE \"C\" LIMIT $7",
+                          object_class COLLATE \"C\", model_class COLLATE \"C\", lineage \
+                 LIMIT $8",
             )
             .bind(filter.action.as_deref())
             .bind(filter.mode.as_deref())
@@ -354,6 +357,7 @@ impl ReadStore for PgStore {
             .bind(after.map(|k| k.mode.as_str()))
             .bind(after.map(|k| k.object_class.as_str()))
             .bind(after.map(|k| k.model_class.as_str()))
+            .bind(after.map(|k| k.lineage))
             .bind(filter.limit)
             .fetch_all(&self.pool)
             .await
@@ -361,12 +365,13 @@ impl ReadStore for PgStore {
             Ok(rows
                 .into_iter()
                 .map(
-                    |(action, mode, object_class, model_class, s, f)| PairCounts {
+                    |(action, mode, object_class, model_class, lineage, s, f)| PairCounts {
                         key: PairKey {
                             action,
                             mode,
                             object_class,
                             model_class,
+                            lineage,
                         },
                         counts: counts(s, f),
                     },

@@ -57,7 +57,7 @@ const MOVED: &str = "moved AS (\
     SELECT p.action AS action, p.mode AS mode, \
            COALESCE(mo.new_iri, p.object_class) AS object_class, \
            COALESCE(mm.new_iri, p.model_class) AS model_class, \
-           p.successes AS successes, p.failures AS failures \
+           p.lineage AS lineage, p.successes AS successes, p.failures AS failures \
     FROM pair_counts p \
     LEFT JOIN iri_mappings mo ON mo.ontology_id = $1 AND mo.old_iri = p.object_class \
     LEFT JOIN iri_mappings mm ON mm.ontology_id = $1 AND mm.old_iri = p.model_class \
@@ -84,11 +84,11 @@ pub(super) async fn remap_pairs(
     // the rows already at a mapped key are not among the moved ones.
     let merged: i64 = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
         "WITH {MOVED} SELECT COUNT(*)::bigint FROM (\
-           SELECT action, mode, object_class, model_class, COUNT(*) AS n FROM moved \
-           GROUP BY action, mode, object_class, model_class) g \
+           SELECT action, mode, object_class, model_class, lineage, COUNT(*) AS n \
+           FROM moved GROUP BY action, mode, object_class, model_class, lineage) g \
          WHERE g.n > 1 OR EXISTS (SELECT 1 FROM pair_counts e WHERE e.action = g.action \
            AND e.mode = g.mode AND e.object_class = g.object_class \
-           AND e.model_class = g.model_class)"
+           AND e.model_class = g.model_class AND e.lineage = g.lineage)"
     )))
     .bind(ontology_id)
     .fetch_one(&mut *conn)
@@ -97,10 +97,11 @@ pub(super) async fn remap_pairs(
     // One row per mapped key (GROUP BY): ON CONFLICT may touch a row once.
     sqlx::query(sqlx::AssertSqlSafe(format!(
         "WITH {MOVED} INSERT INTO pair_counts \
-           (action, mode, object_class, model_class, successes, failures) \
-         SELECT action, mode, object_class, model_class, SUM(successes), SUM(failures) \
-         FROM moved GROUP BY action, mode, object_class, model_class \
-         ON CONFLICT (action, mode, object_class, model_class) DO UPDATE SET \
+           (action, mode, object_class, model_class, lineage, successes, failures) \
+         SELECT action, mode, object_class, model_class, lineage, SUM(successes), \
+                SUM(failures) \
+         FROM moved GROUP BY action, mode, object_class, model_class, lineage \
+         ON CONFLICT (action, mode, object_class, model_class, lineage) DO UPDATE SET \
            successes = pair_counts.successes + excluded.successes, \
            failures = pair_counts.failures + excluded.failures"
     )))

@@ -19,12 +19,13 @@ use sqlx::{Sqlite, SqliteConnection};
 
 use super::remap;
 use super::{SqliteStore, StoreError};
-use crate::store::ObjectKey;
 use crate::store::catalog::{
     ActionRecord, CatalogSource, CatalogStore, CatalogTx, Inserted, IriMapping, ModelFilter,
-    ModelRecord, NewModel, NewOntology, OntologyRecord, PairsMoved, Publish, StoredOntology,
+    ModelLineage, ModelRecord, NewModel, NewOntology, OntologyRecord, PairsMoved, Publish,
+    StoredOntology,
 };
-use crate::suitability::{Counts, Hyperparameters, Policy, SuitabilityState};
+use crate::store::{ByLineage, ObjectKey};
+use crate::suitability::{Hyperparameters, Policy, SuitabilityState};
 
 /// The active model of a slot, if any.
 async fn active_in_slot(
@@ -135,6 +136,10 @@ impl CatalogTx for Change {
         Box::pin(async move { super::active_models(self.conn()?).await })
     }
 
+    fn model_lineages(&mut self) -> BoxFuture<'_, Result<Vec<ModelLineage>, StoreError>> {
+        Box::pin(async move { super::model_lineages(self.conn()?).await })
+    }
+
     fn actions(&mut self) -> BoxFuture<'_, Result<Vec<ActionRecord>, StoreError>> {
         Box::pin(async move { super::list_actions(self.conn()?).await })
     }
@@ -144,7 +149,7 @@ impl CatalogTx for Change {
         action: &'a str,
         mode: &'a str,
         model_class: &'a str,
-    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>> {
+    ) -> BoxFuture<'a, Result<HashMap<String, ByLineage>, StoreError>> {
         Box::pin(async move {
             super::counts_for_model_class(self.conn()?, action, mode, model_class).await
         })
@@ -351,11 +356,13 @@ impl CatalogStore for SqliteStore {
             let version = user_version(&mut tx).await?;
             let ontology = super::active_ontology(&mut tx).await?;
             let models = super::active_models(&mut tx).await?;
+            let lineages = super::model_lineages(&mut tx).await?;
             let actions = super::list_actions(&mut tx).await?;
             tx.commit().await?;
             Ok(CatalogSource {
                 ontology,
                 models,
+                lineages,
                 actions,
                 version,
             })
@@ -417,7 +424,7 @@ impl CatalogStore for SqliteStore {
         action: &'a str,
         mode: &'a str,
         model_class: &'a str,
-    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>> {
+    ) -> BoxFuture<'a, Result<HashMap<String, ByLineage>, StoreError>> {
         Box::pin(async move {
             let mut conn = self.read.acquire().await?;
             super::counts_for_model_class(&mut conn, action, mode, model_class).await
@@ -429,7 +436,7 @@ impl CatalogStore for SqliteStore {
         action: &'a str,
         mode: &'a str,
         object_class: &'a str,
-    ) -> BoxFuture<'a, Result<HashMap<String, Counts>, StoreError>> {
+    ) -> BoxFuture<'a, Result<HashMap<String, ByLineage>, StoreError>> {
         Box::pin(async move {
             let mut conn = self.read.acquire().await?;
             super::counts_for_object(&mut conn, action, mode, object_class).await

@@ -8,7 +8,8 @@ use crate::store::rows::{ModelRow, keyset_bound};
 
 /// Inserts a model. A second active model for the same (action, mode,
 /// object class) is a [`StoreError::Conflict`] unless `replace` is set, in
-/// which case the current one is retired first.
+/// which case the current one is retired first (and, with
+/// `carry_evidence`, its lineage continued).
 #[tracing::instrument(skip_all, fields(action = %new.action, mode = %new.mode, object_class = %new.object_class))]
 pub async fn insert_model(
     conn: &mut SqliteConnection,
@@ -16,11 +17,11 @@ pub async fn insert_model(
     replace: bool,
 ) -> Result<(ModelRecord, Option<i64>), StoreError> {
     let at = now();
-    let mut retired = None;
+    let mut retired: Option<(i64, Option<i64>)> = None;
     if replace {
-        retired = sqlx::query_scalar(
+        retired = sqlx::query_as(
             "UPDATE models SET retired_at = ? WHERE action = ? AND mode = ? AND object_class = ? \
-             AND retired_at IS NULL RETURNING id",
+             AND retired_at IS NULL RETURNING id, lineage",
         )
         .bind(&at)
         .bind(&new.action)
@@ -29,13 +30,23 @@ pub async fn insert_model(
         .fetch_optional(&mut *conn)
         .await?;
     }
+    // The predecessor's lineage when its evidence is carried, else NULL,
+    // which the statement turns into the new model's own id.
+    let carried = retired
+        .filter(|_| new.carry_evidence)
+        .map(|(id, lineage)| lineage.unwrap_or(id));
     let parameters = serde_json::to_string(&new.parameters)
         .map_err(|e| StoreError::Corrupt(format!("parameters: {e}")))?;
+    // The id is taken here rather than by the INSERT so that the row can
+    // name it as its own lineage; a catalog change is the only writer of
+    // models, one at a time, so MAX(id) + 1 is free.
     let row: ModelRow = sqlx::query_as(
-        "INSERT INTO models (action, mode, object_class, name, parameters, uri, training_executions, \
-         training_successes, promoted_from, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) \
+        "INSERT INTO models (id, action, mode, object_class, name, parameters, uri, \
+         training_executions, training_successes, promoted_from, lineage, created_at) \
+         SELECT n.id, ?, ?, ?, ?, ?, ?, ?, ?, ?, COALESCE(?, n.id), ? \
+         FROM (SELECT COALESCE(MAX(id), 0) + 1 AS id FROM models) n \
          RETURNING id, action, mode, object_class, name, parameters, uri, training_executions, \
-         training_successes, promoted_from, created_at, retired_at",
+         training_successes, promoted_from, lineage, created_at, retired_at",
     )
     .bind(&new.action)
     .bind(&new.mode)
@@ -46,10 +57,11 @@ pub async fn insert_model(
     .bind(new.training_executions)
     .bind(new.training_successes)
     .bind(new.promoted_from)
+    .bind(carried)
     .bind(&at)
     .fetch_one(&mut *conn)
     .await?;
-    Ok((row.try_into()?, retired))
+    Ok((row.try_into()?, retired.map(|(id, _)| id)))
 }
 
 /// Retires a model; returns it, or `None` if there is no such model, and
@@ -76,7 +88,7 @@ pub async fn get_model(
 ) -> Result<Option<ModelRecord>, StoreError> {
     sqlx::query_as::<_, ModelRow>(
         "SELECT id, action, mode, object_class, name, parameters, uri, training_executions, \
-         training_successes, promoted_from, created_at, retired_at FROM models WHERE id = ?",
+         training_successes, promoted_from, lineage, created_at, retired_at FROM models WHERE id = ?",
     )
     .bind(id)
     .fetch_optional(&mut *conn)
@@ -85,12 +97,32 @@ pub async fn get_model(
     .transpose()
 }
 
+/// Every model ever registered with its lineage, for the in-memory catalog.
+#[tracing::instrument(skip_all)]
+pub async fn model_lineages(
+    conn: &mut SqliteConnection,
+) -> Result<Vec<crate::store::ModelLineage>, StoreError> {
+    let rows: Vec<(i64, String, String, Option<i64>)> =
+        sqlx::query_as("SELECT id, action, mode, lineage FROM models ORDER BY id")
+            .fetch_all(&mut *conn)
+            .await?;
+    Ok(rows
+        .into_iter()
+        .map(|(id, action, mode, lineage)| crate::store::ModelLineage {
+            id,
+            action,
+            mode,
+            lineage: lineage.unwrap_or(id),
+        })
+        .collect())
+}
+
 /// Every active model, for the in-memory catalog.
 #[tracing::instrument(skip_all)]
 pub async fn active_models(conn: &mut SqliteConnection) -> Result<Vec<ModelRecord>, StoreError> {
     let rows: Vec<ModelRow> = sqlx::query_as(
         "SELECT id, action, mode, object_class, name, parameters, uri, training_executions, \
-         training_successes, promoted_from, created_at, retired_at FROM models \
+         training_successes, promoted_from, lineage, created_at, retired_at FROM models \
          WHERE retired_at IS NULL ORDER BY id",
     )
     .fetch_all(&mut *conn)
@@ -108,7 +140,7 @@ pub async fn list_models(
         ($tail:literal) => {
             concat!(
                 "SELECT id, action, mode, object_class, name, parameters, uri, training_executions, \
-                 training_successes, promoted_from, created_at, retired_at FROM models \
+                 training_successes, promoted_from, lineage, created_at, retired_at FROM models \
                  WHERE (?1 IS NULL OR action = ?1) AND (?2 IS NULL OR mode = ?2) \
                  AND (?3 IS NULL OR object_class = ?3) AND (?4 OR retired_at IS NULL) ",
                 $tail

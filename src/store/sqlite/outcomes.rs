@@ -2,53 +2,9 @@
 
 use sqlx::SqliteConnection;
 
-use super::{StoreError, now};
+use super::StoreError;
 use crate::store::rows::{OutcomeDbRow, keyset_bound};
 use crate::store::{OutcomeFilter, OutcomeRecord};
-
-/// What to store for one reported outcome.
-#[derive(Debug, Clone)]
-pub struct NewOutcome<'a> {
-    pub selection_id: Option<i64>,
-    pub action: &'a str,
-    pub mode: &'a str,
-    pub object_class: &'a str,
-    pub model_class: &'a str,
-    pub model_id: Option<i64>,
-    pub success: bool,
-    pub robot_id: Option<&'a str>,
-    pub details: &'a serde_json::Value,
-}
-
-/// Appends an outcome. Pair counts are a separate call
-/// ([`super::increment_pair`]) in the same transaction.
-#[tracing::instrument(skip_all, fields(selection_id = new.selection_id, success = new.success))]
-pub async fn insert_outcome(
-    conn: &mut SqliteConnection,
-    new: &NewOutcome<'_>,
-) -> Result<OutcomeRecord, StoreError> {
-    let details = serde_json::to_string(new.details)
-        .map_err(|e| StoreError::Corrupt(format!("details: {e}")))?;
-    let row: OutcomeDbRow = sqlx::query_as(
-        "INSERT INTO outcomes (selection_id, action, mode, object_class, model_class, model_id, \
-         success, robot_id, details, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) \
-         RETURNING id, selection_id, action, mode, object_class, model_class, model_id, \
-         success, robot_id, details, created_at",
-    )
-    .bind(new.selection_id)
-    .bind(new.action)
-    .bind(new.mode)
-    .bind(new.object_class)
-    .bind(new.model_class)
-    .bind(new.model_id)
-    .bind(i64::from(new.success))
-    .bind(new.robot_id)
-    .bind(details)
-    .bind(now())
-    .fetch_one(&mut *conn)
-    .await?;
-    row.try_into()
-}
 
 /// The id of the outcome reported for a selection, if there is one.
 #[tracing::instrument(skip(conn))]
@@ -73,11 +29,12 @@ pub(super) async fn list_outcomes(
     macro_rules! sql {
         ($order:literal) => {
             concat!(
-                "SELECT id, selection_id, action, mode, object_class, model_class, model_id, \
-                 success, robot_id, details, created_at FROM outcomes \
-                 WHERE (?1 IS NULL OR action = ?1) AND (?2 IS NULL OR mode = ?2) \
-                 AND (?3 IS NULL OR object_class = ?3) AND (?4 IS NULL OR model_class = ?4) \
-                 AND (?5 IS NULL OR robot_id = ?5) AND (?6 IS NULL OR created_at >= ?6) ",
+                "SELECT o.id, o.selection_id, o.action, o.mode, o.object_class, o.model_class, \
+                 o.model_id, COALESCE(m.lineage, m.id, 0) AS lineage, o.success, o.robot_id, \
+                 o.details, o.created_at FROM outcomes o LEFT JOIN models m ON m.id = o.model_id \
+                 WHERE (?1 IS NULL OR o.action = ?1) AND (?2 IS NULL OR o.mode = ?2) \
+                 AND (?3 IS NULL OR o.object_class = ?3) AND (?4 IS NULL OR o.model_class = ?4) \
+                 AND (?5 IS NULL OR o.robot_id = ?5) AND (?6 IS NULL OR o.created_at >= ?6) ",
                 $order
             )
         };
@@ -86,9 +43,9 @@ pub(super) async fn list_outcomes(
     // scan of the primary key in its direction.
     let after = keyset_bound(f.after_id, f.newest_first);
     let query = if f.newest_first {
-        sql!("AND id < ?7 ORDER BY id DESC LIMIT ?8")
+        sql!("AND o.id < ?7 ORDER BY o.id DESC LIMIT ?8")
     } else {
-        sql!("AND id > ?7 ORDER BY id LIMIT ?8")
+        sql!("AND o.id > ?7 ORDER BY o.id LIMIT ?8")
     };
     let rows: Vec<OutcomeDbRow> = sqlx::query_as(query)
         .bind(f.action.as_deref())

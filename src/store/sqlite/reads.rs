@@ -11,11 +11,10 @@ use super::{
     pair_counts_for_group, robot_activity, states_for_group,
 };
 use crate::store::{
-    BucketCounts, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery, ObjectKey,
-    OutcomeFilter, OutcomeRecord, PairCounts, PairFilter, ReadStore, RobotActivity, RobotPage,
-    SelectionFilter, SelectionRecord,
+    BucketCounts, ByLineage, ExportFilter, ExportRow, GroupKey, GroupSnapshot, HistogramQuery,
+    ObjectKey, OutcomeFilter, OutcomeRecord, PairCounts, PairFilter, ReadStore, RobotActivity,
+    RobotPage, SelectionFilter, SelectionRecord,
 };
-use crate::suitability::Counts;
 
 impl ReadStore for SqliteStore {
     fn list_selections(
@@ -94,7 +93,7 @@ impl ReadStore for SqliteStore {
     fn counts_for_object(
         &self,
         key: ObjectKey,
-    ) -> BoxFuture<'_, Result<HashMap<String, Counts>, StoreError>> {
+    ) -> BoxFuture<'_, Result<HashMap<String, ByLineage>, StoreError>> {
         Box::pin(async move {
             let mut conn = self.read().await?;
             counts_for_object(&mut conn, &key.action, &key.mode, &key.object_class).await

@@ -9,7 +9,7 @@ use sqlx::{FromRow, Sqlite, SqliteConnection, Transaction};
 use super::{StoreError, json_column};
 use crate::store::rows::ExportDbRow;
 use crate::store::{
-    ExportFilter, ExportRow, PairCounts, PairFilter, PairKey, RobotActivity, RobotPage,
+    ByLineage, ExportFilter, ExportRow, PairCounts, PairFilter, PairKey, RobotActivity, RobotPage,
 };
 use crate::suitability::{Counts, SuitabilityState};
 
@@ -22,29 +22,28 @@ pub(super) async fn begin_read(
 }
 
 /// Outcome counts of every (object class, model class) pair of (action, mode),
-/// keyed by (object IRI, model IRI).
+/// keyed by (object IRI, model IRI), per lineage.
 #[tracing::instrument(skip(conn))]
 pub(super) async fn pair_counts_for_group(
     conn: &mut SqliteConnection,
     action: &str,
     mode: &str,
-) -> Result<HashMap<(String, String), Counts>, StoreError> {
-    let rows: Vec<(String, String, i64, i64)> = sqlx::query_as(
-        "SELECT object_class, model_class, successes, failures FROM pair_counts \
+) -> Result<HashMap<(String, String), ByLineage>, StoreError> {
+    let rows: Vec<(String, String, i64, i64, i64)> = sqlx::query_as(
+        "SELECT object_class, model_class, lineage, successes, failures FROM pair_counts \
          WHERE action = ? AND mode = ?",
     )
     .bind(action)
     .bind(mode)
     .fetch_all(&mut *conn)
     .await?;
-    Ok(rows
-        .into_iter()
-        .map(|(o, m, s, f)| {
-            // CHECK constraints keep both >= 0.
-            let c = Counts::new(s.max(0) as u64, f.max(0) as u64);
-            ((o, m), c)
-        })
-        .collect())
+    let mut out: HashMap<(String, String), ByLineage> = HashMap::new();
+    for (o, m, l, s, f) in rows {
+        // CHECK constraints keep both >= 0.
+        let c = Counts::new(s.max(0) as u64, f.max(0) as u64);
+        out.entry((o, m)).or_default().set(l, c);
+    }
+    Ok(out)
 }
 
 /// The stored P_t of every object of (action, mode), keyed by object IRI.
@@ -178,6 +177,7 @@ struct PairDbRow {
     mode: String,
     object_class: String,
     model_class: String,
+    lineage: i64,
     successes: i64,
     failures: i64,
 }
@@ -191,10 +191,12 @@ pub(super) async fn pair_counts_page(
 ) -> Result<Vec<PairCounts>, StoreError> {
     let after = filter.after.as_ref();
     let rows: Vec<PairDbRow> = sqlx::query_as(
-        "SELECT action, mode, object_class, model_class, successes, failures FROM pair_counts \
+        "SELECT action, mode, object_class, model_class, lineage, successes, failures \
+         FROM pair_counts \
          WHERE (?1 IS NULL OR action = ?1) AND (?2 IS NULL OR mode = ?2) \
-           AND (?3 IS NULL OR (action, mode, object_class, model_class) > (?3, ?4, ?5, ?6)) \
-         ORDER BY action, mode, object_class, model_class LIMIT ?7",
+           AND (?3 IS NULL OR (action, mode, object_class, model_class, lineage) \
+                              > (?3, ?4, ?5, ?6, ?7)) \
+         ORDER BY action, mode, object_class, model_class, lineage LIMIT ?8",
     )
     .bind(filter.action.as_deref())
     .bind(filter.mode.as_deref())
@@ -202,6 +204,7 @@ pub(super) async fn pair_counts_page(
     .bind(after.map(|k| k.mode.as_str()))
     .bind(after.map(|k| k.object_class.as_str()))
     .bind(after.map(|k| k.model_class.as_str()))
+    .bind(after.map(|k| k.lineage))
     .bind(filter.limit)
     .fetch_all(&mut *conn)
     .await?;
@@ -215,6 +218,7 @@ pub(super) async fn pair_counts_page(
                 mode: r.mode,
                 object_class: r.object_class,
                 model_class: r.model_class,
+                lineage: r.lineage,
             },
         })
         .collect())

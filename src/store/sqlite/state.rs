@@ -5,6 +5,7 @@ use std::collections::HashMap;
 use sqlx::SqliteConnection;
 
 use super::{StoreError, json_column, now};
+use crate::store::{ByLineage, by_lineage};
 use crate::suitability::{Counts, SuitabilityState};
 
 pub(super) fn counts(successes: i64, failures: i64) -> Counts {
@@ -12,16 +13,17 @@ pub(super) fn counts(successes: i64, failures: i64) -> Counts {
     Counts::new(successes.max(0) as u64, failures.max(0) as u64)
 }
 
-/// Outcome counts of every model class tried on `object_class`.
+/// Outcome counts of every model class tried on `object_class`, by model
+/// class and lineage.
 #[tracing::instrument(skip(conn))]
 pub async fn counts_for_object(
     conn: &mut SqliteConnection,
     action: &str,
     mode: &str,
     object_class: &str,
-) -> Result<HashMap<String, Counts>, StoreError> {
-    let rows: Vec<(String, i64, i64)> = sqlx::query_as(
-        "SELECT model_class, successes, failures FROM pair_counts \
+) -> Result<HashMap<String, ByLineage>, StoreError> {
+    let rows: Vec<(String, i64, i64, i64)> = sqlx::query_as(
+        "SELECT model_class, lineage, successes, failures FROM pair_counts \
          WHERE action = ? AND mode = ? AND object_class = ?",
     )
     .bind(action)
@@ -29,22 +31,22 @@ pub async fn counts_for_object(
     .bind(object_class)
     .fetch_all(&mut *conn)
     .await?;
-    Ok(rows
-        .into_iter()
-        .map(|(m, s, f)| (m, counts(s, f)))
-        .collect())
+    Ok(by_lineage(
+        rows.into_iter().map(|(m, l, s, f)| (m, l, counts(s, f))),
+    ))
 }
 
-/// Outcome counts of the model of `model_class` on every object it was used for.
+/// Outcome counts of the models of `model_class` on every object they were
+/// used for, by object class and lineage.
 #[tracing::instrument(skip(conn))]
 pub async fn counts_for_model_class(
     conn: &mut SqliteConnection,
     action: &str,
     mode: &str,
     model_class: &str,
-) -> Result<HashMap<String, Counts>, StoreError> {
-    let rows: Vec<(String, i64, i64)> = sqlx::query_as(
-        "SELECT object_class, successes, failures FROM pair_counts \
+) -> Result<HashMap<String, ByLineage>, StoreError> {
+    let rows: Vec<(String, i64, i64, i64)> = sqlx::query_as(
+        "SELECT object_class, lineage, successes, failures FROM pair_counts \
          WHERE action = ? AND mode = ? AND model_class = ?",
     )
     .bind(action)
@@ -52,10 +54,9 @@ pub async fn counts_for_model_class(
     .bind(model_class)
     .fetch_all(&mut *conn)
     .await?;
-    Ok(rows
-        .into_iter()
-        .map(|(o, s, f)| (o, counts(s, f)))
-        .collect())
+    Ok(by_lineage(
+        rows.into_iter().map(|(o, l, s, f)| (o, l, counts(s, f))),
+    ))
 }
 
 /// Object classes with outcomes or suitability state for (action, mode), by IRI.
@@ -74,35 +75,6 @@ pub(super) async fn objects_with_experience(
     .bind(mode)
     .fetch_all(&mut *conn)
     .await?)
-}
-
-/// Adds one outcome to a pair's counts; returns the new counts.
-#[tracing::instrument(skip(conn))]
-pub async fn increment_pair(
-    conn: &mut SqliteConnection,
-    action: &str,
-    mode: &str,
-    object_class: &str,
-    model_class: &str,
-    success: bool,
-) -> Result<Counts, StoreError> {
-    let (s, f) = if success { (1, 0) } else { (0, 1) };
-    let (successes, failures): (i64, i64) = sqlx::query_as(
-        "INSERT INTO pair_counts (action, mode, object_class, model_class, successes, failures) \
-         VALUES (?, ?, ?, ?, ?, ?) \
-         ON CONFLICT (action, mode, object_class, model_class) DO UPDATE SET \
-         successes = successes + excluded.successes, failures = failures + excluded.failures \
-         RETURNING successes, failures",
-    )
-    .bind(action)
-    .bind(mode)
-    .bind(object_class)
-    .bind(model_class)
-    .bind(s)
-    .bind(f)
-    .fetch_one(&mut *conn)
-    .await?;
-    Ok(counts(successes, failures))
 }
 
 /// The stored P_t of an object, or the empty state (t = 0) when there is none.

@@ -47,11 +47,11 @@ use tokio::sync::{OwnedRwLockReadGuard, OwnedSemaphorePermit, RwLock, Semaphore,
 
 use super::super::ticket::AbandonOnDrop;
 use super::super::{
-    IdempotencyClaim, IdempotencyRecord, KeyUse, ObjectKey, OutcomeOp, OutcomeRow, Reported,
-    SelectionOp, SelectionRef, SelectionRow, SelectionStored, StoreError, WriteStats, WriteTicket,
-    guarded, now,
+    ByLineage, IdempotencyClaim, IdempotencyRecord, KeyUse, ObjectKey, OutcomeOp, OutcomeRow,
+    Reported, SelectionOp, SelectionRef, SelectionRow, SelectionStored, StoreError, WriteStats,
+    WriteTicket, guarded, now,
 };
-use crate::suitability::{Counts, SuitabilityState};
+use crate::suitability::SuitabilityState;
 
 mod sql;
 
@@ -303,7 +303,8 @@ impl Gate {
 #[derive(Debug, Default)]
 struct ObjectState {
     state: SuitabilityState,
-    counts: HashMap<String, Counts>,
+    /// By model class IRI, per lineage.
+    counts: HashMap<String, ByLineage>,
 }
 
 /// Committed state the writer remembers between batches.
@@ -432,8 +433,9 @@ struct Rows {
     /// The dirty states, serialised: (key, log_p JSON, t).
     states: Vec<(ObjectKey, String, i64)>,
     outcomes: Vec<NewOutcome>,
-    /// (key, model class) -> (successes, failures) added by this batch.
-    count_deltas: HashMap<(ObjectKey, String), (i64, i64)>,
+    /// (key, model class, lineage) -> (successes, failures) added by this
+    /// batch.
+    count_deltas: HashMap<(ObjectKey, String, i64), (i64, i64)>,
     /// Claimed keys with the index of their outcome.
     keys: Vec<(IdempotencyClaim, usize)>,
     /// Claimed keys with the index of their selection.
@@ -895,16 +897,12 @@ impl Writer {
                             continue;
                         }
                     };
-                    let counts = object
+                    let mut pair = object
                         .counts
                         .get(&row.model_class)
-                        .copied()
+                        .cloned()
                         .unwrap_or_default();
-                    let counts = if row.success {
-                        Counts::new(counts.successes + 1, counts.failures)
-                    } else {
-                        Counts::new(counts.successes, counts.failures + 1)
-                    };
+                    let counts = pair.record(row.lineage, row.success);
                     let id = next_outcome;
                     let created_at = now();
                     let response = match guarded(|| plan.render(id, &created_at, &row, counts)) {
@@ -916,10 +914,10 @@ impl Writer {
                     };
                     // Committed to the batch from here on.
                     next_outcome += 1;
-                    object.counts.insert(row.model_class.clone(), counts);
+                    object.counts.insert(row.model_class.clone(), pair);
                     let delta = rows
                         .count_deltas
-                        .entry((key, row.model_class.clone()))
+                        .entry((key, row.model_class.clone(), row.lineage))
                         .or_default();
                     if row.success {
                         delta.0 += 1;
@@ -1201,7 +1199,7 @@ mod tests {
             self: Box<Self>,
             id: i64,
             state: &SuitabilityState,
-            _counts: &HashMap<String, Counts>,
+            _counts: &HashMap<String, ByLineage>,
         ) -> Result<SelectionDecided, crate::store::Rejection> {
             let t = state.t + 1;
             Ok(SelectionDecided {

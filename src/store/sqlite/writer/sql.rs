@@ -18,10 +18,10 @@ use std::time::Duration;
 
 use rusqlite::{Connection, OpenFlags, OptionalExtension, TransactionBehavior, params};
 
-use super::super::super::{IdempotencyRecord, ObjectKey, SelectionRef, StoreError, now};
+use super::super::super::{ByLineage, IdempotencyRecord, ObjectKey, SelectionRef, StoreError, now};
 use super::Rows;
 use crate::store::rows::{IDEMPOTENCY_COLUMNS, IdempotencyRow, decision_column, json_column};
-use crate::suitability::{Counts, SuitabilityState};
+use crate::suitability::SuitabilityState;
 
 /// Statements each connection keeps prepared; a batch uses under a dozen.
 const STATEMENT_CACHE: usize = 32;
@@ -169,13 +169,21 @@ fn write(conn: &Connection, rows: &Rows) -> Result<(), StoreError> {
     // Increments, not absolute values: the statement stays right even
     // if the cache were ever behind the table.
     let mut add = conn.prepare_cached(
-        "INSERT INTO pair_counts (action, mode, object_class, model_class, successes, failures) \
-         VALUES (?1, ?2, ?3, ?4, ?5, ?6) \
-         ON CONFLICT (action, mode, object_class, model_class) DO UPDATE SET \
+        "INSERT INTO pair_counts (action, mode, object_class, model_class, lineage, successes, \
+         failures) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7) \
+         ON CONFLICT (action, mode, object_class, model_class, lineage) DO UPDATE SET \
          successes = successes + excluded.successes, failures = failures + excluded.failures",
     )?;
-    for ((key, model), (s, f)) in &rows.count_deltas {
-        add.execute(params![key.action, key.mode, key.object_class, model, s, f])?;
+    for ((key, model, lineage), (s, f)) in &rows.count_deltas {
+        add.execute(params![
+            key.action,
+            key.mode,
+            key.object_class,
+            model,
+            lineage,
+            s,
+            f
+        ])?;
     }
 
     let mut claim = conn.prepare_cached(
@@ -308,7 +316,7 @@ pub(super) fn idempotency_records(
 pub(super) fn object(
     conn: &Connection,
     key: &ObjectKey,
-) -> Result<(SuitabilityState, HashMap<String, Counts>), StoreError> {
+) -> Result<(SuitabilityState, HashMap<String, ByLineage>), StoreError> {
     let stored: Option<(i64, String)> = conn
         .prepare_cached(
             "SELECT t, log_p FROM suitability_state \
@@ -325,9 +333,9 @@ pub(super) fn object(
             log_p: json_column("suitability_state.log_p", &log_p)?,
         },
     };
-    let mut counts = HashMap::new();
+    let mut counts: HashMap<String, ByLineage> = HashMap::new();
     let mut q = conn.prepare_cached(
-        "SELECT model_class, successes, failures FROM pair_counts \
+        "SELECT model_class, lineage, successes, failures FROM pair_counts \
          WHERE action = ?1 AND mode = ?2 AND object_class = ?3",
     )?;
     let rows = q.query_map(params![key.action, key.mode, key.object_class], |r| {
@@ -335,11 +343,15 @@ pub(super) fn object(
             r.get::<_, String>(0)?,
             r.get::<_, i64>(1)?,
             r.get::<_, i64>(2)?,
+            r.get::<_, i64>(3)?,
         ))
     })?;
     for row in rows {
-        let (model, s, f) = row?;
-        counts.insert(model, super::super::state::counts(s, f));
+        let (model, lineage, s, f) = row?;
+        counts
+            .entry(model)
+            .or_default()
+            .set(lineage, super::super::state::counts(s, f));
     }
     Ok((state, counts))
 }
