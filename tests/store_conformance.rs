@@ -2206,8 +2206,12 @@ mod reads {
 /// changes through [`suitgraph::store::CatalogTx`], reads, and the catalog
 /// version, on every engine.
 mod catalog {
+    use std::collections::HashMap;
     use std::sync::atomic::{AtomicU64, Ordering};
     use std::time::Duration;
+
+    use super::{Select, SelectionOp};
+    use suitgraph::suitability::Counts;
 
     use suitgraph::ontology::{Format, Limits};
     use suitgraph::service::catalog::{InitialOntology, load};
@@ -2680,6 +2684,133 @@ mod catalog {
         );
     }
 
+    /// Issue 18, finding 6: a replacement starts a lineage of its own
+    /// unless it carries its predecessor's evidence; outcomes count for the
+    /// lineage of the model they name, and the counts of every lineage
+    /// equal its outcomes.
+    pub async fn a_replacement_starts_a_lineage_unless_it_carries_evidence(store: &dyn Store) {
+        let (first, _) = register(store, "urn:test#Model", "first").await;
+        assert_eq!(
+            first.lineage, first.id,
+            "a new model starts its own lineage"
+        );
+        let replace = |name: &str, carry: bool| {
+            let mut m = new_model("urn:test#Model", name);
+            m.carry_evidence = carry;
+            m
+        };
+        let mut tx = store.begin_change().await.unwrap();
+        let Inserted::Model { model: second, .. } = tx
+            .insert_model(&replace("second", false), true)
+            .await
+            .unwrap()
+        else {
+            panic!("replace stores");
+        };
+        let Inserted::Model {
+            model: third,
+            retired,
+        } = tx
+            .insert_model(&replace("third", true), true)
+            .await
+            .unwrap()
+        else {
+            panic!("replace stores");
+        };
+        assert_eq!(retired, Some(second.id));
+        assert_eq!(second.lineage, second.id, "not carried: its own lineage");
+        assert_eq!(
+            third.lineage, second.id,
+            "carried: the predecessor's lineage"
+        );
+        let lineages: Vec<(i64, i64)> = tx
+            .model_lineages()
+            .await
+            .unwrap()
+            .into_iter()
+            .map(|m| (m.id, m.lineage))
+            .collect();
+        assert_eq!(
+            lineages,
+            [
+                (first.id, first.id),
+                (second.id, second.id),
+                (third.id, second.id)
+            ]
+        );
+        commit(tx).await;
+        assert_eq!(
+            store.get_model(third.id).await.unwrap(),
+            Some(third.clone())
+        );
+        let source = store.catalog_source().await.unwrap();
+        assert_eq!(source.lineages.len(), 3);
+        assert_eq!(source.models, vec![third.clone()]);
+
+        // One outcome of the first model (a late report), two of the third.
+        let mut rendered = Vec::new();
+        for (model, success) in [(&first, true), (&third, false), (&third, false)] {
+            let (mut plan, given) = report("Cup", None, success);
+            plan.model = Some((model.id, model.lineage));
+            store.report(OutcomeOp { claim: None, plan }).await.unwrap();
+            rendered.push(given.lock().unwrap().counts.unwrap());
+        }
+        assert_eq!(
+            rendered,
+            [Counts::new(1, 0), Counts::new(0, 1), Counts::new(0, 2)],
+            "each outcome is answered with its own lineage's counts"
+        );
+        let on_cup = store.object_counts("grasp", "default", CUP).await.unwrap();
+        let pair = &on_cup["urn:test#Model"];
+        assert_eq!(pair.of(first.lineage), Counts::new(1, 0));
+        assert_eq!(pair.of(third.lineage), Counts::new(0, 2));
+        assert_eq!(pair.of(9999), Counts::default());
+        let (plan, seen) = Select::new("Cup");
+        store.select(SelectionOp::new(plan)).await.unwrap();
+        let seen = seen.lock().unwrap().clone().unwrap();
+        assert_eq!(
+            &seen.counts["urn:test#Model"], pair,
+            "the selection reads the same"
+        );
+
+        // The invariant: per lineage, the counts are its outcomes.
+        let outcomes = store
+            .list_outcomes(suitgraph::store::OutcomeFilter {
+                limit: 100,
+                ..Default::default()
+            })
+            .await
+            .unwrap();
+        let mut from_outcomes: HashMap<i64, (u64, u64)> = HashMap::new();
+        for o in &outcomes {
+            let e = from_outcomes.entry(o.row.lineage).or_default();
+            if o.row.success {
+                e.0 += 1;
+            } else {
+                e.1 += 1;
+            }
+        }
+        let pairs = store
+            .pair_counts_page(suitgraph::store::PairFilter {
+                limit: 100,
+                ..Default::default()
+            })
+            .await
+            .unwrap();
+        let mut from_counts: HashMap<i64, (u64, u64)> = HashMap::new();
+        for p in &pairs {
+            let e = from_counts.entry(p.key.lineage).or_default();
+            e.0 += p.counts.successes;
+            e.1 += p.counts.failures;
+        }
+        assert_eq!(from_counts, from_outcomes);
+        assert_eq!(
+            pairs.iter().map(|p| p.key.lineage).collect::<Vec<_>>(),
+            [first.lineage, second.id],
+            "one row per lineage, by lineage"
+        );
+    }
+
     pub async fn pair_counts_are_read_from_both_sides(store: &dyn Store) {
         for (object, success) in [("Cup", true), ("Cup", false), ("Mug", true)] {
             let (plan, _) = report(object, None, success);
@@ -2972,6 +3103,13 @@ mod catalog {
                 async fn an_occupied_slot_is_refused_unless_replaced() {
                     let Some(e) = engine().await else { return };
                     super::an_occupied_slot_is_refused_unless_replaced(&*e.store).await;
+                }
+
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn a_replacement_starts_a_lineage_unless_it_carries_evidence() {
+                    let Some(e) = engine().await else { return };
+                    super::a_replacement_starts_a_lineage_unless_it_carries_evidence(&*e.store)
+                        .await;
                 }
 
                 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -3331,4 +3469,160 @@ async fn postgres_a_write_plans_on_the_catalog_its_transaction_sees() {
         ReportAnswer::Created(format!("{{\"model_id\":{}}}", banana.id)),
         "the outcome names the model b registered"
     );
+}
+
+/// Issue 18, finding 6: the lineage migration (SQLite 0006, PostgreSQL
+/// 0005) on a database written before it. The models of one slot shared
+/// its counts then, so they become one lineage (the oldest model's) and the
+/// counts stay where they were; a pair whose model class never had a model
+/// goes to lineage 0.
+mod lineage_migration {
+    use super::*;
+    use suitgraph::store::{PairFilter, PairKey};
+
+    /// Copies the migrations before `first_new` of `engine` into a folder.
+    fn migrations_before(engine: &str, first_new: &str) -> tempfile::TempDir {
+        let dir = tempfile::tempdir().unwrap();
+        for entry in std::fs::read_dir(format!("migrations/{engine}")).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_str().unwrap().to_string();
+            if name.as_str() < first_new {
+                std::fs::copy(&path, dir.path().join(&name)).unwrap();
+            }
+        }
+        dir
+    }
+
+    const LEGACY: [&str; 9] = [
+        "INSERT INTO models (id, action, mode, object_class, name, created_at, retired_at) \
+         VALUES (1, 'grasp', 'default', 'urn:test#Apple', 'a1', 't', 't')",
+        "INSERT INTO models (id, action, mode, object_class, name, created_at) \
+         VALUES (2, 'grasp', 'default', 'urn:test#Apple', 'a2', 't')",
+        "INSERT INTO models (id, action, mode, object_class, name, created_at) \
+         VALUES (3, 'grasp', 'default', 'urn:test#Banana', 'b', 't')",
+        "INSERT INTO models (id, action, mode, object_class, name, created_at, retired_at) \
+         VALUES (4, 'grasp', 'default', 'urn:test#Pear', 'p', 't', 't')",
+        "INSERT INTO pair_counts VALUES ('grasp', 'default', 'urn:test#Orange', \
+         'urn:test#Apple', 3, 1)",
+        "INSERT INTO pair_counts VALUES ('grasp', 'default', 'urn:test#Orange', \
+         'urn:test#Banana', 1, 0)",
+        "INSERT INTO pair_counts VALUES ('grasp', 'default', 'urn:test#Orange', \
+         'urn:test#Pear', 0, 2)",
+        "INSERT INTO pair_counts VALUES ('grasp', 'default', 'urn:test#Orange', \
+         'urn:test#Hammer', 1, 1)",
+        "INSERT INTO pair_counts VALUES ('grasp', 'side', 'urn:test#Orange', \
+         'urn:test#Apple', 5, 0)",
+    ];
+
+    async fn check(store: &dyn Store) {
+        let mut lineages = Vec::new();
+        for id in 1..=4 {
+            lineages.push(store.get_model(id).await.unwrap().unwrap().lineage);
+        }
+        assert_eq!(lineages, [1, 1, 3, 4], "a slot's models are one lineage");
+        let pairs = store
+            .pair_counts_page(PairFilter {
+                limit: 100,
+                ..PairFilter::default()
+            })
+            .await
+            .unwrap();
+        let got: Vec<(String, String, i64, u64, u64)> = pairs
+            .into_iter()
+            .map(|p| {
+                let PairKey {
+                    mode,
+                    model_class,
+                    lineage,
+                    ..
+                } = p.key;
+                (
+                    mode,
+                    model_class,
+                    lineage,
+                    p.counts.successes,
+                    p.counts.failures,
+                )
+            })
+            .collect();
+        let row = |mode: &str, class: &str, lineage, s, f| {
+            (mode.to_string(), format!("urn:test#{class}"), lineage, s, f)
+        };
+        assert_eq!(
+            got,
+            [
+                row("default", "Apple", 1, 3, 1),
+                row("default", "Banana", 3, 1, 0),
+                row("default", "Hammer", 0, 1, 1),
+                row("default", "Pear", 4, 0, 2),
+                // No model of side: its row counts for no model.
+                row("side", "Apple", 0, 5, 0),
+            ]
+        );
+        // The active Apple model sees its slot's legacy counts.
+        let on_orange = store
+            .object_counts("grasp", "default", "urn:test#Orange")
+            .await
+            .unwrap();
+        assert_eq!(on_orange["urn:test#Apple"].of(1), Counts::new(3, 1));
+    }
+
+    #[tokio::test]
+    async fn sqlite_legacy_counts_become_their_slots_lineage() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("legacy.db");
+        let old = migrations_before("sqlite", "0006");
+        {
+            let options = sqlx::sqlite::SqliteConnectOptions::new()
+                .filename(&path)
+                .create_if_missing(true);
+            let pool = sqlx::SqlitePool::connect_with(options).await.unwrap();
+            sqlx::migrate::Migrator::new(old.path())
+                .await
+                .unwrap()
+                .run(&pool)
+                .await
+                .unwrap();
+            for sql in LEGACY {
+                sqlx::query(sql).execute(&pool).await.unwrap();
+            }
+            pool.close().await;
+        }
+        let store = SqliteStore::connect(path.to_str().unwrap(), WriterConfig::default())
+            .await
+            .unwrap();
+        check(&store).await;
+        store.close().await;
+    }
+
+    #[tokio::test]
+    async fn postgres_legacy_counts_become_their_slots_lineage() {
+        let Some(db) = pg::TestDb::create().await else {
+            return;
+        };
+        let old = migrations_before("postgres", "0005");
+        {
+            let pool = sqlx::PgPool::connect(&db.url).await.unwrap();
+            sqlx::migrate::Migrator::new(old.path())
+                .await
+                .unwrap()
+                .run(&pool)
+                .await
+                .unwrap();
+            for sql in LEGACY {
+                sqlx::query(sql).execute(&pool).await.unwrap();
+            }
+            // The ids were given explicitly: the sequence follows them.
+            sqlx::query("SELECT setval('models_id_seq', 4)")
+                .execute(&pool)
+                .await
+                .unwrap();
+            pool.close().await;
+        }
+        let store = PgStore::connect(&db.url, PgConfig::default())
+            .await
+            .unwrap();
+        check(&store).await;
+        store.close().await;
+    }
 }

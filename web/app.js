@@ -436,12 +436,13 @@ async function renderModel(route) {
     return;
   }
   const m = await api(`/v1/models/${encodeURIComponent(route.arg)}`);
-  const g = await api(`/v1/heuristics/generalisation?${qs({ action: m.action, mode: m.mode, model_class: m.object_class.iri })}`);
+  // model_id: this model's own record, not its class's current model's.
+  const g = await api(`/v1/heuristics/generalisation?${qs({ action: m.action, mode: m.mode, model_class: m.object_class.iri, model_id: m.id })}`);
   const admin = S.role === 'admin';
   const refusal = !m.active ? 'the model is retired' : !g.meets_tau ? ({ siblings_below_tau: 'some siblings are below τ', no_siblings: 'the class has no siblings' }[g.reason] || g.reason) : '';
   $('#view').innerHTML = `
   <section class="wide" id="model-view"><h2>Model ${m.id}: ${esc(m.name)}</h2>
-    <p>${esc(m.action)} / ${esc(m.mode)} for ${classLink(m.object_class)} · ${m.active ? 'active' : 'retired ' + esc(m.retired_at)} · created ${esc(m.created_at)}${m.promoted_from ? ` · promoted from <a href="#/model/${m.promoted_from}">${m.promoted_from}</a>` : ''}</p>
+    <p>${esc(m.action)} / ${esc(m.mode)} for ${classLink(m.object_class)} · ${m.active ? 'active' : 'retired ' + esc(m.retired_at)} · created ${esc(m.created_at)}${m.promoted_from ? ` · promoted from <a href="#/model/${m.promoted_from}">${m.promoted_from}</a>` : ''}${m.lineage !== m.id ? ` · keeps the evidence of model <a href="#/model/${m.lineage}">${m.lineage}</a>'s lineage` : ''}</p>
     <p>Generalisation heuristic (τ ${g.tau}): <strong>${g.meets_tau ? 'every sibling meets τ: the model may move up to ' + g.parents.map((p) => esc(p.name)).join(', ') : esc(refusal)}</strong></p>
     ${admin ? `<p><button id="promote"${refusal ? ' disabled' : ''}>Promote to ${g.parents.map((p) => esc(p.name)).join(', ') || 'parent'}</button> <span id="promote-result" class="muted">${refusal ? 'Not allowed: ' + esc(refusal) + '.' : ''}</span></p>` : '<p class="muted">Promotion needs an admin token.</p>'}
   </section>

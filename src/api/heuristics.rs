@@ -34,6 +34,12 @@ pub struct GeneralisationQuery {
     /// The class o whose model M_o is checked (IRI or unique local name).
     #[param(value_type = super::contract::ClassRefSchema)]
     pub model_class: String,
+    /// A model of `model_class` in this action and mode, active or retired,
+    /// to check on its own record (default: the class's active model). A
+    /// model replaced without `carry_evidence` keeps its record, and its
+    /// successor starts from the prior.
+    #[param(minimum = 1)]
+    pub model_id: Option<i64>,
 }
 
 /// M_o used on one sibling õ of o.
@@ -118,8 +124,8 @@ impl From<&GeneralisationCheck> for GeneralisationDto {
     responses(
         (status = 200, body = GeneralisationDto),
         (status = 400, body = super::Problem),
-        (status = 404, description = "Unknown class, the class has no active model for the action and mode, or unknown action (not in use: no stored hyperparameters, no active model; `suggestions` lists close names)", body = super::Problem),
-        (status = 422, body = super::Problem),
+        (status = 404, description = "Unknown class, the class has no active model for the action and mode, no model `model_id`, unknown action (not in use: no stored hyperparameters, no active model) or unknown mode (no model of the action was ever registered in it; `default` always is known); `suggestions` lists close names", body = super::Problem),
+        (status = 422, description = "`model_id` is a model of another action, mode or class, or an ambiguous class name", body = super::Problem),
     )
 )]
 #[tracing::instrument(skip(state))]
@@ -131,7 +137,7 @@ async fn generalisation_check(
     let mode = Name::mode(q.mode.as_deref())?;
     let check = state
         .service
-        .generalisation_check(action.as_str(), mode.as_str(), &q.model_class)
+        .generalisation_check(action.as_str(), mode.as_str(), &q.model_class, q.model_id)
         .await?;
     Ok(ApiJson(GeneralisationDto::from(&check)))
 }

@@ -130,22 +130,45 @@ pub struct SpecificationCheck {
 }
 
 impl Service {
-    /// Generalisation heuristic for the active model of `model_class`.
+    /// Generalisation heuristic for the active model of `model_class`, or
+    /// for model `model_id` of that class (active or retired), each judged
+    /// on its own lineage's record.
     pub async fn generalisation_check(
         &self,
         action: &str,
         mode: &str,
         model_class: &str,
+        model_id: Option<i64>,
     ) -> Result<GeneralisationCheck, ServiceError> {
         let catalog = self.knowledge.snapshot();
         require_action(&catalog, action)?;
         require_mode(&catalog, action, mode)?;
         let o = resolve(&catalog, "model_class", model_class)?;
-        let model = catalog
-            .group(action, mode)
-            .model(o)
-            .ok_or_else(|| no_model(&catalog, o, action, mode))?;
-        let model = (model.id, model.lineage);
+        let model = match model_id {
+            None => {
+                let m = catalog
+                    .group(action, mode)
+                    .model(o)
+                    .ok_or_else(|| no_model(&catalog, o, action, mode))?;
+                (m.id, m.lineage)
+            }
+            Some(id) => {
+                let m = self
+                    .store
+                    .get_model(id)
+                    .await?
+                    .ok_or_else(|| ServiceError::NotFound(format!("no model with id {id}")))?;
+                let iri = catalog.taxonomy().iri(o);
+                if m.action != action || m.mode != mode || m.object_class != iri {
+                    return Err(ServiceError::Invalid(format!(
+                        "model {id} is for action '{}', mode '{}' and class {}, not '{action}', \
+                         '{mode}' and {iri}",
+                        m.action, m.mode, m.object_class
+                    )));
+                }
+                (m.id, m.lineage)
+            }
+        };
         let counts = self
             .store
             .model_class_counts(action, mode, catalog.taxonomy().iri(o))

@@ -516,3 +516,268 @@ async fn models_survive_a_restart() {
     assert_eq!(c["candidates"].as_array().unwrap().len(), 1);
     assert_eq!(c["candidates"][0]["model_id"], id);
 }
+
+/// A candidate of Orange's standing for grasp, by class name.
+async fn on_orange(app: &crate::helpers::TestApp, model: &str) -> Value {
+    let s = json(
+        app.get("/v1/suitability?action=grasp&object_class=Orange")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    s["objects"][0]["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["object_class"]["name"] == model)
+        .unwrap_or_else(|| panic!("{model} in {s}"))
+        .clone()
+}
+
+fn counts(v: &Value) -> (u64, u64) {
+    (
+        v["successes"].as_u64().unwrap(),
+        v["failures"].as_u64().unwrap(),
+    )
+}
+
+/// Per lineage, the successes and failures of the exported pair counts and
+/// of the stored outcomes (each outcome counted for its model's lineage):
+/// the invariant "counts equal the stored outcomes".
+async fn counts_and_outcomes_per_lineage(
+    app: &crate::helpers::TestApp,
+) -> (
+    std::collections::BTreeMap<i64, (u64, u64)>,
+    std::collections::BTreeMap<i64, (u64, u64)>,
+) {
+    let mut from_counts = std::collections::BTreeMap::new();
+    let text = app
+        .get("/v1/export/posteriors?format=jsonl")
+        .await
+        .text()
+        .await
+        .unwrap();
+    for line in text.lines() {
+        let p: Value = serde_json::from_str(line).unwrap();
+        let e: &mut (u64, u64) = from_counts
+            .entry(p["lineage"].as_i64().unwrap())
+            .or_default();
+        e.0 += p["successes"].as_u64().unwrap();
+        e.1 += p["failures"].as_u64().unwrap();
+    }
+    let models = json(
+        app.get("/v1/models?include_retired=true&limit=1000").await,
+        StatusCode::OK,
+    )
+    .await;
+    let lineage_of = |id: &Value| {
+        models["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|m| m["id"] == *id)
+            .map(|m| m["lineage"].as_i64().unwrap())
+            .unwrap()
+    };
+    let mut from_outcomes = std::collections::BTreeMap::new();
+    let outcomes = json(app.get("/v1/outcomes?limit=1000").await, StatusCode::OK).await;
+    for o in outcomes["items"].as_array().unwrap() {
+        let e: &mut (u64, u64) = from_outcomes.entry(lineage_of(&o["model_id"])).or_default();
+        if o["success"] == true {
+            e.0 += 1;
+        } else {
+            e.1 += 1;
+        }
+    }
+    (from_counts, from_outcomes)
+}
+
+/// Issue 18, finding 6: a replaced model is a different policy. By default
+/// the replacement starts from the prior (its own lineage) and its class is
+/// dropped from other objects' P_t, while the old model keeps its record
+/// and its late outcomes; `carry_evidence` keeps the predecessor's record.
+/// Every reader agrees, and per lineage the counts equal the outcomes.
+#[tokio::test]
+async fn a_replacement_starts_from_the_prior_unless_it_carries_the_evidence() {
+    let app = spawn().await;
+    let old = app.add_model("grasp", "Apple").await;
+    app.add_model("grasp", "Banana").await;
+    // Apple's model fails on Orange six times; a selection then weighs
+    // that into Orange's P_t, and one more, of Apple's model, is pending.
+    app.report_many("grasp", "Orange", "Apple", 0, 6).await;
+    app.select(&json!({"action": "grasp", "object_class": "Orange"}))
+        .await;
+    let apple_only = json!({"action": "grasp", "object_class": "Orange", "exclude": ["Banana"]});
+    let pending = app.select(&apple_only).await;
+    assert_eq!(pending["model"]["id"], old);
+    let before = on_orange(&app, "Apple").await;
+    assert_eq!(counts(&before), (0, 6));
+    assert!(before["prior"].as_f64().unwrap() < 0.5, "{before}");
+
+    let replaced = json(
+        app.post_json(
+            "/v1/models",
+            &json!({"action": "grasp", "object_class": "Apple", "name": "v2", "replace": true}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    let new = replaced["id"].as_i64().unwrap();
+    assert_eq!(replaced["retired_model_id"], old);
+    assert_eq!(replaced["lineage"], new, "its own lineage");
+    assert_eq!(replaced["states_reset"], 1, "Orange's P_t");
+
+    // Every reader shows the new model from the prior.
+    let apple = on_orange(&app, "Apple").await;
+    assert_eq!(
+        (apple["model_id"].as_i64(), counts(&apple)),
+        (Some(new), (0, 0))
+    );
+    // Dropped from Orange's P_t, it comes back as any model joining C_o:
+    // 1/|C_o| against Banana's renormalised 1, so 1/3 and 2/3.
+    assert!(
+        (apple["prior"].as_f64().unwrap() - 1.0 / 3.0).abs() < 1e-12,
+        "{apple}"
+    );
+    let banana = on_orange(&app, "Banana").await;
+    assert!(
+        (banana["prior"].as_f64().unwrap() - 2.0 / 3.0).abs() < 1e-12,
+        "{banana}"
+    );
+    let cluster = json(
+        app.get("/v1/clusters/Orange?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    let in_cluster = cluster["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["object_class"]["name"] == "Apple")
+        .unwrap()
+        .clone();
+    assert_eq!(counts(&in_cluster), (0, 0));
+    let spec = json(
+        app.get("/v1/heuristics/specification?action=grasp&object_class=Orange")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert!(spec.to_string().contains("\"failures\":0"), "{spec}");
+    assert!(!spec.to_string().contains("\"failures\":6"), "{spec}");
+    let sibling = |g: &Value| {
+        g["siblings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["object_class"]["name"] == "Orange")
+            .map(counts)
+            .unwrap()
+    };
+    let g = json(
+        app.get("/v1/heuristics/generalisation?action=grasp&model_class=Apple")
+            .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!((g["model_id"].as_i64(), sibling(&g)), (Some(new), (0, 0)));
+    // The old model keeps its own record (the dashboard's model view).
+    let g = json(
+        app.get(&format!(
+            "/v1/heuristics/generalisation?action=grasp&model_class=Apple&model_id={old}"
+        ))
+        .await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!((g["model_id"].as_i64(), sibling(&g)), (Some(old), (0, 6)));
+    problem(
+        app.get(&format!(
+            "/v1/heuristics/generalisation?action=grasp&model_class=Banana&model_id={old}"
+        ))
+        .await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "is for action 'grasp'",
+    )
+    .await;
+    let s = app.select(&apple_only).await;
+    assert_eq!(s["model"]["id"], new);
+    let chosen = s["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["object_class"]["name"] == "Apple")
+        .unwrap()
+        .clone();
+    assert_eq!(counts(&chosen), (0, 0));
+    app.report(&json!({"selection_id": s["selection_id"], "success": true}))
+        .await;
+
+    // The selection made before the replacement is the old model's
+    // evidence: stored under its id, counted for its lineage only.
+    let late = app
+        .report(&json!({"selection_id": pending["selection_id"], "success": false}))
+        .await;
+    assert_eq!(late["model_id"], old);
+    assert_eq!(counts(&late["pair"]), (0, 7));
+    let m = json(app.get(&format!("/v1/models/{old}")).await, StatusCode::OK).await;
+    assert_eq!(
+        (m["active"].as_bool(), m["lineage"].as_i64()),
+        (Some(false), Some(old))
+    );
+    let (from_counts, from_outcomes) = counts_and_outcomes_per_lineage(&app).await;
+    assert_eq!(from_counts, from_outcomes);
+    assert_eq!(from_counts.get(&old), Some(&(0, 7)));
+
+    // carry_evidence: the same policy refined keeps the record and P_t.
+    let prior = on_orange(&app, "Apple").await["prior"].clone();
+    let carried = json(
+        app.post_json(
+            "/v1/models",
+            &json!({"action": "grasp", "object_class": "Apple", "name": "v3", "replace": true,
+                    "carry_evidence": true}),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
+    assert_eq!(carried["lineage"], new);
+    assert_eq!(carried["states_reset"], 0);
+    let apple = on_orange(&app, "Apple").await;
+    assert_eq!(apple["model_id"], carried["id"]);
+    assert_eq!(counts(&apple), (1, 0), "the record of lineage {new}");
+    assert_eq!(apple["prior"], prior, "P_t kept");
+    let (from_counts, from_outcomes) = counts_and_outcomes_per_lineage(&app).await;
+    assert_eq!(from_counts, from_outcomes);
+
+    // carry_evidence needs a model to carry from.
+    problem(
+        app.post_json(
+            "/v1/models",
+            &json!({"action": "grasp", "object_class": "Apple", "name": "v4",
+                    "carry_evidence": true}),
+        )
+        .await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "needs \"replace\": true",
+    )
+    .await;
+    problem(
+        app.post_json(
+            "/v1/models",
+            &json!({"action": "grasp", "object_class": "Plum", "name": "p", "replace": true,
+                    "carry_evidence": true}),
+        )
+        .await,
+        StatusCode::CONFLICT,
+        "has no active model",
+    )
+    .await;
+    let plums = json(
+        app.get("/v1/models?object_class=Plum").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert_eq!(plums["items"], json!([]), "nothing stored");
+}

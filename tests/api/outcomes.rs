@@ -176,6 +176,64 @@ async fn direct_outcomes_need_no_selection() {
     assert_eq!(side["model_id"], side_model["id"]);
 }
 
+/// Issue 18, finding 5: a direct outcome is evidence for the active model
+/// of its `model_class`; naming a class without one (never had a model, or
+/// only a retired one) is a 404 that says so, and nothing is stored. A
+/// retired model's pending selection still takes its outcome.
+#[tokio::test]
+async fn a_direct_outcome_for_a_class_without_a_model_is_refused() {
+    let app = spawn().await;
+    app.add_model("grasp", "Peach").await;
+    let banana = app.add_model("grasp", "Banana").await;
+    let pending = app
+        .select(&json!({"action": "grasp", "object_class": "Orange", "exclude": ["Peach"]}))
+        .await;
+    assert_eq!(pending["model"]["id"], banana);
+    let direct = |model_class: &str| json!({"action": "grasp", "object_class": "Orange", "model_class": model_class, "success": true});
+    // The finding: "Hammer" (no model) was stored with model_id null.
+    let p = problem(
+        app.post_json("/v1/outcomes", &direct("Pear")).await,
+        StatusCode::NOT_FOUND,
+        "has no active model for action 'grasp', mode 'default'",
+    )
+    .await;
+    assert!(
+        p["detail"].as_str().unwrap().contains(&format!("{HH}Pear")),
+        "{p}"
+    );
+    assert_eq!(p["suggestions"], json!(["Peach"]), "{p}");
+    // A retired model's class is refused the same way.
+    assert_eq!(
+        app.delete(&format!("/v1/models/{banana}")).await.status(),
+        StatusCode::OK
+    );
+    problem(
+        app.post_json("/v1/outcomes", &direct("Banana")).await,
+        StatusCode::NOT_FOUND,
+        "Banana has no active model",
+    )
+    .await;
+    let page = json(app.get("/v1/outcomes").await, StatusCode::OK).await;
+    assert_eq!(page["items"], json!([]), "nothing was stored");
+    let pairs = json(
+        app.get("/v1/suitability?action=grasp").await,
+        StatusCode::OK,
+    )
+    .await;
+    assert!(!pairs.to_string().contains("\"successes\":1"), "{pairs}");
+
+    // The selection made before the retirement is still answered, for the
+    // retired model.
+    let o = app
+        .report(&json!({"selection_id": pending["selection_id"], "success": true}))
+        .await;
+    assert_eq!(o["model_id"], banana);
+    assert_eq!(o["pair"]["successes"], 1);
+    // And a class with a model takes direct outcomes as before.
+    let o = app.report(&direct("Peach")).await;
+    assert_eq!(o["pair"]["successes"], 1);
+}
+
 #[tokio::test]
 async fn a_selection_accepts_one_outcome() {
     let app = spawn().await;

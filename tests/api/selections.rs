@@ -605,6 +605,128 @@ async fn unknown_actions_are_404_with_suggestions_and_nothing_is_stored() {
     assert_eq!(s["decision"], "generalised");
 }
 
+/// Issue 18, finding 4: a mode is known once a model of the action was
+/// registered in it (active or retired); `default` always is. Anything else
+/// is a 404 with suggestions on every endpoint that keys the learning state
+/// by (action, mode), and nothing is stored.
+#[tokio::test]
+async fn unknown_modes_are_404_with_suggestions_and_nothing_is_stored() {
+    let app = spawn().await;
+    app.add_model("grasp", "Apple").await;
+    let side = json!({"action": "grasp", "mode": "side", "object_class": "Mug", "name": "m"});
+    let side = json(
+        app.post_json("/v1/models", &side).await,
+        StatusCode::CREATED,
+    )
+    .await;
+    json(
+        app.put_json("/v1/actions/stow", &json!({})).await,
+        StatusCode::OK,
+    )
+    .await;
+    let suggested = |body: &Value| -> Vec<String> {
+        body["suggestions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s.as_str().unwrap().to_string())
+            .collect()
+    };
+
+    // The finding: a typo answered 201 `learn` and stored a selection.
+    let r = app
+        .post_json(
+            "/v1/selections",
+            &json!({"action": "grasp", "object_class": "Orange", "mode": "defualt", "robot_id": "hsr-1"}),
+        )
+        .await;
+    let p = problem(r, StatusCode::NOT_FOUND, "unknown mode 'defualt'").await;
+    assert_eq!(suggested(&p), ["default"]);
+    assert!(
+        p["detail"]
+            .as_str()
+            .unwrap()
+            .contains("did you mean 'default'?"),
+        "{p}"
+    );
+    let r = app
+        .post_json(
+            "/v1/selections",
+            &json!({"action": "grasp", "object_class": "Orange", "mode": "sied"}),
+        )
+        .await;
+    assert_eq!(
+        suggested(&problem(r, StatusCode::NOT_FOUND, "'sied'").await),
+        ["side"]
+    );
+    // A mode of one action is not a mode of another.
+    let r = app
+        .post_json(
+            "/v1/selections",
+            &json!({"action": "stow", "object_class": "Orange", "mode": "side"}),
+        )
+        .await;
+    problem(
+        r,
+        StatusCode::NOT_FOUND,
+        "unknown mode 'side' for action 'stow'",
+    )
+    .await;
+    let r = app
+        .post_json(
+            "/v1/outcomes",
+            &json!({"action": "grasp", "mode": "defualt", "object_class": "Orange", "model_class": "Apple", "success": true}),
+        )
+        .await;
+    let p = problem(r, StatusCode::NOT_FOUND, "unknown mode 'defualt'").await;
+    assert_eq!(suggested(&p), ["default"]);
+
+    // The reads a typo would answer with "nothing".
+    for view in [
+        "/v1/suitability?action=grasp&mode=defualt",
+        "/v1/suitability?action=grasp&mode=defualt&object_class=Orange",
+        "/v1/suitability?mode=defualt",
+        "/v1/heuristics/generalisation?action=grasp&mode=defualt&model_class=Apple",
+        "/v1/heuristics/specification?action=grasp&mode=defualt&object_class=Orange",
+        "/v1/clusters/Orange?action=grasp&mode=defualt",
+        "/v1/taxonomy?action=grasp&mode=defualt",
+    ] {
+        let p = problem(app.get(view).await, StatusCode::NOT_FOUND, "'defualt'").await;
+        assert_eq!(suggested(&p), ["default"], "{view}");
+    }
+    // History lists filter by whatever was stored, known or not.
+    for list in ["/v1/selections", "/v1/outcomes"] {
+        let page = json(
+            app.get(&format!("{list}?mode=defualt")).await,
+            StatusCode::OK,
+        )
+        .await;
+        assert_eq!(page["items"], json!([]), "{list}");
+        let page = json(app.get(list).await, StatusCode::OK).await;
+        assert_eq!(page["items"], json!([]), "nothing was stored: {list}");
+    }
+    let robots = json(app.get("/v1/robots").await, StatusCode::OK).await;
+    assert!(!robots.to_string().contains("hsr-1"), "{robots}");
+
+    // `default` is known for an action in use without any model in it, and
+    // a mode stays known after its last model is retired.
+    let s = app
+        .select(&json!({"action": "stow", "object_class": "Orange"}))
+        .await;
+    assert_eq!(s["next_step"], "learn");
+    assert_eq!(
+        app.delete(&format!("/v1/models/{}", side["id"]))
+            .await
+            .status(),
+        StatusCode::OK
+    );
+    let s = app
+        .select(&json!({"action": "grasp", "mode": "side", "object_class": "Orange"}))
+        .await;
+    assert_eq!(s["next_step"], "learn");
+    assert_eq!(s["mode"], "side");
+}
+
 /// `next_step` follows the paper's rules (Algorithm 1 picks the model, the
 /// specification heuristic says whether to learn one), and `explanation`
 /// says why in one sentence built from the numbers.
