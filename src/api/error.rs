@@ -43,6 +43,8 @@ pub enum ApiError {
     MethodNotAllowed,
     /// 409: the request conflicts with the current state.
     Conflict(String),
+    /// 409 with extra members (for example `orphans`).
+    ConflictWith(String, Map<String, Value>),
     /// 413: the body is larger than allowed.
     PayloadTooLarge(String),
     /// 415: a body of a media type we do not read.
@@ -107,7 +109,7 @@ impl ApiError {
             ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
             ApiError::NotFound(..) => StatusCode::NOT_FOUND,
             ApiError::MethodNotAllowed => StatusCode::METHOD_NOT_ALLOWED,
-            ApiError::Conflict(_) => StatusCode::CONFLICT,
+            ApiError::Conflict(_) | ApiError::ConflictWith(..) => StatusCode::CONFLICT,
             ApiError::PayloadTooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::Unprocessable(..) => StatusCode::UNPROCESSABLE_ENTITY,
@@ -125,7 +127,7 @@ impl ApiError {
             ApiError::Forbidden(_) => "forbidden",
             ApiError::NotFound(..) => "not-found",
             ApiError::MethodNotAllowed => "method-not-allowed",
-            ApiError::Conflict(_) => "conflict",
+            ApiError::Conflict(_) | ApiError::ConflictWith(..) => "conflict",
             ApiError::PayloadTooLarge(_) => "payload-too-large",
             ApiError::UnsupportedMediaType(_) => "unsupported-media-type",
             ApiError::Unprocessable(..) => "unprocessable",
@@ -141,7 +143,9 @@ impl ApiError {
     pub fn problem(&self) -> Problem {
         let status = self.status();
         let (detail, extra) = match self {
-            ApiError::NotFound(d, x) | ApiError::Unprocessable(d, x) => (d.clone(), x.clone()),
+            ApiError::NotFound(d, x)
+            | ApiError::Unprocessable(d, x)
+            | ApiError::ConflictWith(d, x) => (d.clone(), x.clone()),
             ApiError::MethodNotAllowed => (
                 "this route does not accept this method".to_string(),
                 Map::new(),
@@ -263,6 +267,17 @@ impl From<ServiceError> for ApiError {
                 ApiError::NotFound(detail, extra)
             }
             ServiceError::Conflict(m) => ApiError::Conflict(m),
+            ServiceError::Orphans(o) => {
+                let detail = ServiceError::Orphans(o.clone()).to_string();
+                let mut extra = Map::new();
+                let report = super::ontologies::OrphansDto::from(&*o);
+                extra.insert(
+                    "orphans".into(),
+                    serde_json::to_value(report).unwrap_or(Value::Null),
+                );
+                extra.insert("confirm".into(), "orphan=allow".into());
+                ApiError::ConflictWith(detail, extra)
+            }
             ServiceError::Suitability(e) => e.into(),
             ServiceError::Ontology(e) => e.into(),
             ServiceError::Busy(m) => ApiError::Overloaded(m),

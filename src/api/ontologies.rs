@@ -12,7 +12,7 @@ use super::extract::{KeyListParams, Page};
 use super::{ApiError, ApiJson, ApiPath, ApiQuery, SharedState};
 use crate::ontology::Format;
 use crate::service::irimap::{Carried, IriMapRequest, MAX_IRI_MAP};
-use crate::service::ontology::format_slug;
+use crate::service::ontology::{OrphanPolicy, Orphans, format_slug};
 use crate::store::{IriMapping, OntologyRecord};
 
 pub fn router(upload_limit: usize) -> OpenApiRouter<SharedState> {
@@ -35,6 +35,93 @@ pub struct UploadQuery {
     /// `owl:equivalentClass` to it. A JSON body may give it as its own
     /// field instead (both given must agree).
     pub equivalent_classes: Option<bool>,
+    /// `allow`: store the version even though it would orphan active models
+    /// or experience (classes it lacks that have models, pair counts or
+    /// P_t; they are kept, unused). Without it such an upload is a 409 that
+    /// says what it would orphan. An IRI mapping that carries everything
+    /// needs no confirmation.
+    #[param(inline)]
+    pub orphan: Option<OrphanParam>,
+}
+
+/// Whether a catalog change may orphan models and experience.
+#[derive(Debug, Clone, Copy, Deserialize, ToSchema, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum OrphanParam {
+    /// Go ahead: what is orphaned is kept and counts again under a version
+    /// with those classes.
+    Allow,
+    /// Refuse with 409 (the default).
+    Refuse,
+}
+
+impl OrphanParam {
+    fn policy(p: Option<OrphanParam>) -> OrphanPolicy {
+        match p {
+            Some(OrphanParam::Allow) => OrphanPolicy::Allow,
+            Some(OrphanParam::Refuse) | None => OrphanPolicy::Refuse,
+        }
+    }
+}
+
+/// The query of an activation.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct ActivateQuery {
+    /// `allow`: activate even though the version would orphan active models
+    /// or experience; without it that is a 409 saying what it would orphan.
+    #[param(inline)]
+    pub orphan: Option<OrphanParam>,
+}
+
+/// An active model a change would orphan.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct OrphanedModelDto {
+    pub id: i64,
+    pub action: String,
+    pub mode: String,
+    /// The IRI of its class, which the version lacks.
+    pub object_class: String,
+}
+
+/// What an ontology version would orphan once active: the same document in
+/// a dry run and in the 409 that refuses an unconfirmed upload.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct OrphansDto {
+    /// Active models whose class the version lacks.
+    pub models: usize,
+    /// The first 20 of them, by id.
+    pub model_examples: Vec<OrphanedModelDto>,
+    /// Pair-count rows whose object or model class the version lacks, and
+    /// the outcomes they count.
+    pub pairs: u64,
+    pub outcomes: u64,
+    /// P_t rows holding at least one update whose object class it lacks.
+    pub states: u64,
+    /// The first 20 class IRIs (byte order) named by what would be orphaned.
+    pub class_examples: Vec<String>,
+}
+
+impl From<&Orphans> for OrphansDto {
+    fn from(o: &Orphans) -> Self {
+        OrphansDto {
+            models: o.models.len(),
+            model_examples: o
+                .model_examples
+                .iter()
+                .map(|m| OrphanedModelDto {
+                    id: m.id,
+                    action: m.action.clone(),
+                    mode: m.mode.clone(),
+                    object_class: m.object_class.clone(),
+                })
+                .collect(),
+            pairs: o.pairs,
+            outcomes: o.outcomes,
+            states: o.states,
+            class_examples: o.class_examples.clone(),
+        }
+    }
 }
 
 /// The syntax of a document sent inside a JSON upload.
@@ -195,8 +282,15 @@ pub struct UploadPreviewDto {
     pub orphaned_pairs: u64,
     /// The outcomes those pairs hold.
     pub orphaned_outcomes: u64,
-    /// P_t rows whose object class the new version lacks.
+    /// P_t rows (holding at least one update) whose object class the new
+    /// version lacks.
     pub orphaned_states: u64,
+    /// The same orphans, with examples, as the 409 of an unconfirmed upload
+    /// would report them.
+    pub orphans: OrphansDto,
+    /// True when the upload would orphan something: without `orphan=allow`
+    /// it would be refused with 409.
+    pub needs_confirmation: bool,
     /// With an IRI mapping: what it would carry over; the orphan counts are
     /// then those the mapping leaves.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -263,7 +357,10 @@ impl From<&OntologyRecord> for OntologyDto {
 /// document is parsed and compared with the active version, the answer
 /// (200) says which classes it adds and removes, which models and
 /// experience it would orphan and what a mapping would carry over, and
-/// nothing is stored.
+/// nothing is stored. An upload that would orphan active models or
+/// experience (classes the new version lacks that have models, pair counts
+/// or P_t, after the mapping if there is one) is refused with 409 and an
+/// `orphans` report unless `orphan=allow` confirms it.
 #[utoipa::path(
     post,
     path = "/v1/ontologies",
@@ -273,7 +370,7 @@ impl From<&OntologyRecord> for OntologyDto {
     responses(
         (status = 201, description = "Stored and active", body = OntologyDto),
         (status = 200, description = "Dry run: what the upload would change; nothing stored", body = UploadPreviewDto),
-        (status = 409, description = "The IRI mapping would give two active models one (action, mode, class); nothing stored", body = super::Problem),
+        (status = 409, description = "The upload would orphan active models or experience and `orphan=allow` was not given (the problem's `orphans` says what, with counts and examples), or the IRI mapping would give two active models one (action, mode, class); nothing stored", body = super::Problem),
         (status = 413, description = "Too large", body = super::Problem),
         (status = 415, description = "Not RDF/XML, Turtle or JSON", body = super::Problem),
         (status = 422, description = "Malformed, cyclic, hostile or empty ontology, or an invalid IRI mapping (the offending IRI named); nothing stored", body = super::Problem),
@@ -354,17 +451,25 @@ async fn upload_ontology(
             classes_added_sample: p.added_sample,
             classes_removed: p.classes_removed,
             classes_removed_sample: p.removed_sample,
-            orphaned_models: p.orphaned_models,
-            orphaned_pairs: p.orphaned_pairs,
-            orphaned_outcomes: p.orphaned_outcomes,
-            orphaned_states: p.orphaned_states,
+            orphaned_models: p.orphans.models.clone(),
+            orphaned_pairs: p.orphans.pairs,
+            orphaned_outcomes: p.orphans.outcomes,
+            orphaned_states: p.orphans.states,
+            orphans: OrphansDto::from(&p.orphans),
+            needs_confirmation: !p.orphans.is_empty(),
             iri_map: p.carried.as_ref().map(CarriedDto::from),
         };
         return Ok((StatusCode::OK, ApiJson(UploadAnswer::Preview(dto))));
     }
     let uploaded = state
         .service
-        .upload_ontology(document, format, &request, &state.ontology_limits)
+        .upload_ontology(
+            document,
+            format,
+            &request,
+            &state.ontology_limits,
+            OrphanParam::policy(q.orphan),
+        )
         .await?;
     let mut dto = OntologyDto::from(&uploaded.record);
     if let Some(c) = &uploaded.carried {
@@ -425,15 +530,18 @@ async fn ontology_iri_map(
 ///
 /// A catalog change like an upload: the version's stored source is parsed
 /// again and becomes the taxonomy of every later request; experience is
-/// keyed by class IRI and is kept across the switch.
+/// keyed by class IRI and is kept across the switch. Like an upload, a
+/// version that would orphan active models or experience is refused (409
+/// with `orphans`) unless `orphan=allow` confirms it.
 #[utoipa::path(
     post,
     path = "/v1/ontologies/{id}/activate",
     tag = "ontologies",
-    params(("id" = i64, Path, description = "Ontology version id")),
+    params(("id" = i64, Path, description = "Ontology version id"), ActivateQuery),
     responses(
         (status = 200, description = "Active now", body = OntologyDto),
         (status = 404, description = "No such version", body = super::Problem),
+        (status = 409, description = "The version would orphan active models or experience and `orphan=allow` was not given (the problem's `orphans` says what); nothing changed", body = super::Problem),
         (status = 422, description = "The stored version no longer loads", body = super::Problem),
     )
 )]
@@ -441,10 +549,11 @@ async fn ontology_iri_map(
 async fn activate_ontology(
     State(state): State<SharedState>,
     ApiPath(id): ApiPath<i64>,
+    ApiQuery(q): ApiQuery<ActivateQuery>,
 ) -> Result<ApiJson<OntologyDto>, ApiError> {
     let record = state
         .service
-        .activate_ontology(id, &state.ontology_limits)
+        .activate_ontology(id, &state.ontology_limits, OrphanParam::policy(q.orphan))
         .await?;
     let mut dto = OntologyDto::from(&record);
     dto.iri_mappings = state.service.iri_mapping_count(record.id).await?;

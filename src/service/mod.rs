@@ -83,6 +83,15 @@ pub enum ServiceError {
     /// The request conflicts with what is stored.
     #[error("{0}")]
     Conflict(String),
+    /// An ontology change would orphan active models or experience and was
+    /// not confirmed; nothing was stored.
+    #[error(
+        "this ontology would orphan {}: they would be kept but no selection could use them; \
+         confirm with ?orphan=allow, or carry them to the new classes with an iri_map \
+         (or equivalent_classes)",
+        .0.summary()
+    )]
+    Orphans(Box<ontology::Orphans>),
     #[error(transparent)]
     Suitability(#[from] SuitabilityError),
     /// An uploaded ontology does not load.

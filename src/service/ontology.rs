@@ -11,7 +11,7 @@ use super::views::EXPORT_PAGE;
 use super::{Service, ServiceError};
 use crate::catalog::{ActiveOntology, Catalog};
 use crate::ontology::{self, Format, Taxonomy};
-use crate::store::{ModelRecord, NewOntology, OntologyRecord, PairFilter};
+use crate::store::{ModelRecord, NewOntology, ObjectKey, OntologyRecord, PairFilter};
 
 /// How a format is stored in `ontologies.format`.
 pub fn format_slug(f: Format) -> &'static str {
@@ -70,17 +70,171 @@ pub struct UploadPreview {
     /// Classes of the active version that the new one lacks.
     pub classes_removed: usize,
     pub removed_sample: Vec<String>,
-    /// Active models whose class the new version lacks (kept, not selectable).
-    pub orphaned_models: Vec<i64>,
-    /// Pair-count rows whose object or model class the new version lacks,
-    /// and the outcomes they hold.
-    pub orphaned_pairs: u64,
-    pub orphaned_outcomes: u64,
-    /// P_t rows whose object class the new version lacks.
-    pub orphaned_states: u64,
-    /// With an IRI mapping: what it would carry over. The orphan counts
-    /// above are then those left after the mapping.
+    /// What the new version would orphan, after the mapping if there is one:
+    /// an upload is refused with it unless it is confirmed.
+    pub orphans: Orphans,
+    /// With an IRI mapping: what it would carry over. The orphans are then
+    /// those left after the mapping.
     pub carried: Option<Carried>,
+}
+
+/// How many examples an orphan report lists at most.
+pub const ORPHAN_EXAMPLES: usize = 20;
+
+/// What an ontology version would leave without its class, once active:
+/// active models and stored experience whose class IRI (after the upload's
+/// mapping) it lacks. All of it would be kept, keyed by IRI, and count
+/// again under a version with those classes; until then no selection uses
+/// it, so a change that orphans anything must be confirmed.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Orphans {
+    /// Ids of the active models whose class the version lacks, ascending.
+    pub models: Vec<i64>,
+    /// The first [`ORPHAN_EXAMPLES`] of those models.
+    pub model_examples: Vec<ModelRecord>,
+    /// Pair-count rows whose object or model class the version lacks, and
+    /// the outcomes they count.
+    pub pairs: u64,
+    pub outcomes: u64,
+    /// P_t rows that hold at least one update (t > 0) for an object class
+    /// the version lacks.
+    pub states: u64,
+    /// The first [`ORPHAN_EXAMPLES`] class IRIs, in byte order, that the
+    /// orphaned models, pair counts and P_t rows name and the version lacks.
+    pub class_examples: Vec<String>,
+}
+
+impl Orphans {
+    /// Nothing would be orphaned.
+    pub fn is_empty(&self) -> bool {
+        self.models.is_empty() && self.pairs == 0 && self.states == 0
+    }
+
+    /// One sentence: what would be orphaned, for a person.
+    pub fn summary(&self) -> String {
+        let mut parts = Vec::new();
+        if !self.models.is_empty() {
+            parts.push(format!("{} active model(s)", self.models.len()));
+        }
+        if self.pairs > 0 {
+            parts.push(format!(
+                "{} pair-count row(s) holding {} outcome(s)",
+                self.pairs, self.outcomes
+            ));
+        }
+        if self.states > 0 {
+            parts.push(format!("{} P_t row(s)", self.states));
+        }
+        let mut text = parts.join(", ");
+        if !self.class_examples.is_empty() {
+            let names: Vec<String> = self
+                .class_examples
+                .iter()
+                .take(5)
+                .map(|iri| ontology::excerpt(iri))
+                .collect();
+            text.push_str(&format!(" (classes such as {})", names.join(", ")));
+        }
+        text
+    }
+
+    fn example(&mut self, iri: &str) {
+        if self.class_examples.len() >= ORPHAN_EXAMPLES
+            && self
+                .class_examples
+                .last()
+                .is_some_and(|l| l.as_str() <= iri)
+        {
+            return;
+        }
+        if let Err(at) = self
+            .class_examples
+            .binary_search_by(|e| e.as_str().cmp(iri))
+        {
+            self.class_examples.insert(at, iri.to_string());
+            self.class_examples.truncate(ORPHAN_EXAMPLES);
+        }
+    }
+}
+
+/// Whether a catalog change may orphan models and experience.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OrphanPolicy {
+    /// Refuse it (409) and store nothing: the default.
+    #[default]
+    Refuse,
+    /// Go ahead (`?orphan=allow`): the orphans are kept, unused.
+    Allow,
+}
+
+/// P_t rows read per page while looking for orphans.
+const ORPHAN_STATES_PAGE: i64 = 1000;
+
+/// What `taxonomy` would orphan of the models and experience the change
+/// `tx` sees (after any mapping it applied). Reads pair counts and P_t page
+/// by page, so a large store is never loaded at once.
+async fn orphans(tx: &mut ChangeTx, taxonomy: &Taxonomy) -> Result<Orphans, ServiceError> {
+    let has = |iri: &str| taxonomy.find(iri).is_some();
+    let mut o = Orphans::default();
+    for m in tx.active_models().await? {
+        if !has(&m.object_class) {
+            o.example(&m.object_class);
+            o.models.push(m.id);
+            if o.model_examples.len() < ORPHAN_EXAMPLES {
+                o.model_examples.push(m);
+            }
+        }
+    }
+    let mut filter = PairFilter {
+        limit: EXPORT_PAGE,
+        ..PairFilter::default()
+    };
+    loop {
+        let page = tx.pair_counts_page(&filter).await?;
+        for p in &page {
+            let (object, model) = (has(&p.key.object_class), has(&p.key.model_class));
+            if object && model {
+                continue;
+            }
+            o.pairs += 1;
+            o.outcomes += p.counts.executions();
+            if !object {
+                o.example(&p.key.object_class);
+            }
+            if !model {
+                o.example(&p.key.model_class);
+            }
+        }
+        if page.len() < EXPORT_PAGE as usize {
+            break;
+        }
+        filter.after = page.last().map(|p| p.key.clone());
+    }
+    let mut after: Option<ObjectKey> = None;
+    loop {
+        let page = tx.states_page(after.as_ref(), ORPHAN_STATES_PAGE).await?;
+        for (key, state) in &page {
+            // A row that never took an update holds nothing (PostgreSQL
+            // creates one at t = 0 for every selection it locks).
+            if state.t > 0 && !has(&key.object_class) {
+                o.states += 1;
+                o.example(&key.object_class);
+            }
+        }
+        if page.len() < ORPHAN_STATES_PAGE as usize {
+            break;
+        }
+        after = page.into_iter().last().map(|(k, _)| k);
+    }
+    Ok(o)
+}
+
+/// Refuses a change that would orphan something, unless allowed.
+fn check_orphans(o: Orphans, policy: OrphanPolicy) -> Result<(), ServiceError> {
+    if o.is_empty() || policy == OrphanPolicy::Allow {
+        return Ok(());
+    }
+    Err(ServiceError::Orphans(Box::new(o)))
 }
 
 /// A stored upload.
@@ -159,12 +313,15 @@ impl Service {
         .map_err(|e| ServiceError::Internal(format!("ontology parser task failed: {e}")))?;
         let loaded = loaded?;
         let new = loaded.taxonomy;
-        let (carried, map) = if request.is_empty() {
-            (None, IriMap::default())
-        } else {
-            let (carried, map) = self
-                .rehearse(async |tx, current| -> Result<_, ServiceError> {
-                    let (_, carried, map, _) = install(
+        // The very statements of the upload, rolled back: the mapping (if
+        // any) is applied and the orphans are counted on what it leaves, as
+        // the upload counts them before it decides to go on.
+        let (carried, orphans) = self
+            .rehearse(async |tx, current| -> Result<_, ServiceError> {
+                let carried = if request.is_empty() {
+                    None
+                } else {
+                    let (_, carried, _, _) = install(
                         tx,
                         &current,
                         &new,
@@ -175,18 +332,14 @@ impl Service {
                         Vec::new(),
                     )
                     .await?;
-                    Ok((carried, map))
-                })
-                .await?;
-            (Some(carried), map)
-        };
+                    Some(carried)
+                };
+                Ok((carried, orphans(tx, &new).await?))
+            })
+            .await?;
         let catalog = self.knowledge.snapshot();
         let old = catalog.taxonomy();
         let has = |t: &Taxonomy, iri: &str| t.find(iri).is_some();
-        // Experience counts as orphaned when its IRI, after the mapping,
-        // is not a class of the new version (a mapped class is still a
-        // class removed).
-        let knows = |t: &Taxonomy, iri: &str| has(t, map.apply(iri));
         let mut added: Vec<&str> = new
             .classes()
             .map(|c| new.iri(c))
@@ -199,45 +352,6 @@ impl Service {
             .filter(|iri| !has(&new, iri))
             .collect();
         removed.sort_unstable();
-        let mut orphaned_models: Vec<i64> = catalog
-            .groups()
-            .flat_map(|(_, _, g)| {
-                g.classes
-                    .iter()
-                    .filter_map(|c| g.model(c))
-                    .chain(g.unresolved.iter())
-                    .filter(|m| !knows(&new, &m.object_class))
-                    .map(|m| m.id)
-                    .collect::<Vec<_>>()
-            })
-            .collect();
-        orphaned_models.sort_unstable();
-        let (mut orphaned_pairs, mut orphaned_outcomes) = (0u64, 0u64);
-        let mut filter = PairFilter {
-            limit: EXPORT_PAGE,
-            ..PairFilter::default()
-        };
-        loop {
-            let page = self.store.pair_counts_page(filter.clone()).await?;
-            for p in &page {
-                if !knows(&new, &p.key.object_class) || !knows(&new, &p.key.model_class) {
-                    orphaned_pairs += 1;
-                    orphaned_outcomes += p.counts.executions();
-                }
-            }
-            if page.len() < EXPORT_PAGE as usize {
-                break;
-            }
-            filter.after = page.last().map(|p| p.key.clone());
-        }
-        let orphaned_states = self
-            .store
-            .states_per_object()
-            .await?
-            .into_iter()
-            .filter(|(iri, _)| !knows(&new, iri))
-            .map(|(_, n)| n.max(0) as u64)
-            .sum();
         let stored = new_ontology(bytes, format, &new, loaded.warnings);
         Ok(UploadPreview {
             classes: stored.classes,
@@ -258,10 +372,7 @@ impl Service {
                 .take(DRY_RUN_SAMPLES)
                 .map(|s| s.to_string())
                 .collect(),
-            orphaned_models,
-            orphaned_pairs,
-            orphaned_outcomes,
-            orphaned_states,
+            orphans,
             carried,
         })
     }
@@ -270,10 +381,14 @@ impl Service {
     /// catalog change: its stored source is parsed again (with today's
     /// limits) inside the change, so a version that no longer loads is
     /// refused and nothing changes.
+    ///
+    /// A version that would orphan active models or experience is refused
+    /// ([`ServiceError::Orphans`]) unless `orphan` allows it.
     pub async fn activate_ontology(
         &self,
         id: i64,
         limits: &ontology::Limits,
+        orphan: OrphanPolicy,
     ) -> Result<OntologyRecord, ServiceError> {
         let limits = limits.clone();
         let record = self
@@ -290,6 +405,7 @@ impl Service {
                         .map_err(|e| {
                             ServiceError::Internal(format!("ontology parser task failed: {e}"))
                         })??;
+                check_orphans(orphans(tx, &loaded.taxonomy).await?, orphan)?;
                 let models = tx.active_models().await?;
                 let actions = tx.actions().await?;
                 let registered = tx.model_lineages().await?;
@@ -319,13 +435,17 @@ impl Service {
     /// catalog change.
     ///
     /// Returns the stored record with the upload's warnings, which also name
-    /// active models whose class the new version does not contain.
+    /// active models whose class the new version does not contain. An
+    /// upload that would orphan active models or experience (what its
+    /// mapping, if any, leaves) is refused with [`ServiceError::Orphans`]
+    /// and nothing is stored, unless `orphan` allows it.
     pub async fn upload_ontology(
         &self,
         bytes: Vec<u8>,
         format: Format,
         request: &IriMapRequest,
         limits: &ontology::Limits,
+        orphan: OrphanPolicy,
     ) -> Result<Uploaded, ServiceError> {
         let limits = limits.clone();
         // Parsing a large ontology takes CPU time; keep it off the async
@@ -354,6 +474,7 @@ impl Service {
                     warnings,
                 )
                 .await?;
+                check_orphans(orphans(tx, &taxonomy).await?, orphan)?;
                 let actions = tx.actions().await?;
                 let registered = tx.model_lineages().await?;
                 let catalog = Catalog::new(

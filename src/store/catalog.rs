@@ -13,7 +13,7 @@ use std::collections::HashMap;
 
 use futures_util::future::BoxFuture;
 
-use super::{ByLineage, ObjectKey, StoreError};
+use super::{ByLineage, ObjectKey, PairCounts, PairFilter, StoreError};
 use crate::suitability::{Hyperparameters, Policy, SuitabilityState};
 
 /// A stored execution model.
@@ -322,6 +322,14 @@ pub trait CatalogTx: Send {
     /// mapped key per the mapping recorded for `ontology_id`, adding the
     /// counts of rows that meet there (and of a row already stored there).
     fn remap_pairs(&mut self, ontology_id: i64) -> BoxFuture<'_, Result<PairsMoved, StoreError>>;
+
+    /// Pair counts matching the filter, by key in byte order (then by
+    /// lineage), at most `filter.limit`: [`super::ReadStore::pair_counts_page`]
+    /// inside the change.
+    fn pair_counts_page<'a>(
+        &'a mut self,
+        filter: &'a PairFilter,
+    ) -> BoxFuture<'a, Result<Vec<PairCounts>, StoreError>>;
 
     /// Stored P_t rows after `after` in byte order of (action, mode, object
     /// class), at most `limit`.

@@ -255,7 +255,17 @@ async fn experience_for_classes_outside_the_ontology_is_listed_as_unresolved() {
     let app = spawn().await;
     app.register("grasp", "Apple").await;
     app.report_many("grasp", "Banana", "Apple", 1, 0).await;
-    upload_turtle(&app, SMALL).await;
+    // Orphaning Apple's model and Banana's experience is the point here.
+    json(
+        app.post_raw(
+            "/v1/ontologies?orphan=allow",
+            "text/turtle",
+            SMALL.as_bytes().to_vec(),
+        )
+        .await,
+        StatusCode::CREATED,
+    )
+    .await;
     let s = json(
         app.get("/v1/suitability?action=grasp").await,
         StatusCode::OK,

@@ -563,11 +563,38 @@ async fn a_dry_run_with_a_mapping_reports_carry_over_and_stores_nothing() {
     assert_eq!(preview["orphaned_pairs"], 1);
     assert_eq!(preview["orphaned_outcomes"], 1);
     assert_eq!(preview["orphaned_states"], 0);
+    assert_eq!(
+        preview["needs_confirmation"], true,
+        "the mapping leaves orphans"
+    );
+    assert_eq!(
+        preview["orphans"]["class_examples"],
+        json!([hh("Mug"), hh("Plate")])
+    );
     assert_eq!(stored(&app).await, before, "a dry run stores nothing");
-    // The rolled-back rehearsal left the database usable for the real one.
-    let up = json(
+    // The mapping does not cover everything, so the upload needs the
+    // confirmation; the rolled-back rehearsal and the refusal left the
+    // database usable for the real one.
+    let p = problem(
         app.post_raw(
             "/v1/ontologies?equivalent_classes=true",
+            "text/turtle",
+            KITCHEN.as_bytes().to_vec(),
+        )
+        .await,
+        StatusCode::CONFLICT,
+        "would orphan",
+    )
+    .await;
+    assert_eq!(p["orphans"], preview["orphans"]);
+    assert_eq!(
+        stored(&app).await,
+        before,
+        "a refused upload stores nothing"
+    );
+    let up = json(
+        app.post_raw(
+            "/v1/ontologies?equivalent_classes=true&orphan=allow",
             "text/turtle",
             KITCHEN.as_bytes().to_vec(),
         )
@@ -582,12 +609,13 @@ async fn a_dry_run_with_a_mapping_reports_carry_over_and_stores_nothing() {
 async fn a_source_known_only_from_stored_experience_may_be_mapped() {
     let app = spawn().await;
     // Pear has no kitchen class: its experience is orphaned by the first
-    // upload and carried by the second, whose active version lacks it.
+    // upload (confirmed) and carried by the second, whose active version
+    // lacks it; a mapping that carries everything needs no confirmation.
     app.add_model("grasp", "Apple").await;
     app.report_many("grasp", "Pear", "Apple", 2, 0).await;
     json(
         app.post_raw(
-            "/v1/ontologies?equivalent_classes=true",
+            "/v1/ontologies?equivalent_classes=true&orphan=allow",
             "text/turtle",
             KITCHEN.as_bytes().to_vec(),
         )

@@ -126,9 +126,23 @@ async fn replacing_the_ontology_keeps_every_outcome() {
     assert_eq!(before["candidates"][0]["similarity"], 0.8);
     assert_eq!(before["candidates"][0]["successes"], 2);
 
-    let up = json(
+    // It lacks Mug, which has a model: that needs a confirmation (issue 18,
+    // finding 7), which is given here.
+    let refused = problem(
         app.post_raw(
             "/v1/ontologies",
+            "text/turtle",
+            REARRANGED.as_bytes().to_vec(),
+        )
+        .await,
+        StatusCode::CONFLICT,
+        "would orphan 1 active model(s)",
+    )
+    .await;
+    assert_eq!(refused["orphans"]["models"], 1, "{refused}");
+    let up = json(
+        app.post_raw(
+            "/v1/ontologies?orphan=allow",
             "text/turtle",
             REARRANGED.as_bytes().to_vec(),
         )
@@ -331,6 +345,17 @@ async fn a_dry_run_says_what_an_upload_would_change_and_stores_nothing() {
     assert_eq!(d["orphaned_pairs"], 1);
     assert_eq!(d["orphaned_outcomes"], 3);
     assert_eq!(d["orphaned_states"], 1, "Banana's P_t");
+    // Issue 18, finding 7: the same report, with examples, as the 409 an
+    // unconfirmed upload gets.
+    assert_eq!(d["needs_confirmation"], true);
+    let orphans = serde_json::json!({
+        "models": 1,
+        "model_examples": [{"id": apple, "action": "grasp", "mode": "default",
+                            "object_class": format!("{HH}Apple")}],
+        "pairs": 1, "outcomes": 3, "states": 1,
+        "class_examples": [format!("{HH}Apple"), format!("{HH}Banana"), format!("{HH}Orange")],
+    });
+    assert_eq!(d["orphans"], orphans);
     assert_eq!(catalog_dump(&app).await, before, "a dry run stores nothing");
 
     // The active version itself changes nothing and orphans nothing.
@@ -355,6 +380,7 @@ async fn a_dry_run_says_what_an_upload_would_change_and_stores_nothing() {
         (Some(0), Some(0), Some(0), Some(0))
     );
     assert_eq!(same["orphaned_models"], serde_json::json!([]));
+    assert_eq!(same["needs_confirmation"], false);
 
     // A bad document is refused like an upload; dry_run=false uploads.
     problem(
@@ -380,9 +406,42 @@ async fn a_dry_run_says_what_an_upload_would_change_and_stores_nothing() {
     )
     .await;
     assert_eq!(catalog_dump(&app).await, before);
+    // The upload itself is refused with what the dry run reported, and
+    // stores nothing, until it is confirmed.
+    for query in ["dry_run=false", "orphan=refuse"] {
+        let p = problem(
+            app.post_raw(
+                &format!("/v1/ontologies?{query}"),
+                "text/turtle",
+                TINY.as_bytes().to_vec(),
+            )
+            .await,
+            StatusCode::CONFLICT,
+            "would orphan 1 active model(s), 1 pair-count row(s) holding 3 outcome(s), 1 P_t row(s)",
+        )
+        .await;
+        assert_eq!(p["orphans"], orphans, "{query}");
+        assert_eq!(p["confirm"], "orphan=allow");
+        assert!(
+            p["detail"].as_str().unwrap().contains("?orphan=allow"),
+            "{p}"
+        );
+        assert_eq!(catalog_dump(&app).await, before, "{query}: nothing stored");
+    }
+    problem(
+        app.post_raw(
+            "/v1/ontologies?orphan=yes",
+            "text/turtle",
+            TINY.as_bytes().to_vec(),
+        )
+        .await,
+        StatusCode::BAD_REQUEST,
+        "orphan",
+    )
+    .await;
     let up = json(
         app.post_raw(
-            "/v1/ontologies?dry_run=false",
+            "/v1/ontologies?dry_run=false&orphan=allow",
             "text/turtle",
             TINY.as_bytes().to_vec(),
         )
@@ -403,8 +462,12 @@ async fn an_earlier_version_can_be_made_active_again() {
     let suit = "/v1/suitability?action=grasp&object_class=Orange";
     let standing = json(app.get(suit).await, StatusCode::OK).await;
     let tiny = json(
-        app.post_raw("/v1/ontologies", "text/turtle", TINY.as_bytes().to_vec())
-            .await,
+        app.post_raw(
+            "/v1/ontologies?orphan=allow",
+            "text/turtle",
+            TINY.as_bytes().to_vec(),
+        )
+        .await,
         StatusCode::CREATED,
     )
     .await;
@@ -457,13 +520,21 @@ async fn an_earlier_version_can_be_made_active_again() {
     .await;
     let still = json(app.get("/v1/ontologies/active").await, StatusCode::OK).await;
     assert_eq!(still["id"], household["id"]);
-    // And forward again.
+    // And forward again, which orphans Apple's model and its experience
+    // again: refused until confirmed, like an upload.
+    let forward = format!("/v1/ontologies/{}/activate", tiny["id"]);
+    let p = problem(
+        app.post_json(&forward, &serde_json::json!({})).await,
+        StatusCode::CONFLICT,
+        "would orphan 1 active model(s)",
+    )
+    .await;
+    assert_eq!(p["orphans"]["pairs"], 1, "{p}");
+    let still = json(app.get("/v1/ontologies/active").await, StatusCode::OK).await;
+    assert_eq!(still["id"], household["id"]);
     let again = json(
-        app.post_json(
-            &format!("/v1/ontologies/{}/activate", tiny["id"]),
-            &serde_json::json!({}),
-        )
-        .await,
+        app.post_json(&format!("{forward}?orphan=allow"), &serde_json::json!({}))
+            .await,
         StatusCode::OK,
     )
     .await;

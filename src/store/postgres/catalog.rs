@@ -18,7 +18,7 @@ use crate::store::catalog::{
     StoredOntology,
 };
 use crate::store::rows::{ActionRow, ModelRow, OntologyRow, keyset_bound};
-use crate::store::{ByLineage, ObjectKey, StoreError, by_lineage, now};
+use crate::store::{ByLineage, ObjectKey, PairCounts, PairFilter, StoreError, by_lineage, now};
 use crate::suitability::{Counts, Hyperparameters, Policy, SuitabilityState};
 
 const MODEL_COLUMNS: &str = "id, action, mode, object_class, name, parameters, uri, \
@@ -419,6 +419,13 @@ impl CatalogTx for Change {
 
     fn remap_pairs(&mut self, ontology_id: i64) -> BoxFuture<'_, Result<PairsMoved, StoreError>> {
         Box::pin(async move { remap::remap_pairs(&mut self.tx, ontology_id).await })
+    }
+
+    fn pair_counts_page<'a>(
+        &'a mut self,
+        filter: &'a PairFilter,
+    ) -> BoxFuture<'a, Result<Vec<PairCounts>, StoreError>> {
+        Box::pin(async move { super::reads::pair_counts_page(&mut self.tx, filter).await })
     }
 
     fn states_page<'a>(

@@ -337,46 +337,8 @@ impl ReadStore for PgStore {
         filter: PairFilter,
     ) -> BoxFuture<'_, Result<Vec<PairCounts>, StoreError>> {
         Box::pin(async move {
-            let after = filter.after.as_ref();
-            // Byte order, as SQLite compares, for the order and the keyset.
-            let rows: Vec<(String, String, String, String, i64, i64, i64)> = sqlx::query_as(
-                "SELECT action, mode, object_class, model_class, lineage, successes, failures \
-                 FROM pair_counts \
-                 WHERE ($1::text IS NULL OR action = $1) AND ($2::text IS NULL OR mode = $2) \
-                   AND ($3::text IS NULL OR \
-                        (action COLLATE \"C\", mode COLLATE \"C\", object_class COLLATE \"C\", \
-                         model_class COLLATE \"C\", lineage) \
-                        > ($3, $4::text, $5::text, $6::text, $7::bigint)) \
-                 ORDER BY action COLLATE \"C\", mode COLLATE \"C\", \
-                          object_class COLLATE \"C\", model_class COLLATE \"C\", lineage \
-                 LIMIT $8",
-            )
-            .bind(filter.action.as_deref())
-            .bind(filter.mode.as_deref())
-            .bind(after.map(|k| k.action.as_str()))
-            .bind(after.map(|k| k.mode.as_str()))
-            .bind(after.map(|k| k.object_class.as_str()))
-            .bind(after.map(|k| k.model_class.as_str()))
-            .bind(after.map(|k| k.lineage))
-            .bind(filter.limit)
-            .fetch_all(&self.pool)
-            .await
-            .map_err(classify)?;
-            Ok(rows
-                .into_iter()
-                .map(
-                    |(action, mode, object_class, model_class, lineage, s, f)| PairCounts {
-                        key: PairKey {
-                            action,
-                            mode,
-                            object_class,
-                            model_class,
-                            lineage,
-                        },
-                        counts: counts(s, f),
-                    },
-                )
-                .collect())
+            let mut conn = self.pool.acquire().await.map_err(classify)?;
+            pair_counts_page(&mut conn, &filter).await
         })
     }
 
@@ -428,4 +390,52 @@ impl ReadStore for PgStore {
                 .map_err(classify)
         })
     }
+}
+
+/// One page of the pair counts, by key in byte order, then lineage; for the
+/// reads and for a catalog change (on its transaction).
+pub(super) async fn pair_counts_page(
+    conn: &mut sqlx::PgConnection,
+    filter: &PairFilter,
+) -> Result<Vec<PairCounts>, StoreError> {
+    let after = filter.after.as_ref();
+    // Byte order, as SQLite compares, for the order and the keyset.
+    let rows: Vec<(String, String, String, String, i64, i64, i64)> = sqlx::query_as(
+        "SELECT action, mode, object_class, model_class, lineage, successes, failures \
+             FROM pair_counts \
+             WHERE ($1::text IS NULL OR action = $1) AND ($2::text IS NULL OR mode = $2) \
+               AND ($3::text IS NULL OR \
+                    (action COLLATE \"C\", mode COLLATE \"C\", object_class COLLATE \"C\", \
+                     model_class COLLATE \"C\", lineage) \
+                    > ($3, $4::text, $5::text, $6::text, $7::bigint)) \
+             ORDER BY action COLLATE \"C\", mode COLLATE \"C\", \
+                      object_class COLLATE \"C\", model_class COLLATE \"C\", lineage \
+             LIMIT $8",
+    )
+    .bind(filter.action.as_deref())
+    .bind(filter.mode.as_deref())
+    .bind(after.map(|k| k.action.as_str()))
+    .bind(after.map(|k| k.mode.as_str()))
+    .bind(after.map(|k| k.object_class.as_str()))
+    .bind(after.map(|k| k.model_class.as_str()))
+    .bind(after.map(|k| k.lineage))
+    .bind(filter.limit)
+    .fetch_all(&mut *conn)
+    .await
+    .map_err(classify)?;
+    Ok(rows
+        .into_iter()
+        .map(
+            |(action, mode, object_class, model_class, lineage, s, f)| PairCounts {
+                key: PairKey {
+                    action,
+                    mode,
+                    object_class,
+                    model_class,
+                    lineage,
+                },
+                counts: counts(s, f),
+            },
+        )
+        .collect())
 }

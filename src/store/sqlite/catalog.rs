@@ -24,7 +24,7 @@ use crate::store::catalog::{
     ModelLineage, ModelRecord, NewModel, NewOntology, OntologyRecord, PairsMoved, Publish,
     StoredOntology,
 };
-use crate::store::{ByLineage, ObjectKey};
+use crate::store::{ByLineage, ObjectKey, PairCounts, PairFilter};
 use crate::suitability::{Hyperparameters, Policy, SuitabilityState};
 
 /// The active model of a slot, if any.
@@ -248,6 +248,13 @@ impl CatalogTx for Change {
             self.touch_experience();
             remap::remap_pairs(self.conn()?, ontology_id).await
         })
+    }
+
+    fn pair_counts_page<'a>(
+        &'a mut self,
+        filter: &'a PairFilter,
+    ) -> BoxFuture<'a, Result<Vec<PairCounts>, StoreError>> {
+        Box::pin(async move { super::reports::pair_counts_page(self.conn()?, filter).await })
     }
 
     fn states_page<'a>(
