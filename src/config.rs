@@ -180,6 +180,11 @@ pub struct SimulateArgs {
     /// retired with `DELETE /v1/models/{id}` (listed by `GET /v1/models?mode=...`).
     #[arg(long, conflicts_with = "embedded")]
     pub allow_writes: bool,
+    /// With --url and --ontology: go ahead even if the upload orphans models
+    /// or experience the service holds (classes the file lacks); without it
+    /// such an upload fails and says what it would orphan.
+    #[arg(long, requires = "ontology", conflicts_with = "embedded")]
+    pub allow_orphans: bool,
     /// Bearer token for the service: the robot role suffices (models are
     /// registered only for classes that have none); uploading --ontology needs admin.
     #[arg(long, env = "SUITGRAPH_TOKEN", hide_env_values = true)]
@@ -304,6 +309,11 @@ pub struct LoadArgs {
     /// With --url: upload --ontology as the active ontology of every URL first.
     #[arg(long, requires = "ontology", conflicts_with = "embedded")]
     pub upload_ontology: bool,
+    /// With --upload-ontology: go ahead even if the upload orphans models or
+    /// experience the service holds (classes the file lacks); without it
+    /// such an upload fails and says what it would orphan.
+    #[arg(long, requires = "upload_ontology")]
+    pub allow_orphans: bool,
     /// Bearer token (needs the admin role: setup registers models).
     #[arg(long, env = "SUITGRAPH_TOKEN", hide_env_values = true)]
     pub token: Option<String>,

@@ -191,7 +191,8 @@ async fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
             let bytes =
                 std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
             let turtle = Format::from_path(path)? == Format::Turtle;
-            api.upload_ontology(bytes, turtle).await?;
+            api.upload_ontology(bytes, turtle, args.allow_orphans)
+                .await?;
             eprintln!(
                 "uploaded {} as the active ontology of {base}",
                 path.display()

@@ -379,9 +379,25 @@ async fn with_url_the_ontology_is_uploaded_only_when_asked() {
     let report = load::run(&args(&a)).await.unwrap();
     assert_eq!(report.runs[0].error_total, 0, "{:?}", report.runs[0].errors);
     assert_eq!(active().await, bundled);
+    let refused: Vec<&str> = common
+        .clone()
+        .copied()
+        .chain(["--mode", "m2", "--upload-ontology"])
+        .collect();
+    let e = load::run(&args(&refused)).await.unwrap_err().to_string();
+    assert!(e.contains("409") && e.contains("orphan=allow"), "{e}");
+    assert_eq!(active().await, bundled, "refused: nothing changed");
     let a: Vec<&str> = common
         .copied()
-        .chain(["--mode", "m2", "--upload-ontology", "--verify"])
+        // The first run's models are for classes the file lacks: the upload
+        // orphans them, which has to be confirmed.
+        .chain([
+            "--mode",
+            "m2",
+            "--upload-ontology",
+            "--allow-orphans",
+            "--verify",
+        ])
         .collect();
     let report = load::run(&args(&a)).await.unwrap();
     assert_ne!(active().await, bundled, "uploaded");

@@ -101,9 +101,10 @@ async fn a_hostile_chain_is_refused_under_a_memory_limit_and_the_server_keeps_se
     assert_eq!(s["model"]["name"], "grasp-apple", "{s}");
 
     // A chain that fits the budget (1,500 classes, 1.1 million entries)
-    // loads under the same limit, and the server still answers.
+    // loads under the same limit, and the server still answers. It lacks
+    // Apple, whose model it orphans: confirmed.
     let r = http
-        .post(format!("{base}/v1/ontologies"))
+        .post(format!("{base}/v1/ontologies?orphan=allow"))
         .header("content-type", "text/turtle")
         .body(generate::tree_turtle(1_500, 1))
         .send()

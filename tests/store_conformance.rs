@@ -3324,6 +3324,7 @@ async fn postgres_catalog_changes_reach_the_other_replica() {
         Format::RdfXml,
         &Default::default(),
         &Limits::default(),
+        Default::default(),
     )
     .await
     .unwrap();

@@ -783,14 +783,16 @@ impl Admin {
         base: &str,
         bytes: Vec<u8>,
         f: Format,
+        allow_orphans: bool,
     ) -> Result<(), LoadError> {
+        let query = if allow_orphans { "?orphan=allow" } else { "" };
         let ct = match f {
             Format::Turtle => "text/turtle",
             Format::RdfXml => "application/rdf+xml",
         };
         let rb = self
             .http
-            .post(format!("{base}/v1/ontologies"))
+            .post(format!("{base}/v1/ontologies{query}"))
             .header(CONTENT_TYPE, ct)
             .body(bytes);
         match self.send(base, rb).await? {
@@ -1062,7 +1064,7 @@ async fn run_in(
         for e in &endpoints {
             if args.upload_ontology {
                 admin
-                    .upload_ontology(&e.base, ontology.0.clone(), ontology.1)
+                    .upload_ontology(&e.base, ontology.0.clone(), ontology.1, args.allow_orphans)
                     .await?;
             }
             admin.register_models(&e.base, args, classes).await?;

@@ -258,14 +258,25 @@ impl Api {
         self.call("POST", path, Some(body), None).await
     }
 
-    pub async fn upload_ontology(&self, bytes: Vec<u8>, turtle: bool) -> Result<Value, SimError> {
+    /// Uploads an ontology; `allow_orphans` confirms one that orphans the
+    /// service's models or experience (otherwise refused with 409).
+    pub async fn upload_ontology(
+        &self,
+        bytes: Vec<u8>,
+        turtle: bool,
+        allow_orphans: bool,
+    ) -> Result<Value, SimError> {
         let ct = if turtle {
             "text/turtle"
         } else {
             "application/rdf+xml"
         };
-        self.call("POST", "/v1/ontologies", None, Some((ct, bytes)))
-            .await
+        let path = if allow_orphans {
+            "/v1/ontologies?orphan=allow"
+        } else {
+            "/v1/ontologies"
+        };
+        self.call("POST", path, None, Some((ct, bytes))).await
     }
 }
 

@@ -4,7 +4,7 @@ use reqwest::StatusCode;
 use serde_json::{Value, json};
 
 use crate::helpers::{HH, TestApp, json, problem, spawn};
-use crate::heuristics::{SMALL, upload_turtle};
+use crate::heuristics::SMALL;
 
 /// A seeded `grasp` selection of `object` by `robot`.
 async fn select_by(app: &TestApp, object: &str, robot: &str, seed: u64) -> Value {
