@@ -55,6 +55,8 @@ NAMES: Dict[str, str] = {
     "ModelDto": "Model",
     "ObjectSuitability": "ObjectSuitability",
     "OntologyDto": "OntologyVersion",
+    "OrphanedModelDto": "OrphanedModel",
+    "OrphansDto": "Orphans",
     "OutcomeCreated": "Outcome",
     "OutcomeDto": "OutcomeRecord",
     "PairDto": "PairStats",
@@ -82,7 +84,11 @@ NAMES: Dict[str, str] = {
 ENUM_NAMES: Dict[str, str] = {"Posterior": "PosteriorForm"}
 
 # Enums written inline in an operation's parameters: (operationId, name).
-PARAMETER_ENUMS: Dict[Tuple[str, str], str] = {("histogram", "bucket"): "BucketWidth"}
+PARAMETER_ENUMS: Dict[Tuple[str, str], str] = {
+    ("histogram", "bucket"): "BucketWidth",
+    ("upload_ontology", "orphan"): "OrphanPolicy",
+    ("activate_ontology", "orphan"): "OrphanPolicy",
+}
 
 # Answers that are a union of schemas generated anyway: the client has one
 # method per branch.

@@ -343,9 +343,10 @@ def _upload(
     iri_map: Optional[Mapping[str, str]],
     equivalent_classes: bool,
     dry_run: bool,
+    allow_orphans: bool = False,
 ) -> Dict[str, Any]:
     """The keyword arguments of the upload's :class:`Call`."""
-    params = _query(dry_run=True if dry_run else None)
+    params = _query(dry_run=True if dry_run else None, orphan="allow" if allow_orphans else None)
     if iri_map is None:
         # A raw body; the equivalence switch is a query parameter.
         if equivalent_classes:
@@ -368,15 +369,20 @@ def upload_ontology(
     content_type: str = "application/rdf+xml",
     iri_map: Optional[Mapping[str, str]] = None,
     equivalent_classes: bool = False,
+    allow_orphans: bool = False,
 ) -> Call[OntologyVersion]:
     """Stores a new ontology version (RDF/XML or Turtle) and makes it active.
 
     ``iri_map`` (old class IRI -> new class IRI) and ``equivalent_classes``
     (use the document's ``owl:equivalentClass`` axioms) carry models, pair
     counts and P_t from IRIs the new version lacks to their new IRIs; the
-    answer's ``iri_map_applied`` says what was carried.
+    answer's ``iri_map_applied`` says what was carried. An upload that would
+    orphan active models or experience (classes it lacks, after the mapping)
+    is a 409 :class:`ProblemError` whose ``body["orphans"]`` says what,
+    unless ``allow_orphans`` confirms it.
     """
-    request = _upload(document, content_type, iri_map, equivalent_classes, dry_run=False)
+    request = _upload(document, content_type, iri_map, equivalent_classes, dry_run=False,
+                      allow_orphans=allow_orphans)
     return Call("POST", "/v1/ontologies", _reader(OntologyVersion), OntologyVersion.openapi_schema, **request)
 
 
@@ -386,14 +392,17 @@ def preview_ontology(
     iri_map: Optional[Mapping[str, str]] = None,
     equivalent_classes: bool = False,
 ) -> Call[UploadPreview]:
-    """What :meth:`upload_ontology` would change, storing nothing (the dry run)."""
+    """What :meth:`upload_ontology` would change, storing nothing (the dry
+    run); ``needs_confirmation`` and ``orphans`` say what it would orphan."""
     request = _upload(document, content_type, iri_map, equivalent_classes, dry_run=True)
     return Call("POST", "/v1/ontologies", _reader(UploadPreview), UploadPreview.openapi_schema, **request)
 
 
-def activate_ontology(ontology_id: int) -> Call[OntologyVersion]:
-    """Makes an earlier stored version the active one again."""
-    return _one("POST", f"/v1/ontologies/{int(ontology_id)}/activate", OntologyVersion)
+def activate_ontology(ontology_id: int, allow_orphans: bool = False) -> Call[OntologyVersion]:
+    """Makes an earlier stored version the active one again; like an upload,
+    one that would orphan models or experience needs ``allow_orphans``."""
+    return _one("POST", f"/v1/ontologies/{int(ontology_id)}/activate", OntologyVersion,
+                params=_query(orphan="allow" if allow_orphans else None))
 
 
 def ontologies() -> Call[List[OntologyVersion]]:
@@ -488,18 +497,25 @@ def register_model(
     mode: Optional[str] = None,
     training: Optional[Mapping[str, int]] = None,
     replace: bool = False,
+    carry_evidence: bool = False,
 ) -> Call[RegisteredModel]:
     """Registers an execution model for (action, mode, object class).
 
     A class has one active model per action and mode: registering another
     is a 409 unless ``replace=True``, which retires the current one (its id
-    is the answer's ``retired_model_id``). ``training`` (``executions``,
-    ``successes``) is stored and shown for information; no posterior uses it.
+    is the answer's ``retired_model_id``). The replacement is a new policy
+    and starts from the prior (``lineage`` is its own id) unless
+    ``carry_evidence=True`` (only with ``replace``) keeps the retired
+    model's record. Registering the first model of a mode is what makes the
+    mode known. ``training`` (``executions``, ``successes``) is stored and
+    shown for information; no posterior uses it.
     """
     body = _body(action=action, object_class=object_class, name=name, parameters=parameters, uri=uri,
                  mode=mode, training=dict(training) if training is not None else None)
     if replace:
         body["replace"] = True
+    if carry_evidence:
+        body["carry_evidence"] = True
     return _one("POST", "/v1/models", RegisteredModel, body=body)
 
 
@@ -565,9 +581,11 @@ def suitability_per_action(object_class: str) -> Call[List[ActionSuitability]]:
     return _array("/v1/suitability/actions", ActionSuitability, _query(object_class=object_class))
 
 
-def generalisation(action: str, model_class: str, mode: Optional[str] = None) -> Call[Generalisation]:
-    """The paper's generalisation heuristic: may ``model_class``'s model move to its parents?"""
-    params = _query(action=action, model_class=model_class, mode=mode)
+def generalisation(action: str, model_class: str, mode: Optional[str] = None,
+                   model_id: Optional[int] = None) -> Call[Generalisation]:
+    """The paper's generalisation heuristic: may ``model_class``'s model move to its parents?
+    ``model_id`` judges that model (active or retired) on its own record."""
+    params = _query(action=action, model_class=model_class, mode=mode, model_id=model_id)
     return _one("GET", "/v1/heuristics/generalisation", Generalisation, params=params)
 
 

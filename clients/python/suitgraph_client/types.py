@@ -74,6 +74,11 @@ NextStep = Literal["execute", "execute_and_learn", "learn"]
 NEXT_STEP_VALUES: Tuple[NextStep, ...] = ("execute", "execute_and_learn", "learn")
 _read_next_step = _p.enum(NEXT_STEP_VALUES)
 
+#: Whether a catalog change may orphan models and experience.
+OrphanPolicy = Literal["allow", "refuse"]
+ORPHAN_POLICY_VALUES: Tuple[OrphanPolicy, ...] = ("allow", "refuse")
+_read_orphan_policy = _p.enum(ORPHAN_POLICY_VALUES)
+
 #: `paper`: Algorithm 1, the argmax of the recursive P_{t+1} (Eq. 1), which it stores; `thompson`:
 #: one θ drawn from each candidate's Beta posterior, the argmax of θ · s(o, õ)^w with w =
 #: `similarity_weight`; P_t is left as stored.
@@ -724,6 +729,11 @@ class Model(Result):
 
     training: Training
 
+    #: The id of the first model of this model's lineage, whose evidence
+    #: (pair counts) is this model's record: its own id, unless it replaced
+    #: a model with `carry_evidence`.
+    lineage: int
+
     #: False once retired; retired models are kept, never selected.
     active: bool
 
@@ -747,6 +757,7 @@ class Model(Result):
             name=_p.required(o, "name", where, _p.string),
             parameters=_p.required(o, "parameters", where, _p.anything),
             training=_p.required(o, "training", where, Training.from_json),
+            lineage=_p.required(o, "lineage", where, _p.integer),
             active=_p.required(o, "active", where, _p.boolean),
             created_at=_p.required(o, "created_at", where, _p.string),
             promoted_from=_p.optional_or_null(o, "promoted_from", where, _p.integer),
@@ -803,6 +814,78 @@ class OntologyVersion(Result):
             iri_map_applied=_p.optional_or_null(
                 o, "iri_map_applied", where, IriMapApplied.from_json
             ),
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class OrphanedModel(Result):
+    """An active model a change would orphan.
+
+    Schema ``OrphanedModelDto``.
+    """
+
+    openapi_schema: ClassVar[str] = "OrphanedModelDto"
+
+    id: int
+    action: str
+    mode: str
+
+    #: The IRI of its class, which the version lacks.
+    object_class: str
+
+    @classmethod
+    def from_json(cls, data: object, where: str = "OrphanedModel") -> OrphanedModel:
+        o = _p.obj(data, where)
+        return cls(
+            raw=o,
+            id=_p.required(o, "id", where, _p.integer),
+            action=_p.required(o, "action", where, _p.string),
+            mode=_p.required(o, "mode", where, _p.string),
+            object_class=_p.required(o, "object_class", where, _p.string),
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class Orphans(Result):
+    """What an ontology version would orphan once active: the same document in
+    a dry run and in the 409 that refuses an unconfirmed upload.
+
+    Schema ``OrphansDto``.
+    """
+
+    openapi_schema: ClassVar[str] = "OrphansDto"
+
+    #: Active models whose class the version lacks.
+    models: int
+
+    #: The first 20 of them, by id.
+    model_examples: List[OrphanedModel]
+
+    #: Pair-count rows whose object or model class the version lacks, and
+    #: the outcomes they count.
+    pairs: int
+
+    outcomes: int
+
+    #: P_t rows holding at least one update whose object class it lacks.
+    states: int
+
+    #: The first 20 class IRIs (byte order) named by what would be orphaned.
+    class_examples: List[str]
+
+    @classmethod
+    def from_json(cls, data: object, where: str = "Orphans") -> Orphans:
+        o = _p.obj(data, where)
+        return cls(
+            raw=o,
+            models=_p.required(o, "models", where, _p.integer),
+            model_examples=_p.required(
+                o, "model_examples", where, _p.array(OrphanedModel.from_json)
+            ),
+            pairs=_p.required(o, "pairs", where, _p.integer),
+            outcomes=_p.required(o, "outcomes", where, _p.integer),
+            states=_p.required(o, "states", where, _p.integer),
+            class_examples=_p.required(o, "class_examples", where, _p.array(_p.string)),
         )
 
 
@@ -981,6 +1064,11 @@ class RegisteredModel(Model):
 
     openapi_schema: ClassVar[str] = "CreatedModel"
 
+    #: P_t rows of other objects (same action and mode) that the replaced
+    #: model's class was dropped from, so that their next selection takes
+    #: the new model in as any model joining C_o; 0 with `carry_evidence`.
+    states_reset: int
+
     #: Id of the model retired by `"replace": true`, if there was one.
     retired_model_id: Optional[int] = None
 
@@ -996,11 +1084,13 @@ class RegisteredModel(Model):
             name=_p.required(o, "name", where, _p.string),
             parameters=_p.required(o, "parameters", where, _p.anything),
             training=_p.required(o, "training", where, Training.from_json),
+            lineage=_p.required(o, "lineage", where, _p.integer),
             active=_p.required(o, "active", where, _p.boolean),
             created_at=_p.required(o, "created_at", where, _p.string),
             promoted_from=_p.optional_or_null(o, "promoted_from", where, _p.integer),
             retired_at=_p.optional_or_null(o, "retired_at", where, _p.string),
             uri=_p.optional_or_null(o, "uri", where, _p.string),
+            states_reset=_p.required(o, "states_reset", where, _p.integer),
             retired_model_id=_p.optional_or_null(o, "retired_model_id", where, _p.integer),
         )
 
@@ -1642,8 +1732,17 @@ class UploadPreview(Result):
     #: The outcomes those pairs hold.
     orphaned_outcomes: int
 
-    #: P_t rows whose object class the new version lacks.
+    #: P_t rows (holding at least one update) whose object class the new
+    #: version lacks.
     orphaned_states: int
+
+    #: The same orphans, with examples, as the 409 of an unconfirmed upload
+    #: would report them.
+    orphans: Orphans
+
+    #: True when the upload would orphan something: without `orphan=allow`
+    #: it would be refused with 409.
+    needs_confirmation: bool
 
     iri_map: Optional[IriMapApplied] = None
 
@@ -1670,5 +1769,7 @@ class UploadPreview(Result):
             orphaned_pairs=_p.required(o, "orphaned_pairs", where, _p.integer),
             orphaned_outcomes=_p.required(o, "orphaned_outcomes", where, _p.integer),
             orphaned_states=_p.required(o, "orphaned_states", where, _p.integer),
+            orphans=_p.required(o, "orphans", where, Orphans.from_json),
+            needs_confirmation=_p.required(o, "needs_confirmation", where, _p.boolean),
             iri_map=_p.optional_or_null(o, "iri_map", where, IriMapApplied.from_json),
         )

@@ -442,3 +442,53 @@ def test_a_history_that_breaks_off_is_a_transport_error():
     assert next(rows) == {"outcome_id": 1}
     with pytest.raises(TransportError, match="broke off"):
         next(rows)
+
+
+def test_a_replacement_starts_from_the_prior_unless_it_carries_the_evidence(client):
+    old = client.register_model("grasp", "Apple", name="v1")
+    assert old.lineage == old.id
+    sel = client.select("grasp", "Orange", seed=1)
+    client.report(sel, False)
+    new = client.register_model("grasp", "Apple", name="v2", replace=True)
+    assert new.retired_model_id == old.id and new.lineage == new.id
+    fresh = client.select("grasp", "Orange", seed=2)
+    assert [(c.successes, c.failures) for c in fresh.candidates] == [(0, 0)]
+    client.report(fresh, True)
+    carried = client.register_model("grasp", "Apple", name="v3", replace=True, carry_evidence=True)
+    assert carried.lineage == new.id and carried.states_reset == 0
+    kept = client.select("grasp", "Orange", seed=3)
+    assert [(c.successes, c.failures) for c in kept.candidates] == [(1, 0)]
+    # The retired first model keeps its own record.
+    gen = client.generalisation("grasp", "Apple", model_id=old.id)
+    orange = next(s for s in gen.siblings if s.object_class.name == "Orange")
+    assert gen.model_id == old.id and (orange.successes, orange.failures) == (0, 1)
+    with pytest.raises(ProblemError) as bad:
+        client.register_model("grasp", "Pear", name="p", carry_evidence=True)
+    assert bad.value.status == 422 and "replace" in bad.value.detail
+
+
+def test_an_upload_that_orphans_models_needs_confirmation(client):
+    from suitgraph_client import Orphans
+
+    client.register_model("grasp", "Apple", name="grasp-apple")
+    tiny = (
+        "@prefix owl: <http://www.w3.org/2002/07/owl#> .\n"
+        "<urn:t#Thing2> a owl:Class .\n"
+    )
+    preview = client.preview_ontology(tiny, "text/turtle")
+    assert preview.needs_confirmation and isinstance(preview.orphans, Orphans)
+    assert preview.orphans.models == 1 and preview.orphans.model_examples[0].object_class == HH + "Apple"
+    with pytest.raises(ProblemError) as refused:
+        client.upload_ontology(tiny, "text/turtle")
+    assert refused.value.status == 409 and refused.value.body["orphans"]["models"] == 1
+    assert len(client.ontologies()) == 1, "nothing stored"
+    up = client.upload_ontology(tiny, "text/turtle", allow_orphans=True)
+    assert up.active and len(client.ontologies()) == 2
+    # Back to the household ontology orphans nothing; forward again needs
+    # the confirmation like the upload did.
+    household = client.ontologies()[-1]
+    assert client.activate_ontology(household.id).active
+    with pytest.raises(ProblemError) as again:
+        client.activate_ontology(up.id)
+    assert again.value.status == 409
+    assert client.activate_ontology(up.id, allow_orphans=True).id == up.id

@@ -97,7 +97,12 @@ def test_histogram_and_history_export(client):
 def test_ontology_versions_activate(client):
     register_training_models(client)
     first = client.active_ontology()
-    kitchen = client.upload_ontology(KITCHEN.read_bytes(), "text/turtle")
+    # The kitchen ontology lacks the models' classes: orphaning them needs
+    # the confirmation.
+    with pytest.raises(ProblemError) as orphaning:
+        client.upload_ontology(KITCHEN.read_bytes(), "text/turtle")
+    assert orphaning.value.status == 409 and orphaning.value.body["orphans"]["models"] == 5
+    kitchen = client.upload_ontology(KITCHEN.read_bytes(), "text/turtle", allow_orphans=True)
     assert kitchen.active and kitchen.id != first.id and kitchen.format == "turtle"
     assert [(v.id, v.active) for v in client.ontologies()] == [(kitchen.id, True), (first.id, False)]
     back = client.activate_ontology(first.id)
