@@ -142,6 +142,7 @@ fn model(id: i64, action: &str, iri: &str) -> ModelRecord {
         training_executions: 0,
         training_successes: 0,
         promoted_from: None,
+        lineage: id,
         created_at: String::new(),
         retired_at: None,
     }
@@ -185,14 +186,21 @@ fn catalog_and_lookup(c: &mut Criterion) {
         taxonomy: t,
         carried: Default::default(),
     });
-    let catalog = Catalog::new(Arc::clone(&active), models.clone(), Vec::new());
+    let catalog = Catalog::new(Arc::clone(&active), models.clone(), Vec::new(), Vec::new());
     let mut g = c.benchmark_group("catalog_1m");
     g.bench_function("register_one_model", |b| {
         b.iter(|| catalog.with_model(black_box(model(99_999, "grasp", &new_iri)), None))
     });
     g.sample_size(10);
     g.bench_function("full_rebuild_11k_models", |b| {
-        b.iter(|| Catalog::new(Arc::clone(&active), black_box(models.clone()), Vec::new()))
+        b.iter(|| {
+            Catalog::new(
+                Arc::clone(&active),
+                black_box(models.clone()),
+                Vec::new(),
+                Vec::new(),
+            )
+        })
     });
     g.finish();
 

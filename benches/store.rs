@@ -16,9 +16,9 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use suitgraph::store::{
-    ObjectKey, OutcomeOp, OutcomePlan, OutcomeRow, PgConfig, PgStore, Rejection, Reported,
-    SelectionDecided, SelectionOp, SelectionPlan, SelectionRef, SelectionRow, SelectionStored,
-    SelectionTarget, SqliteStore, Store, WriterConfig,
+    ByLineage, ObjectKey, OutcomeOp, OutcomePlan, OutcomeRow, PgConfig, PgStore, Rejection,
+    Reported, SelectionDecided, SelectionOp, SelectionPlan, SelectionRef, SelectionRow,
+    SelectionStored, SelectionTarget, SqliteStore, Store, WriterConfig,
 };
 use suitgraph::suitability::{Counts, Decision, SuitabilityState};
 
@@ -46,7 +46,7 @@ impl SelectionPlan for Select {
         self: Box<Self>,
         id: i64,
         state: &SuitabilityState,
-        _: &HashMap<String, Counts>,
+        _: &HashMap<String, ByLineage>,
     ) -> Result<SelectionDecided, Rejection> {
         let next = SuitabilityState {
             t: state.t + 1,
@@ -84,6 +84,7 @@ impl OutcomePlan for Report {
             object_class: k.object_class,
             model_class: "urn:bench#Model".into(),
             model_id: None,
+            lineage: 0,
             success: self.1 % 3 != 0,
             robot_id: None,
             details: serde_json::Value::Null,
