@@ -96,35 +96,15 @@ pub struct Catalog {
     /// action -> mode -> group, so lookups by &str need no allocation.
     groups: HashMap<String, HashMap<String, Arc<ModelGroup>>>,
     actions: Arc<HashMap<String, ActionRecord>>,
-    registered: Arc<Registered>,
+    /// action -> mode -> model id -> lineage, for every model ever
+    /// registered, retired ones included: the modes an action knows and the
+    /// lineage an outcome naming a model counts for. Per (action, mode) like
+    /// the groups, so a registration copies one group's map; models are few
+    /// (each is a learned policy), so this is small beside the taxonomy.
+    registered: Registry,
 }
 
-/// What the catalog keeps of every model ever registered, retired ones
-/// included: models are few (each one is a learned policy), so this is
-/// small next to the taxonomy.
-#[derive(Debug, Default, Clone, PartialEq)]
-struct Registered {
-    /// Model id -> lineage.
-    lineages: HashMap<i64, i64>,
-    /// Action -> the modes its models were registered in.
-    modes: HashMap<String, BTreeSet<String>>,
-    /// Every model as given, by id, for a rebuild.
-    models: Vec<ModelLineage>,
-}
-
-impl Registered {
-    fn add(&mut self, m: ModelLineage) {
-        if self.lineages.insert(m.id, m.lineage).is_some() {
-            return;
-        }
-        self.modes
-            .entry(m.action.clone())
-            .or_default()
-            .insert(m.mode.clone());
-        let at = self.models.partition_point(|x| x.id < m.id);
-        self.models.insert(at, m);
-    }
-}
+type Registry = HashMap<String, HashMap<String, Arc<HashMap<i64, i64>>>>;
 
 /// The mode every action in use has, whether or not a model names it.
 pub const DEFAULT_MODE: &str = "default";
@@ -141,15 +121,32 @@ impl Catalog {
         actions: Vec<ActionRecord>,
         registered: Vec<ModelLineage>,
     ) -> Catalog {
-        let mut known = Registered::default();
-        for m in registered {
-            known.add(m);
+        let mut known: HashMap<String, HashMap<String, HashMap<i64, i64>>> = HashMap::new();
+        // The active models are registered models too; taking them here as
+        // well keeps a caller that passes only those consistent.
+        let all = registered
+            .into_iter()
+            .chain(models.iter().map(ModelLineage::from));
+        for m in all {
+            known
+                .entry(m.action)
+                .or_default()
+                .entry(m.mode)
+                .or_default()
+                .insert(m.id, m.lineage);
         }
-        // The active models are registered models; listing them here too
-        // keeps a caller that passes only those consistent.
-        for m in &models {
-            known.add(ModelLineage::from(m));
-        }
+        let registered = known
+            .into_iter()
+            .map(|(a, modes)| {
+                (
+                    a,
+                    modes
+                        .into_iter()
+                        .map(|(m, ids)| (m, Arc::new(ids)))
+                        .collect(),
+                )
+            })
+            .collect();
         let taxonomy = &ontology.taxonomy;
         let mut groups: HashMap<String, HashMap<String, ModelGroup>> = HashMap::new();
         for m in models {
@@ -174,20 +171,39 @@ impl Catalog {
             ontology,
             groups,
             actions: Arc::new(actions),
-            registered: Arc::new(known),
+            registered,
         }
     }
 
     /// Every model this catalog knows of, active or retired, by id: what a
     /// rebuild on another ontology or other actions passes on.
     pub fn registered(&self) -> Vec<ModelLineage> {
-        self.registered.models.clone()
+        let mut out: Vec<ModelLineage> = self
+            .registered
+            .iter()
+            .flat_map(|(action, modes)| {
+                modes.iter().flat_map(move |(mode, ids)| {
+                    ids.iter().map(move |(&id, &lineage)| ModelLineage {
+                        id,
+                        action: action.clone(),
+                        mode: mode.clone(),
+                        lineage,
+                    })
+                })
+            })
+            .collect();
+        out.sort_unstable_by_key(|m| m.id);
+        out
     }
 
-    /// The lineage of model `id`, active or retired; `None` for an id no
-    /// model has.
-    pub fn lineage_of(&self, id: i64) -> Option<i64> {
-        self.registered.lineages.get(&id).copied()
+    /// The lineage of model `id` of (action, mode), active or retired;
+    /// `None` for an id no model of that group has.
+    pub fn lineage_of(&self, action: &str, mode: &str, id: i64) -> Option<i64> {
+        self.registered
+            .get(action)
+            .and_then(|modes| modes.get(mode))
+            .and_then(|ids| ids.get(&id))
+            .copied()
     }
 
     /// Whether `mode` is known for `action`: `default` always is (for an
@@ -197,18 +213,16 @@ impl Catalog {
         mode == DEFAULT_MODE
             || self
                 .registered
-                .modes
                 .get(action)
-                .is_some_and(|modes| modes.contains(mode))
+                .is_some_and(|modes| modes.contains_key(mode))
     }
 
     /// The known modes of `action`, `default` included, in byte order.
     pub fn modes_of(&self, action: &str) -> BTreeSet<&str> {
         let mut modes: BTreeSet<&str> = self
             .registered
-            .modes
             .get(action)
-            .map(|m| m.iter().map(String::as_str).collect())
+            .map(|m| m.keys().map(String::as_str).collect())
             .unwrap_or_default();
         modes.insert(DEFAULT_MODE);
         modes
@@ -234,7 +248,7 @@ impl Catalog {
     /// stored models after the registration.
     pub fn with_model(&self, model: ModelRecord, retired: Option<i64>) -> Catalog {
         let (action, mode) = (model.action.clone(), model.mode.clone());
-        let lineage = ModelLineage::from(&model);
+        let (id, lineage) = (model.id, model.lineage);
         let mut next = self.changing(&action, &mode, |group, taxonomy| {
             if let Some(id) = retired {
                 let class = group
@@ -250,7 +264,13 @@ impl Catalog {
             }
             group.insert(taxonomy, Arc::new(model));
         });
-        Arc::make_mut(&mut next.registered).add(lineage);
+        let ids = next
+            .registered
+            .entry(action)
+            .or_default()
+            .entry(mode)
+            .or_default();
+        Arc::make_mut(ids).insert(id, lineage);
         next
     }
 
@@ -260,7 +280,7 @@ impl Catalog {
             ontology: Arc::clone(&self.ontology),
             groups: self.groups.clone(),
             actions: Arc::clone(&self.actions),
-            registered: Arc::clone(&self.registered),
+            registered: self.registered.clone(),
         };
         for m in models {
             next = next.with_model(m, None);
@@ -308,7 +328,7 @@ impl Catalog {
             ontology: Arc::clone(&self.ontology),
             groups,
             actions: Arc::clone(&self.actions),
-            registered: Arc::clone(&self.registered),
+            registered: self.registered.clone(),
         }
     }
 
@@ -593,6 +613,53 @@ mod tests {
         c = c.with_models(promoted.clone());
         active.extend(promoted);
         check(&c, &active);
+    }
+
+    #[test]
+    fn modes_and_lineages_are_known_for_every_model_ever_registered() {
+        let o = ontology();
+        let retired = ModelLineage {
+            id: 1,
+            action: "grasp".into(),
+            mode: "side".into(),
+            lineage: 1,
+        };
+        let active = model(2, "grasp", "default", "Apple");
+        let c = Catalog::new(
+            Arc::clone(&o),
+            vec![active.clone()],
+            Vec::new(),
+            vec![retired.clone()],
+        );
+        assert!(c.mode_known("grasp", "default"));
+        assert!(c.mode_known("grasp", "side"), "a retired model's mode");
+        assert!(!c.mode_known("grasp", "top"));
+        assert!(c.mode_known("pour", "default"), "default is always known");
+        assert!(!c.mode_known("pour", "side"), "modes are per action");
+        assert_eq!(
+            c.modes_of("grasp").into_iter().collect::<Vec<_>>(),
+            ["default", "side"]
+        );
+        assert_eq!(c.lineage_of("grasp", "side", 1), Some(1));
+        assert_eq!(c.lineage_of("grasp", "default", 1), None);
+
+        // A replacement that carried model 2's evidence, in a new mode.
+        let mut top = model(3, "grasp", "top", "Apple");
+        top.lineage = 2;
+        let next = c.with_model(top.clone(), None);
+        assert!(next.mode_known("grasp", "top") && !c.mode_known("grasp", "top"));
+        assert_eq!(next.lineage_of("grasp", "top", 3), Some(2));
+        let next = next.without_model(&top);
+        assert!(next.mode_known("grasp", "top"), "retiring keeps the mode");
+        let full = Catalog::new(o, vec![active], Vec::new(), next.registered());
+        assert_eq!(full.registered(), next.registered());
+        assert_eq!(
+            next.registered()
+                .iter()
+                .map(|m| (m.id, m.lineage))
+                .collect::<Vec<_>>(),
+            [(1, 1), (2, 2), (3, 2)]
+        );
     }
 
     #[test]

@@ -167,11 +167,13 @@ impl OutcomePlan for Plan {
                 // retired since: the outcome is its evidence, not its
                 // successor's (unless the successor carried it).
                 let model_id = s.model_id.unwrap_or_default();
-                let lineage = catalog.lineage_of(model_id).ok_or_else(|| {
-                    ServiceError::Internal(format!(
-                        "selection {id} names model {model_id}, which the catalog does not know"
-                    ))
-                })?;
+                let lineage = catalog
+                    .lineage_of(&s.action, &s.mode, model_id)
+                    .ok_or_else(|| {
+                        ServiceError::Internal(format!(
+                            "selection {id} names model {model_id}, which the catalog does not know"
+                        ))
+                    })?;
                 OutcomeRow {
                     selection_id: Some(*id),
                     action: s.action.clone(),
