@@ -1,5 +1,5 @@
 -- Issue 18, finding 6: a re-learned model is a different policy, so its
--- evidence is its own (the same change as SQLite's 0005_model_lineage.sql).
+-- evidence is its own (the same change as SQLite's 0006_model_lineage.sql).
 --
 -- A lineage is a chain of models of one (action, mode, class) whose
 -- evidence is one record: a model starts a lineage of its own (its id)

@@ -289,7 +289,7 @@ pub struct OutcomeRow {
     pub model_id: Option<i64>,
     /// The lineage of `model_id`, whose pair counts the outcome adds to (not
     /// stored with the outcome: it is the model's). 0 for an outcome stored
-    /// without a model, which only happened before migration 0005.
+    /// without a model, which only happened before the lineage migration (SQLite 0006, PostgreSQL 0005).
     pub lineage: i64,
     pub success: bool,
     pub robot_id: Option<String>,

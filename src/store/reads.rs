@@ -205,7 +205,7 @@ pub struct PairKey {
     /// An IRI.
     pub model_class: String,
     /// The model lineage the counts are the evidence of (0: outcomes
-    /// stored without a model, before migration 0005).
+    /// stored without a model, before the lineage migration).
     pub lineage: i64,
 }
 

@@ -254,7 +254,7 @@ pub(crate) struct ModelRow {
     training_executions: i64,
     training_successes: i64,
     promoted_from: Option<i64>,
-    /// Nullable on SQLite only (see its migration 0005), where every insert
+    /// Nullable on SQLite only (see its migration 0006), where every insert
     /// writes it all the same: NULL would be the model's own lineage.
     lineage: Option<i64>,
     created_at: String,
