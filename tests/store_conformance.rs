@@ -3470,6 +3470,40 @@ async fn postgres_a_write_plans_on_the_catalog_its_transaction_sees() {
         ReportAnswer::Created(format!("{{\"model_id\":{}}}", banana.id)),
         "the outcome names the model b registered"
     );
+
+    // A refusal on the stale catalog is planned again as well: b starts a
+    // mode that a's catalog does not know yet (issue 18, finding 4).
+    let side = b
+        .register_model(Registration {
+            mode: "side".into(),
+            ..model("Mug")
+        })
+        .await
+        .unwrap()
+        .model;
+    let answer = a
+        .select(
+            SelectRequest {
+                action: "grasp".into(),
+                mode: "side".into(),
+                object_class: "Mug".into(),
+                robot_id: None,
+                seed: 1,
+                exclude: Vec::new(),
+            },
+            None,
+            render_selection,
+        )
+        .await
+        .unwrap();
+    let SelectionAnswer::Created { response, .. } = answer else {
+        panic!("no key, so created");
+    };
+    assert_eq!(
+        response,
+        format!("{{\"decision\":\"own_model\",\"model_id\":{}}}", side.id),
+        "not 'unknown mode': planned again on b's catalog"
+    );
 }
 
 /// Issue 18, finding 6: the lineage migration (SQLite 0006, PostgreSQL

@@ -128,6 +128,9 @@ impl OutcomePlan for Plan {
 
     fn resolve(&mut self, selection: Option<&SelectionRef>) -> Result<OutcomeRow, Rejection> {
         let (catalog, version) = self.knowledge.snapshot_at();
+        // Kept before any refusal: one on a catalog another replica has
+        // changed since may be wrong, and the store checks the version.
+        self.catalog = Some((Arc::clone(&catalog), version));
         let r = &self.request;
         let row = match &r.target {
             OutcomeTarget::Selection(id) => {
@@ -218,7 +221,6 @@ impl OutcomePlan for Plan {
                 }
             }
         };
-        self.catalog = Some((catalog, version));
         Ok(row)
     }
 

@@ -120,6 +120,7 @@ impl Service {
                 request: Arc::clone(&request),
                 render,
                 resolved: None,
+                version: None,
             };
             let op = SelectionOp {
                 claim: claim.clone(),
@@ -157,8 +158,6 @@ impl Service {
 
 struct Resolved {
     catalog: Arc<Catalog>,
-    /// The catalog version `catalog` was built at.
-    version: u64,
     object: ClassId,
     excluded: Vec<ClassId>,
 }
@@ -168,11 +167,15 @@ struct Plan {
     request: Arc<SelectRequest>,
     render: RenderSelection,
     resolved: Option<Resolved>,
+    /// The catalog version `target` resolved on, kept when it refused too:
+    /// a refusal on a catalog another replica has changed since may be
+    /// wrong (a model or mode registered meanwhile), so the store tells.
+    version: Option<u64>,
 }
 
 impl SelectionPlan for Plan {
     fn catalog_version(&self) -> Option<u64> {
-        self.resolved.as_ref().map(|r| r.version)
+        self.version
     }
 
     fn target(&mut self) -> Result<SelectionTarget, Rejection> {
@@ -181,6 +184,7 @@ impl SelectionPlan for Plan {
         // (on PostgreSQL the store checks the version again inside its
         // transaction).
         let (catalog, version) = self.knowledge.snapshot_at();
+        self.version = Some(version);
         let r = &self.request;
         require_action(&catalog, &r.action)?;
         require_mode(&catalog, &r.action, &r.mode)?;
@@ -200,7 +204,6 @@ impl SelectionPlan for Plan {
         };
         self.resolved = Some(Resolved {
             catalog,
-            version,
             object,
             excluded,
         });

@@ -229,7 +229,21 @@ impl PgStore {
                 "the outcome plan ran already".into(),
             )));
         };
-        let row = guarded(|| plan.resolve(selection.as_ref())).map_err(Attempt::After)?;
+        let row = match guarded(|| plan.resolve(selection.as_ref())) {
+            Ok(row) => row,
+            // A refusal on a catalog another replica changed since may be
+            // wrong (a model registered there meanwhile): plan again.
+            Err(e) => {
+                let moved = catalog_moved(&mut tx, plan.catalog_version())
+                    .await
+                    .map_err(Attempt::After)?;
+                return Err(Attempt::After(if moved {
+                    StoreError::CatalogMoved
+                } else {
+                    e
+                }));
+            }
+        };
         let planned_on = plan.catalog_version();
         let created_at = now();
         let details = serde_json::to_string(&row.details)
@@ -419,7 +433,17 @@ impl Store for PgStore {
         Box::pin(async move {
             let ticket = WriteTicket::current();
             let SelectionOp { claim, mut plan } = op;
-            let target = guarded(|| plan.target())?;
+            let target = match guarded(|| plan.target()) {
+                Ok(target) => target,
+                // As for a report: a refusal on a stale catalog is planned again.
+                Err(e) => {
+                    let mut conn = self.pool.acquire().await.map_err(classify)?;
+                    if catalog_moved(&mut conn, plan.catalog_version()).await? {
+                        return Err(StoreError::CatalogMoved);
+                    }
+                    return Err(e);
+                }
+            };
             let planned_on = plan.catalog_version();
             let mut plan = Some(plan);
             let mut attempt = 1;
