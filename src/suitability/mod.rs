@@ -10,6 +10,7 @@ mod beta;
 mod decision;
 mod heuristics;
 mod policy;
+mod propensity;
 #[cfg(test)]
 mod properties;
 mod quantile;
@@ -23,6 +24,10 @@ pub use heuristics::{
 };
 pub use policy::{
     Policy, PolicyKind, PolicySelection, ThompsonScored, ThompsonSelection, thompson,
+};
+pub use propensity::{
+    Arm, MAX_EXACT_ARMS, MC_DRAWS, Propensity, PropensityMethod, of_choice, of_policy,
+    thompson_family, thompson_family_all, thompson_log_weight,
 };
 pub use recursive::{Candidate, Scored, Selection, SuitabilityState, select};
 
@@ -60,4 +65,6 @@ pub enum SuitabilityError {
     WeightWithoutThompson,
     #[error("every candidate model is excluded; nothing is left to select")]
     AllExcluded,
+    #[error("candidate {index} is not one of the {len} candidates")]
+    UnknownCandidate { index: usize, len: usize },
 }

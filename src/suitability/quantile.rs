@@ -28,7 +28,7 @@ const CF_EPS: f64 = 1e-15;
 const LARGE: f64 = 10_000.0;
 
 /// ln B(a, b).
-fn ln_beta(a: f64, b: f64) -> f64 {
+pub(super) fn ln_beta(a: f64, b: f64) -> f64 {
     ln_gamma(a) + ln_gamma(b) - ln_gamma(a + b)
 }
 
@@ -36,13 +36,18 @@ fn ln_beta(a: f64, b: f64) -> f64 {
 /// quickly for x < (a + 1) / (a + b + 2). `None` when it has not converged
 /// within [`CF_MAX_TERMS`] terms.
 fn continued_fraction(a: f64, b: f64, x: f64) -> Option<f64> {
+    continued_fraction_within(a, b, x, CF_MAX_TERMS)
+}
+
+/// [`continued_fraction`] within `max_terms` terms instead.
+pub(super) fn continued_fraction_within(a: f64, b: f64, x: f64, max_terms: u32) -> Option<f64> {
     const TINY: f64 = 1e-300;
     let clamp = |v: f64| if v.abs() < TINY { TINY } else { v };
     let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
     let mut c = 1.0;
     let mut d = 1.0 / clamp(1.0 - qab * x / qap);
     let mut h = d;
-    for m in 1..=CF_MAX_TERMS {
+    for m in 1..=max_terms {
         let m = f64::from(m);
         let m2 = 2.0 * m;
         let even = m * (b - m) * x / ((qam + m2) * (a + m2));
@@ -65,7 +70,13 @@ fn continued_fraction(a: f64, b: f64, x: f64) -> Option<f64> {
 /// separately so that x close to 1 keeps its precision, and ln B(a, b)
 /// passed in because the solver needs it at every step. `None` when the
 /// continued fraction does not converge in its bound.
-fn regularised_incomplete_beta(a: f64, b: f64, ln_b: f64, x: f64, y: f64) -> Option<f64> {
+pub(super) fn regularised_incomplete_beta(
+    a: f64,
+    b: f64,
+    ln_b: f64,
+    x: f64,
+    y: f64,
+) -> Option<f64> {
     if x <= 0.0 {
         return Some(0.0);
     }

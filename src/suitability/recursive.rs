@@ -79,7 +79,7 @@ impl SuitabilityState {
     }
 
     /// ln of [`SuitabilityState::carried_over`].
-    fn carried_log<'a>(&self, keys: impl ExactSizeIterator<Item = &'a str>) -> Vec<f64> {
+    pub(super) fn carried_log<'a>(&self, keys: impl ExactSizeIterator<Item = &'a str>) -> Vec<f64> {
         let uniform = -(keys.len() as f64).ln();
         let mut log_p: Vec<f64> = keys.map(|k| self.log_p_of(k).unwrap_or(uniform)).collect();
         let z = log_sum_exp(log_p.iter().copied());
@@ -129,7 +129,7 @@ pub struct Selection {
 
 /// Probabilities this small are treated as this small: a zero similarity or
 /// sample would otherwise make ln -inf and poison the renormalisation.
-const LOG_FLOOR: f64 = -700.0;
+pub(super) const LOG_FLOOR: f64 = -700.0;
 
 pub(super) fn ln_floor(x: f64) -> f64 {
     if x > 0.0 {
