@@ -60,6 +60,7 @@ impl SelectionPlan for Select {
                 model_class: Some("urn:bench#Model".into()),
                 t: next.t,
                 policy: suitgraph::suitability::Policy::Paper,
+                propensity: suitgraph::suitability::Propensity::CERTAIN,
                 response: format!("{{\"selection_id\":{id}}}"),
                 created_at: suitgraph::store::now(),
             },

@@ -13,7 +13,9 @@ use suitgraph::store::{
     PgStore, Rejection, Reported, SelectionDecided, SelectionOp, SelectionPlan, SelectionRef,
     SelectionRow, SelectionStored, SelectionTarget, SqliteStore, Store, StoreError, WriterConfig,
 };
-use suitgraph::suitability::{Counts, Decision, Policy, SuitabilityState};
+use suitgraph::suitability::{
+    Counts, Decision, Policy, Propensity, PropensityMethod, SuitabilityState,
+};
 
 /// An engine under test, with whatever must live as long as it.
 struct Engine {
@@ -121,6 +123,7 @@ impl SelectionPlan for Select {
                 model_class: Some("urn:test#Model".into()),
                 t: next.t,
                 policy: Policy::Paper,
+                propensity: Propensity::CERTAIN,
                 response: format!("{{\"selection_id\":{id},\"t\":{}}}", next.t),
                 created_at: suitgraph::store::now(),
             },
@@ -846,6 +849,31 @@ mod reads {
         })
     }
 
+    /// Runs one statement of literal SQL; the engine's error if it fails.
+    async fn try_exec(raw: &Raw, sql: &str) -> Result<(), sqlx::Error> {
+        match raw {
+            Raw::Sqlite(path) => {
+                let options = sqlx::sqlite::SqliteConnectOptions::new()
+                    .filename(path)
+                    .busy_timeout(std::time::Duration::from_secs(10));
+                let mut c = sqlx::SqliteConnection::connect_with(&options).await?;
+                let result = sqlx::query(sqlx::AssertSqlSafe(sql.to_string()))
+                    .execute(&mut c)
+                    .await;
+                c.close().await?;
+                result.map(|_| ())
+            }
+            Raw::Pg(url) => {
+                let mut c = sqlx::PgConnection::connect(url).await?;
+                let result = sqlx::query(sqlx::AssertSqlSafe(sql.to_string()))
+                    .execute(&mut c)
+                    .await;
+                c.close().await?;
+                result.map(|_| ())
+            }
+        }
+    }
+
     /// Runs one statement of literal SQL.
     async fn exec(raw: &Raw, sql: &str) {
         match raw {
@@ -907,6 +935,7 @@ mod reads {
         model_id: Option<i64>,
         created_at: String,
         policy: Policy,
+        propensity: Propensity,
     }
 
     impl SelectionPlan for Pick {
@@ -939,6 +968,7 @@ mod reads {
                     model_class: self.model_id.map(|_| "urn:test#Model".to_string()),
                     t: next.t,
                     policy: self.policy,
+                    propensity: self.propensity,
                     response: format!("{{\"selection_id\":{id}}}"),
                     created_at: self.created_at,
                 },
@@ -976,6 +1006,27 @@ mod reads {
         created_at: &str,
         policy: Policy,
     ) -> i64 {
+        pick_propensity(
+            store,
+            (mode, object),
+            robot,
+            model_id,
+            created_at,
+            policy,
+            Propensity::CERTAIN,
+        )
+        .await
+    }
+
+    async fn pick_propensity(
+        store: &dyn Store,
+        (mode, object): (&str, &str),
+        robot: Option<&str>,
+        model_id: Option<i64>,
+        created_at: &str,
+        policy: Policy,
+        propensity: Propensity,
+    ) -> i64 {
         let mut key = key(object);
         key.mode = mode.into();
         let row = recorded(
@@ -986,6 +1037,7 @@ mod reads {
                     model_id,
                     created_at: created_at.into(),
                     policy,
+                    propensity,
                 })))
                 .await
                 .unwrap(),
@@ -1245,6 +1297,101 @@ mod reads {
         let got = store.get_selection(s2).await.unwrap().unwrap();
         assert_eq!(got.policy, "thompson:w=0.25");
         assert_eq!(got.policy.parse::<Policy>().unwrap(), thompson);
+    }
+
+    /// Issue 20: the propensity and its method are stored with the
+    /// selection, listed, exported beside the policy and the response, and
+    /// read as absent for rows stored before they were recorded; the
+    /// schema refuses a propensity outside [0, 1] or one without a method.
+    async fn a_selection_keeps_its_propensity(e: &ReadEngine) {
+        let store = &*e.store;
+        let model = add_model(&e.raw).await;
+        let thompson = Policy::thompson(0.5).unwrap();
+        let estimated = Propensity {
+            value: 0.375,
+            method: PropensityMethod::Normal,
+            error: None,
+        };
+        let s1 = pick_propensity(
+            store,
+            ("default", "Cup"),
+            None,
+            Some(model),
+            T0,
+            thompson,
+            estimated,
+        )
+        .await;
+        exec(
+            &e.raw,
+            "INSERT INTO selections (id, action, mode, object_class, decision, model_id, \
+             model_class, t, response, created_at) VALUES (100, 'grasp', 'default', \
+             'urn:test#Cup', 'generalised', 1, 'urn:test#Model', 0, '{\"old\":true}', \
+             '2020-01-01T00:00:00.000Z')",
+        )
+        .await;
+        let all = store.list_selections(selections(10)).await.unwrap();
+        let got: Vec<(i64, Option<f64>, Option<&str>)> = all
+            .iter()
+            .map(|r| (r.id, r.propensity, r.propensity_method.as_deref()))
+            .collect();
+        assert_eq!(
+            got,
+            vec![
+                (s1, Some(0.375), Some("estimated:normal")),
+                (100, None, None)
+            ]
+        );
+        let one = store.get_selection(s1).await.unwrap().unwrap();
+        assert_eq!(
+            (one.propensity, one.propensity_method.as_deref()),
+            (Some(0.375), Some("estimated:normal"))
+        );
+        tell(store, Some(s1), "Cup", "Model", true, None).await;
+        tell(store, Some(100), "Cup", "Model", false, None).await;
+        let filter = ExportFilter {
+            action: None,
+            mode: None,
+            up_to_id: i64::MAX,
+        };
+        let rows = store.export_page(filter, 0, 10).await.unwrap();
+        let exported: Vec<_> = rows
+            .iter()
+            .map(|r| {
+                (
+                    r.policy.as_deref(),
+                    r.propensity,
+                    r.propensity_method.as_deref(),
+                    r.selection_response.as_deref(),
+                )
+            })
+            .collect();
+        assert_eq!(
+            exported,
+            vec![
+                (
+                    Some("thompson:w=0.5"),
+                    Some(0.375),
+                    Some("estimated:normal"),
+                    Some(format!("{{\"selection_id\":{s1}}}").as_str())
+                ),
+                (Some("paper"), None, None, Some("{\"old\":true}")),
+            ]
+        );
+        for bad in [
+            "1.5, 'exact'",
+            "-0.1, 'exact'",
+            "0.5, NULL",
+            "NULL, 'exact'",
+            "0.5, 'guessed'",
+        ] {
+            let sql = format!(
+                "INSERT INTO selections (id, action, mode, object_class, decision, t, response, \
+                 created_at, propensity, propensity_method) VALUES (200, 'grasp', 'default', \
+                 'urn:test#Cup', 'none', 0, '{{}}', '2020-01-01T00:00:00.000Z', {bad})"
+            );
+            assert!(try_exec(&e.raw, &sql).await.is_err(), "{bad} was accepted");
+        }
     }
 
     async fn outcome_lists_filter_by_every_field_and_since(e: &ReadEngine) {
@@ -2183,6 +2330,7 @@ mod reads {
                 read_engine!($engine:
                     selection_lists_filter_and_page_by_id,
                     a_selection_keeps_the_policy_that_made_it,
+                    a_selection_keeps_its_propensity,
                     outcome_lists_filter_by_every_field_and_since,
                     histogram_buckets_are_timestamp_prefixes,
                     robots_are_ordered_by_byte_order_with_their_counts,

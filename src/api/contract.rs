@@ -382,6 +382,32 @@ impl ToSchema for PolicySchema {
     }
 }
 
+/// Schema of a propensity's method (`exact` or `estimated:<how>`).
+#[derive(Debug)]
+pub struct PropensityMethodSchema;
+
+impl PartialSchema for PropensityMethodSchema {
+    fn schema() -> RefOr<Schema> {
+        string_schema(
+            "How a selection's propensity was obtained: `exact` (closed form, or the \
+             quadrature over one dimension within 1e-8), `estimated:normal` (`paper` with more \
+             than one sample: each |B|-draw mean by its normal approximation), \
+             `estimated:conditional-mc` or `estimated:redraws` (Monte Carlo over re-drawn \
+             selections, beyond 32 candidates or where no quadrature converges).",
+        )
+        .enum_values(Some(
+            crate::suitability::PropensityMethod::ALL.map(|m| m.as_str()),
+        ))
+        .into()
+    }
+}
+
+impl ToSchema for PropensityMethodSchema {
+    fn name() -> Cow<'static, str> {
+        "PropensityMethod".into()
+    }
+}
+
 /// The least prior the `paper` posterior accepts.
 const PAPER_MIN_PRIOR: f64 = 1.0 + crate::suitability::Hyperparameters::MIN_PRIOR;
 

@@ -47,6 +47,74 @@ pub struct ExportQuery {
     pub mode: Option<String>,
 }
 
+/// One member of C_o as an exported selection chose from it: what
+/// off-policy evaluation needs to ask what another policy would have done.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LoggedCandidate {
+    /// The candidate's class IRI (its model's object class).
+    pub model_class: String,
+    /// s(o, õ).
+    pub similarity: f64,
+    /// The pair's counts and Beta posterior when the selection was made.
+    pub successes: u64,
+    pub failures: u64,
+    pub alpha: f64,
+    pub beta: f64,
+    /// P_t(õ | o) the selection started from.
+    pub prior: f64,
+    /// Listed in the request's `exclude`: not a choice.
+    pub excluded: bool,
+    pub chosen: bool,
+}
+
+/// What the export reads of a stored selection response.
+#[derive(Deserialize)]
+struct StoredSelection {
+    #[serde(default)]
+    candidates: Option<Vec<StoredCandidate>>,
+}
+
+#[derive(Deserialize)]
+struct StoredCandidate {
+    object_class: StoredClass,
+    similarity: f64,
+    successes: u64,
+    failures: u64,
+    alpha: f64,
+    beta: f64,
+    prior: f64,
+    excluded: bool,
+    chosen: bool,
+}
+
+#[derive(Deserialize)]
+struct StoredClass {
+    iri: String,
+}
+
+/// The candidates of a stored selection response; `None` for a document
+/// without them (a selection of another version's format, or none).
+pub fn logged_candidates(response: &str) -> Option<Vec<LoggedCandidate>> {
+    let stored: StoredSelection = serde_json::from_str(response).ok()?;
+    Some(
+        stored
+            .candidates?
+            .into_iter()
+            .map(|c| LoggedCandidate {
+                model_class: c.object_class.iri,
+                similarity: c.similarity,
+                successes: c.successes,
+                failures: c.failures,
+                alpha: c.alpha,
+                beta: c.beta,
+                prior: c.prior,
+                excluded: c.excluded,
+                chosen: c.chosen,
+            })
+            .collect(),
+    )
+}
+
 /// One exported line.
 #[derive(Debug, Serialize)]
 struct ExportLine<'a> {
@@ -62,6 +130,10 @@ struct ExportLine<'a> {
     selection_id: Option<i64>,
     decision: Option<Decision>,
     selection_t: Option<i64>,
+    policy: Option<&'a str>,
+    propensity: Option<f64>,
+    propensity_method: Option<&'a str>,
+    candidates: Option<Vec<LoggedCandidate>>,
     details: &'a serde_json::Value,
 }
 
@@ -80,13 +152,18 @@ impl<'a> From<&'a ExportRow> for ExportLine<'a> {
             selection_id: r.selection_id,
             decision: r.decision,
             selection_t: r.selection_t,
+            policy: r.policy.as_deref(),
+            propensity: r.propensity,
+            propensity_method: r.propensity_method.as_deref(),
+            candidates: r.selection_response.as_deref().and_then(logged_candidates),
             details: &r.details,
         }
     }
 }
 
 const CSV_HEADER: &str = "outcome_id,created_at,robot_id,action,mode,object_class,model_class,\
-model_id,success,selection_id,decision,selection_t,details\r\n";
+model_id,success,selection_id,decision,selection_t,policy,propensity,propensity_method,\
+candidates,details\r\n";
 
 /// Characters that make a spreadsheet read a cell as a formula (OWASP CSV
 /// injection).
@@ -143,7 +220,14 @@ fn csv_row(out: &mut String, r: &ExportRow) {
     } else {
         r.details.to_string()
     };
-    let cells: [Cell<'_>; 13] = [
+    let propensity = Cell::Number(r.propensity.map(|p| p.to_string()).unwrap_or_default());
+    let candidates = r
+        .selection_response
+        .as_deref()
+        .and_then(logged_candidates)
+        .and_then(|c| serde_json::to_string(&c).ok())
+        .unwrap_or_default();
+    let cells: [Cell<'_>; 17] = [
         Cell::Number(r.outcome_id.to_string()),
         Cell::Text(&r.created_at),
         Cell::Text(r.robot_id.as_deref().unwrap_or("")),
@@ -156,6 +240,10 @@ fn csv_row(out: &mut String, r: &ExportRow) {
         opt_i(r.selection_id),
         Cell::Text(r.decision.map_or("", Decision::as_str)),
         opt_i(r.selection_t),
+        Cell::Text(r.policy.as_deref().unwrap_or("")),
+        propensity,
+        Cell::Text(r.propensity_method.as_deref().unwrap_or("")),
+        Cell::Text(&candidates),
         Cell::Text(&details),
     ];
     for (i, cell) in cells.iter().enumerate() {
@@ -204,9 +292,14 @@ struct Stream {
 /// The outcome history with its selection context, oldest first.
 ///
 /// Streams every outcome reported up to the moment of the request (later
-/// ones are left for the next export), each with the decision and t of the
-/// selection it answers (empty without one). CSV has a header row; `details`
-/// is the reported JSON, as text in CSV.
+/// ones are left for the next export), each with the decision, t, policy
+/// and propensity (with its method) of the selection it answers, and the
+/// candidates that selection chose from (model class IRI, similarity,
+/// counts, Beta, P_t, excluded, chosen): what `suitgraph evaluate
+/// --from-log` needs to estimate another policy's score. All are empty
+/// without a selection; the propensity is empty for selections stored
+/// before it was recorded. CSV has a header row; `details` and
+/// `candidates` are JSON, as text in CSV.
 ///
 /// CSV guards against formula injection (OWASP): every text cell (all
 /// columns but the numeric `outcome_id`, `model_id`, `selection_id` and
@@ -460,6 +553,10 @@ mod tests {
             selection_id: None,
             decision: None,
             selection_t: None,
+            policy: None,
+            propensity: None,
+            propensity_method: None,
+            selection_response: None,
             details: serde_json::json!({"note": "say \"hi\"\nbye"}),
         }
     }
@@ -470,7 +567,7 @@ mod tests {
         csv_row(&mut out, &row());
         assert_eq!(
             out,
-            "7,2026-01-01T00:00:00.000Z,\"r,1\",grasp,default,http://x#A,http://x#B,3,true,,,,\
+            "7,2026-01-01T00:00:00.000Z,\"r,1\",grasp,default,http://x#A,http://x#B,3,true,,,,,,,,\
              \"{\"\"note\"\":\"\"say \\\"\"hi\\\"\"\\nbye\"\"}\"\r\n"
         );
     }
@@ -481,7 +578,7 @@ mod tests {
         r.details = serde_json::Value::Null;
         let mut out = String::new();
         csv_row(&mut out, &r);
-        assert!(out.ends_with(",3,true,,,,\r\n"), "{out:?}");
+        assert!(out.ends_with(",3,true,,,,,,,,\r\n"), "{out:?}");
         assert!(!out.contains("null"), "{out:?}");
     }
 

@@ -125,7 +125,8 @@ pub type SharedState = Arc<AppState>;
         contract::CursorSchema,
         contract::IdCursorSchema,
         contract::PosteriorSchema,
-        contract::PolicySchema
+        contract::PolicySchema,
+        contract::PropensityMethodSchema
     ))
 )]
 struct ApiDoc;

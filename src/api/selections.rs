@@ -114,6 +114,18 @@ pub struct SelectionDto {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 0.0, maximum = 10.0)]
     pub similarity_weight: Option<f64>,
+    /// The probability that `policy` chooses this `model` given what it
+    /// chose from (1 for `own_model`, a single eligible candidate or
+    /// `none`); what off-policy evaluation weighs this selection by.
+    #[schema(minimum = 0.0, maximum = 1.0)]
+    pub propensity: f64,
+    /// How `propensity` was obtained: `exact` (closed form, or the
+    /// quadrature within 1e-8), `estimated:normal` (`paper` with
+    /// `samples` > 1: each |B|-draw mean by its normal approximation),
+    /// `estimated:conditional-mc` or `estimated:redraws` (Monte Carlo,
+    /// beyond 32 candidates or where the quadrature cannot be had).
+    #[schema(value_type = super::contract::PropensityMethodSchema)]
+    pub propensity_method: String,
     /// What to do now, from the paper's rules: `execute` the model (a model
     /// was selected and `new_model_needed` is false), `execute_and_learn`
     /// (a model was selected but every candidate's failure mean is ≥ τ:
@@ -170,6 +182,8 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
         decision: s.decision,
         policy: s.policy.kind(),
         similarity_weight: s.policy.similarity_weight(),
+        propensity: s.propensity.value,
+        propensity_method: s.propensity.method.as_str().to_string(),
         next_step: s.next_step(),
         explanation: s.explanation.clone(),
         model: s.model.map(|m| ModelDto::new(t, m)),
@@ -274,6 +288,14 @@ pub struct SelectionSummary {
     pub t: i64,
     /// The policy that made it: `paper` or `thompson:w=W`.
     pub policy: String,
+    /// The probability that the policy made this choice (see the
+    /// selection's `propensity`); null for selections stored before
+    /// propensities were recorded.
+    #[schema(minimum = 0.0, maximum = 1.0)]
+    pub propensity: Option<f64>,
+    /// How `propensity` was obtained (`exact`, `estimated:…`); null with it.
+    #[schema(value_type = Option<super::contract::PropensityMethodSchema>)]
+    pub propensity_method: Option<String>,
     pub created_at: String,
     /// The outcome reported for it, if any.
     pub outcome_id: Option<i64>,
@@ -295,6 +317,8 @@ impl SelectionSummary {
             model_id: r.model_id,
             t: r.t,
             policy: r.policy,
+            propensity: r.propensity,
+            propensity_method: r.propensity_method,
             created_at: r.created_at,
             outcome_id: r.outcome_id,
         }

@@ -29,7 +29,7 @@ use crate::store::{
     SelectionRow, SelectionStored, SelectionTarget, StoreError, now,
 };
 use crate::suitability::{
-    self, BetaParams, Candidate, Counts, Hyperparameters, Policy, PolicySelection,
+    self, BetaParams, Candidate, Counts, Hyperparameters, Policy, PolicySelection, Propensity,
     SpecificationReason, SuitabilityState,
 };
 
@@ -61,6 +61,9 @@ pub struct Selected<'a> {
     pub decision: Decision,
     /// The action's policy, which made this selection.
     pub policy: Policy,
+    /// The probability that `policy` chooses `model` on these inputs
+    /// (certain for an own model, a single candidate or none at all).
+    pub propensity: Propensity,
     pub model: Option<&'a ModelRecord>,
     /// Updates applied to the object's P_t, this one included.
     pub t: u64,
@@ -238,6 +241,7 @@ impl SelectionPlan for Plan {
                 candidates: Vec::new(),
                 reason: None,
                 next: None,
+                propensity: Propensity::CERTAIN,
             },
             None => {
                 let inputs = Inputs {
@@ -270,6 +274,7 @@ impl SelectionPlan for Plan {
             robot_id: r.robot_id.as_deref(),
             decision: answer.decision,
             policy,
+            propensity: answer.propensity,
             model: answer.model.map(AsRef::as_ref),
             t: answer.t,
             candidates: answer.candidates,
@@ -287,6 +292,7 @@ impl SelectionPlan for Plan {
             model_class: answer.model.map(|m| m.object_class.clone()),
             t: answer.t,
             policy,
+            propensity: answer.propensity,
             response,
             created_at,
         };
@@ -335,6 +341,7 @@ struct Answer<'c> {
     candidates: Vec<ScoredCandidate>,
     reason: Option<SpecificationReason>,
     next: Option<SuitabilityState>,
+    propensity: Propensity,
 }
 
 /// Algorithm 1 after `getModel(o)` found nothing, with the action's policy
@@ -408,6 +415,8 @@ fn generalise<'c>(
                 candidates,
                 reason: Some(SpecificationReason::EmptyCluster),
                 next: None,
+                // Nothing to choose: no policy could have answered otherwise.
+                propensity: Propensity::CERTAIN,
             });
         }
 
@@ -418,6 +427,16 @@ fn generalise<'c>(
         let betas: Vec<BetaParams> = cands.iter().map(|c| c.beta).collect();
         let spec = suitability::specification(&betas, inputs.hyper.tau());
         let chosen = selection.chosen();
+        // From the inputs the policy chose from (P_t before this update),
+        // drawing, if at all, after the selection's own draws.
+        let propensity = suitability::of_choice(
+            inputs.policy,
+            state,
+            &cands,
+            &inputs.hyper,
+            chosen,
+            &mut rng,
+        )?;
         let model = extra
             .get(chosen)
             .map(|e| e.1)
@@ -457,6 +476,7 @@ fn generalise<'c>(
             candidates,
             reason: spec.reason,
             next,
+            propensity,
         })
     })
 }

@@ -24,7 +24,7 @@ use std::fmt;
 use futures_util::future::BoxFuture;
 use thiserror::Error;
 
-use crate::suitability::{Counts, Decision, Policy, SuitabilityState};
+use crate::suitability::{Counts, Decision, Policy, Propensity, SuitabilityState};
 
 pub use catalog::*;
 pub use postgres::{PgConfig, PgStore};
@@ -227,6 +227,9 @@ pub struct SelectionRow {
     pub t: u64,
     /// The policy that made the selection (the action's at that moment).
     pub policy: Policy,
+    /// The probability that the policy makes this choice on these inputs,
+    /// and how it was obtained.
+    pub propensity: Propensity,
     /// The response document, JSON text; it contains the selection's id.
     pub response: String,
     pub created_at: String,

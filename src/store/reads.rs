@@ -27,6 +27,10 @@ pub struct SelectionRecord {
     pub t: i64,
     /// The policy that made it, in its text form (`paper`, `thompson:w=W`).
     pub policy: String,
+    /// Its propensity and the method's name (`exact`, `estimated:…`);
+    /// `None` for selections stored before they were recorded.
+    pub propensity: Option<f64>,
+    pub propensity_method: Option<String>,
     /// The response document as answered, JSON text.
     pub response: String,
     pub created_at: String,
@@ -192,6 +196,13 @@ pub struct ExportRow {
     pub decision: Option<Decision>,
     /// t of the selection, as stored with it.
     pub selection_t: Option<i64>,
+    /// The selection's policy (text form), propensity and its method.
+    pub policy: Option<String>,
+    pub propensity: Option<f64>,
+    pub propensity_method: Option<String>,
+    /// The selection's response document: what it chose from (the export
+    /// shows its candidates).
+    pub selection_response: Option<String>,
     pub details: serde_json::Value,
 }
 

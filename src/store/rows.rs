@@ -134,6 +134,8 @@ pub(crate) struct SelectionDbRow {
     model_class: Option<String>,
     t: i64,
     policy: String,
+    propensity: Option<f64>,
+    propensity_method: Option<String>,
     response: String,
     created_at: String,
     outcome_id: Option<i64>,
@@ -153,6 +155,8 @@ impl TryFrom<SelectionDbRow> for SelectionRecord {
             model_class: r.model_class,
             t: r.t,
             policy: r.policy,
+            propensity: r.propensity,
+            propensity_method: r.propensity_method,
             response: r.response,
             created_at: r.created_at,
             outcome_id: r.outcome_id,
@@ -217,6 +221,10 @@ pub(crate) struct ExportDbRow {
     selection_id: Option<i64>,
     decision: Option<String>,
     selection_t: Option<i64>,
+    policy: Option<String>,
+    propensity: Option<f64>,
+    propensity_method: Option<String>,
+    selection_response: Option<String>,
     details: String,
 }
 
@@ -237,6 +245,10 @@ impl TryFrom<ExportDbRow> for ExportRow {
             success: r.success,
             selection_id: r.selection_id,
             selection_t: r.selection_t,
+            policy: r.policy,
+            propensity: r.propensity,
+            propensity_method: r.propensity_method,
+            selection_response: r.selection_response,
         })
     }
 }

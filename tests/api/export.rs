@@ -74,6 +74,10 @@ async fn csv_has_a_header_and_one_quoted_row_per_outcome() {
             "selection_id",
             "decision",
             "selection_t",
+            "policy",
+            "propensity",
+            "propensity_method",
+            "candidates",
             "details"
         ]
     );
@@ -89,17 +93,29 @@ async fn csv_has_a_header_and_one_quoted_row_per_outcome() {
     assert_eq!(first[9], sel["selection_id"].to_string());
     assert_eq!(first[10], "generalised");
     assert_eq!(first[11], sel["t"].to_string());
-    let details: Value = serde_json::from_str(&first[12]).unwrap();
+    // Issue 20: the policy, the propensity and what the selection chose
+    // from, so that the log alone can evaluate another policy.
+    assert_eq!(first[12], "paper");
+    assert_eq!(
+        first[13].parse::<f64>().ok(),
+        sel["propensity"].as_f64(),
+        "{first:?}"
+    );
+    assert_eq!(first[14], "exact");
+    let candidates: Value = serde_json::from_str(&first[15]).unwrap();
+    assert_eq!(
+        candidates,
+        json!([{
+            "model_class": format!("{HH}Apple"),
+            "similarity": sel["candidates"][0]["similarity"],
+            "successes": 0, "failures": 0, "alpha": 2.0, "beta": 2.0,
+            "prior": 1.0, "excluded": false, "chosen": true
+        }])
+    );
+    let details: Value = serde_json::from_str(&first[16]).unwrap();
     assert_eq!(details["note"], "slipped, \"badly\"\nretry");
     // Direct reports have no selection context.
-    assert_eq!(
-        (
-            rows[2][9].as_str(),
-            rows[2][10].as_str(),
-            rows[2][11].as_str()
-        ),
-        ("", "", "")
-    );
+    assert!(rows[2][9..16].iter().all(String::is_empty), "{:?}", rows[2]);
     let ids: Vec<i64> = rows[1..].iter().map(|r| r[0].parse().unwrap()).collect();
     assert!(ids.windows(2).all(|w| w[0] < w[1]), "oldest first: {ids:?}");
 
@@ -140,7 +156,14 @@ async fn jsonl_is_one_object_per_line() {
     assert_eq!(lines[0]["decision"], "generalised");
     assert_eq!(lines[0]["success"], false);
     assert_eq!(lines[0]["details"]["n"], 2);
+    assert_eq!(lines[0]["policy"], "paper");
+    assert_eq!(lines[0]["propensity"], sel["propensity"]);
+    assert_eq!(lines[0]["propensity_method"], "exact");
+    assert_eq!(lines[0]["candidates"][0]["chosen"], true);
+    assert_eq!(lines[0]["candidates"][0]["alpha"], 2.0);
     assert_eq!(lines[1]["selection_id"], Value::Null);
+    assert_eq!(lines[1]["propensity"], Value::Null);
+    assert_eq!(lines[1]["candidates"], Value::Null);
     assert_eq!(lines[1]["success"], true);
     assert_eq!(lines[1]["robot_id"], "robot-0");
     // The export agrees with the outcome listing.
@@ -244,7 +267,7 @@ async fn csv_neutralises_formulas_and_jsonl_keeps_them() {
     let guarded: Vec<String> = robots.iter().map(|r| format!("'{r}")).collect();
     assert_eq!(cells, guarded);
     // details is JSON text: a JSON string starts with a quote, no trigger.
-    assert_eq!(csv[1][12], "\"=1+1\"");
+    assert_eq!(csv[1][16], "\"=1+1\"");
     // Numeric columns are untouched.
     assert!(csv[1][0].parse::<i64>().is_ok(), "{:?}", csv[1]);
 

@@ -24,6 +24,7 @@ mod ops;
 mod outcomes;
 mod paper;
 mod policy;
+mod propensity;
 mod protocol;
 mod retry;
 mod selections;

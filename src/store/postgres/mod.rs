@@ -578,8 +578,8 @@ async fn insert_selection(
 ) -> Result<(), StoreError> {
     sqlx::query(
         "INSERT INTO selections (id, action, mode, object_class, robot_id, decision, model_id, \
-         model_class, t, policy, response, created_at) \
-         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12)",
+         model_class, t, policy, propensity, propensity_method, response, created_at) \
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14)",
     )
     .bind(id)
     .bind(&key.action)
@@ -591,6 +591,8 @@ async fn insert_selection(
     .bind(&row.model_class)
     .bind(i64::try_from(row.t).unwrap_or(i64::MAX))
     .bind(row.policy.to_string())
+    .bind(row.propensity.value)
+    .bind(row.propensity.method.as_str())
     .bind(&row.response)
     .bind(&row.created_at)
     .execute(&mut *conn)

@@ -30,7 +30,8 @@ macro_rules! select_sql {
     ($tail:literal $(,)?) => {
         concat!(
             "SELECT s.id, s.action, s.mode, s.object_class, s.robot_id, s.decision, s.model_id, \
-             s.model_class, s.t, s.policy, s.response, s.created_at, o.id AS outcome_id \
+             s.model_class, s.t, s.policy, s.propensity, s.propensity_method, s.response, \
+             s.created_at, o.id AS outcome_id \
              FROM selections s LEFT JOIN outcomes o ON o.selection_id = s.id ",
             $tail
         )
@@ -364,7 +365,8 @@ impl ReadStore for PgStore {
             let rows: Vec<ExportDbRow> = sqlx::query_as(
                 "SELECT o.id AS outcome_id, o.created_at, o.robot_id, o.action, o.mode, \
                         o.object_class, o.model_class, o.model_id, o.success, o.selection_id, \
-                        s.decision, s.t AS selection_t, o.details \
+                        s.decision, s.t AS selection_t, s.policy, s.propensity, \
+                        s.propensity_method, s.response AS selection_response, o.details \
                  FROM outcomes o LEFT JOIN selections s ON s.id = o.selection_id \
                  WHERE ($1::text IS NULL OR o.action = $1) AND ($2::text IS NULL OR o.mode = $2) \
                    AND o.id > $3 AND o.id <= $4 \

@@ -155,7 +155,8 @@ pub(super) async fn export_page(
     let rows: Vec<ExportDbRow> = sqlx::query_as(
         "SELECT o.id AS outcome_id, o.created_at, o.robot_id, o.action, o.mode, o.object_class, \
                 o.model_class, o.model_id, o.success, o.selection_id, s.decision, \
-                s.t AS selection_t, o.details \
+                s.t AS selection_t, s.policy, s.propensity, s.propensity_method, \
+                s.response AS selection_response, o.details \
          FROM outcomes o LEFT JOIN selections s ON s.id = o.selection_id \
          WHERE (?1 IS NULL OR o.action = ?1) AND (?2 IS NULL OR o.mode = ?2) \
            AND o.id > ?3 AND o.id <= ?4 \

@@ -22,6 +22,9 @@ pub struct NewSelection<'a> {
     pub t: i64,
     /// The policy's text form (`paper`, `thompson:w=W`).
     pub policy: &'a str,
+    /// The propensity and its method's name.
+    pub propensity: f64,
+    pub propensity_method: &'a str,
     /// The response document, JSON text.
     pub response: &'a str,
     pub created_at: &'a str,
@@ -47,7 +50,8 @@ pub async fn insert_selection(
 ) -> Result<(), StoreError> {
     sqlx::query(
         "INSERT INTO selections (id, action, mode, object_class, robot_id, decision, model_id, \
-         model_class, t, policy, response, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+         model_class, t, policy, propensity, propensity_method, response, created_at) \
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
     )
     .bind(new.id)
     .bind(new.action)
@@ -59,6 +63,8 @@ pub async fn insert_selection(
     .bind(new.model_class)
     .bind(new.t)
     .bind(new.policy)
+    .bind(new.propensity)
+    .bind(new.propensity_method)
     .bind(new.response)
     .bind(new.created_at)
     .execute(&mut *conn)
@@ -71,7 +77,8 @@ macro_rules! select_sql {
     ($tail:literal $(,)?) => {
         concat!(
             "SELECT s.id, s.action, s.mode, s.object_class, s.robot_id, s.decision, s.model_id, \
-             s.model_class, s.t, s.policy, s.response, s.created_at, o.id AS outcome_id \
+             s.model_class, s.t, s.policy, s.propensity, s.propensity_method, s.response, \
+             s.created_at, o.id AS outcome_id \
              FROM selections s LEFT JOIN outcomes o ON o.selection_id = s.id ",
             $tail
         )

@@ -1210,6 +1210,7 @@ mod tests {
                     model_class: None,
                     t,
                     policy: crate::suitability::Policy::Paper,
+                    propensity: crate::suitability::Propensity::CERTAIN,
                     response: format!("{{\"selection_id\":{id}}}"),
                     created_at: now(),
                 },

@@ -105,8 +105,8 @@ pub(super) fn commit(
 fn write(conn: &Connection, rows: &Rows) -> Result<(), StoreError> {
     let mut insert = conn.prepare_cached(
         "INSERT INTO selections (id, action, mode, object_class, robot_id, decision, model_id, \
-         model_class, t, policy, response, created_at) \
-         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)",
+         model_class, t, policy, propensity, propensity_method, response, created_at) \
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14)",
     )?;
     for (id, key, row) in &rows.selections {
         insert.execute(params![
@@ -120,6 +120,8 @@ fn write(conn: &Connection, rows: &Rows) -> Result<(), StoreError> {
             row.model_class,
             i64::try_from(row.t).unwrap_or(i64::MAX),
             row.policy.to_string(),
+            row.propensity.value,
+            row.propensity.method.as_str(),
             row.response,
             row.created_at,
         ])?;

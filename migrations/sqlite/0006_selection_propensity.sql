@@ -1,0 +1,15 @@
+-- Issue 20: every selection records its propensity, the probability that
+-- its policy makes the choice it made given what it chose from, and how
+-- that probability was obtained ('exact', or 'estimated:<how>'), so that
+-- the log alone can estimate what another policy would have scored
+-- (suitgraph evaluate --from-log; the method is in docs/off-policy.md).
+--
+-- Rows stored before this have neither: NULL, which the views show as null
+-- and the off-policy evaluation skips and counts. A selection has both or
+-- neither. The append-only triggers are not involved: ADD COLUMN updates
+-- no row.
+ALTER TABLE selections ADD COLUMN propensity REAL
+    CHECK (propensity BETWEEN 0 AND 1);
+ALTER TABLE selections ADD COLUMN propensity_method TEXT
+    CHECK (propensity_method = 'exact' OR propensity_method LIKE 'estimated:%')
+    CHECK ((propensity IS NULL) = (propensity_method IS NULL));
