@@ -41,6 +41,8 @@ def test_a_thompson_action_reports_its_draws(client):
     assert (sel.policy, sel.similarity_weight) == ("thompson", 1.0)
     c = sel.candidates[0]
     assert c.chosen and c.score == pytest.approx(c.theta * c.similarity)
+    # One candidate: the choice is certain, and said to be.
+    assert (sel.propensity, sel.propensity_method) == (1.0, "exact")
     assert sel.t == paper.t, "thompson leaves P_t alone"
     with pytest.raises(ProblemError) as bad:
         client.set_action("grasp", policy="paper", similarity_weight=1)
