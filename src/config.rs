@@ -235,7 +235,8 @@ pub struct EvaluateArgs {
     #[arg(long, conflicts_with = "database")]
     pub url: Option<String>,
     /// Like --url, from a fleet's SQLite database file instead of a running
-    /// service (pending migrations are applied, nothing else is written).
+    /// service (pending migrations are applied, nothing else is written);
+    /// with --from-log also a postgres:// URL.
     #[arg(long, conflicts_with_all = ["scenario", "ontology"])]
     pub database: Option<PathBuf>,
     /// Bearer token for --url (the read role suffices).
@@ -273,6 +274,17 @@ pub struct EvaluateArgs {
     /// No progress on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Off-policy evaluation instead of simulation: estimate, from the
+    /// logged selections and outcomes of --database (an SQLite file or a
+    /// postgres:// URL) or --url (its export), what each of --policies
+    /// would have scored on the logged decisions: IPW, SNIPW and doubly
+    /// robust estimates with 95% intervals (docs/off-policy.md).
+    #[arg(long, requires = "fleet", conflicts_with_all = ["trials", "runs", "objects", "svg"])]
+    pub from_log: bool,
+    /// With --from-log --json: also every round's target probabilities and
+    /// direct-model values.
+    #[arg(long, requires = "from_log")]
+    pub rounds: bool,
 }
 
 #[derive(Debug, Clone, Args)]

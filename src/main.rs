@@ -52,6 +52,9 @@ async fn load(args: LoadArgs) -> anyhow::Result<()> {
 }
 
 async fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
+    if args.from_log {
+        return evaluate_from_log(&args).await;
+    }
     use suitgraph::suitability::Hyperparameters;
     use suitgraph::tools::evaluate::{self as eval, Options};
     use suitgraph::tools::simulate::{self, Api, Scenario};
@@ -139,6 +142,41 @@ async fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
         if !args.quiet {
             eprintln!("wrote {}", path.display());
         }
+    }
+    Ok(())
+}
+
+/// `evaluate --from-log`: off-policy estimates from a fleet's log.
+async fn evaluate_from_log(args: &EvaluateArgs) -> anyhow::Result<()> {
+    use suitgraph::tools::offpolicy::{self, Filter, Options};
+    let filter = Filter {
+        actions: args.actions.clone(),
+        mode: Some(args.mode.clone()),
+    };
+    let (log, settings) = match (&args.url, &args.database) {
+        (Some(url), _) => offpolicy::from_service(url, args.token.as_deref(), &filter).await?,
+        (None, Some(db)) => offpolicy::from_database(&db.to_string_lossy(), &filter).await?,
+        (None, None) => anyhow::bail!("--from-log needs --database or --url"),
+    };
+    let opts = Options {
+        targets: args.policies.clone(),
+        seed: args.seed,
+        details: args.rounds,
+    };
+    if !args.quiet {
+        eprintln!(
+            "evaluating {} polic(ies) on {} logged decision(s)",
+            opts.targets.len(),
+            log.rounds.len()
+        );
+    }
+    let report = offpolicy::evaluate(&log, &settings, &opts)?;
+    let mut out = std::io::stdout().lock();
+    if args.json {
+        serde_json::to_writer_pretty(&mut out, &report)?;
+        writeln!(out)?;
+    } else {
+        write!(out, "{}", offpolicy::render_text(&report))?;
     }
     Ok(())
 }

@@ -26,7 +26,7 @@ mod classes;
 /// `GET /v1/suitability`, `/v1/robots`: read-only dashboards.
 mod dashboards;
 /// `GET /v1/export`: the outcome history as CSV or JSON lines.
-mod export;
+pub mod export;
 /// `GET /v1/heuristics/*`, `POST /v1/models/{id}/promote`.
 mod heuristics;
 /// `GET /v1/outcomes/histogram`: outcomes per time bucket.

@@ -8,5 +8,7 @@ pub mod evaluate;
 pub mod histogram;
 /// `suitgraph load`: the select + report load generator.
 pub mod load;
+/// `suitgraph evaluate --from-log`: off-policy evaluation from the log.
+pub mod offpolicy;
 /// `suitgraph simulate`: the paper's experiment replayed over HTTP.
 pub mod simulate;
