@@ -843,14 +843,7 @@ mod tests {
             Policy::thompson(0.0).expect("valid"),
             Policy::thompson(2.0).expect("valid"),
         ];
-        let reps: u64 = std::env::var("OPE_REPS")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(60);
-        let trials: usize = std::env::var("OPE_TRIALS")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(150);
+        let (reps, trials) = (60u64, 150);
         let mut covered = vec![[0u32; 3]; targets.len()];
         for rep in 0..reps {
             let (log, truth) = simulate(&scenario, logging, &targets, trials, 1000 + rep);
