@@ -128,25 +128,6 @@ fn report(out: &std::process::Output) -> Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
-/// Equal, numbers to 1e-12 relative: the export parses the stored response
-/// once more than the database path does, and serde_json's float parsing
-/// may round the last bit differently.
-fn same(a: &Value, b: &Value) -> bool {
-    match (a, b) {
-        (Value::Number(x), Value::Number(y)) => {
-            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
-            (x - y).abs() <= 1e-12 * x.abs().max(y.abs()).max(1.0)
-        }
-        (Value::Array(x), Value::Array(y)) => {
-            x.len() == y.len() && x.iter().zip(y).all(|(x, y)| same(x, y))
-        }
-        (Value::Object(x), Value::Object(y)) => {
-            x.len() == y.len() && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| same(v, w)))
-        }
-        _ => a == b,
-    }
-}
-
 fn check(report: &Value, rounds: u32) {
     assert_eq!(report["rounds"], rounds);
     assert_eq!(
@@ -194,10 +175,9 @@ async fn the_database_and_the_export_give_the_same_report() {
     assert!(text.contains("| thompson:w=0.5 |"), "{text}");
     server.stop().await;
     let from_file = report(&run(from_log(&["--database", &db])).await);
-    assert!(
-        same(&from_file, &over_http),
-        "--database reports what --url reports: {from_file} vs {over_http}"
-    );
+    // Bit for bit: serde_json parses floats exactly (float_roundtrip), so
+    // the export's extra round trip of the stored response changes nothing.
+    assert_eq!(from_file, over_http, "--database reports what --url reports");
 
     let only_stow = run(from_log(&["--database", &db])
         .into_iter()
@@ -239,5 +219,5 @@ async fn a_postgresql_log_reads_like_its_export() {
     check(&over_http, 30);
     server.stop().await;
     let from_db = report(&run(from_log(&["--database", &db.url])).await);
-    assert!(same(&from_db, &over_http), "{from_db} vs {over_http}");
+    assert_eq!(from_db, over_http);
 }
