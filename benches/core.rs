@@ -254,6 +254,43 @@ fn selection(c: &mut Criterion) {
     g.finish();
 }
 
+/// The propensity a selection stores (issue 20), beside the selection
+/// itself: Thompson's quadrature and `paper`'s normal approximation, on the
+/// same clusters as `selection`.
+fn propensity(c: &mut Criterion) {
+    let hyper = Hyperparameters::default();
+    let mut g = c.benchmark_group("propensity");
+    for n in [2usize, 3, 10, 40] {
+        let keys: Vec<String> = (0..n)
+            .map(|i| format!("http://example.org/gen#C{i}"))
+            .collect();
+        let candidates: Vec<Candidate<'_>> = keys
+            .iter()
+            .enumerate()
+            .map(|(i, k)| Candidate {
+                key: k,
+                similarity: 0.5 + (i % 5) as f64 / 10.0,
+                beta: hyper.posterior(Counts::new((i % 7) as u64, (i % 3) as u64)),
+                eligible: true,
+            })
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let state = SuitabilityState::default();
+        for (name, policy) in [
+            ("thompson", suitability::Policy::thompson(0.5).unwrap()),
+            ("paper", suitability::Policy::Paper),
+        ] {
+            g.bench_with_input(BenchmarkId::new(name, n), &candidates, |b, cands| {
+                b.iter(|| {
+                    suitability::of_choice(policy, black_box(&state), cands, &hyper, 0, &mut rng)
+                        .unwrap()
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
 /// The 90% credible interval every candidate carries: typical posteriors,
 /// a lopsided one (many successes, no failure) and a huge one.
 fn interval(c: &mut Criterion) {
@@ -277,6 +314,7 @@ criterion_group!(
     hostile,
     catalog_and_lookup,
     selection,
+    propensity,
     interval
 );
 criterion_main!(benches);
