@@ -177,7 +177,10 @@ async fn the_database_and_the_export_give_the_same_report() {
     let from_file = report(&run(from_log(&["--database", &db])).await);
     // Bit for bit: serde_json parses floats exactly (float_roundtrip), so
     // the export's extra round trip of the stored response changes nothing.
-    assert_eq!(from_file, over_http, "--database reports what --url reports");
+    assert_eq!(
+        from_file, over_http,
+        "--database reports what --url reports"
+    );
 
     let only_stow = run(from_log(&["--database", &db])
         .into_iter()
