@@ -117,15 +117,20 @@ pub struct SelectionDto {
     /// The probability that `policy` chooses this `model` given what it
     /// chose from (1 for `own_model`, a single eligible candidate or
     /// `none`); what off-policy evaluation weighs this selection by.
+    /// Absent from selections stored before propensities were recorded
+    /// (their stored document is answered as it was).
+    #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 0.0, maximum = 1.0)]
-    pub propensity: f64,
+    pub propensity: Option<f64>,
     /// How `propensity` was obtained: `exact` (closed form, or the
     /// quadrature within 1e-8), `estimated:normal` (`paper` with
     /// `samples` > 1: each |B|-draw mean by its normal approximation),
     /// `estimated:conditional-mc` or `estimated:redraws` (Monte Carlo,
-    /// beyond 32 candidates or where the quadrature cannot be had).
-    #[schema(value_type = super::contract::PropensityMethodSchema)]
-    pub propensity_method: String,
+    /// beyond 32 candidates or where the quadrature cannot be had); absent
+    /// with `propensity`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<super::contract::PropensityMethodSchema>)]
+    pub propensity_method: Option<String>,
     /// What to do now, from the paper's rules: `execute` the model (a model
     /// was selected and `new_model_needed` is false), `execute_and_learn`
     /// (a model was selected but every candidate's failure mean is ≥ τ:
@@ -182,8 +187,8 @@ fn render_selection(t: &Taxonomy, s: &Selected<'_>) -> Result<String, ServiceErr
         decision: s.decision,
         policy: s.policy.kind(),
         similarity_weight: s.policy.similarity_weight(),
-        propensity: s.propensity.value,
-        propensity_method: s.propensity.method.as_str().to_string(),
+        propensity: Some(s.propensity.value),
+        propensity_method: Some(s.propensity.method.as_str().to_string()),
         next_step: s.next_step(),
         explanation: s.explanation.clone(),
         model: s.model.map(|m| ModelDto::new(t, m)),

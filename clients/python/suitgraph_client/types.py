@@ -92,6 +92,24 @@ PosteriorForm = Literal["paper", "conjugate"]
 POSTERIOR_FORM_VALUES: Tuple[PosteriorForm, ...] = ("paper", "conjugate")
 _read_posterior_form = _p.enum(POSTERIOR_FORM_VALUES)
 
+#: How a selection's propensity was obtained: `exact` (closed form, or the quadrature over one
+#: dimension within 1e-8), `estimated:normal` (`paper` with more than one sample: each |B|-draw mean
+#: by its normal approximation), `estimated:conditional-mc` or `estimated:redraws` (Monte Carlo over
+#: re-drawn selections, beyond 32 candidates or where no quadrature converges).
+PropensityMethod = Literal[
+    "exact",
+    "estimated:normal",
+    "estimated:conditional-mc",
+    "estimated:redraws",
+]
+PROPENSITY_METHOD_VALUES: Tuple[PropensityMethod, ...] = (
+    "exact",
+    "estimated:normal",
+    "estimated:conditional-mc",
+    "estimated:redraws",
+)
+_read_propensity_method = _p.enum(PROPENSITY_METHOD_VALUES)
+
 #: How a cluster member is related to the object class.
 Relation = Literal["ancestor", "sibling", "child"]
 RELATION_VALUES: Tuple[Relation, ...] = ("ancestor", "sibling", "child")
@@ -1181,6 +1199,15 @@ class Selection(Result):
     created_at: str
     model: Optional[Model] = None
     new_model_reason: Optional[NewModelReason] = None
+
+    #: The probability that `policy` chooses this `model` given what it
+    #: chose from (1 for `own_model`, a single eligible candidate or
+    #: `none`); what off-policy evaluation weighs this selection by.
+    #: Absent from selections stored before propensities were recorded
+    #: (their stored document is answered as it was).
+    propensity: Optional[float] = None
+
+    propensity_method: Optional[PropensityMethod] = None
     robot_id: Optional[str] = None
 
     #: w in θ · s^w; only with the `thompson` policy.
@@ -1207,6 +1234,10 @@ class Selection(Result):
             model=_p.optional_or_null(o, "model", where, Model.from_json),
             new_model_reason=_p.optional_or_null(
                 o, "new_model_reason", where, _read_new_model_reason
+            ),
+            propensity=_p.optional_or_null(o, "propensity", where, _p.number),
+            propensity_method=_p.optional_or_null(
+                o, "propensity_method", where, _read_propensity_method
             ),
             robot_id=_p.optional_or_null(o, "robot_id", where, _p.string),
             similarity_weight=_p.optional_or_null(o, "similarity_weight", where, _p.number),
@@ -1312,6 +1343,12 @@ class SelectionSummary(Result):
     #: The outcome reported for it, if any.
     outcome_id: Optional[int] = None
 
+    #: The probability that the policy made this choice (see the
+    #: selection's `propensity`); null for selections stored before
+    #: propensities were recorded.
+    propensity: Optional[float] = None
+
+    propensity_method: Optional[PropensityMethod] = None
     robot_id: Optional[str] = None
 
     @classmethod
@@ -1331,6 +1368,10 @@ class SelectionSummary(Result):
             model_class=_p.optional_or_null(o, "model_class", where, ClassRef.from_json),
             model_id=_p.optional_or_null(o, "model_id", where, _p.integer),
             outcome_id=_p.optional_or_null(o, "outcome_id", where, _p.integer),
+            propensity=_p.optional_or_null(o, "propensity", where, _p.number),
+            propensity_method=_p.optional_or_null(
+                o, "propensity_method", where, _read_propensity_method
+            ),
             robot_id=_p.optional_or_null(o, "robot_id", where, _p.string),
         )
 

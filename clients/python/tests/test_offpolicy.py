@@ -23,8 +23,6 @@ import math
 import random
 import subprocess
 
-import requests
-
 from conftest import _binary
 
 
@@ -65,9 +63,8 @@ def normal(terms):
 def test_off_policy_estimates_match_the_formulas_on_the_exported_log(server, client):
     rounds = 60
     make_log(client, rounds)
-    export = requests.get(server.base_url + "/v1/export?format=jsonl", timeout=30)
-    export.raise_for_status()
-    lines = [json.loads(x) for x in export.text.splitlines() if x.strip()]
+    export = client.export_history(format="jsonl")
+    lines = [json.loads(x) for x in export.splitlines() if x.strip()]
     assert len(lines) == rounds
     out = subprocess.run(
         [str(_binary()), "evaluate", "--from-log", "--url", server.base_url,
