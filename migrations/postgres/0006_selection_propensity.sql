@@ -3,7 +3,7 @@
 -- that probability was obtained ('exact', or 'estimated:<how>'), so that
 -- the log alone can estimate what another policy would have scored
 -- (suitgraph evaluate --from-log; the method is in docs/off-policy.md).
--- The same columns as SQLite's 0006_selection_propensity.sql.
+-- The same columns as SQLite's 0007_selection_propensity.sql.
 --
 -- Rows stored before this have neither: NULL, which the views show as null
 -- and the off-policy evaluation skips and counts. A selection has both or
